@@ -1,0 +1,1 @@
+//! Performance metrics of the thesis, as pure functions of what was measured.

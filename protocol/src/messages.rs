@@ -1,0 +1,272 @@
+//! Messages exchanged between the arena, the agents and the launcher.
+//!
+//! Everything here is plain data. Units are SI (metres, seconds, radians);
+//! angles are measured counter-clockwise, with x forward and y to the left of
+//! the robot (the Webots convention of `shared/reference/khepera3.md`).
+//! Wheel speeds are normalised to [-1, 1], 1 being the thesis' 0.25 m/s
+//! (section 5.4.1).
+//!
+//! [`Validate`] states what a well-formed message is; the codec refuses to
+//! hand out a message that fails it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::stats::Stats;
+
+/// Identifies one robot (and so one agent process) in an experiment.
+pub type RobotId = u16;
+
+/// Number of infrared proximity sensors of a Khepera III (section 3.1).
+pub const IR_SENSORS: usize = 9;
+
+/// Upper bound on robots in one experiment; bounds the length of
+/// range-and-bearing lists a decoder accepts.
+pub const MAX_ROBOTS: usize = 1024;
+
+/// Upper bound on the length of a parameter vector a decoder accepts (the
+/// largest thesis controller has 50 parameters; benchmark functions may use
+/// more dimensions).
+pub const MAX_PARAMS: usize = 4096;
+
+/// Upper bound on candidates in one neighbourhood message.
+pub const MAX_CANDIDATES: usize = 4096;
+
+/// A planar pose: position in metres, heading in radians.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+/// One neighbour as seen by the range and bearing board (sections 3.1, 9.1.2).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct RabObservation {
+    /// The neighbour's id, which the board communicates.
+    pub robot: RobotId,
+    /// Distance between centres, metres (at most 3.3 m).
+    pub range: f64,
+    /// Direction to the neighbour in the observer's frame, radians in (-pi, pi].
+    pub bearing: f64,
+    /// The neighbour's heading relative to the observer's, radians in
+    /// (-pi, pi], as estimated by exchanging bearings (section 9.3.1); `None`
+    /// when the exchange did not succeed.
+    pub relative_heading: Option<f64>,
+}
+
+/// What one robot senses at one control step. Sent by the arena on the
+/// robot's own key; contains nothing a real robot could not measure.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct SensorReading {
+    pub robot: RobotId,
+    /// Evaluation round this step belongs to.
+    pub round: u64,
+    /// Control step within the round, from 0.
+    pub step: u32,
+    /// Normalised proximity of each IR sensor, in [0, 1]: 1 touching, 0 at
+    /// 10 cm or more (section 3.1). K-Team order ds0..ds8.
+    pub ir: [f64; IR_SENSORS],
+    /// Distance each wheel (left, right) travelled during the last step as the
+    /// encoders measured it, metres. Includes wheel slip.
+    pub wheel_travel: [f64; 2],
+    /// The robot's own dead-reckoning estimate of its pose relative to where
+    /// the round started, integrated from the encoders. Drifts from the truth.
+    pub odometry: Pose,
+    /// Neighbours currently in line of sight and range.
+    pub rab: Vec<RabObservation>,
+}
+
+/// An agent's answer to a [`SensorReading`]: the wheel speeds to apply
+/// during the next control step.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct WheelCommand {
+    pub robot: RobotId,
+    pub round: u64,
+    pub step: u32,
+    /// Normalised left wheel speed in [-1, 1].
+    pub left: f64,
+    /// Normalised right wheel speed in [-1, 1].
+    pub right: f64,
+}
+
+/// Names one candidate solution: the particle that created it and a serial
+/// number that the particle increments for every new position it takes.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CandidateId {
+    pub particle: u32,
+    pub serial: u32,
+}
+
+/// The statistics one contributor gathered for one candidate, together with
+/// the candidate's parameter vector (so that a neighbour can adopt it as its
+/// neighbourhood best).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct CandidateStats {
+    pub id: CandidateId,
+    /// The particle whose evaluations these statistics summarise. Keeping
+    /// contributions apart is what makes merging exact and idempotent.
+    pub contributor: u32,
+    pub params: Vec<f64>,
+    pub stats: Stats,
+}
+
+/// What a particle shares with its ring neighbours.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct NeighbourUpdate {
+    /// Sending particle.
+    pub from: u32,
+    /// Optimiser iteration the update belongs to.
+    pub iteration: u32,
+    /// Allocation sub-step within the iteration (0 for algorithms without one).
+    pub phase: u32,
+    pub entries: Vec<CandidateStats>,
+}
+
+/// The arena announces an evaluation round.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RoundStart {
+    pub round: u64,
+    /// Robots taking part, ascending.
+    pub robots: Vec<RobotId>,
+    /// Control steps in the round (t_e divided by the control step).
+    pub steps: u32,
+    /// Control step length, seconds.
+    pub step_seconds: f64,
+}
+
+/// The arena closes an evaluation round.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RoundEnd {
+    pub round: u64,
+    /// Robots that completed the round, ascending.
+    pub robots: Vec<RobotId>,
+    /// Global metric of the round where the experiment needs one (flocking,
+    /// centralised learning, reporting), computed from ground truth.
+    pub global_fitness: Option<f64>,
+}
+
+/// Every message of the protocol, so that a frame names its own type.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub enum Message {
+    Reading(SensorReading),
+    Command(WheelCommand),
+    Neighbour(NeighbourUpdate),
+    RoundStart(RoundStart),
+    RoundEnd(RoundEnd),
+}
+
+/// Why a decoded message is not well formed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InvalidMessage {
+    #[error("field {field} is not finite: {value}")]
+    NotFinite { field: &'static str, value: f64 },
+    #[error("field {field} is out of range: {value}")]
+    OutOfRange { field: &'static str, value: f64 },
+    #[error("list {field} has {len} entries, more than the limit of {max}")]
+    TooLong { field: &'static str, len: usize, max: usize },
+    #[error("list {field} is empty")]
+    Empty { field: &'static str },
+}
+
+/// Structural checks a message must pass before anybody uses it.
+pub trait Validate {
+    fn validate(&self) -> Result<(), InvalidMessage>;
+}
+
+fn finite(field: &'static str, value: f64) -> Result<(), InvalidMessage> {
+    if value.is_finite() { Ok(()) } else { Err(InvalidMessage::NotFinite { field, value }) }
+}
+
+fn within(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), InvalidMessage> {
+    finite(field, value)?;
+    if (lo..=hi).contains(&value) { Ok(()) } else { Err(InvalidMessage::OutOfRange { field, value }) }
+}
+
+fn bounded<T>(field: &'static str, list: &[T], max: usize) -> Result<(), InvalidMessage> {
+    if list.len() > max { Err(InvalidMessage::TooLong { field, len: list.len(), max }) } else { Ok(()) }
+}
+
+impl Validate for Pose {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        finite("pose.x", self.x)?;
+        finite("pose.y", self.y)?;
+        finite("pose.theta", self.theta)
+    }
+}
+
+impl Validate for SensorReading {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        for &v in &self.ir {
+            within("ir", v, 0.0, 1.0)?;
+        }
+        for &v in &self.wheel_travel {
+            finite("wheel_travel", v)?;
+        }
+        self.odometry.validate()?;
+        bounded("rab", &self.rab, MAX_ROBOTS)?;
+        for o in &self.rab {
+            within("rab.range", o.range, 0.0, f64::MAX)?;
+            within("rab.bearing", o.bearing, -std::f64::consts::PI, std::f64::consts::PI)?;
+            if let Some(h) = o.relative_heading {
+                within("rab.relative_heading", h, -std::f64::consts::PI, std::f64::consts::PI)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Validate for WheelCommand {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        within("command.left", self.left, -1.0, 1.0)?;
+        within("command.right", self.right, -1.0, 1.0)
+    }
+}
+
+impl Validate for CandidateStats {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        if self.params.is_empty() {
+            return Err(InvalidMessage::Empty { field: "params" });
+        }
+        bounded("params", &self.params, MAX_PARAMS)?;
+        for &p in &self.params {
+            finite("params", p)?;
+        }
+        self.stats.validate()
+    }
+}
+
+impl Validate for NeighbourUpdate {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        bounded("entries", &self.entries, MAX_CANDIDATES)?;
+        self.entries.iter().try_for_each(Validate::validate)
+    }
+}
+
+impl Validate for RoundStart {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        bounded("robots", &self.robots, MAX_ROBOTS)?;
+        within("step_seconds", self.step_seconds, f64::MIN_POSITIVE, 3600.0)
+    }
+}
+
+impl Validate for RoundEnd {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        bounded("robots", &self.robots, MAX_ROBOTS)?;
+        if let Some(f) = self.global_fitness {
+            finite("global_fitness", f)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for Message {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        match self {
+            Message::Reading(m) => m.validate(),
+            Message::Command(m) => m.validate(),
+            Message::Neighbour(m) => m.validate(),
+            Message::RoundStart(m) => m.validate(),
+            Message::RoundEnd(m) => m.validate(),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Helpers for tests that span crates and processes.
