@@ -183,6 +183,24 @@ mod tests {
             ),
             (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite()))
                 .prop_map(|(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })),
+            (any::<u16>(), any::<u64>()).prop_map(|(robot, round)| Message::Ready(Ready { robot, round })),
+            (any::<u16>(), any::<u64>(), prop::option::of((any::<u32>(), any::<u32>(), finite())), prop::collection::vec(neighbour(), 0..3), any::<bool>())
+                .prop_map(|(robot, round, ev, updates, done)| Message::Report(RoundReport {
+                    robot,
+                    round,
+                    evaluation: ev.map(|(particle, serial, fitness)| Evaluation { candidate: CandidateId { particle, serial }, fitness }),
+                    updates,
+                    done,
+                })),
+            (any::<u64>(), prop::collection::vec((any::<u16>(), any::<u32>(), any::<u32>(), prop::collection::vec(finite(), 1..30)), 0..5))
+                .prop_map(|(round, es)| Message::Assignment(Assignment {
+                    round,
+                    entries: es.into_iter().map(|(robot, particle, serial, params)| AssignmentEntry { robot, candidate: CandidateId { particle, serial }, params }).collect(),
+                })),
+            (any::<u16>(), any::<u64>(), any::<u32>(), any::<u64>(), finite(), any::<u64>()).prop_map(|(robot, round, iteration, evaluations, best_estimate, best_samples)| {
+                Message::Progress(Progress { robot, round, iteration, evaluations, best_estimate, best_samples })
+            }),
+            Just(Message::Control(Control::Stop)),
         ]
     }
 

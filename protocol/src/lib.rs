@@ -11,11 +11,13 @@
 //!   seed, so that the same seed gives the same run in one process or many.
 
 pub mod codec;
+pub mod keys;
 pub mod messages;
 pub mod seed;
 pub mod stats;
 
 pub use codec::{DecodeError, RejectCounter, decode, encode};
+pub use keys::KeySpace;
 pub use messages::*;
 pub use seed::{SimRng, Stream, rng_for};
 pub use stats::Stats;

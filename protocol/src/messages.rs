@@ -145,6 +145,73 @@ pub struct RoundEnd {
     pub global_fitness: Option<f64>,
 }
 
+/// An agent is ready for an evaluation round: it has processed every report
+/// of the previous round and chosen what its robot will run.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Ready {
+    pub robot: RobotId,
+    pub round: u64,
+}
+
+/// One evaluation a robot ran in a round, as the agent measured it.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Evaluation {
+    pub candidate: CandidateId,
+    /// The fitness measured with the robot's local metric (or the global one
+    /// where the experiment says so).
+    pub fitness: f64,
+}
+
+/// What an agent publishes once per round, after the round ends: the
+/// evaluation it ran, and the neighbour updates that evaluation produced.
+/// Exactly one per agent per round, even when empty, so that every
+/// neighbour can wait for it: that is what makes the distributed run
+/// deterministic.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RoundReport {
+    pub robot: RobotId,
+    pub round: u64,
+    pub evaluation: Option<Evaluation>,
+    pub updates: Vec<NeighbourUpdate>,
+    /// Every particle of this agent has finished its iterations.
+    pub done: bool,
+}
+
+/// The coordinator (centralised algorithms) tells each robot what to run.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Assignment {
+    pub round: u64,
+    pub entries: Vec<AssignmentEntry>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct AssignmentEntry {
+    pub robot: RobotId,
+    pub candidate: CandidateId,
+    pub params: Vec<f64>,
+}
+
+/// Progress of a learner, for people watching (the launcher's progress bar).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    pub robot: RobotId,
+    pub round: u64,
+    /// Lowest iteration any of the agent's particles is in.
+    pub iteration: u32,
+    /// Evaluations this agent has run so far.
+    pub evaluations: u64,
+    /// The best estimated fitness the agent knows of, and its sample count.
+    pub best_estimate: f64,
+    pub best_samples: u64,
+}
+
+/// Orders from the launcher.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    /// Finish the current step and exit cleanly.
+    Stop,
+}
+
 /// Every message of the protocol, so that a frame names its own type.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub enum Message {
@@ -153,6 +220,11 @@ pub enum Message {
     Neighbour(NeighbourUpdate),
     RoundStart(RoundStart),
     RoundEnd(RoundEnd),
+    Ready(Ready),
+    Report(RoundReport),
+    Assignment(Assignment),
+    Progress(Progress),
+    Control(Control),
 }
 
 /// Why a decoded message is not well formed.
@@ -259,6 +331,32 @@ impl Validate for RoundEnd {
     }
 }
 
+impl Validate for RoundReport {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        if let Some(e) = &self.evaluation {
+            finite("evaluation.fitness", e.fitness)?;
+        }
+        bounded("updates", &self.updates, MAX_CANDIDATES)?;
+        self.updates.iter().try_for_each(Validate::validate)
+    }
+}
+
+impl Validate for Assignment {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        bounded("entries", &self.entries, MAX_ROBOTS)?;
+        for e in &self.entries {
+            if e.params.is_empty() {
+                return Err(InvalidMessage::Empty { field: "assignment.params" });
+            }
+            bounded("assignment.params", &e.params, MAX_PARAMS)?;
+            for &p in &e.params {
+                finite("assignment.params", p)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Validate for Message {
     fn validate(&self) -> Result<(), InvalidMessage> {
         match self {
@@ -267,6 +365,10 @@ impl Validate for Message {
             Message::Neighbour(m) => m.validate(),
             Message::RoundStart(m) => m.validate(),
             Message::RoundEnd(m) => m.validate(),
+            Message::Ready(_) | Message::Control(_) => Ok(()),
+            Message::Report(m) => m.validate(),
+            Message::Assignment(m) => m.validate(),
+            Message::Progress(m) => finite("progress.best_estimate", m.best_estimate),
         }
     }
 }

@@ -2,11 +2,33 @@
 //! internal state) to normalised wheel speeds.
 //!
 //! Every controller implements [`Controller`]. Fixed, hand-made controllers
-//! used to look at the world live in [`fixed`].
+//! used to look at the world live in [`fixed`]. The learnable architectures
+//! of the thesis are named by [`ControllerKind`], which builds them from a
+//! parameter vector:
+//!
+//! * [`braitenberg`]: brait2a, brait2b, brait10, brait20 (equations 7.1-7.4);
+//! * [`discrete`]: the DD and CD variants of brait20 (section 8.2.1);
+//! * [`ann`]: ann20 and ann24 (equations 7.6, 4.5 / 7.7);
+//! * [`flocking`]: flock26 and flock50 (equations 9.8-9.9, section 9.3.1).
+//!
+//! Shared pieces live in one place each: the neuron and sigmoid (equations
+//! 3.5, 3.6) in [`neuron`], the IR sensor grouping (figures 7.1, 7.4) in
+//! [`ir_groups`], the range-and-bearing sectors and mean heading (sections
+//! 9.1.2, 9.3.1) in [`rab_sectors`].
 
 use protocol::SensorReading;
 
+pub mod ann;
+pub mod braitenberg;
+pub mod discrete;
 pub mod fixed;
+pub mod flocking;
+pub mod ir_groups;
+pub mod kind;
+pub mod neuron;
+pub mod rab_sectors;
+
+pub use kind::{ControllerError, ControllerKind};
 
 /// Normalised wheel speeds, each in [-1, 1] (1 is the thesis' 0.25 m/s).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

@@ -1,0 +1,300 @@
+//! The obstacle-avoidance performance metrics: equation 4.1 (Floreano and
+//! Mondada's three factors, factors 4.2-4.4), its variant that penalises
+//! going backwards (equation 6.1 replacing 4.2), and the two-factor metric of
+//! equation 8.1.
+//!
+//! # Averaging: per-step product, not product of averages
+//!
+//! Equations 4.2-4.4 are written as time averages of each factor, which read
+//! alone would make equation 4.1 a product of averages. The text right after
+//! them settles it the other way: "Each factor is calculated at each time
+//! step and then the product is averaged for the total number of time steps
+//! in the evaluation period" (section 4.1), and explains why ("the robot
+//! getting stuck is much more heavily penalized than a single instantaneous
+//! collision"). So
+//!
+//! ```text
+//! f = 1/N_e * sum_k V_k * (1 - sqrt(T_k)) * (1 - i_max,k)
+//! V_k = |v_l,k + v_r,k| / 2      T_k = |v_l,k - v_r,k| / 2
+//! ```
+//!
+//! The same reading is used for equations 6.1 and 8.1, which the thesis
+//! presents as changes to one factor of this metric (8.1 is also the per-step
+//! reward of the Q-learning comparison, section 8.2.2, which only makes sense
+//! per step). The factor averages of equations 4.2-4.4 are still available
+//! from [`ObstacleAvoidance::factors`], for reporting.
+//!
+//! # Which speeds
+//!
+//! `v_l,k`, `v_r,k` are "the normalized speeds of the left and right wheels
+//! at time step k": this module uses the speeds the controller commanded at
+//! step k (normalised to [-1, 1]), not the encoder measurement, so the metric
+//! scores the controller's decision and a robot pushing against a wall is
+//! not excused by its wheels slipping. They are clamped to [-1, 1].
+
+use protocol::{IR_SENSORS, SensorReading};
+
+use crate::LocalMetric;
+
+/// Equation 4.4's `i_max,k`: the activation of the most active proximity
+/// sensor, clamped to [0, 1] (NaN counts as 0). Also used by the flocking
+/// collision-avoidance factors (equations 9.3 and 9.5).
+pub fn max_proximity(ir: &[f64; IR_SENSORS]) -> f64 {
+    ir.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f64::max).clamp(0.0, 1.0)
+}
+
+/// How the speed factor treats the direction of motion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpeedFactor {
+    /// Equation 4.2 (and 8.2): `|v_l + v_r| / 2`; going backwards scores
+    /// like going forwards.
+    Absolute,
+    /// Equation 6.1: `max(v_l + v_r, 0) / 2`; going backwards scores 0.
+    ForwardOnly,
+}
+
+impl SpeedFactor {
+    /// The per-step speed factor for clamped speeds.
+    fn of(self, left: f64, right: f64) -> f64 {
+        match self {
+            SpeedFactor::Absolute => (left + right).abs() / 2.0,
+            SpeedFactor::ForwardOnly => (left + right).max(0.0) / 2.0,
+        }
+    }
+}
+
+/// Time averages of the three factors of equation 4.1 over the steps seen so
+/// far (equations 4.2-4.4, or 6.1 for the speed factor), for reporting.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ObstacleFactors {
+    /// `f_v`, the mean speed factor.
+    pub speed: f64,
+    /// `f_t`, the mean turn factor.
+    pub turn: f64,
+    /// `f_i`, the mean maximum proximity.
+    pub proximity: f64,
+}
+
+/// An obstacle-avoidance metric: equation 4.1, 6.1 or 8.1 depending on its
+/// configuration (see the module documentation for the averaging).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObstacleAvoidance {
+    /// Speed factor used: equation 4.2 or 6.1.
+    pub speed_factor: SpeedFactor,
+    /// Whether the `(1 - sqrt(f_t))` turn factor is applied: true for 4.1 and
+    /// 6.1, false for 8.1 (which removed it "to avoid penalizing turning").
+    pub turn_factor: bool,
+    steps: u64,
+    /// Sum of the per-step products.
+    product_sum: f64,
+    /// Sums of each factor, for [`Self::factors`].
+    speed_sum: f64,
+    turn_sum: f64,
+    proximity_sum: f64,
+}
+
+impl ObstacleAvoidance {
+    fn with(speed_factor: SpeedFactor, turn_factor: bool) -> Self {
+        Self {
+            speed_factor,
+            turn_factor,
+            steps: 0,
+            product_sum: 0.0,
+            speed_sum: 0.0,
+            turn_sum: 0.0,
+            proximity_sum: 0.0,
+        }
+    }
+
+    /// Equation 4.1 (section 4.1).
+    pub fn floreano_mondada() -> Self {
+        Self::with(SpeedFactor::Absolute, true)
+    }
+
+    /// Equation 4.1 with the speed factor of equation 6.1 (section 6.1).
+    pub fn forward_only() -> Self {
+        Self::with(SpeedFactor::ForwardOnly, true)
+    }
+
+    /// Equation 8.1: `f = f_v * (1 - f_i)`, speed factor 8.2 (section 8.2).
+    pub fn two_factor() -> Self {
+        Self::with(SpeedFactor::Absolute, false)
+    }
+
+    /// Number of steps observed (N_e so far).
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The averaged factors (equations 4.2-4.4 / 6.1); all 0 before the first
+    /// step.
+    pub fn factors(&self) -> ObstacleFactors {
+        if self.steps == 0 {
+            return ObstacleFactors::default();
+        }
+        let n = self.steps as f64;
+        ObstacleFactors { speed: self.speed_sum / n, turn: self.turn_sum / n, proximity: self.proximity_sum / n }
+    }
+
+    /// The per-step fitness for one (already clamped) command and proximity.
+    fn step_value(&self, left: f64, right: f64, i_max: f64) -> (f64, f64, f64, f64) {
+        let v = self.speed_factor.of(left, right);
+        let t = (left - right).abs() / 2.0;
+        let turn = if self.turn_factor { 1.0 - t.sqrt() } else { 1.0 };
+        (v * turn * (1.0 - i_max), v, t, i_max)
+    }
+}
+
+fn clamp_speed(v: f64) -> f64 {
+    if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) }
+}
+
+impl LocalMetric for ObstacleAvoidance {
+    fn observe(&mut self, reading: &SensorReading, command_left: f64, command_right: f64) {
+        let (left, right) = (clamp_speed(command_left), clamp_speed(command_right));
+        let (f, v, t, i) = self.step_value(left, right, max_proximity(&reading.ir));
+        self.steps += 1;
+        self.product_sum += f;
+        self.speed_sum += v;
+        self.turn_sum += t;
+        self.proximity_sum += i;
+    }
+
+    /// The mean per-step product, in [0, 1]; 0 before the first step.
+    fn value(&self) -> f64 {
+        if self.steps == 0 { 0.0 } else { (self.product_sum / self.steps as f64).clamp(0.0, 1.0) }
+    }
+
+    fn reset(&mut self) {
+        *self = Self::with(self.speed_factor, self.turn_factor);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::Pose;
+
+    fn reading(ir: [f64; IR_SENSORS]) -> SensorReading {
+        SensorReading {
+            robot: 0,
+            round: 0,
+            step: 0,
+            ir,
+            wheel_travel: [0.0; 2],
+            odometry: Pose::default(),
+            rab: vec![],
+        }
+    }
+
+    /// Runs `metric` over `steps` identical steps.
+    fn run(mut metric: ObstacleAvoidance, steps: usize, ir: [f64; IR_SENSORS], left: f64, right: f64) -> f64 {
+        let r = reading(ir);
+        for _ in 0..steps {
+            metric.observe(&r, left, right);
+        }
+        metric.value()
+    }
+
+    const CLEAR: [f64; IR_SENSORS] = [0.0; IR_SENSORS];
+
+    #[test]
+    fn max_proximity_is_most_active_sensor() {
+        assert_eq!(max_proximity(&[0.1, 0.7, 0.2, 0.0, 0.0, 0.0, 0.3, 0.0, 0.69]), 0.7);
+        assert_eq!(max_proximity(&CLEAR), 0.0);
+        assert_eq!(max_proximity(&[f64::NAN, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.2);
+    }
+
+    #[test]
+    fn straight_full_speed_in_the_open_scores_one() {
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 100, CLEAR, 1.0, 1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::forward_only(), 100, CLEAR, 1.0, 1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::two_factor(), 100, CLEAR, 1.0, 1.0), 1.0);
+    }
+
+    #[test]
+    fn spinning_in_place_scores_zero() {
+        for m in
+            [ObstacleAvoidance::floreano_mondada(), ObstacleAvoidance::forward_only(), ObstacleAvoidance::two_factor()]
+        {
+            assert_eq!(run(m.clone(), 50, CLEAR, 1.0, -1.0), 0.0);
+            assert_eq!(run(m, 50, CLEAR, -0.3, 0.3), 0.0);
+        }
+    }
+
+    #[test]
+    fn backwards_is_free_in_4_1_and_worthless_in_6_1() {
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 50, CLEAR, -1.0, -1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::two_factor(), 50, CLEAR, -1.0, -1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::forward_only(), 50, CLEAR, -1.0, -1.0), 0.0);
+        // Half forward, half backward: 4.1 gives 1, 6.1 gives 1/2.
+        let mut m41 = ObstacleAvoidance::floreano_mondada();
+        let mut m61 = ObstacleAvoidance::forward_only();
+        let r = reading(CLEAR);
+        for k in 0..40 {
+            let v = if k % 2 == 0 { 1.0 } else { -1.0 };
+            m41.observe(&r, v, v);
+            m61.observe(&r, v, v);
+        }
+        assert_eq!(m41.value(), 1.0);
+        assert_eq!(m61.value(), 0.5);
+    }
+
+    #[test]
+    fn always_touching_scores_zero() {
+        let mut touching = CLEAR;
+        touching[3] = 1.0;
+        for m in
+            [ObstacleAvoidance::floreano_mondada(), ObstacleAvoidance::forward_only(), ObstacleAvoidance::two_factor()]
+        {
+            assert_eq!(run(m, 30, touching, 1.0, 1.0), 0.0);
+        }
+    }
+
+    #[test]
+    fn partial_values_by_hand() {
+        // Half speed straight: V = 0.5, T = 0.
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 0.5, 0.5), 0.5);
+        // One wheel full, the other stopped: V = T = 0.5, f = 0.5 (1 - sqrt 0.5).
+        let f = run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 1.0, 0.0);
+        assert!((f - 0.5 * (1.0 - 0.5f64.sqrt())).abs() < 1e-12, "{f}");
+        // Eq 8.1 does not penalise the turn: f = V = 0.5.
+        assert_eq!(run(ObstacleAvoidance::two_factor(), 10, CLEAR, 1.0, 0.0), 0.5);
+        // Straight at full speed with the nearest obstacle at proximity 0.25.
+        let mut near = CLEAR;
+        near[8] = 0.25;
+        near[0] = 0.1;
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, near, 1.0, 1.0), 0.75);
+        // Commands beyond the normalised range count as full speed.
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 3.0, 7.0), 1.0);
+    }
+
+    #[test]
+    fn product_is_averaged_per_step() {
+        // Half the time full speed in the open (per-step fitness 1), half the
+        // time stopped against a wall (0). Per-step product averaged: 1/2.
+        // The product of the averaged factors would be 0.5 * 1 * 0.5 = 0.25.
+        let mut m = ObstacleAvoidance::floreano_mondada();
+        let mut wall = CLEAR;
+        wall[4] = 1.0;
+        for _ in 0..20 {
+            m.observe(&reading(CLEAR), 1.0, 1.0);
+            m.observe(&reading(wall), 0.0, 0.0);
+        }
+        assert_eq!(m.value(), 0.5);
+        assert_eq!(m.factors(), ObstacleFactors { speed: 0.5, turn: 0.0, proximity: 0.5 });
+    }
+
+    #[test]
+    fn reset_forgets_the_trace() {
+        let mut m = ObstacleAvoidance::forward_only();
+        m.observe(&reading(CLEAR), 1.0, 1.0);
+        assert_eq!(m.value(), 1.0);
+        m.reset();
+        assert_eq!(m.value(), 0.0);
+        assert_eq!(m.steps(), 0);
+        m.observe(&reading(CLEAR), 0.5, 0.5);
+        assert_eq!(m.value(), 0.5);
+        assert_eq!(m.speed_factor, SpeedFactor::ForwardOnly);
+    }
+}
