@@ -1,0 +1,412 @@
+//! The Zenoh transport of the process shells (arena, agent, launcher).
+//!
+//! This crate is the only one that talks to Zenoh. It gives the shells:
+//! * [`ZenohArgs`], the one CLI struct every binary flattens (`--mode`,
+//!   `--connect`, `--listen`, `--multicast-scouting`, `--lease-ms`);
+//! * [`Bus`], an open session bound to one experiment's [`KeySpace`], with
+//!   typed publishers ([`Pub`]) and subscribers ([`Sub`]) that encode and
+//!   decode through `protocol::codec`, counting rejected frames;
+//! * liveliness tokens and a watcher ([`LiveWatch`]) that reports processes
+//!   appearing and disappearing.
+//!
+//! Every wait takes a deadline: nothing here can block forever.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use protocol::{KeySpace, Message, RejectCounter};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+
+pub use zenoh;
+
+/// Zenoh session mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Peer,
+    Client,
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// Default loopback endpoint of the router (the arena, by default).
+pub const DEFAULT_ROUTER: &str = "tcp/127.0.0.1:7447";
+
+/// Network options shared by every binary (flatten into its CLI).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ZenohArgs {
+    /// Zenoh mode; each binary has its own default (arena: router, others: client).
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Endpoint(s) to connect to, e.g. tcp/10.0.0.2:7447 (repeatable).
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Enable multicast scouting (off by default: explicit endpoints are
+    /// predictable, work in containers and never cross experiments).
+    #[arg(long)]
+    pub multicast_scouting: bool,
+    /// Transport lease in milliseconds: how long a silent peer is trusted.
+    #[arg(long, value_name = "MS")]
+    pub lease_ms: Option<u64>,
+    /// How long a client keeps trying to reach its router at start, ms.
+    #[arg(long, value_name = "MS", default_value_t = 10_000)]
+    pub connect_timeout_ms: u64,
+}
+
+/// What went wrong on the network.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    #[error("invalid zenoh option {key}={value}: {reason}")]
+    Config { key: &'static str, value: String, reason: String },
+    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
+    Open { mode: &'static str, connect: Vec<String>, listen: Vec<String>, reason: String },
+    #[error("cannot declare {what} on '{key}': {reason}")]
+    Declare { what: &'static str, key: String, reason: String },
+    #[error("cannot publish on '{key}': {reason}")]
+    Put { key: String, reason: String },
+    #[error("subscription on '{key}' closed")]
+    Closed { key: String },
+}
+
+impl ZenohArgs {
+    /// Builds the zenoh configuration. `default_mode` applies when `--mode`
+    /// is absent; `default_listen` when `--listen` is absent and the mode is
+    /// router; clients with no `--connect` connect to [`DEFAULT_ROUTER`].
+    pub fn config(&self, default_mode: Mode) -> Result<(zenoh::Config, Mode, Vec<String>, Vec<String>), NetError> {
+        let mode = self.mode.unwrap_or(default_mode);
+        let mut listen = self.listen.clone();
+        let mut connect = self.connect.clone();
+        if mode == Mode::Router && listen.is_empty() {
+            listen.push(DEFAULT_ROUTER.to_string());
+        }
+        if mode == Mode::Client && connect.is_empty() {
+            connect.push(DEFAULT_ROUTER.to_string());
+        }
+        let mut c = zenoh::Config::default();
+        let mut set = |key: &'static str, value: String| {
+            c.insert_json5(key, &value).map_err(|e| NetError::Config { key, value, reason: e.to_string() })
+        };
+        set("mode", format!("\"{}\"", mode.as_str()))?;
+        set("scouting/multicast/enabled", self.multicast_scouting.to_string())?;
+        let list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("\"{e}\"")).collect::<Vec<_>>().join(","));
+        if !listen.is_empty() {
+            set("listen/endpoints", list(&listen))?;
+        }
+        if !connect.is_empty() {
+            set("connect/endpoints", list(&connect))?;
+            // Wait for the router instead of failing at once (client default is
+            // 0), so processes may start in any order.
+            set("connect/timeout_ms", self.connect_timeout_ms.to_string())?;
+        }
+        if let Some(ms) = self.lease_ms {
+            set("transport/link/tx/lease", ms.to_string())?;
+        }
+        Ok((c, mode, connect, listen))
+    }
+}
+
+/// Quality of service of a key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Qos {
+    /// Per-step traffic (readings, commands): express, real-time priority,
+    /// blocking congestion control, because a dropped message would stall a
+    /// lockstep step.
+    Step,
+    /// Per-round traffic (round start/end, ready, reports, assignments):
+    /// reliable and blocking, interactive priority, batched.
+    Round,
+    /// Progress for people: may be dropped under load.
+    Telemetry,
+}
+
+/// An open session bound to one experiment.
+#[derive(Clone)]
+pub struct Bus {
+    session: zenoh::Session,
+    keys: KeySpace,
+    rejects: Arc<RejectCounter>,
+}
+
+impl Bus {
+    /// Opens a session. Returns within `connect_timeout_ms` or with an error.
+    pub async fn open(args: &ZenohArgs, default_mode: Mode, keys: KeySpace) -> Result<Bus, NetError> {
+        let (config, mode, connect, listen) = args.config(default_mode)?;
+        let session = zenoh::open(config).await.map_err(|e| NetError::Open {
+            mode: mode.as_str(),
+            connect: connect.clone(),
+            listen: listen.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(Bus { session, keys, rejects: Arc::new(RejectCounter::new()) })
+    }
+
+    pub fn keys(&self) -> &KeySpace {
+        &self.keys
+    }
+
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    /// Frames rejected by this process's decoders so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejects.rejected()
+    }
+
+    /// Declares a typed publisher on `key`.
+    pub async fn publisher(&self, key: String, qos: Qos) -> Result<Pub, NetError> {
+        let (cc, prio, express) = match qos {
+            Qos::Step => (CongestionControl::Block, Priority::RealTime, true),
+            Qos::Round => (CongestionControl::Block, Priority::InteractiveHigh, false),
+            Qos::Telemetry => (CongestionControl::Drop, Priority::DataLow, false),
+        };
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(cc)
+            .priority(prio)
+            .express(express)
+            .await
+            .map_err(|e| NetError::Declare { what: "publisher", key: key.clone(), reason: e.to_string() })?;
+        Ok(Pub { key, publisher })
+    }
+
+    /// Subscribes to a key expression (wildcards allowed).
+    pub async fn subscribe(&self, key_expr: String) -> Result<Sub, NetError> {
+        let subscriber = self
+            .session
+            .declare_subscriber(key_expr.clone())
+            .await
+            .map_err(|e| NetError::Declare { what: "subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+        Ok(Sub { key_expr, subscriber, rejects: self.rejects.clone() })
+    }
+
+    /// Declares a liveliness token; the process is seen alive while it is held.
+    pub async fn token(&self, key: String) -> Result<zenoh::liveliness::LivelinessToken, NetError> {
+        self.session
+            .liveliness()
+            .declare_token(key.clone())
+            .await
+            .map_err(|e| NetError::Declare { what: "liveliness token", key, reason: e.to_string() })
+    }
+
+    /// Watches liveliness tokens matching `key_expr`, including those that
+    /// already exist.
+    pub async fn watch(&self, key_expr: String) -> Result<LiveWatch, NetError> {
+        let subscriber = self
+            .session
+            .liveliness()
+            .declare_subscriber(key_expr.clone())
+            .history(true)
+            .await
+            .map_err(|e| NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+        Ok(LiveWatch { key_expr, subscriber })
+    }
+
+    /// Closes the session, flushing what is queued.
+    pub async fn close(self) {
+        let _ = self.session.close().await;
+    }
+}
+
+/// A typed publisher.
+pub struct Pub {
+    key: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+impl Pub {
+    pub async fn send(&self, message: &Message) -> Result<(), NetError> {
+        self.publisher
+            .put(protocol::encode(message))
+            .await
+            .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
+    }
+
+    /// Whether any subscriber matches this publisher now (the slow-joiner
+    /// check: data sent before a subscriber exists is lost).
+    pub async fn has_subscribers(&self) -> bool {
+        self.publisher.matching_status().await.map(|s| s.matching()).unwrap_or(false)
+    }
+
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// A typed subscriber; bad frames are counted, logged and skipped.
+pub struct Sub {
+    key_expr: String,
+    subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    rejects: Arc<RejectCounter>,
+}
+
+/// A message with the key it arrived on.
+#[derive(Debug, Clone)]
+pub struct Received {
+    pub key: String,
+    pub message: Message,
+}
+
+impl Sub {
+    /// The next valid message, or `Ok(None)` when `timeout` passes first.
+    pub async fn recv(&self, timeout: Duration) -> Result<Option<Received>, NetError> {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let sample = match tokio::time::timeout_at(deadline, self.subscriber.recv_async()).await {
+                Err(_) => return Ok(None),
+                Ok(Err(_)) => return Err(NetError::Closed { key: self.key_expr.clone() }),
+                Ok(Ok(sample)) => sample,
+            };
+            let key = sample.key_expr().as_str().to_string();
+            let bytes = sample.payload().to_bytes();
+            if let Some(message) = self.rejects.decode(&key, &bytes) {
+                return Ok(Some(Received { key, message }));
+            }
+        }
+    }
+
+    /// A message already queued, without waiting.
+    pub fn try_recv(&self) -> Result<Option<Received>, NetError> {
+        loop {
+            match self.subscriber.try_recv() {
+                Err(_) => return Err(NetError::Closed { key: self.key_expr.clone() }),
+                Ok(None) => return Ok(None),
+                Ok(Some(sample)) => {
+                    let key = sample.key_expr().as_str().to_string();
+                    let bytes = sample.payload().to_bytes();
+                    if let Some(message) = self.rejects.decode(&key, &bytes) {
+                        return Ok(Some(Received { key, message }));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A liveliness change.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Liveliness {
+    Alive(String),
+    Gone(String),
+}
+
+/// Watches liveliness tokens.
+pub struct LiveWatch {
+    key_expr: String,
+    subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+}
+
+impl LiveWatch {
+    /// The next change, or `Ok(None)` when `timeout` passes first.
+    pub async fn next(&self, timeout: Duration) -> Result<Option<Liveliness>, NetError> {
+        match tokio::time::timeout(timeout, self.subscriber.recv_async()).await {
+            Err(_) => Ok(None),
+            Ok(Err(_)) => Err(NetError::Closed { key: self.key_expr.clone() }),
+            Ok(Ok(sample)) => Ok(Some(to_change(&sample))),
+        }
+    }
+
+    /// A change already queued, without waiting.
+    pub fn try_next(&self) -> Result<Option<Liveliness>, NetError> {
+        match self.subscriber.try_recv() {
+            Err(_) => Err(NetError::Closed { key: self.key_expr.clone() }),
+            Ok(None) => Ok(None),
+            Ok(Some(sample)) => Ok(Some(to_change(&sample))),
+        }
+    }
+}
+
+fn to_change(sample: &zenoh::sample::Sample) -> Liveliness {
+    let key = sample.key_expr().as_str().to_string();
+    match sample.kind() {
+        SampleKind::Put => Liveliness::Alive(key),
+        SampleKind::Delete => Liveliness::Gone(key),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{WheelCommand};
+
+    fn args_for(mode: Mode, port: u16) -> ZenohArgs {
+        let ep = format!("tcp/127.0.0.1:{port}");
+        match mode {
+            Mode::Router => ZenohArgs { listen: vec![ep], ..Default::default() },
+            _ => ZenohArgs { connect: vec![ep], ..Default::default() },
+        }
+    }
+
+    fn cmd(left: f64) -> Message {
+        Message::Command(WheelCommand { robot: 1, round: 0, step: 0, left, right: 0.0 })
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn pub_sub_liveliness_and_rejects_over_a_router() {
+        let keys = KeySpace::new("net-test").unwrap();
+        let router = Bus::open(&args_for(Mode::Router, 17501), Mode::Router, keys.clone()).await.unwrap();
+        let client = Bus::open(&args_for(Mode::Client, 17501), Mode::Client, keys.clone()).await.unwrap();
+        let watch = router.watch(keys.all_alive()).await.unwrap();
+        let token = client.token(keys.alive_robot(1)).await.unwrap();
+        let change = watch.next(Duration::from_secs(5)).await.unwrap();
+        assert_eq!(change, Some(Liveliness::Alive(keys.alive_robot(1))));
+
+        let sub = router.subscribe(keys.all_commands()).await.unwrap();
+        let publisher = client.publisher(keys.command(1), Qos::Step).await.unwrap();
+        let t0 = tokio::time::Instant::now();
+        while !publisher.has_subscribers().await {
+            assert!(t0.elapsed() < Duration::from_secs(5), "subscriber never matched");
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        publisher.send(&cmd(0.5)).await.unwrap();
+        let got = sub.recv(Duration::from_secs(5)).await.unwrap().expect("command arrives");
+        assert_eq!(got.key, keys.command(1));
+        assert_eq!(got.message, cmd(0.5));
+
+        // A NaN command and raw garbage are rejected and counted; the next good
+        // frame still arrives.
+        publisher.send(&cmd(f64::NAN)).await.unwrap();
+        client.session().put(keys.command(1), vec![9u8, 9, 9]).await.unwrap();
+        publisher.send(&cmd(-0.25)).await.unwrap();
+        let got = sub.recv(Duration::from_secs(5)).await.unwrap().expect("good frame after bad ones");
+        assert_eq!(got.message, cmd(-0.25));
+        // The raw put travels at another priority and may land after it.
+        let t0 = tokio::time::Instant::now();
+        while router.rejected() < 2 {
+            assert!(t0.elapsed() < Duration::from_secs(5), "rejected {} of 2 bad frames", router.rejected());
+            assert!(sub.recv(Duration::from_millis(20)).await.unwrap().is_none(), "no other valid frame expected");
+        }
+        assert_eq!(router.rejected(), 2);
+
+        assert!(sub.recv(Duration::from_millis(50)).await.unwrap().is_none(), "timeout yields None");
+
+        drop(token);
+        let change = watch.next(Duration::from_secs(5)).await.unwrap();
+        assert_eq!(change, Some(Liveliness::Gone(keys.alive_robot(1))));
+        client.close().await;
+        router.close().await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn client_without_router_fails_within_its_timeout() {
+        let keys = KeySpace::new("net-test-2").unwrap();
+        let args = ZenohArgs { connect: vec!["tcp/127.0.0.1:17502".into()], connect_timeout_ms: 300, ..Default::default() };
+        let t0 = std::time::Instant::now();
+        let r = Bus::open(&args, Mode::Client, keys).await;
+        assert!(r.is_err());
+        assert!(t0.elapsed() < Duration::from_secs(5));
+    }
+}
