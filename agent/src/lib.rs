@@ -4,3 +4,6 @@
 //! generators passed in.
 
 pub mod controllers;
+pub mod optim;
+pub mod benchfn;
+pub mod session;

@@ -4,6 +4,10 @@
 //! calls the core, and reports. Errors carry context and say which value was
 //! wrong.
 
+mod bench_fn;
+mod run;
+mod sim;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
@@ -14,13 +18,40 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// Run a learning experiment (arena and agents as processes, or --in-process)
+    Run(run::RunArgs),
+    /// List the shipped experiments with their evaluation budgets (eqs 5.1, 5.2)
+    Presets,
+    /// Simulate robots with a fixed controller and write their trajectories
+    Sim(sim::SimArgs),
+    /// Run one optimiser on a noisy benchmark function
+    BenchFn(bench_fn::BenchFnArgs),
+    /// The noisy benchmark table of the five algorithms
+    BenchFnTable(bench_fn::BenchTableArgs),
+}
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    match cli.command {}
+    let result = match cli.command {
+        Command::Run(a) if a.in_process => run::run_in_process(&a),
+        Command::Run(_) => Err(anyhow::anyhow!("distributed runs are not available yet: use --in-process")),
+        Command::Presets => run::list_presets(),
+        Command::Sim(a) => sim::run(&a),
+        Command::BenchFn(a) => bench_fn::run(&a),
+        Command::BenchFnTable(a) => bench_fn::run_table(&a),
+    };
+    if let Err(e) = result {
+        // Print the chain ourselves: with RUST_BACKTRACE set, returning the
+        // error from main would print a backtrace nobody asked for.
+        eprintln!("error: {e}");
+        for cause in e.chain().skip(1) {
+            eprintln!("  caused by: {cause}");
+        }
+        std::process::exit(1);
+    }
 }

@@ -19,7 +19,7 @@ pub mod stats;
 pub use codec::{DecodeError, RejectCounter, decode, encode};
 pub use keys::KeySpace;
 pub use messages::*;
-pub use seed::{SimRng, Stream, rng_for};
+pub use seed::{SimRng, Stream, derive_seed, rng_for};
 pub use stats::Stats;
 
 /// Version of the wire format. Bumped on every incompatible change; a frame

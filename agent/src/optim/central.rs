@@ -1,0 +1,251 @@
+//! PSO ocbaC (figure 11.1): one machine holds the whole swarm, allocates
+//! every iteration's budget with OCBA over all new positions and personal
+//! bests, and hands out the evaluations.
+//!
+//! Per iteration: every new position is sampled n_0 times; then, while budget
+//! remains, Delta samples (fewer for the last step) are allocated over the
+//! N_p positions and N_p personal bests (only the positions in the first
+//! iteration) and evaluated; then personal bests, neighbourhood bests (over
+//! the ring, as for the distributed algorithms) and positions are updated.
+//! A position that becomes the personal best keeps all its samples.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use protocol::{CandidateId, Stats};
+
+use super::candidate::Candidate;
+use super::config::Algorithm;
+use super::particle::Settings;
+use super::pso::Motion;
+use super::ring::Ring;
+use super::{Belief, EvalKey, IterationRecord, Request, TellError, ocba};
+
+#[derive(Clone, Debug)]
+struct Member {
+    motion: Motion,
+    position: CandidateId,
+    pbest: Option<CandidateId>,
+}
+
+#[derive(Clone, Debug)]
+pub(crate) struct Central {
+    settings: Arc<Settings>,
+    ring: Ring,
+    members: Vec<Member>,
+    /// Positions and personal bests; each sample is recorded as contributed
+    /// by the candidate's own particle, whose request key it carries.
+    candidates: BTreeMap<CandidateId, Candidate>,
+    iteration: u32,
+    remaining: u32,
+    /// Requests of `pending` not answered yet.
+    unanswered: usize,
+    pending: BTreeMap<EvalKey, (CandidateId, Option<f64>)>,
+    next_index: Vec<u64>,
+    evaluations: u64,
+    history: Vec<IterationRecord>,
+    done: bool,
+}
+
+impl Central {
+    pub fn new(settings: Arc<Settings>, ring: Ring) -> Self {
+        let n = settings.pso.population;
+        let mut candidates = BTreeMap::new();
+        let members = (0..n as u32)
+            .map(|p| {
+                let motion = Motion::initial(&settings.pso, settings.seed, p);
+                let position = CandidateId {
+                    particle: p,
+                    serial: 0,
+                };
+                candidates.insert(position, Candidate::new(position, motion.position.clone()));
+                Member {
+                    motion,
+                    position,
+                    pbest: None,
+                }
+            })
+            .collect();
+        let mut c = Self {
+            settings,
+            ring,
+            members,
+            candidates,
+            iteration: 0,
+            remaining: 0,
+            unanswered: 0,
+            pending: BTreeMap::new(),
+            next_index: vec![0; n],
+            evaluations: 0,
+            history: Vec::new(),
+            done: false,
+        };
+        c.begin_iteration();
+        c
+    }
+
+    fn params(&self) -> (u32, u32, u32) {
+        match self.settings.algorithm {
+            Algorithm::OcbaC {
+                iteration_budget,
+                initial_samples,
+                delta,
+            } => (iteration_budget, initial_samples, delta),
+            _ => unreachable!("the central machine runs ocbaC only"),
+        }
+    }
+
+    pub fn done(&self) -> bool {
+        self.done
+    }
+
+    pub fn history(&self) -> &[IterationRecord] {
+        &self.history
+    }
+
+    pub fn requests(&self) -> impl Iterator<Item = Request> + '_ {
+        self.pending
+            .iter()
+            .filter(|(_, (_, v))| v.is_none())
+            .map(|(&key, &(candidate, _))| Request {
+                key,
+                candidate,
+                params: self.candidates[&candidate].params.clone(),
+            })
+    }
+
+    pub fn tell(&mut self, key: EvalKey, fitness: f64) -> Result<(), TellError> {
+        if !fitness.is_finite() {
+            return Err(TellError::NotFinite(fitness));
+        }
+        let unknown = TellError::UnknownRequest {
+            particle: key.particle,
+            index: key.index,
+        };
+        let slot = self.pending.get_mut(&key).ok_or(unknown)?;
+        if slot.1.is_some() {
+            return Err(TellError::AlreadyAnswered {
+                particle: key.particle,
+                index: key.index,
+            });
+        }
+        slot.1 = Some(fitness);
+        self.unanswered -= 1;
+        if self.unanswered == 0 {
+            self.finish_step();
+        }
+        Ok(())
+    }
+
+    fn ask(&mut self, candidate: CandidateId, times: u64) {
+        let owner = candidate.particle as usize;
+        for _ in 0..times {
+            let key = EvalKey {
+                particle: candidate.particle,
+                index: self.next_index[owner],
+            };
+            self.next_index[owner] += 1;
+            self.unanswered += 1;
+            self.pending.insert(key, (candidate, None));
+        }
+    }
+
+    fn begin_iteration(&mut self) {
+        let (budget, initial, _) = self.params();
+        for p in 0..self.members.len() {
+            self.ask(self.members[p].position, initial as u64);
+        }
+        self.remaining = budget - initial * self.members.len() as u32;
+    }
+
+    fn finish_step(&mut self) {
+        for (key, (candidate, value)) in std::mem::take(&mut self.pending) {
+            self.candidates
+                .get_mut(&candidate)
+                .expect("asked candidates exist")
+                .push(key.particle, value.expect("all answered"));
+            self.evaluations += 1;
+        }
+        if self.remaining > 0 {
+            let (_, _, delta) = self.params();
+            let step = delta.min(self.remaining);
+            self.remaining -= step;
+            let list: Vec<(CandidateId, Stats)> = self
+                .candidates
+                .iter()
+                .map(|(&id, c)| (id, c.total()))
+                .collect();
+            let allocation = ocba::allocate(&list, step as u64);
+            for ((id, _), n) in list.iter().zip(allocation) {
+                self.ask(*id, n);
+            }
+            return;
+        }
+        self.end_iteration();
+    }
+
+    fn end_iteration(&mut self) {
+        // Personal bests: the new position replaces it only when its mean is
+        // strictly higher.
+        for m in &mut self.members {
+            let replace = match m.pbest {
+                None => true,
+                Some(pbest) => {
+                    self.candidates[&m.position].total().mean > self.candidates[&pbest].total().mean
+                }
+            };
+            if replace {
+                m.pbest = Some(m.position);
+            }
+        }
+        let beliefs: Vec<Belief> = self
+            .members
+            .iter()
+            .map(|m| self.candidates[&m.pbest.expect("just set")].belief())
+            .collect();
+        let best = beliefs
+            .iter()
+            .skip(1)
+            .fold(&beliefs[0], |a, b| if b.beats(a) { b } else { a });
+        self.history.push(IterationRecord {
+            iteration: self.iteration,
+            evaluations: self.evaluations,
+            best: best.clone(),
+        });
+        let pbests: Vec<CandidateId> = beliefs.iter().map(|b| b.id).collect();
+        self.candidates.retain(|id, _| pbests.contains(id));
+        if self.iteration + 1 >= self.settings.iterations {
+            self.done = true;
+            return;
+        }
+        let s = Arc::clone(&self.settings);
+        for p in 0..self.members.len() {
+            let nbest = self
+                .ring
+                .members(p as u32)
+                .into_iter()
+                .map(|q| &beliefs[q as usize])
+                .reduce(|a, b| if b.beats(a) { b } else { a })
+                .expect("a neighbourhood contains its particle");
+            let m = &mut self.members[p];
+            m.motion.step(
+                &s.pso,
+                s.seed,
+                p as u32,
+                self.iteration,
+                &beliefs[p].params,
+                &nbest.params,
+            );
+            m.position = CandidateId {
+                particle: p as u32,
+                serial: m.position.serial + 1,
+            };
+            self.candidates.insert(
+                m.position,
+                Candidate::new(m.position, m.motion.position.clone()),
+            );
+        }
+        self.iteration += 1;
+        self.begin_iteration();
+    }
+}

@@ -1,0 +1,493 @@
+//! The sans-IO core of a learning run on the agents' side: what one robot's
+//! agent does in each evaluation round ([`AgentSession`]), and the
+//! coordinator of the centralised algorithms ([`Coordinator`]).
+//!
+//! The agent process and the in-process engine drive these same machines,
+//! one message at a time, in the order of the round protocol
+//! (`docs/protocol.md`):
+//!
+//! 1. [`AgentSession::prepare`] chooses what the robot runs in the round
+//!    (for a follower of a coordinator, after [`AgentSession::assign`]);
+//! 2. [`AgentSession::start`] on the arena's `RoundStart`;
+//! 3. [`AgentSession::command`] for every `SensorReading`;
+//! 4. [`AgentSession::finish`] on the arena's `RoundEnd`, which gives the
+//!    agent's `RoundReport`;
+//! 5. [`AgentSession::receive`] for the reports of the agents that host ring
+//!    neighbours of this agent's particles ([`AgentSession::neighbour_robots`]).
+//!
+//! Nothing here reads a clock or the network, so the same messages give the
+//! same decisions wherever the machine runs.
+
+use std::collections::BTreeMap;
+
+use fitness::{LocalMetric, MetricConfig, MetricKind, MetricError, Scope};
+use protocol::{
+    Assignment, AssignmentEntry, CandidateId, Evaluation, NeighbourUpdate, Progress, Ready, RobotId, RoundEnd,
+    RoundReport, RoundStart, SensorReading, WheelCommand,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::controllers::{Controller, ControllerError, ControllerKind};
+use crate::optim::{
+    Algorithm, Belief, ConfigError, DeliverError, Group, IterationRecord, OptimizerConfig, Request, Ring, TellError,
+};
+
+/// Who the robots of a run are learning for.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Team {
+    /// Every robot evaluates its own candidates (chapters 5-8, 11, 12, and
+    /// the heterogeneous flocking of chapter 9).
+    #[default]
+    Heterogeneous,
+    /// Every robot runs the same candidate in a round and the round's
+    /// fitness scores it (homogeneous flocking, chapter 9): a coordinator
+    /// holds the swarm.
+    Homogeneous,
+}
+
+/// The `[learning]` section of an experiment: what the agents learn and how.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct LearningConfig {
+    /// The controller whose parameters are learnt; its parameter count is the
+    /// dimension D of the search space.
+    pub controller: ControllerKind,
+    /// The performance metric. A local one is computed by each agent from its
+    /// own readings; a global one by the arena from ground truth.
+    pub metric: MetricKind,
+    #[serde(default)]
+    pub metric_config: MetricConfig,
+    #[serde(default)]
+    pub team: Team,
+    /// The optimiser; `pso.dimension` is set from the controller.
+    #[serde(default)]
+    pub optimizer: OptimizerConfig,
+}
+
+/// Why a session cannot be built or cannot go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Metric(#[from] MetricError),
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    #[error("robot {robot} is not one of the {robots} robots of the run")]
+    UnknownRobot { robot: RobotId, robots: usize },
+    #[error(
+        "the global metric '{metric}' scores the whole team, so it needs team = \"homogeneous\" (each robot learning \
+         its own candidate needs a local metric)"
+    )]
+    GlobalMetricNeedsHomogeneousTeam { metric: String },
+    #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
+    HomogeneousOcbaC,
+    #[error("round {round} has no assignment for robot {robot}")]
+    NoAssignment { robot: RobotId, round: u64 },
+    #[error("round {got} started but robot {robot} prepared round {expected:?}")]
+    WrongRound { robot: RobotId, expected: Option<u64>, got: u64 },
+    #[error("round {round} ended without the global fitness its metric needs")]
+    MissingGlobalFitness { round: u64 },
+    #[error(transparent)]
+    Tell(#[from] TellError),
+    #[error(transparent)]
+    Deliver(#[from] DeliverError),
+}
+
+impl LearningConfig {
+    /// The optimiser configuration with the dimension of the controller.
+    pub fn optimizer(&self) -> OptimizerConfig {
+        let mut o = self.optimizer.clone();
+        o.pso.dimension = self.controller.param_count();
+        o
+    }
+
+    /// Whether a coordinator holds the swarm (ocbaC, homogeneous teams).
+    pub fn needs_coordinator(&self) -> bool {
+        self.team == Team::Homogeneous || matches!(self.optimizer.algorithm, Algorithm::OcbaC { .. })
+    }
+
+    /// Checks the combination; errors name what does not fit.
+    pub fn validate(&self) -> Result<(), SessionError> {
+        self.optimizer().validate()?;
+        self.metric_config.validate()?;
+        if self.metric.scope() == Scope::Global && self.team == Team::Heterogeneous {
+            return Err(SessionError::GlobalMetricNeedsHomogeneousTeam { metric: self.metric.name().to_string() });
+        }
+        if self.team == Team::Homogeneous && matches!(self.optimizer.algorithm, Algorithm::OcbaC { .. }) {
+            return Err(SessionError::HomogeneousOcbaC);
+        }
+        Ok(())
+    }
+}
+
+/// What a robot runs in a round.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Job {
+    /// An evaluation its own optimiser asked for.
+    Request(Request),
+    /// What the coordinator assigned.
+    Assigned(AssignmentEntry),
+    /// Nothing to evaluate (its particles wait for neighbours, or are done):
+    /// the robot re-evaluates its best candidate rather than idle, so the
+    /// others still share the arena with a moving robot. `candidate` is
+    /// `None` before any best exists: the robot then stands still.
+    Filler { candidate: Option<CandidateId>, params: Vec<f64> },
+}
+
+impl Job {
+    fn params(&self) -> &[f64] {
+        match self {
+            Job::Request(r) => &r.params,
+            Job::Assigned(a) => &a.params,
+            Job::Filler { params, .. } => params,
+        }
+    }
+}
+
+/// A re-evaluation a robot ran while it had nothing to evaluate. Kept for
+/// the run's report, never fed to the optimiser: the evaluation budget and
+/// the history stay those of the algorithm.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct FillerEvaluation {
+    pub round: u64,
+    pub candidate: CandidateId,
+    pub fitness: f64,
+}
+
+/// One robot's agent in a learning run.
+pub struct AgentSession {
+    robot: RobotId,
+    robots: usize,
+    config: LearningConfig,
+    /// The robot's particles; `None` for a follower of a coordinator.
+    group: Option<Group>,
+    /// Robots hosting ring neighbours of this robot's particles, ascending.
+    neighbours: Vec<RobotId>,
+    metric: Option<Box<dyn LocalMetric>>,
+    assignment: Option<(u64, AssignmentEntry)>,
+    prepared: Option<(u64, Job)>,
+    controller: Option<Box<dyn Controller>>,
+    evaluations: u64,
+    fillers: Vec<FillerEvaluation>,
+    rounds: u64,
+}
+
+impl AgentSession {
+    /// The agent of robot `robot` out of `robots`, for a run seeded `seed`.
+    pub fn new(robot: RobotId, robots: usize, seed: u64, config: &LearningConfig) -> Result<Self, SessionError> {
+        config.validate()?;
+        if robot as usize >= robots {
+            return Err(SessionError::UnknownRobot { robot, robots });
+        }
+        let optimizer = config.optimizer();
+        let group = if config.needs_coordinator() {
+            None
+        } else {
+            Some(Group::new(&optimizer, seed, robot as usize, robots)?)
+        };
+        let neighbours = match &group {
+            Some(g) => {
+                let ring = Ring::new(optimizer.pso.population, optimizer.pso.neighbourhood_size)?;
+                let mut hosts: Vec<RobotId> = g
+                    .particles()
+                    .into_iter()
+                    .flat_map(|p| ring.neighbours(p))
+                    .map(|n| Group::owner(n, robots) as RobotId)
+                    .filter(|&r| r != robot)
+                    .collect();
+                hosts.sort_unstable();
+                hosts.dedup();
+                hosts
+            }
+            None => Vec::new(),
+        };
+        let metric = match config.metric.scope() {
+            Scope::Local => Some(config.metric.build_local(&config.metric_config)?),
+            Scope::Global => None,
+        };
+        Ok(Self {
+            robot,
+            robots,
+            config: config.clone(),
+            group,
+            neighbours,
+            metric,
+            assignment: None,
+            prepared: None,
+            controller: None,
+            evaluations: 0,
+            fillers: Vec::new(),
+            rounds: 0,
+        })
+    }
+
+    pub fn robot(&self) -> RobotId {
+        self.robot
+    }
+
+    /// Whether this agent runs particles of its own (not a follower, and not
+    /// a robot left without particles when N_p < N_rob).
+    pub fn owns_particles(&self) -> bool {
+        self.group.as_ref().is_some_and(|g| !g.particles().is_empty())
+    }
+
+    /// Whether this agent follows a coordinator instead of owning particles.
+    pub fn is_follower(&self) -> bool {
+        self.group.is_none()
+    }
+
+    /// Robots whose reports this agent needs before it can prepare the next
+    /// round: those hosting ring neighbours of its particles.
+    pub fn neighbour_robots(&self) -> &[RobotId] {
+        &self.neighbours
+    }
+
+    /// The coordinator's assignment for a round (followers only; others
+    /// ignore it).
+    pub fn assign(&mut self, assignment: &Assignment) {
+        if let Some(e) = assignment.entries.iter().find(|e| e.robot == self.robot) {
+            self.assignment = Some((assignment.round, e.clone()));
+        }
+    }
+
+    /// Chooses what the robot runs in `round`.
+    pub fn prepare(&mut self, round: u64) -> Result<Ready, SessionError> {
+        let job = match &self.group {
+            None => match self.assignment.take() {
+                Some((r, entry)) if r == round => Job::Assigned(entry),
+                _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
+            },
+            Some(group) => match group.requests().into_iter().next() {
+                Some(request) => Job::Request(request),
+                None => {
+                    let best = group.history().last().map(|r| r.best.clone());
+                    let dimension = self.config.controller.param_count();
+                    match best {
+                        Some(b) => Job::Filler { candidate: Some(b.id), params: b.params },
+                        None => Job::Filler { candidate: None, params: vec![0.0; dimension] },
+                    }
+                }
+            },
+        };
+        self.prepared = Some((round, job));
+        Ok(Ready { robot: self.robot, round })
+    }
+
+    /// The arena started a round: build the controller for the prepared job.
+    pub fn start(&mut self, start: &RoundStart) -> Result<(), SessionError> {
+        let expected = self.prepared.as_ref().map(|(r, _)| *r);
+        let Some((_, job)) = self.prepared.as_ref().filter(|(r, _)| *r == start.round) else {
+            return Err(SessionError::WrongRound { robot: self.robot, expected, got: start.round });
+        };
+        let params = match job {
+            Job::Filler { candidate: None, params } => params.clone(),
+            other => other.params().to_vec(),
+        };
+        let mut controller = self.config.controller.build(&params)?;
+        controller.reset();
+        self.controller = Some(controller);
+        if let Some(m) = self.metric.as_mut() {
+            m.reset();
+        }
+        Ok(())
+    }
+
+    /// The wheel command answering one reading.
+    pub fn command(&mut self, reading: &SensorReading) -> WheelCommand {
+        let idle = matches!(self.prepared, Some((_, Job::Filler { candidate: None, .. })));
+        let speeds = match self.controller.as_mut() {
+            Some(c) if !idle => c.step(reading),
+            _ => Default::default(),
+        };
+        if let Some(m) = self.metric.as_mut() {
+            m.observe(reading, speeds.left, speeds.right);
+        }
+        WheelCommand { robot: self.robot, round: reading.round, step: reading.step, left: speeds.left, right: speeds.right }
+    }
+
+    /// The arena ended the round: score it, tell the optimiser, and report.
+    pub fn finish(&mut self, end: &RoundEnd) -> Result<RoundReport, SessionError> {
+        let expected = self.prepared.as_ref().map(|(r, _)| *r);
+        let Some((round, job)) = self.prepared.take().filter(|(r, _)| *r == end.round) else {
+            return Err(SessionError::WrongRound { robot: self.robot, expected, got: end.round });
+        };
+        self.controller = None;
+        self.rounds += 1;
+        let fitness = match &self.metric {
+            Some(m) => m.value(),
+            None => end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round })?,
+        };
+        let evaluation = match &job {
+            Job::Request(request) => {
+                let group = self.group.as_mut().expect("requests come from the group");
+                group.tell(request, fitness)?;
+                self.evaluations += 1;
+                Some(Evaluation { candidate: request.candidate, fitness })
+            }
+            Job::Assigned(entry) => {
+                self.evaluations += 1;
+                Some(Evaluation { candidate: entry.candidate, fitness })
+            }
+            Job::Filler { candidate: Some(candidate), .. } => {
+                self.fillers.push(FillerEvaluation { round, candidate: *candidate, fitness });
+                None
+            }
+            Job::Filler { candidate: None, .. } => None,
+        };
+        let updates: Vec<NeighbourUpdate> = match self.group.as_mut() {
+            Some(g) => g.outbox().into_iter().map(|o| o.update).collect(),
+            None => Vec::new(),
+        };
+        Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
+    }
+
+    /// Takes another agent's report: hands its updates to this agent's
+    /// particles. Returns how many updates were of use here.
+    pub fn receive(&mut self, report: &RoundReport) -> Result<usize, SessionError> {
+        let Some(group) = self.group.as_mut() else {
+            return Ok(0);
+        };
+        let mut used = 0;
+        for update in &report.updates {
+            if group.deliver(update)? {
+                used += 1;
+            }
+        }
+        Ok(used)
+    }
+
+    /// Every particle of this agent has finished (followers are never done by
+    /// themselves: the coordinator is).
+    pub fn done(&self) -> bool {
+        self.group.as_ref().is_some_and(Group::done)
+    }
+
+    /// Per-iteration history of this agent's particles (empty for followers).
+    pub fn history(&self) -> &[IterationRecord] {
+        self.group.as_ref().map(Group::history).unwrap_or(&[])
+    }
+
+    /// The re-evaluations run while there was nothing to evaluate.
+    pub fn fillers(&self) -> &[FillerEvaluation] {
+        &self.fillers
+    }
+
+    /// Evaluations run for the optimiser (or the coordinator).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    /// What the launcher shows about this agent.
+    pub fn progress(&self, round: u64) -> Progress {
+        let last = self.history().last();
+        Progress {
+            robot: self.robot,
+            round,
+            iteration: self.history().len() as u32,
+            evaluations: self.evaluations,
+            best_estimate: last.map(|r| r.best.stats.mean).unwrap_or(0.0),
+            best_samples: last.map(|r| r.best.stats.count).unwrap_or(0),
+        }
+    }
+
+    /// Number of robots of the run.
+    pub fn robots(&self) -> usize {
+        self.robots
+    }
+}
+
+/// The coordinator of the centralised algorithms: it holds the whole swarm
+/// and tells each robot what to run. Under PSO ocbaC (figure 11.1) it hands
+/// distinct candidates to the robots; with a homogeneous team (chapter 9) it
+/// hands the same candidate to all and scores it with the round's fitness.
+pub struct Coordinator {
+    team: Team,
+    group: Group,
+    metric_scope: Scope,
+    /// What each robot was given in the current round, with the request it
+    /// answers (`None` for filler).
+    given: BTreeMap<RobotId, Option<Request>>,
+    round: Option<u64>,
+}
+
+impl Coordinator {
+    pub fn new(seed: u64, config: &LearningConfig) -> Result<Self, SessionError> {
+        config.validate()?;
+        let group = Group::new(&config.optimizer(), seed, 0, 1)?;
+        Ok(Self { team: config.team, group, metric_scope: config.metric.scope(), given: BTreeMap::new(), round: None })
+    }
+
+    /// What each of `robots` runs in `round`.
+    pub fn assign(&mut self, round: u64, robots: &[RobotId]) -> Assignment {
+        let requests = self.group.requests();
+        self.given.clear();
+        self.round = Some(round);
+        let best = self.group.history().last().map(|r| r.best.clone());
+        let filler = |best: &Option<Belief>, dimension: usize| match best {
+            Some(b) => (b.id, b.params.clone()),
+            None => (CandidateId { particle: u32::MAX, serial: 0 }, vec![0.0; dimension]),
+        };
+        let dimension = requests.first().map(|r| r.params.len()).unwrap_or_else(|| best.as_ref().map_or(0, |b| b.params.len()));
+        let mut entries = Vec::with_capacity(robots.len());
+        for (i, &robot) in robots.iter().enumerate() {
+            let request = match self.team {
+                Team::Homogeneous => requests.first(),
+                Team::Heterogeneous => requests.get(i),
+            };
+            let (candidate, params) = match request {
+                Some(r) => (r.candidate, r.params.clone()),
+                None => filler(&best, dimension),
+            };
+            self.given.insert(robot, request.cloned());
+            entries.push(AssignmentEntry { robot, candidate, params });
+        }
+        Assignment { round, entries }
+    }
+
+    /// The round is over: tell the swarm what was measured. `reports` are the
+    /// robots' reports of the round (any order; robots that died are absent).
+    pub fn finish(&mut self, end: &RoundEnd, reports: &[RoundReport]) -> Result<(), SessionError> {
+        let mut by_robot: Vec<&RoundReport> = reports.iter().filter(|r| r.round == end.round).collect();
+        by_robot.sort_by_key(|r| r.robot);
+        match self.team {
+            Team::Homogeneous => {
+                let Some(request) = self.given.values().flatten().next().cloned() else {
+                    return Ok(());
+                };
+                let fitness = match self.metric_scope {
+                    Scope::Global => end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round: end.round })?,
+                    Scope::Local => {
+                        let values: Vec<f64> = by_robot.iter().filter_map(|r| r.evaluation.map(|e| e.fitness)).collect();
+                        if values.is_empty() {
+                            return Ok(()); // nobody survived to measure it: ask again
+                        }
+                        values.iter().sum::<f64>() / values.len() as f64
+                    }
+                };
+                self.group.tell(&request, fitness)?;
+            }
+            Team::Heterogeneous => {
+                for report in by_robot {
+                    let (Some(Some(request)), Some(e)) = (self.given.get(&report.robot), report.evaluation) else {
+                        continue;
+                    };
+                    if e.candidate == request.candidate {
+                        self.group.tell(request, e.fitness)?;
+                    }
+                }
+            }
+        }
+        self.given.clear();
+        Ok(())
+    }
+
+    pub fn done(&self) -> bool {
+        self.group.done()
+    }
+
+    pub fn history(&self) -> &[IterationRecord] {
+        self.group.history()
+    }
+}

@@ -1,0 +1,190 @@
+//! Broad phase: which shapes and robots are near enough to a robot to matter.
+//!
+//! Everything a robot interacts with is short range (IR rays reach 15 cm
+//! beyond the sensors, contacts a few millimetres), so uniform grids keep the
+//! cost of a step linear in the number of robots:
+//!
+//! * [`StaticGrid`]: the fixed shapes of a round, each registered in every
+//!   cell within `reach` of its bounding box, so one cell lookup at a robot's
+//!   position returns every shape within `reach` of it, without duplicates.
+//! * [`RobotGrid`]: the robots, sorted by cell, rebuilt every control step;
+//!   a query scans the 3 x 3 cells around a point. It needs no bounds, which
+//!   the unbounded flocking arena requires.
+
+use crate::geometry::Aabb;
+
+/// Fixed shapes bucketed by cell (compressed rows: `starts[c]..starts[c+1]`
+/// indexes `items`).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct StaticGrid {
+    origin: [f64; 2],
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl StaticGrid {
+    /// Buckets shapes given by their bounding boxes so that
+    /// [`near`](Self::near) returns every shape within `reach` of a point.
+    pub fn new(aabbs: &[Aabb], reach: f64, cell: f64) -> StaticGrid {
+        if aabbs.is_empty() {
+            return StaticGrid { cell, starts: vec![0], ..StaticGrid::default() };
+        }
+        let mut lo = [f64::INFINITY; 2];
+        let mut hi = [f64::NEG_INFINITY; 2];
+        for b in aabbs {
+            lo = [lo[0].min(b[0] - reach), lo[1].min(b[1] - reach)];
+            hi = [hi[0].max(b[2] + reach), hi[1].max(b[3] + reach)];
+        }
+        let nx = (((hi[0] - lo[0]) / cell).ceil() as usize).max(1);
+        let ny = (((hi[1] - lo[1]) / cell).ceil() as usize).max(1);
+        let mut grid = StaticGrid { origin: lo, cell, nx, ny, starts: vec![0; nx * ny + 1], items: Vec::new() };
+        // Two passes: count per cell, then fill.
+        let ranges: Vec<_> = aabbs.iter().map(|b| grid.cell_range(b, reach)).collect();
+        for &(x0, x1, y0, y1) in &ranges {
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    grid.starts[iy * nx + ix + 1] += 1;
+                }
+            }
+        }
+        for c in 0..nx * ny {
+            grid.starts[c + 1] += grid.starts[c];
+        }
+        let mut fill = grid.starts.clone();
+        grid.items = vec![0; grid.starts[nx * ny] as usize];
+        for (i, &(x0, x1, y0, y1)) in ranges.iter().enumerate() {
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    let slot = &mut fill[iy * nx + ix];
+                    grid.items[*slot as usize] = i as u32;
+                    *slot += 1;
+                }
+            }
+        }
+        grid
+    }
+
+    fn cell_range(&self, b: &Aabb, reach: f64) -> (usize, usize, usize, usize) {
+        let ix = |x: f64| (((x - self.origin[0]) / self.cell).floor().max(0.0) as usize).min(self.nx - 1);
+        let iy = |y: f64| (((y - self.origin[1]) / self.cell).floor().max(0.0) as usize).min(self.ny - 1);
+        (ix(b[0] - reach), ix(b[2] + reach), iy(b[1] - reach), iy(b[3] + reach))
+    }
+
+    /// Indices of the shapes whose bounding box is within the grid's reach of
+    /// `p` (and possibly a few more, up to one cell diagonal further).
+    pub fn near(&self, p: [f64; 2]) -> &[u32] {
+        let fx = (p[0] - self.origin[0]) / self.cell;
+        let fy = (p[1] - self.origin[1]) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return &[];
+        }
+        let c = fy as usize * self.nx + fx as usize;
+        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
+    }
+}
+
+/// Robots sorted by grid cell. Robots that interact (within the cell size of
+/// each other) are always in neighbouring cells.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RobotGrid {
+    cell: f64,
+    /// (cell key, robot index), sorted.
+    entries: Vec<(u64, u32)>,
+}
+
+/// Cell coordinates packed into a sortable key: row major, rows of 2^32.
+fn key(ix: i64, iy: i64) -> u64 {
+    (((iy as i32 as u32) ^ 0x8000_0000) as u64) << 32 | ((ix as i32 as u32) ^ 0x8000_0000) as u64
+}
+
+impl RobotGrid {
+    /// Sorts the robots at `positions` (`None`: no body) into cells of side
+    /// `cell`.
+    pub fn rebuild(&mut self, cell: f64, positions: impl Iterator<Item = Option<[f64; 2]>>) {
+        self.cell = cell;
+        self.entries.clear();
+        for (i, p) in positions.enumerate() {
+            if let Some(p) = p {
+                let (ix, iy) = self.coords(p);
+                self.entries.push((key(ix, iy), i as u32));
+            }
+        }
+        self.entries.sort_unstable();
+    }
+
+    fn coords(&self, p: [f64; 2]) -> (i64, i64) {
+        ((p[0] / self.cell).floor() as i64, (p[1] / self.cell).floor() as i64)
+    }
+
+    /// Appends to `out` every robot in the 3 x 3 cells around `p`: a superset
+    /// of the robots within one cell size of `p`.
+    pub fn near(&self, p: [f64; 2], out: &mut Vec<u32>) {
+        let (ix, iy) = self.coords(p);
+        for y in iy - 1..=iy + 1 {
+            let (lo, hi) = (key(ix - 1, y), key(ix + 1, y));
+            let start = self.entries.partition_point(|e| e.0 < lo);
+            for e in &self.entries[start..] {
+                if e.0 > hi {
+                    break;
+                }
+                out.push(e.1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn dist_to_aabb(p: [f64; 2], b: &Aabb) -> f64 {
+        let dx = (b[0] - p[0]).max(p[0] - b[2]).max(0.0);
+        let dy = (b[1] - p[1]).max(p[1] - b[3]).max(0.0);
+        dx.hypot(dy)
+    }
+
+    proptest! {
+        #[test]
+        fn static_grid_finds_everything_within_reach(
+            boxes in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0, 0.0f64..0.5, 0.0f64..0.5), 0..30),
+            points in prop::collection::vec((-3.0f64..3.0, -3.0f64..3.0), 1..50),
+        ) {
+            let aabbs: Vec<Aabb> = boxes.iter().map(|&(x, y, w, h)| [x, y, x + w, y + h]).collect();
+            let grid = StaticGrid::new(&aabbs, 0.22, 0.1);
+            for (x, y) in points {
+                let near = grid.near([x, y]);
+                let mut sorted = near.to_vec();
+                sorted.dedup();
+                prop_assert_eq!(sorted.len(), near.len(), "duplicates");
+                for (i, b) in aabbs.iter().enumerate() {
+                    if dist_to_aabb([x, y], b) <= 0.22 {
+                        prop_assert!(near.contains(&(i as u32)), "missed shape {} at ({}, {})", i, x, y);
+                    }
+                }
+            }
+        }
+
+        #[test]
+        fn robot_grid_finds_every_neighbour(
+            robots in prop::collection::vec((-10.0f64..10.0, -10.0f64..10.0), 1..80),
+            cell in 0.1f64..1.0,
+        ) {
+            let mut grid = RobotGrid::default();
+            grid.rebuild(cell, robots.iter().map(|&(x, y)| Some([x, y])));
+            let mut out = Vec::new();
+            for &(x, y) in &robots {
+                out.clear();
+                grid.near([x, y], &mut out);
+                for (j, &(a, b)) in robots.iter().enumerate() {
+                    if (a - x).hypot(b - y) <= cell {
+                        prop_assert!(out.contains(&(j as u32)));
+                    }
+                }
+            }
+        }
+    }
+}

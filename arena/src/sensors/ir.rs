@@ -1,0 +1,251 @@
+//! The nine infrared proximity sensors (section 3.1).
+//!
+//! A reading is made the way the real robot makes it:
+//! 1. the physical distance from the sensor to the nearest surface in its
+//!    field of view, found by casting [`RAYS_PER_SENSOR`] rays (Enki's model:
+//!    -15, 0 and +15 degrees around the sensor axis, so that a 2 cm cylinder
+//!    in front of a sensor is never missed, while one between two sensors may
+//!    be, as in section 6.2);
+//! 2. the raw response to that distance, measured on a real robot
+//!    ([`RESPONSE`], linear interpolation), plus its measured Gaussian noise;
+//! 3. the robot's inversion of the raw value back to a distance through the
+//!    same table, normalised to a proximity: 1 touching, 0 at
+//!    [`IR_RANGE`] = 10 cm or more (section 3.1).
+//!
+//! Without noise, step 3 undoes step 2 exactly, so the proximity is
+//! `1 - d / 0.1` clamped to [0, 1].
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// Distance at and beyond which the normalised proximity is 0, metres
+/// (section 3.1).
+pub const IR_RANGE: f64 = 0.10;
+
+/// Length of the rays cast for each sensor, metres. Beyond 15 cm the raw
+/// response (23 at 15.3 cm, noise 52 %) exceeds its value at 10 cm (67)
+/// with probability below 1e-4, so what lies further cannot make a reading
+/// other than 0.
+pub const IR_RAY_LENGTH: f64 = 0.15;
+
+/// Rays per sensor and their angles around the sensor's axis (Enki).
+pub const RAYS_PER_SENSOR: usize = 3;
+pub const RAY_ANGLES_DEGREES: [f64; RAYS_PER_SENSOR] = [-15.0, 0.0, 15.0];
+
+/// Where a sensor sits on the robot: position in the robot frame (axle
+/// midpoint, x forward, metres) and the direction it faces (radians).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorPose {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+}
+
+const fn deg(d: f64) -> f64 {
+    d * std::f64::consts::PI / 180.0
+}
+
+/// The sensors ds0..ds8 in K-Team order: back-left, left 90, left 45,
+/// front-left, front-right, right 45, right 90, back-right, back (Webots
+/// `Khepera3.proto`; ds7's yaw mirrors ds0's, see `khepera3.md`).
+pub const SENSOR_POSES: [SensorPose; protocol::IR_SENSORS] = [
+    SensorPose { x: -0.0404, y: 0.0496, yaw: deg(129.2) },
+    SensorPose { x: 0.0148, y: 0.063, yaw: deg(76.7) },
+    SensorPose { x: 0.0488, y: 0.0454, yaw: deg(42.8) },
+    SensorPose { x: 0.0656, y: 0.0155, yaw: deg(13.3) },
+    SensorPose { x: 0.0656, y: -0.0155, yaw: deg(-13.4) },
+    SensorPose { x: 0.0488, y: -0.0454, yaw: deg(-42.9) },
+    SensorPose { x: 0.0148, y: -0.063, yaw: deg(-76.8) },
+    SensorPose { x: -0.0404, y: -0.0496, yaw: deg(-129.2) },
+    SensorPose { x: -0.055, y: 0.0, yaw: deg(180.0) },
+];
+
+/// Farthest any ray reaches from the axle midpoint, metres: the broad phase
+/// must return every obstacle within this distance.
+pub fn reach() -> f64 {
+    SENSOR_POSES.iter().map(|s| s.x.hypot(s.y)).fold(0.0, f64::max) + IR_RAY_LENGTH
+}
+
+/// The sensors' rays in the robot frame, computed once.
+#[derive(Clone, Debug)]
+pub(crate) struct Rig {
+    /// [`reach`], computed once.
+    pub reach: f64,
+    origins: [[f64; 2]; protocol::IR_SENSORS],
+    dirs: [[[f64; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
+}
+
+/// Ray origins and unit directions of every sensor, world frame.
+pub(crate) type Rays = ([[f64; 2]; protocol::IR_SENSORS], [[[f64; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS]);
+
+impl Rig {
+    pub fn new() -> Rig {
+        let mut rig = Rig {
+            reach: reach(),
+            origins: [[0.0; 2]; protocol::IR_SENSORS],
+            dirs: [[[0.0; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
+        };
+        for (s, pose) in SENSOR_POSES.iter().enumerate() {
+            rig.origins[s] = [pose.x, pose.y];
+            for (r, a) in RAY_ANGLES_DEGREES.iter().enumerate() {
+                let (sin, cos) = (pose.yaw + a.to_radians()).sin_cos();
+                rig.dirs[s][r] = [cos, sin];
+            }
+        }
+        rig
+    }
+
+    /// The rays of a robot at `pose`, in the world frame.
+    pub fn place(&self, pose: &protocol::Pose) -> Rays {
+        let (s, c) = pose.theta.sin_cos();
+        let rot = |v: [f64; 2]| [c * v[0] - s * v[1], s * v[0] + c * v[1]];
+        let mut out: Rays = ([[0.0; 2]; protocol::IR_SENSORS], [[[0.0; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS]);
+        for k in 0..protocol::IR_SENSORS {
+            let o = rot(self.origins[k]);
+            out.0[k] = [pose.x + o[0], pose.y + o[1]];
+            for r in 0..RAYS_PER_SENSOR {
+                out.1[k][r] = rot(self.dirs[k][r]);
+            }
+        }
+        out
+    }
+}
+
+/// One row of the measured response: distance (m), mean raw value, and the
+/// noise standard deviation as a fraction of the raw value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ResponseRow {
+    pub distance: f64,
+    pub raw: f64,
+    pub noise: f64,
+}
+
+const fn row(distance: f64, raw: f64, noise: f64) -> ResponseRow {
+    ResponseRow { distance, raw, noise }
+}
+
+/// Raw response of a Khepera III IR sensor against distance, measured on a
+/// real robot (Webots lookup table, `shared/reference/khepera3.md`).
+/// Strictly decreasing in raw value, so it can be inverted.
+#[allow(clippy::approx_constant)] // 0.5235 is a measured noise fraction, not pi / 6.
+pub const RESPONSE: [ResponseRow; 21] = [
+    row(0.0, 3983.0, 0.0015),
+    row(0.0045, 3967.0, 0.0010),
+    row(0.009, 3947.0, 0.0024),
+    row(0.0135, 3561.0, 0.0955),
+    row(0.018, 2645.0, 0.1913),
+    row(0.0225, 1945.0, 0.2228),
+    row(0.027, 1426.0, 0.2336),
+    row(0.0315, 1093.0, 0.2315),
+    row(0.036, 841.0, 0.2403),
+    row(0.0405, 653.0, 0.2669),
+    row(0.0495, 420.0, 0.2315),
+    row(0.0585, 284.0, 0.2059),
+    row(0.0675, 193.0, 0.1462),
+    row(0.0765, 138.0, 0.1477),
+    row(0.0855, 101.0, 0.1195),
+    row(0.0945, 78.0, 0.1478),
+    row(0.1035, 60.0, 0.2162),
+    row(0.153, 23.0, 0.5235),
+    row(0.252, 11.0, 0.8371),
+    row(0.351, 10.0, 0.9243),
+    row(0.4455, 7.0, 1.0),
+];
+
+/// Mean raw response and noise fraction at `distance` (linear interpolation,
+/// constant beyond the table's ends).
+pub fn raw_response(distance: f64) -> (f64, f64) {
+    let last = RESPONSE[RESPONSE.len() - 1];
+    if distance <= 0.0 {
+        return (RESPONSE[0].raw, RESPONSE[0].noise);
+    }
+    if distance >= last.distance {
+        return (last.raw, last.noise);
+    }
+    let k = RESPONSE.partition_point(|r| r.distance <= distance);
+    let (a, b) = (RESPONSE[k - 1], RESPONSE[k]);
+    let t = (distance - a.distance) / (b.distance - a.distance);
+    (a.raw + t * (b.raw - a.raw), a.noise + t * (b.noise - a.noise))
+}
+
+/// The robot's inversion of a raw value to a distance: the inverse of
+/// [`raw_response`]'s mean (values above the table's first row read as
+/// touching, below its last as its last distance).
+pub fn invert_response(raw: f64) -> f64 {
+    let last = RESPONSE[RESPONSE.len() - 1];
+    if raw >= RESPONSE[0].raw {
+        return 0.0;
+    }
+    if raw <= last.raw {
+        return last.distance;
+    }
+    let k = RESPONSE.partition_point(|r| r.raw >= raw);
+    let (a, b) = (RESPONSE[k - 1], RESPONSE[k]);
+    let t = (a.raw - raw) / (a.raw - b.raw);
+    a.distance + t * (b.distance - a.distance)
+}
+
+/// Normalised proximity of an estimated distance: 1 touching, 0 at
+/// [`IR_RANGE`] or more (section 3.1).
+pub fn normalize(distance: f64) -> f64 {
+    (1.0 - distance / IR_RANGE).clamp(0.0, 1.0)
+}
+
+/// The normalised reading of a sensor whose nearest surface is at
+/// `distance` metres (`None`: nothing within [`IR_RAY_LENGTH`]), with the
+/// measured noise scaled by `noise` (0: noise-free).
+pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
+    let Some(d) = distance else { return 0.0 };
+    if noise == 0.0 {
+        return normalize(d);
+    }
+    let (raw, fraction) = raw_response(d);
+    let z: f64 = rng.sample(StandardNormal);
+    let measured = (raw * (1.0 + noise * fraction * z)).max(0.0);
+    normalize(invert_response(measured))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use protocol::{SimRng, Stream, rng_for};
+
+    #[test]
+    fn table_is_strictly_decreasing() {
+        for w in RESPONSE.windows(2) {
+            assert!(w[0].distance < w[1].distance && w[0].raw > w[1].raw, "{w:?}");
+        }
+    }
+
+    #[test]
+    fn noiseless_readings_are_linear_in_distance() {
+        let mut rng: SimRng = rng_for(1, Stream::SensorNoise, 0, 0);
+        assert_eq!(reading(Some(0.0), 0.0, &mut rng), 1.0);
+        assert!((reading(Some(0.03), 0.0, &mut rng) - 0.7).abs() < 1e-12);
+        assert_eq!(reading(Some(0.1), 0.0, &mut rng), 0.0);
+        assert_eq!(reading(Some(0.12), 0.0, &mut rng), 0.0);
+        assert_eq!(reading(None, 1.0, &mut rng), 0.0);
+    }
+
+    #[test]
+    fn noisy_readings_scatter_around_the_truth() {
+        let mut rng: SimRng = rng_for(2, Stream::SensorNoise, 0, 0);
+        let n = 4000;
+        let xs: Vec<f64> = (0..n).map(|_| reading(Some(0.05), 1.0, &mut rng)).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        // 23 % raw noise at 5 cm is about 1 cm of distance, 0.1 of proximity.
+        assert!((mean - 0.5).abs() < 0.03, "{mean}");
+        assert!(sd > 0.03 && sd < 0.2, "{sd}");
+        assert!(xs.iter().all(|x| (0.0..=1.0).contains(x)));
+    }
+
+    proptest! {
+        #[test]
+        fn inversion_undoes_the_response(d in 0.0f64..0.4455) {
+            let (raw, _) = raw_response(d);
+            prop_assert!((invert_response(raw) - d).abs() < 1e-9);
+        }
+    }
+}

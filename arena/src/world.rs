@@ -1,0 +1,734 @@
+//! The world: robots in an environment, stepped one control step at a time.
+//!
+//! A [`World`] is deterministic: its state is a function of its
+//! configuration, its seed and the calls made on it. Placement before round
+//! r draws from `rng_for(seed, Stream::Placement, 0, r)`; robot i's noise in
+//! round r from `rng_for(seed, Stream::SensorNoise, i, r)`, split into one
+//! generator per sensor so that, for instance, reading the IR sensors never
+//! changes the wheel noise. That is what lets an arena process serving remote
+//! agents reproduce an in-process run bit for bit.
+//!
+//! A round goes: [`World::reset`], then for each control step
+//! [`World::sense`] (or [`World::sense_all`]) and [`World::step`]. Ground
+//! truth ([`World::truth`]) never enters a [`SensorReading`].
+
+use protocol::{Pose, RabObservation, RobotId, SensorReading, SimRng, Stream, WheelCommand, rng_for};
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::ArenaError;
+use crate::contacts::{self, Body};
+use crate::environment::Environment;
+use crate::geometry::{Shape, norm};
+use crate::grid::{RobotGrid, StaticGrid};
+use crate::noise::{NoiseConfig, SLIP_TRUNCATION};
+use crate::placement::{self, Cylinder};
+use crate::robot::{
+    BODY_OFFSET, BODY_RADIUS, CONTROL_STEP, MAX_SUBSTEP_TRAVEL, MAX_WHEEL_SPEED, WHEEL_BASE, body_centre,
+    clamp_command, integrate, wrap_angle,
+};
+use crate::sensors::ir::{self, IR_RAY_LENGTH, RAYS_PER_SENSOR, Rig};
+use crate::sensors::odometry::{Encoders, Odometry};
+use crate::sensors::range_and_bearing as rab;
+
+/// Side of the static grid's cells, metres.
+const STATIC_CELL: f64 = 0.1;
+
+/// A sub-step's contact push larger than this many times the largest
+/// distance a body can move in a sub-step means the robot is wedged.
+const MAX_PUSH_FACTOR: f64 = 3.0;
+
+/// Up to this many robots, every robot is a candidate neighbour of every
+/// other: cheaper than maintaining the robot grid.
+const ALL_PAIRS_MAX: usize = 8;
+
+/// Everything that defines a world, apart from its seed.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct WorldConfig {
+    pub environment: Environment,
+    /// Number of robots, ids 0..robots.
+    pub robots: usize,
+    pub noise: NoiseConfig,
+    /// Length of a control step, seconds (32 ms in the thesis, section 4.1).
+    pub step_seconds: f64,
+    /// Obstacles are placed once (those of round 0) and kept for every
+    /// round, robots re-drawn each round: the thesis' real-robot setup
+    /// (sections 4.2, 6.1, 11.3). Otherwise everything is re-drawn.
+    pub fixed_layout: bool,
+    /// Whether readings carry range and bearing observations. Line of sight
+    /// costs O(robots^2) per step, so it is only computed when asked for
+    /// (the flocking experiments of chapter 9).
+    pub range_and_bearing: bool,
+}
+
+impl WorldConfig {
+    /// `robots` robots in `environment`, every noise on, 32 ms steps,
+    /// re-drawn layouts, and range and bearing as the environment suggests.
+    pub fn new(environment: Environment, robots: usize) -> WorldConfig {
+        let range_and_bearing = environment.range_and_bearing;
+        WorldConfig {
+            environment,
+            robots,
+            noise: NoiseConfig::default(),
+            step_seconds: CONTROL_STEP,
+            fixed_layout: false,
+            range_and_bearing,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ArenaError> {
+        self.environment.validate()?;
+        self.noise.validate()?;
+        if self.robots > protocol::MAX_ROBOTS {
+            return Err(ArenaError::InvalidConfig {
+                field: "robots",
+                problem: format!("is {}, more than {}", self.robots, protocol::MAX_ROBOTS),
+            });
+        }
+        if !(self.step_seconds.is_finite() && self.step_seconds > 0.0 && self.step_seconds <= 10.0) {
+            return Err(ArenaError::InvalidConfig {
+                field: "step_seconds",
+                problem: format!("is {}, must be in (0, 10]", self.step_seconds),
+            });
+        }
+        Ok(())
+    }
+
+    /// Longest distance a wheel can move the robot in one control step.
+    pub fn max_step_travel(&self) -> f64 {
+        MAX_WHEEL_SPEED * self.step_seconds * self.noise.max_travel_factor()
+    }
+
+    /// Integration sub-steps per control step: enough that no robot moves
+    /// more than [`MAX_SUBSTEP_TRAVEL`] per sub-step.
+    pub fn substeps(&self) -> usize {
+        ((self.max_step_travel() / MAX_SUBSTEP_TRAVEL).ceil() as usize).max(1)
+    }
+}
+
+/// What a robot is doing in the world.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum RobotStatus {
+    /// Drives, senses and is sensed.
+    #[default]
+    Active,
+    /// Stays where it is, a motionless obstacle: still sensed by the others
+    /// (IR, range and bearing) but no longer exchanging bearings, so
+    /// neighbours get no relative heading for it.
+    Still,
+    /// No body: neither an obstacle nor sensed, not placed by resets.
+    Removed,
+}
+
+/// The truth about one robot, for trajectories and global metrics.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct RobotTruth {
+    pub status: RobotStatus,
+    /// Pose of the axle midpoint, world frame.
+    pub pose: Pose,
+    /// Pose at the start of the round.
+    pub start: Pose,
+    /// Normalised wheel command (left, right) applied during the last step,
+    /// after clamping (0 for robots that are not active).
+    pub command: [f64; 2],
+    /// The robot's motion was obstructed during the last step: it pushed
+    /// into a wall, an obstacle or a robot (or was pushed into).
+    pub in_contact: bool,
+    /// Steps of this round with `in_contact`.
+    pub contact_steps: u32,
+    /// Collisions this round: steps where contact began.
+    pub collisions: u32,
+}
+
+/// Ground truth of the current step. Stays in the arena: it feeds
+/// trajectories and global metrics and is never part of a reading.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct GroundTruth {
+    pub round: u64,
+    /// Control steps done in this round.
+    pub step: u32,
+    /// Simulated seconds since the round started.
+    pub time: f64,
+    pub robots: Vec<RobotTruth>,
+    /// The cylinders of this round.
+    pub cylinders: Vec<Cylinder>,
+}
+
+/// A robot's private state: its sensors' memory and noise generators.
+#[derive(Clone, Debug)]
+struct RobotState {
+    encoders: Encoders,
+    odometry: Odometry,
+    /// Wheel travel measured during the last step.
+    travel: [f64; 2],
+    /// This step's distance each wheel turns (what the encoders see) and
+    /// moves the robot over the ground (what the world sees), metres.
+    turned: [f64; 2],
+    ground: [f64; 2],
+    /// Whether the robot was in contact at the end of the previous step.
+    was_in_contact: bool,
+    ir_rng: SimRng,
+    wheel_rng: SimRng,
+    rab_rng: SimRng,
+}
+
+impl RobotState {
+    fn new(seed: u64, robot: usize, round: u64) -> RobotState {
+        let mut base = rng_for(seed, Stream::SensorNoise, robot as u64, round);
+        let mut child = || SimRng::seed_from_u64(base.random());
+        RobotState {
+            encoders: Encoders::default(),
+            odometry: Odometry::default(),
+            travel: [0.0; 2],
+            turned: [0.0; 2],
+            ground: [0.0; 2],
+            was_in_contact: false,
+            ir_rng: child(),
+            wheel_rng: child(),
+            rab_rng: child(),
+        }
+    }
+}
+
+/// The simulated world.
+#[derive(Clone, Debug)]
+pub struct World {
+    config: WorldConfig,
+    seed: u64,
+    substeps: usize,
+    /// Largest push out of contact accepted in one sub-step, metres.
+    max_push: f64,
+    /// Bounding walls and fixtures (the first four are the walls when
+    /// bounded).
+    fixed: Vec<Shape>,
+    /// The obstacles kept for every round when the layout is fixed.
+    kept: Option<Vec<Cylinder>>,
+    /// Fixed shapes and this round's cylinders.
+    shapes: Vec<Shape>,
+    grid: StaticGrid,
+    robot_grid: RobotGrid,
+    robot_grid_valid: bool,
+    robot_cell: f64,
+    truth: GroundTruth,
+    /// Body centres, kept in step with the poses.
+    centres: Vec<[f64; 2]>,
+    robots: Vec<RobotState>,
+    readings: Vec<Option<SensorReading>>,
+    rab: Option<Vec<Vec<RabObservation>>>,
+    rig: Rig,
+    /// Reused buffers: candidate robots and shapes of a query.
+    scratch: Vec<u32>,
+    scratch_shapes: Vec<u32>,
+}
+
+impl World {
+    /// Builds a world and draws the layout of round 0.
+    pub fn new(config: WorldConfig, seed: u64) -> Result<World, ArenaError> {
+        config.validate()?;
+        let fixed = config.environment.fixed_shapes();
+        let n = config.robots;
+        let kept = if config.fixed_layout {
+            let layout =
+                placement::place(&config.environment, &fixed, &vec![true; n], None, &mut placement_rng(seed, 0))?;
+            Some(layout.cylinders)
+        } else {
+            None
+        };
+        let substeps = config.substeps();
+        // Robots interact (IR, contacts) when their axles are within this
+        // distance; the grid built at the start of a step must still be
+        // valid after every robot moved (and was pushed) during the step.
+        // The body moves with the axle and swings with the heading; contacts
+        // push it by at most MAX_PUSH_FACTOR times that per sub-step (more
+        // means the robot is wedged, and it stays put), so in one step a
+        // body moves at most (1 + MAX_PUSH_FACTOR) * body_motion.
+        let body_motion = config.max_step_travel() * (1.0 + 2.0 * BODY_OFFSET / WHEEL_BASE);
+        let max_push = MAX_PUSH_FACTOR * body_motion / substeps as f64;
+        let robot_cell = ir::reach() + BODY_RADIUS + BODY_OFFSET + 2.0 * (1.0 + MAX_PUSH_FACTOR) * body_motion;
+        let mut world = World {
+            substeps,
+            max_push,
+            fixed,
+            kept,
+            shapes: vec![],
+            grid: StaticGrid::default(),
+            robot_grid: RobotGrid::default(),
+            robot_grid_valid: false,
+            robot_cell,
+            truth: GroundTruth { round: 0, step: 0, time: 0.0, robots: vec![], cylinders: vec![] },
+            centres: vec![[0.0; 2]; n],
+            robots: (0..n).map(|i| RobotState::new(seed, i, 0)).collect(),
+            readings: vec![None; n],
+            rab: None,
+            rig: Rig::new(),
+            scratch: Vec::new(),
+            scratch_shapes: Vec::new(),
+            config,
+            seed,
+        };
+        world.truth.robots = vec![
+            RobotTruth {
+                status: RobotStatus::Active,
+                pose: Pose::default(),
+                start: Pose::default(),
+                command: [0.0; 2],
+                in_contact: false,
+                contact_steps: 0,
+                collisions: 0,
+            };
+            n
+        ];
+        world.reset(0)?;
+        Ok(world)
+    }
+
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Number of robots (of any status).
+    pub fn robot_count(&self) -> usize {
+        self.config.robots
+    }
+
+    /// Integration sub-steps per control step.
+    pub fn substeps(&self) -> usize {
+        self.substeps
+    }
+
+    pub fn truth(&self) -> &GroundTruth {
+        &self.truth
+    }
+
+    /// Re-draws the layout for evaluation round `round` (obstacles unless the
+    /// layout is fixed, and the poses of every robot that has a body), and
+    /// resets odometry, the step counter, contacts and the noise generators.
+    /// On error the world is unchanged.
+    pub fn reset(&mut self, round: u64) -> Result<(), ArenaError> {
+        let placed: Vec<bool> = self.truth.robots.iter().map(|r| r.status != RobotStatus::Removed).collect();
+        let layout = placement::place(
+            &self.config.environment,
+            &self.fixed,
+            &placed,
+            self.kept.as_deref(),
+            &mut placement_rng(self.seed, round),
+        )?;
+        self.shapes = self.fixed.clone();
+        self.shapes.extend(layout.cylinders.iter().map(|c| Shape::circle([c.x, c.y], c.radius)));
+        let reach = ir::reach().max(BODY_OFFSET + BODY_RADIUS + MAX_SUBSTEP_TRAVEL) + 1e-6;
+        let aabbs: Vec<_> = self.shapes.iter().map(Shape::aabb).collect();
+        self.grid = StaticGrid::new(&aabbs, reach, STATIC_CELL);
+        for (i, (truth, pose)) in self.truth.robots.iter_mut().zip(&layout.poses).enumerate() {
+            if let Some(pose) = pose {
+                truth.pose = *pose;
+            }
+            truth.start = truth.pose;
+            truth.command = [0.0; 2];
+            truth.in_contact = false;
+            truth.contact_steps = 0;
+            truth.collisions = 0;
+            self.centres[i] = body_centre(&truth.pose);
+            self.robots[i] = RobotState::new(self.seed, i, round);
+        }
+        self.truth.round = round;
+        self.truth.step = 0;
+        self.truth.time = 0.0;
+        self.truth.cylinders = layout.cylinders;
+        self.invalidate();
+        self.robot_grid_valid = false;
+        Ok(())
+    }
+
+    /// Changes a robot's status from now on (it persists across resets).
+    /// A removed robot brought back mid-round gets its body back at its last
+    /// pose without any overlap check; bring robots back before a
+    /// [`reset`](Self::reset), which places them.
+    ///
+    /// # Panics
+    /// If `robot` is not a robot of this world.
+    pub fn set_robot_status(&mut self, robot: usize, status: RobotStatus) {
+        self.truth.robots[robot].status = status;
+        self.invalidate();
+        self.robot_grid_valid = false;
+    }
+
+    /// Forgets this step's readings (after anything that changes them).
+    fn invalidate(&mut self) {
+        self.readings.iter_mut().for_each(|r| *r = None);
+        self.rab = None;
+    }
+
+    fn has_body(&self, robot: usize) -> bool {
+        self.truth.robots[robot].status != RobotStatus::Removed
+    }
+
+    fn ensure_robot_grid(&mut self) {
+        if !self.robot_grid_valid {
+            if self.config.robots > ALL_PAIRS_MAX {
+                let centres = &self.centres;
+                let robots = &self.truth.robots;
+                self.robot_grid.rebuild(
+                    self.robot_cell,
+                    (0..centres.len()).map(|i| {
+                        (robots[i].status != RobotStatus::Removed).then(|| [robots[i].pose.x, robots[i].pose.y])
+                    }),
+                );
+            }
+            self.robot_grid_valid = true;
+        }
+    }
+
+    /// Robots with a body that may interact with a robot whose axle is at
+    /// `p`, except `me`, into `out`.
+    fn neighbours(&self, me: usize, p: [f64; 2], out: &mut Vec<u32>) {
+        out.clear();
+        if self.config.robots <= ALL_PAIRS_MAX {
+            out.extend((0..self.config.robots as u32).filter(|&j| j as usize != me && self.has_body(j as usize)));
+        } else {
+            self.robot_grid.near(p, out);
+            out.retain(|&j| j as usize != me);
+        }
+    }
+
+    /// The reading of `robot` for the current step. Readings are measured
+    /// once per step: asking again returns the same reading. A removed robot
+    /// reads nothing (IR 0, no travel, no neighbours).
+    ///
+    /// # Panics
+    /// If `robot` is not a robot of this world.
+    pub fn sense(&mut self, robot: usize) -> SensorReading {
+        if let Some(r) = &self.readings[robot] {
+            return r.clone();
+        }
+        let state = &self.robots[robot];
+        let mut reading = SensorReading {
+            robot: robot as RobotId,
+            round: self.truth.round,
+            step: self.truth.step,
+            ir: [0.0; protocol::IR_SENSORS],
+            wheel_travel: state.travel,
+            odometry: state.odometry.pose,
+            rab: vec![],
+        };
+        if self.has_body(robot) {
+            self.ensure_robot_grid();
+            reading.ir = self.infrared(robot);
+            if self.config.range_and_bearing {
+                self.ensure_range_and_bearing();
+                reading.rab = self.rab.as_ref().expect("computed above")[robot].clone();
+            }
+        }
+        self.readings[robot] = Some(reading.clone());
+        reading
+    }
+
+    /// The readings of every robot, in id order.
+    pub fn sense_all(&mut self) -> Vec<SensorReading> {
+        (0..self.config.robots).map(|i| self.sense(i)).collect()
+    }
+
+    /// Nearest surface seen by each IR sensor of `robot`, then its reading.
+    fn infrared(&mut self, robot: usize) -> [f64; protocol::IR_SENSORS] {
+        let pose = self.truth.robots[robot].pose;
+        let (origins, dirs) = self.rig.place(&pose);
+        let mut near = std::mem::take(&mut self.scratch);
+        self.neighbours(robot, [pose.x, pose.y], &mut near);
+        let reach = self.rig.reach + BODY_RADIUS + BODY_OFFSET;
+        near.retain(|&j| {
+            let p = self.truth.robots[j as usize].pose;
+            norm(p.x - pose.x, p.y - pose.y) <= reach
+        });
+        let mut statics = std::mem::take(&mut self.scratch_shapes);
+        statics.clear();
+        let ir_reach = self.rig.reach;
+        statics.extend(
+            self.grid
+                .near([pose.x, pose.y])
+                .iter()
+                .filter(|&&k| self.shapes[k as usize].distance_to([pose.x, pose.y]) <= ir_reach),
+        );
+        let mut distances = [None; protocol::IR_SENSORS];
+        for s in 0..protocol::IR_SENSORS {
+            let o = origins[s];
+            let mut best = IR_RAY_LENGTH;
+            let mut hit = false;
+            let mut cast = |shape: &Shape| {
+                if shape.distance_to(o) > best {
+                    return;
+                }
+                for dir in dirs[s].iter().take(RAYS_PER_SENSOR) {
+                    if let Some(t) = shape.cast_ray(o, *dir, best) {
+                        best = t;
+                        hit = true;
+                    }
+                }
+            };
+            for &k in &statics {
+                cast(&self.shapes[k as usize]);
+            }
+            for &j in &near {
+                cast(&Shape::circle(self.centres[j as usize], BODY_RADIUS));
+            }
+            distances[s] = hit.then_some(best);
+        }
+        self.scratch = near;
+        self.scratch_shapes = statics;
+        let noise = self.config.noise.ir;
+        let rng = &mut self.robots[robot].ir_rng;
+        distances.map(|d| ir::reading(d, noise, rng))
+    }
+
+    /// Range and bearing observations of every robot with a body, in line of
+    /// sight, with relative headings from exchanged bearings.
+    fn ensure_range_and_bearing(&mut self) {
+        if self.rab.is_some() {
+            return;
+        }
+        let n = self.config.robots;
+        let noise = self.config.noise;
+        let consider = rab::consideration_range(noise.rab_range);
+        let mut all: Vec<Vec<RabObservation>> = vec![vec![]; n];
+        for (i, seen) in all.iter_mut().enumerate() {
+            if !self.has_body(i) {
+                continue;
+            }
+            let ci = self.centres[i];
+            let theta = self.truth.robots[i].pose.theta;
+            for j in 0..n {
+                if j == i || !self.has_body(j) {
+                    continue;
+                }
+                let cj = self.centres[j];
+                let (dx, dy) = (cj[0] - ci[0], cj[1] - ci[1]);
+                let range = norm(dx, dy);
+                if range > consider {
+                    continue;
+                }
+                let bearing = dy.atan2(dx) - theta;
+                let rng = &mut self.robots[i].rab_rng;
+                let Some((r, b)) = rab::measure(range, bearing, noise.rab_range, noise.rab_bearing, rng) else {
+                    continue;
+                };
+                if self.line_of_sight(i, j) {
+                    seen.push(RabObservation { robot: j as RobotId, range: r, bearing: b, relative_heading: None });
+                }
+            }
+        }
+        // Exchange: i learns the bearing at which j sees i, if j is active
+        // and sees i this step.
+        let mut headings: Vec<Vec<Option<f64>>> = Vec::with_capacity(n);
+        for (i, observations) in all.iter().enumerate() {
+            headings.push(
+                observations
+                    .iter()
+                    .map(|o| {
+                        let j = o.robot as usize;
+                        if self.truth.robots[j].status != RobotStatus::Active {
+                            return None;
+                        }
+                        let back = all[j].binary_search_by_key(&(i as RobotId), |p| p.robot).ok()?;
+                        Some(rab::relative_heading(o.bearing, all[j][back].bearing))
+                    })
+                    .collect(),
+            );
+        }
+        for (observations, headings) in all.iter_mut().zip(headings) {
+            for (o, h) in observations.iter_mut().zip(headings) {
+                o.relative_heading = h;
+            }
+        }
+        self.rab = Some(all);
+    }
+
+    /// Whether the segment between the body centres of `i` and `j` is clear
+    /// of obstacles and of the other robots' bodies.
+    fn line_of_sight(&self, i: usize, j: usize) -> bool {
+        let (a, b) = (self.centres[i], self.centres[j]);
+        let length = norm(b[0] - a[0], b[1] - a[1]);
+        if length == 0.0 {
+            return true;
+        }
+        let dir = [(b[0] - a[0]) / length, (b[1] - a[1]) / length];
+        let blocks = |shape: &Shape| {
+            // Cheap rejection: the shape's bounding circle misses the segment.
+            let c = shape.centre();
+            let t = ((c[0] - a[0]) * dir[0] + (c[1] - a[1]) * dir[1]).clamp(0.0, length);
+            let (px, py) = (a[0] + t * dir[0] - c[0], a[1] + t * dir[1] - c[1]);
+            norm(px, py) <= shape.bounding_radius() && shape.cast_ray(a, dir, length).is_some()
+        };
+        if self.shapes.iter().any(blocks) {
+            return false;
+        }
+        !(0..self.config.robots)
+            .filter(|&k| k != i && k != j && self.has_body(k))
+            .any(|k| blocks(&Shape::circle(self.centres[k], BODY_RADIUS)))
+    }
+
+    /// Applies one command per robot, (left, right) normalised wheel speeds
+    /// (clamped to [-1, 1], NaN read as 0), for one control step. Robots
+    /// without a command (index beyond `commands`) and robots that are not
+    /// active stand still.
+    pub fn step(&mut self, commands: &[(f64, f64)]) {
+        let n = self.config.robots;
+        let dt = self.config.step_seconds;
+        let noise = self.config.noise;
+        self.robot_grid_valid = false;
+        self.ensure_robot_grid();
+        for i in 0..n {
+            let truth = &mut self.truth.robots[i];
+            let state = &mut self.robots[i];
+            truth.command = [0.0; 2];
+            state.turned = [0.0; 2];
+            state.ground = [0.0; 2];
+            state.was_in_contact = truth.in_contact;
+            truth.in_contact = false;
+            if truth.status != RobotStatus::Active {
+                continue;
+            }
+            let (l, r) = commands.get(i).copied().unwrap_or((0.0, 0.0));
+            truth.command = [clamp_command(l), clamp_command(r)];
+            let rng = &mut state.wheel_rng;
+            for w in 0..2 {
+                let motor = if noise.wheel_speed > 0.0 {
+                    1.0 + noise.wheel_speed * (2.0 * rng.random::<f64>() - 1.0)
+                } else {
+                    1.0
+                };
+                let slip = if noise.wheel_slip > 0.0 {
+                    let z: f64 = rng.sample(StandardNormal);
+                    1.0 + noise.wheel_slip * z.clamp(-SLIP_TRUNCATION, SLIP_TRUNCATION)
+                } else {
+                    1.0
+                };
+                state.turned[w] = truth.command[w] * MAX_WHEEL_SPEED * dt * motor;
+                state.ground[w] = state.turned[w] * slip;
+            }
+        }
+        let fraction = 1.0 / self.substeps as f64;
+        let mut near = std::mem::take(&mut self.scratch);
+        for _ in 0..self.substeps {
+            for i in 0..n {
+                let g = self.robots[i].ground;
+                if g != [0.0, 0.0] {
+                    self.move_robot(i, [g[0] * fraction, g[1] * fraction], &mut near);
+                }
+            }
+        }
+        self.scratch = near;
+        for i in 0..n {
+            let state = &mut self.robots[i];
+            state.travel = [0.0; 2];
+            if self.truth.robots[i].status == RobotStatus::Active {
+                state.travel = state.encoders.measure(state.turned, noise.encoder_quantization);
+                state.odometry.update(state.travel);
+            }
+            let truth = &mut self.truth.robots[i];
+            if truth.in_contact {
+                truth.contact_steps += 1;
+                if !state.was_in_contact {
+                    truth.collisions += 1;
+                }
+            }
+        }
+        self.truth.step += 1;
+        self.truth.time = self.truth.step as f64 * dt;
+        self.invalidate();
+    }
+
+    /// [`step`](Self::step) with protocol commands, matched to robots by id
+    /// (the round and step fields are the caller's business). Robots without
+    /// a command stand still; commands for unknown robots are ignored.
+    pub fn step_with(&mut self, commands: &[WheelCommand]) {
+        let mut speeds = vec![(0.0, 0.0); self.config.robots];
+        for c in commands {
+            if let Some(s) = speeds.get_mut(c.robot as usize) {
+                *s = (c.left, c.right);
+            }
+        }
+        self.step(&speeds);
+    }
+
+    /// Moves robot `i` by one sub-step of wheel travel, resolving contacts.
+    fn move_robot(&mut self, i: usize, travel: [f64; 2], near: &mut Vec<u32>) {
+        let old = self.truth.robots[i].pose;
+        let desired = integrate(old, travel[0], travel[1], WHEEL_BASE);
+        self.neighbours(i, [desired.x, desired.y], near);
+        let statics = self.grid.near([desired.x, desired.y]);
+        let others = near.iter().map(|&j| Body { robot: j as usize, centre: self.centres[j as usize] });
+        let (s, k) = desired.theta.sin_cos();
+        let centre = [desired.x + BODY_OFFSET * k, desired.y + BODY_OFFSET * s];
+        let outcome = contacts::resolve(centre, statics.iter().map(|&k| &self.shapes[k as usize]), others);
+        // A robot that cannot be separated, or only by pushing it further
+        // than its own motion could have pressed it in, is wedged: it stays
+        // where it was, which is always clear.
+        let pushed_within = |c: &[f64; 2]| norm(c[0] - centre[0], c[1] - centre[1]) <= self.max_push;
+        if let Some(c) = outcome.centre.filter(pushed_within) {
+            let pose = Pose { x: c[0] - BODY_OFFSET * k, y: c[1] - BODY_OFFSET * s, theta: desired.theta };
+            self.truth.robots[i].pose = pose;
+            self.centres[i] = c;
+        }
+        if outcome.contact {
+            self.truth.robots[i].in_contact = true;
+        }
+        for j in outcome.touched {
+            self.truth.robots[j].in_contact = true;
+        }
+    }
+
+    /// The deepest overlap between any robot and anything else (walls,
+    /// obstacles, robots), metres; 0 if none. Brute force over everything,
+    /// independent of the broad phase: a check for tests and debugging.
+    pub fn deepest_penetration(&self) -> f64 {
+        let mut deepest: f64 = 0.0;
+        for i in (0..self.config.robots).filter(|&i| self.has_body(i)) {
+            let c = self.centres[i];
+            for s in &self.shapes {
+                if let Some(p) = s.penetration(c, BODY_RADIUS, 0.0) {
+                    deepest = deepest.max(p.depth);
+                }
+            }
+            for j in (i + 1..self.config.robots).filter(|&j| self.has_body(j)) {
+                if let Some(p) = crate::geometry::disc_penetration(c, BODY_RADIUS, self.centres[j], BODY_RADIUS, 0.0) {
+                    deepest = deepest.max(p.depth);
+                }
+            }
+        }
+        deepest
+    }
+
+    /// The robot's true pose relative to where it started the round: what a
+    /// perfect odometry would report.
+    pub fn true_displacement(&self, robot: usize) -> Pose {
+        let t = &self.truth.robots[robot];
+        crate::robot::relative_pose(&t.start, &t.pose)
+    }
+
+    /// Places robot `robot` at `pose`, as if the round had started there
+    /// (its start pose, odometry and encoders are reset; its noise
+    /// generators are not). For tests and hand-made scenes: overlaps are not
+    /// checked, so the caller must leave the robot clear of everything.
+    ///
+    /// # Panics
+    /// If `robot` is not a robot of this world.
+    pub fn teleport(&mut self, robot: usize, pose: Pose) {
+        let pose = Pose { theta: wrap_angle(pose.theta), ..pose };
+        self.truth.robots[robot].pose = pose;
+        self.truth.robots[robot].start = pose;
+        self.centres[robot] = body_centre(&pose);
+        let state = &mut self.robots[robot];
+        state.encoders = Encoders::default();
+        state.odometry = Odometry::default();
+        state.travel = [0.0; 2];
+        self.robot_grid_valid = false;
+        self.invalidate();
+    }
+}
+
+fn placement_rng(seed: u64, round: u64) -> SimRng {
+    rng_for(seed, Stream::Placement, 0, round)
+}

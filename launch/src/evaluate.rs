@@ -1,0 +1,150 @@
+//! A posteriori evaluation: how good a learnt controller really is.
+//!
+//! The fitness an algorithm believes its best has is an estimate from noisy
+//! samples. After a run, the final best is evaluated again many times (40 in
+//! section 5.2) and, with `ground-truth-every = K`, so is the best of every
+//! K-th iteration (100 times, section 12.1), which gives the RMSE between the
+//! algorithm's estimates and the truth (table 12.3).
+//!
+//! One evaluation is one round in which every robot runs the candidate; its
+//! value is the mean of the robots' local fitness (or the round's global
+//! fitness for a global metric). The arena of these rounds is seeded from
+//! `Stream::Evaluation`, so the layouts differ from the learning run's.
+
+use agent::optim::IterationRecord;
+use fitness::{LocalMetric, Scope};
+use protocol::{Stats, Stream, WheelCommand, derive_seed};
+use serde::{Deserialize, Serialize};
+
+use crate::engine::{EngineError, Observer, arena_session};
+use crate::experiment::Experiment;
+
+/// The result of evaluating one candidate.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct GroundTruth {
+    pub stats: Stats,
+    pub samples: Vec<f64>,
+}
+
+impl GroundTruth {
+    pub fn mean(&self) -> f64 {
+        self.stats.mean
+    }
+
+    pub fn std_dev(&self) -> f64 {
+        self.stats.std_dev()
+    }
+}
+
+/// Evaluates `params` `evaluations` times. `salt` separates the arena seeds
+/// of different candidates (use the iteration number).
+pub fn evaluate(
+    exp: &Experiment,
+    params: &[f64],
+    evaluations: u32,
+    salt: u64,
+    observer: &mut dyn Observer,
+) -> Result<GroundTruth, EngineError> {
+    let seed = derive_seed(exp.seed, Stream::Evaluation, salt, 0);
+    let mut arena = arena_session(exp, seed)?;
+    let robots: Vec<protocol::RobotId> = (0..exp.robots as protocol::RobotId).collect();
+    let local = exp.learning.metric.scope() == Scope::Local;
+    let mut samples = Vec::with_capacity(evaluations as usize);
+    for round in 0..evaluations as u64 {
+        arena.start_round(round, &robots)?;
+        let mut controllers = robots
+            .iter()
+            .map(|_| exp.learning.controller.build(params))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(agent::session::SessionError::from)?;
+        let mut metrics: Vec<Box<dyn LocalMetric>> = if local {
+            robots.iter().map(|_| exp.learning.metric.build_local(&exp.learning.metric_config)).collect::<Result<_, _>>()?
+        } else {
+            Vec::new()
+        };
+        let mut commands = Vec::with_capacity(robots.len());
+        while !arena.round_over() {
+            commands.clear();
+            for (i, reading) in arena.readings().iter().enumerate() {
+                let s = controllers[i].step(reading);
+                if let Some(m) = metrics.get_mut(i) {
+                    m.observe(reading, s.left, s.right);
+                }
+                commands.push(WheelCommand {
+                    robot: reading.robot,
+                    round,
+                    step: reading.step,
+                    left: s.left,
+                    right: s.right,
+                });
+            }
+            if observer.wants_steps() {
+                let (truth, readings) = arena.view();
+                observer.step(truth, readings, &commands);
+            }
+            arena.apply(&commands);
+        }
+        let end = arena.end_round();
+        let value = if local {
+            metrics.iter().map(|m| m.value()).sum::<f64>() / metrics.len() as f64
+        } else {
+            end.global_fitness.unwrap_or(0.0)
+        };
+        samples.push(value);
+    }
+    Ok(GroundTruth { stats: Stats::from_samples(&samples), samples })
+}
+
+/// The ground truth of one iteration's believed best.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct IterationTruth {
+    pub iteration: u32,
+    /// What the algorithm believed: estimated fitness and its samples.
+    pub estimate: f64,
+    pub estimate_samples: u64,
+    /// What it is.
+    pub truth_mean: f64,
+    pub truth_std: f64,
+}
+
+/// Ground truth of the best of every `every`-th iteration (iterations
+/// every-1, 2 every-1, ..., and always the last).
+pub fn ground_truth_every(
+    exp: &Experiment,
+    history: &[IterationRecord],
+    every: u32,
+    evaluations: u32,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<IterationTruth>, EngineError> {
+    let every = every.max(1) as usize;
+    let mut picked: Vec<&IterationRecord> = history.iter().skip(every - 1).step_by(every).collect();
+    if let Some(last) = history.last() {
+        if picked.last().map(|r| r.iteration) != Some(last.iteration) {
+            picked.push(last);
+        }
+    }
+    let total = picked.len();
+    let mut out = Vec::with_capacity(total);
+    for (i, r) in picked.into_iter().enumerate() {
+        progress(i, total);
+        let truth = evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::engine::Quiet)?;
+        out.push(IterationTruth {
+            iteration: r.iteration,
+            estimate: r.best.stats.mean,
+            estimate_samples: r.best.stats.count,
+            truth_mean: truth.mean(),
+            truth_std: truth.std_dev(),
+        });
+    }
+    progress(total, total);
+    Ok(out)
+}
+
+/// Root-mean-squared error between estimates and ground truth (table 12.3).
+pub fn rmse(truths: &[IterationTruth]) -> Option<f64> {
+    if truths.is_empty() {
+        return None;
+    }
+    let sum: f64 = truths.iter().map(|t| (t.estimate - t.truth_mean).powi(2)).sum();
+    Some((sum / truths.len() as f64).sqrt())
+}

@@ -1,0 +1,221 @@
+//! Experiments: what a learning run is, as a TOML file.
+//!
+//! ```toml
+//! name = "table-11.3-ocbad"      # also the key prefix: swarm/<name>/...
+//! description = "..."
+//! seed = 1
+//! robots = 4
+//!
+//! [arena]                         # arena::session::ArenaConfig
+//! environment = "cylinders-2m:15"
+//! evaluation-seconds = 30.0
+//!
+//! [learning]                      # agent::session::LearningConfig
+//! controller = "ann24"
+//! metric = "obstacle-avoidance"
+//! [learning.optimizer.pso]
+//! population = 24
+//! [learning.optimizer.algorithm]
+//! kind = "ocbad"
+//!
+//! [evaluation]                    # a posteriori evaluation
+//! final-evaluations = 40
+//! ```
+//!
+//! Presets named after the thesis' tables ship with the program (the files in
+//! `launch/presets/`, compiled in).
+
+use std::path::Path;
+
+use agent::optim::budget::TimeBudget;
+use agent::session::LearningConfig;
+use arena::session::ArenaConfig;
+use serde::{Deserialize, Serialize};
+
+/// A whole experiment.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct Experiment {
+    /// Experiment name: the key prefix on the network, and the default name
+    /// of the run directory.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Seed of every random stream of the run.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// N_rob.
+    pub robots: usize,
+    pub arena: ArenaConfig,
+    pub learning: LearningConfig,
+    #[serde(default)]
+    pub evaluation: EvaluationConfig,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// The a posteriori evaluation of a run's results.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct EvaluationConfig {
+    /// Evaluations of the final best (40 in section 5.2).
+    pub final_evaluations: u32,
+    /// Evaluate the best of every K-th iteration too (chapters 11-12); `None`
+    /// or 0: only the final best.
+    pub ground_truth_every: Option<u32>,
+    /// Evaluations of each of those bests (100 in section 12.1).
+    pub ground_truth_evaluations: u32,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self { final_evaluations: 40, ground_truth_every: None, ground_truth_evaluations: 100 }
+    }
+}
+
+/// Why an experiment is not usable.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("cannot read experiment file {path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("experiment {origin} is not valid TOML for an experiment: {reason}")]
+    Parse { origin: String, reason: String },
+    #[error("unknown preset '{name}' (known: {known})")]
+    UnknownPreset { name: String, known: String },
+    #[error("experiment '{name}': robots is {robots}, must be between 1 and {max}")]
+    Robots { name: String, robots: usize, max: usize },
+    #[error("experiment '{name}': {source}")]
+    Name { name: String, source: protocol::keys::KeyError },
+    #[error("experiment '{name}', section [arena]: {source}")]
+    Arena { name: String, source: arena::ArenaError },
+    #[error("experiment '{name}', section [learning]: {source}")]
+    Learning { name: String, source: agent::session::SessionError },
+    #[error("experiment '{name}', section [evaluation]: final-evaluations must be at least 1")]
+    Evaluations { name: String },
+}
+
+/// A preset: its name and TOML text.
+pub struct Preset {
+    pub name: &'static str,
+    pub text: &'static str,
+}
+
+/// Every preset shipped with the program.
+pub const PRESETS: &[Preset] = &[
+    Preset { name: "quick", text: include_str!("../presets/quick.toml") },
+    Preset { name: "table-5.2", text: include_str!("../presets/table-5.2.toml") },
+    Preset { name: "table-6.1", text: include_str!("../presets/table-6.1.toml") },
+    Preset { name: "table-8.1", text: include_str!("../presets/table-8.1.toml") },
+    Preset { name: "table-9.1-homogeneous", text: include_str!("../presets/table-9.1-homogeneous.toml") },
+    Preset { name: "table-9.1-heterogeneous", text: include_str!("../presets/table-9.1-heterogeneous.toml") },
+    Preset { name: "table-9.2-homogeneous", text: include_str!("../presets/table-9.2-homogeneous.toml") },
+    Preset { name: "table-9.2-heterogeneous", text: include_str!("../presets/table-9.2-heterogeneous.toml") },
+    Preset { name: "table-10.1-std", text: include_str!("../presets/table-10.1-std.toml") },
+    Preset { name: "table-10.1-pbest", text: include_str!("../presets/table-10.1-pbest.toml") },
+    Preset { name: "table-11.2-std", text: include_str!("../presets/table-11.2-std.toml") },
+    Preset { name: "table-11.2-rep", text: include_str!("../presets/table-11.2-rep.toml") },
+    Preset { name: "table-11.2-pbest", text: include_str!("../presets/table-11.2-pbest.toml") },
+    Preset { name: "table-11.3-ocbac", text: include_str!("../presets/table-11.3-ocbac.toml") },
+    Preset { name: "table-11.3-ocbad", text: include_str!("../presets/table-11.3-ocbad.toml") },
+    Preset { name: "table-12.1-pbest", text: include_str!("../presets/table-12.1-pbest.toml") },
+    Preset { name: "table-12.1-ocbac", text: include_str!("../presets/table-12.1-ocbac.toml") },
+    Preset { name: "table-12.1-ocbad", text: include_str!("../presets/table-12.1-ocbad.toml") },
+];
+
+impl Experiment {
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ExperimentError> {
+        let exp: Experiment =
+            toml::from_str(text).map_err(|e| ExperimentError::Parse { origin: origin.to_string(), reason: e.to_string() })?;
+        exp.validate()?;
+        Ok(exp)
+    }
+
+    /// Reads an experiment file.
+    pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ExperimentError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+        Self::from_toml(&text, &format!("file {}", path.display()))
+    }
+
+    /// A shipped preset.
+    pub fn preset(name: &str) -> Result<Self, ExperimentError> {
+        let p = PRESETS.iter().find(|p| p.name == name).ok_or_else(|| ExperimentError::UnknownPreset {
+            name: name.to_string(),
+            known: PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+        })?;
+        Self::from_toml(p.text, &format!("preset '{name}'"))
+    }
+
+    /// The experiment as TOML (what a run directory keeps as `experiment.toml`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("experiments are plain data")
+    }
+
+    /// Checks every section; errors name the experiment, section and field.
+    pub fn validate(&self) -> Result<(), ExperimentError> {
+        let name = self.name.clone();
+        protocol::KeySpace::new(&self.name).map_err(|source| ExperimentError::Name { name: name.clone(), source })?;
+        if self.robots == 0 || self.robots > protocol::MAX_ROBOTS {
+            return Err(ExperimentError::Robots { name, robots: self.robots, max: protocol::MAX_ROBOTS });
+        }
+        self.arena.world_config(self.robots).map_err(|source| ExperimentError::Arena { name: name.clone(), source })?;
+        self.learning.validate().map_err(|source| ExperimentError::Learning { name: name.clone(), source })?;
+        if self.evaluation.final_evaluations == 0 {
+            return Err(ExperimentError::Evaluations { name });
+        }
+        Ok(())
+    }
+
+    /// Evaluations and times of the run (equations 5.1 and 5.2, generalised
+    /// to every algorithm).
+    pub fn budget(&self) -> TimeBudget {
+        TimeBudget::of(&self.learning.optimizer(), self.robots, self.arena.evaluation_seconds)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_parses_and_validates() {
+        for p in PRESETS {
+            let e = Experiment::preset(p.name).unwrap_or_else(|e| panic!("{}: {e}", p.name));
+            assert_eq!(e.name, p.name, "a preset's name is its key prefix");
+            let back = Experiment::from_toml(&e.to_toml(), "round trip").unwrap();
+            assert_eq!(back, e);
+            assert!(e.budget().evaluations > 0);
+        }
+    }
+
+    #[test]
+    fn table_11_3_ocbad_is_25_simulated_hours() {
+        let e = Experiment::preset("table-11.3-ocbad").unwrap();
+        let b = e.budget();
+        assert_eq!(b.evaluations, 12_000);
+        assert!((b.wall_clock_time / 3600.0 - 25.0).abs() < 1e-9, "{}", b.wall_clock_time);
+    }
+
+    #[test]
+    fn errors_name_the_field_and_value() {
+        let e = Experiment::preset("quick").unwrap();
+        let mut text = e.to_toml();
+        text = text.replace("robots = 4", "robots = 0");
+        let err = Experiment::from_toml(&text, "test").unwrap_err().to_string();
+        assert!(err.contains("robots is 0"), "{err}");
+
+        let bad_field = e.to_toml().replace("[arena]", "[arena]\nspeed = 3");
+        let err = Experiment::from_toml(&bad_field, "test").unwrap_err().to_string();
+        assert!(err.contains("speed"), "{err}");
+
+        let bad_value = e.to_toml().replace("controller = \"ann24\"", "controller = \"ann99\"");
+        let err = Experiment::from_toml(&bad_value, "test").unwrap_err().to_string();
+        assert!(err.contains("ann99"), "{err}");
+
+        let err = Experiment::preset("table-99").unwrap_err().to_string();
+        assert!(err.contains("table-99") && err.contains("table-11.3-ocbad"), "{err}");
+    }
+}

@@ -1,0 +1,11 @@
+//! The launcher's library: experiments (TOML, presets), the in-process
+//! engine, the a posteriori evaluation and run directories. The `swarm`
+//! binary is a thin CLI over it; the cross-process tests use it too.
+
+pub mod engine;
+pub mod evaluate;
+pub mod experiment;
+pub mod rundir;
+
+pub use engine::{RunOutcome, run as run_in_process};
+pub use experiment::{Experiment, PRESETS};

@@ -1,0 +1,313 @@
+//! `swarm run`: a learning experiment from start to a posteriori evaluation.
+//!
+//! With `--in-process` every core runs in this process (no network); without
+//! it, the arena and one agent per robot run as separate OS processes that
+//! talk over Zenoh (see `distributed.rs`). Either way the run directory gets
+//! the same files (see `launch::rundir`).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use launch::engine::{self, Observer, RoundSummary, RunOutcome};
+use launch::evaluate::{self, IterationTruth};
+use launch::experiment::Experiment;
+use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
+use serde::Serialize;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    /// A shipped experiment (see `swarm presets`).
+    #[arg(long, conflicts_with = "config", required_unless_present = "config")]
+    pub preset: Option<String>,
+    /// An experiment TOML file.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the number of robots.
+    #[arg(long)]
+    pub robots: Option<usize>,
+    /// Override the seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run directory [default: runs/<name>-seed<S>-<unix time>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run every core in this process, without the network.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Also evaluate the best of every K-th iteration (100 times by default)
+    /// and report the RMSE between estimates and ground truth.
+    #[arg(long, value_name = "K")]
+    pub ground_truth_every: Option<u32>,
+    /// Evaluations of the final best [default: the experiment's, 40].
+    #[arg(long)]
+    pub final_evaluations: Option<u32>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Loads the experiment the arguments name, with their overrides applied.
+pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
+    let mut exp = match (&args.preset, &args.config) {
+        (Some(p), _) => Experiment::preset(p)?,
+        (None, Some(path)) => Experiment::from_file(path)?,
+        (None, None) => bail!("give --preset NAME or --config FILE (see `swarm presets`)"),
+    };
+    if let Some(r) = args.robots {
+        exp.robots = r;
+        exp.learning.metric_config.flock_size = r.max(1);
+    }
+    if let Some(s) = args.seed {
+        exp.seed = s;
+    }
+    if let Some(k) = args.ground_truth_every {
+        exp.evaluation.ground_truth_every = Some(k);
+    }
+    if let Some(n) = args.final_evaluations {
+        exp.evaluation.final_evaluations = n;
+    }
+    exp.validate().context("the experiment with the command line's overrides is not valid")?;
+    Ok(exp)
+}
+
+/// The run directory to use.
+pub fn out_dir(args: &RunArgs, exp: &Experiment) -> PathBuf {
+    args.out.clone().unwrap_or_else(|| {
+        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        Path::new("runs").join(format!("{}-seed{}-{t}", exp.name, exp.seed))
+    })
+}
+
+/// A progress bar over iterations.
+pub struct Progress {
+    bar: ProgressBar,
+    started: Instant,
+    /// Wall-clock seconds at the end of each iteration.
+    pub iteration_times: Vec<f64>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Progress {
+    pub fn new(exp: &Experiment, quiet: bool, stop: Arc<AtomicBool>) -> Self {
+        let iterations = exp.learning.optimizer().iterations() as u64;
+        let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(iterations) };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} {prefix} [{bar:30}] iteration {pos}/{len} {msg} ({elapsed_precise}, eta {eta})",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(exp.name.clone());
+        Self { bar, started: Instant::now(), iteration_times: Vec::new(), stop }
+    }
+
+    /// Shows the state after a round.
+    pub fn update(&mut self, iterations: usize, evaluations: u64, best: Option<(f64, u64)>, simulated: f64) {
+        let wall = self.started.elapsed().as_secs_f64();
+        while self.iteration_times.len() < iterations {
+            self.iteration_times.push(wall);
+        }
+        let best = best.map(|(m, n)| format!("best {m:.4} ({n} samples)")).unwrap_or_else(|| "best -".into());
+        let ratio = if wall > 0.0 { simulated / wall } else { 0.0 };
+        self.bar.set_position(iterations as u64);
+        self.bar.set_message(format!("| {evaluations} evaluations | {best} | {ratio:.0}x real time"));
+    }
+
+    pub fn stopped(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+
+    pub fn bar(&self) -> &ProgressBar {
+        &self.bar
+    }
+}
+
+impl Observer for Progress {
+    fn round(&mut self, s: &RoundSummary<'_>) -> bool {
+        let best = s.history.last().map(|r| (r.best.stats.mean, r.best.stats.count));
+        self.update(s.history.len(), s.evaluations, best, s.simulated_seconds);
+        !self.stopped()
+    }
+}
+
+/// Installs the Ctrl-C handler: the first Ctrl-C asks for a clean stop.
+pub fn stop_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    let _ = ctrlc::set_handler(move || {
+        if f.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping cleanly (Ctrl-C again to abort)");
+    });
+    flag
+}
+
+/// What `summary.json` holds.
+#[derive(Serialize)]
+pub struct Summary<'a> {
+    pub experiment: &'a str,
+    pub seed: u64,
+    pub robots: usize,
+    pub algorithm: String,
+    pub mode: &'static str,
+    pub iterations: usize,
+    pub rounds: u64,
+    pub evaluations: u64,
+    pub simulated_hours: f64,
+    pub wall_clock_seconds: f64,
+    pub real_time_factor: f64,
+    pub final_best: Option<FinalBest>,
+    pub ground_truth: &'a [IterationTruth],
+    pub rmse: Option<f64>,
+    pub filler_evaluations: usize,
+    /// Extra facts of the mode (process memory, faults, ...).
+    #[serde(skip_serializing_if = "serde_json::Value::is_null")]
+    pub extra: serde_json::Value,
+}
+
+#[derive(Serialize, Clone)]
+pub struct FinalBest {
+    pub particle: u32,
+    pub serial: u32,
+    pub estimated_fitness: f64,
+    pub samples: u64,
+    pub evaluated_mean: f64,
+    pub evaluated_std: f64,
+    pub evaluations: u32,
+}
+
+/// Runs the a posteriori evaluation and writes every result file.
+pub fn finish_run(
+    exp: &Experiment,
+    run: &RunDir,
+    outcome: &RunOutcome,
+    progress: &Progress,
+    mode: &'static str,
+    extra: serde_json::Value,
+) -> anyhow::Result<()> {
+    let wall = progress.started.elapsed().as_secs_f64();
+    let mut final_best = None;
+    if let Some(last) = outcome.history.last() {
+        progress.bar().set_message(format!("evaluating the final best {} times", exp.evaluation.final_evaluations));
+        let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
+        let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
+        let truth = evaluate::evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, u64::MAX, &mut trace)?;
+        trace.finish().context("cannot write trajectories.csv")?;
+        final_best = Some(FinalBest {
+            particle: last.best.id.particle,
+            serial: last.best.id.serial,
+            estimated_fitness: last.best.stats.mean,
+            samples: last.best.stats.count,
+            evaluated_mean: truth.mean(),
+            evaluated_std: truth.std_dev(),
+            evaluations: exp.evaluation.final_evaluations,
+        });
+        run.write_json(
+            "best.json",
+            &Weights {
+                controller: exp.learning.controller,
+                params: last.best.params.clone(),
+                estimated_fitness: Some(last.best.stats.mean),
+                samples: Some(last.best.stats.count),
+            },
+        )?;
+    }
+    let truths = match exp.evaluation.ground_truth_every.filter(|&k| k > 0) {
+        Some(k) => {
+            let bar = progress.bar().clone();
+            evaluate::ground_truth_every(exp, &outcome.history, k, exp.evaluation.ground_truth_evaluations, |i, n| {
+                bar.set_message(format!("ground truth of iteration best {i}/{n}"))
+            })?
+        }
+        None => Vec::new(),
+    };
+    run.write("history.csv", history_csv(&outcome.history, &progress.iteration_times, &truths).as_bytes())?;
+    let summary = Summary {
+        experiment: &exp.name,
+        seed: exp.seed,
+        robots: exp.robots,
+        algorithm: exp.learning.optimizer.algorithm.kind().to_string(),
+        mode,
+        iterations: outcome.history.len(),
+        rounds: outcome.rounds,
+        evaluations: outcome.evaluations,
+        simulated_hours: outcome.simulated_seconds / 3600.0,
+        wall_clock_seconds: wall,
+        real_time_factor: if wall > 0.0 { outcome.simulated_seconds / wall } else { 0.0 },
+        final_best: final_best.clone(),
+        ground_truth: &truths,
+        rmse: evaluate::rmse(&truths),
+        filler_evaluations: outcome.fillers.len(),
+        extra,
+    };
+    run.write_json("summary.json", &summary)?;
+    progress.finish();
+    println!("run:          {} ({mode}, seed {}, {} robots)", exp.name, exp.seed, exp.robots);
+    println!(
+        "learning:     {} iterations, {} evaluations, {:.2} simulated hours in {:.1} s ({:.0}x real time)",
+        outcome.history.len(),
+        outcome.evaluations,
+        summary.simulated_hours,
+        wall,
+        summary.real_time_factor
+    );
+    if let Some(b) = &final_best {
+        println!(
+            "final best:   estimated {:.4} ({} samples), measured {:.4} +- {:.4} over {} evaluations",
+            b.estimated_fitness, b.samples, b.evaluated_mean, b.evaluated_std, b.evaluations
+        );
+    }
+    if let Some(r) = summary.rmse {
+        println!("ground truth: RMSE between estimates and truth {r:.4} over {} iterations", truths.len());
+    }
+    println!("results:      {}", run.path().display());
+    Ok(())
+}
+
+/// `swarm run --in-process`.
+pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
+    let exp = load(args)?;
+    let dir = out_dir(args, &exp);
+    let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
+    run.write("experiment.toml", exp.to_toml().as_bytes())?;
+    let mut progress = Progress::new(&exp, args.quiet, stop_flag());
+    let outcome = match engine::run(&exp, &mut progress) {
+        Ok(o) => o,
+        Err(engine::EngineError::Stopped { round }) => {
+            progress.finish();
+            bail!("stopped at round {round}; the experiment is in {}", run.path().display())
+        }
+        Err(e) => return Err(e).context("the run failed"),
+    };
+    finish_run(&exp, &run, &outcome, &progress, "in-process", serde_json::Value::Null)
+}
+
+/// `swarm presets`.
+pub fn list_presets() -> anyhow::Result<()> {
+    println!("{:<24} {:>6} {:>6} {:>10} {:>10}  description", "preset", "robots", "algo", "evals", "t_wc (h)");
+    for p in launch::PRESETS {
+        let e = Experiment::preset(p.name)?;
+        let b = e.budget();
+        println!(
+            "{:<24} {:>6} {:>6} {:>10} {:>10.1}  {}",
+            p.name,
+            e.robots,
+            e.learning.optimizer.algorithm.kind().to_string(),
+            b.evaluations,
+            b.wall_clock_time / 3600.0,
+            e.description
+        );
+        println!("{:<24} total evaluation time (eq 5.1) {:.1} h, wall-clock (eq 5.2) {:.1} h", "", b.total_time / 3600.0, b.wall_clock_time / 3600.0);
+    }
+    Ok(())
+}
