@@ -7,3 +7,4 @@ pub mod controllers;
 pub mod optim;
 pub mod benchfn;
 pub mod session;
+pub mod node;

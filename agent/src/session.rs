@@ -22,8 +22,8 @@ use std::collections::BTreeMap;
 
 use fitness::{LocalMetric, MetricConfig, MetricKind, MetricError, Scope};
 use protocol::{
-    Assignment, AssignmentEntry, CandidateId, Evaluation, NeighbourUpdate, Progress, Ready, RobotId, RoundEnd,
-    RoundReport, RoundStart, SensorReading, WheelCommand,
+    AgentHistory, Assignment, AssignmentEntry, CandidateId, Evaluation, FillerRecord, NeighbourUpdate, Progress, Ready,
+    RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
 };
 use serde::{Deserialize, Serialize};
 
@@ -172,6 +172,7 @@ pub struct AgentSession {
     evaluations: u64,
     fillers: Vec<FillerEvaluation>,
     rounds: u64,
+    coordinator_done: bool,
 }
 
 impl AgentSession {
@@ -220,6 +221,7 @@ impl AgentSession {
             evaluations: 0,
             fillers: Vec::new(),
             rounds: 0,
+            coordinator_done: false,
         })
     }
 
@@ -247,6 +249,7 @@ impl AgentSession {
     /// The coordinator's assignment for a round (followers only; others
     /// ignore it).
     pub fn assign(&mut self, assignment: &Assignment) {
+        self.coordinator_done = assignment.done;
         if let Some(e) = assignment.entries.iter().find(|e| e.robot == self.robot) {
             self.assignment = Some((assignment.round, e.clone()));
         }
@@ -315,6 +318,13 @@ impl AgentSession {
         };
         self.controller = None;
         self.rounds += 1;
+        if !end.robots.contains(&self.robot) {
+            // The arena stopped this robot during the round (a missed command
+            // deadline): the evaluation is incomplete and is never counted.
+            // A request stays pending and runs again in a later round.
+            let updates = self.take_updates();
+            return Ok(RoundReport { robot: self.robot, round, evaluation: None, updates, done: self.done() });
+        }
         let fitness = match &self.metric {
             Some(m) => m.value(),
             None => end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round })?,
@@ -336,11 +346,15 @@ impl AgentSession {
             }
             Job::Filler { candidate: None, .. } => None,
         };
-        let updates: Vec<NeighbourUpdate> = match self.group.as_mut() {
+        let updates = self.take_updates();
+        Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
+    }
+
+    fn take_updates(&mut self) -> Vec<NeighbourUpdate> {
+        match self.group.as_mut() {
             Some(g) => g.outbox().into_iter().map(|o| o.update).collect(),
             None => Vec::new(),
-        };
-        Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
+        }
     }
 
     /// Takes another agent's report: hands its updates to this agent's
@@ -358,10 +372,13 @@ impl AgentSession {
         Ok(used)
     }
 
-    /// Every particle of this agent has finished (followers are never done by
-    /// themselves: the coordinator is).
+    /// Every particle of this agent has finished (a follower is done when its
+    /// coordinator's last assignment said so).
     pub fn done(&self) -> bool {
-        self.group.as_ref().is_some_and(Group::done)
+        match &self.group {
+            Some(g) => g.done(),
+            None => self.coordinator_done,
+        }
     }
 
     /// Per-iteration history of this agent's particles (empty for followers).
@@ -396,6 +413,37 @@ impl AgentSession {
     pub fn robots(&self) -> usize {
         self.robots
     }
+
+    /// This agent's history, as it hands it over at the end of a run.
+    pub fn final_history(&self) -> AgentHistory {
+        AgentHistory {
+            robot: self.robot,
+            coordinator: false,
+            owns_particles: self.owns_particles(),
+            evaluations: self.evaluations,
+            entries: self.history().iter().map(IterationRecord::to_entry).collect(),
+            fillers: self
+                .fillers
+                .iter()
+                .map(|f| FillerRecord { round: f.round, candidate: f.candidate, fitness: f.fitness })
+                .collect(),
+        }
+    }
+}
+
+/// The swarm's history from what every learner handed over: the
+/// coordinator's if there is one, else the merge of the agents' that own
+/// particles (the same rule as the in-process engine).
+pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
+    if let Some(c) = histories.iter().find(|h| h.coordinator) {
+        return c.entries.iter().map(IterationRecord::from_entry).collect();
+    }
+    let mut owned: Vec<&AgentHistory> = histories.iter().filter(|h| h.owns_particles).collect();
+    owned.sort_by_key(|h| h.robot);
+    let records: Vec<Vec<IterationRecord>> =
+        owned.iter().map(|h| h.entries.iter().map(IterationRecord::from_entry).collect()).collect();
+    let slices: Vec<&[IterationRecord]> = records.iter().map(Vec::as_slice).collect();
+    crate::optim::merge_histories(&slices)
 }
 
 /// The coordinator of the centralised algorithms: it holds the whole swarm
@@ -443,7 +491,7 @@ impl Coordinator {
             self.given.insert(robot, request.cloned());
             entries.push(AssignmentEntry { robot, candidate, params });
         }
-        Assignment { round, entries }
+        Assignment { round, entries, done: self.group.done() }
     }
 
     /// The round is over: tell the swarm what was measured. `reports` are the
@@ -489,5 +537,17 @@ impl Coordinator {
 
     pub fn history(&self) -> &[IterationRecord] {
         self.group.history()
+    }
+
+    /// The coordinator's history, as it hands it over at the end of a run.
+    pub fn final_history(&self) -> AgentHistory {
+        AgentHistory {
+            robot: RobotId::MAX,
+            coordinator: true,
+            owns_particles: true,
+            evaluations: self.history().last().map_or(0, |r| r.evaluations),
+            entries: self.history().iter().map(IterationRecord::to_entry).collect(),
+            fillers: Vec::new(),
+        }
     }
 }

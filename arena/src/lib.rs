@@ -23,6 +23,7 @@ pub mod environment;
 pub mod error;
 pub(crate) mod geometry;
 pub(crate) mod grid;
+pub mod node;
 pub mod noise;
 pub mod placement;
 pub mod robot;

@@ -46,9 +46,12 @@ const ALL_PAIRS_MAX: usize = 8;
 /// Everything that defines a world, apart from its seed.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct WorldConfig {
+    /// The arena: walls, fixtures, obstacles to draw, how robots start.
     pub environment: Environment,
     /// Number of robots, ids 0..robots.
     pub robots: usize,
+    /// Every noise source and its magnitude; [`NoiseConfig::none`] for
+    /// ideal sensors and wheels.
     pub noise: NoiseConfig,
     /// Length of a control step, seconds (32 ms in the thesis, section 4.1).
     pub step_seconds: f64,
@@ -57,8 +60,8 @@ pub struct WorldConfig {
     /// (sections 4.2, 6.1, 11.3). Otherwise everything is re-drawn.
     pub fixed_layout: bool,
     /// Whether readings carry range and bearing observations. Line of sight
-    /// costs O(robots^2) per step, so it is only computed when asked for
-    /// (the flocking experiments of chapter 9).
+    /// costs O(robots^2 (robots + obstacles)) per step, so it is only
+    /// computed when asked for (the flocking experiments of chapter 9).
     pub range_and_bearing: bool,
 }
 
@@ -77,6 +80,8 @@ impl WorldConfig {
         }
     }
 
+    /// Checks the environment, the noise magnitudes, the robot count (at
+    /// most `protocol::MAX_ROBOTS`) and the step length (in (0, 10] s).
     pub fn validate(&self) -> Result<(), ArenaError> {
         self.environment.validate()?;
         self.noise.validate()?;
@@ -283,10 +288,12 @@ impl World {
         Ok(world)
     }
 
+    /// The configuration the world was built with.
     pub fn config(&self) -> &WorldConfig {
         &self.config
     }
 
+    /// The run's seed, from which every random stream is derived.
     pub fn seed(&self) -> u64 {
         self.seed
     }
@@ -301,6 +308,8 @@ impl World {
         self.substeps
     }
 
+    /// Ground truth of the current step: true poses, contacts, obstacles.
+    /// For trajectories and global metrics, never for controllers.
     pub fn truth(&self) -> &GroundTruth {
         &self.truth
     }
@@ -320,7 +329,9 @@ impl World {
         )?;
         self.shapes = self.fixed.clone();
         self.shapes.extend(layout.cylinders.iter().map(|c| Shape::circle([c.x, c.y], c.radius)));
-        let reach = ir::reach().max(BODY_OFFSET + BODY_RADIUS + MAX_SUBSTEP_TRAVEL) + 1e-6;
+        // Every shape an IR ray or a contact of a robot at a point can touch.
+        let contact_reach = BODY_OFFSET + BODY_RADIUS + contacts::CONTACT_MARGIN + MAX_SUBSTEP_TRAVEL + self.max_push;
+        let reach = self.rig.reach.max(contact_reach) + 1e-6;
         let aabbs: Vec<_> = self.shapes.iter().map(Shape::aabb).collect();
         self.grid = StaticGrid::new(&aabbs, reach, STATIC_CELL);
         for (i, (truth, pose)) in self.truth.robots.iter_mut().zip(&layout.poses).enumerate() {

@@ -5,6 +5,7 @@
 //! wrong.
 
 mod bench_fn;
+mod distributed;
 mod run;
 mod sim;
 
@@ -29,9 +30,15 @@ enum Command {
     BenchFn(bench_fn::BenchFnArgs),
     /// The noisy benchmark table of the five algorithms
     BenchFnTable(bench_fn::BenchTableArgs),
+    /// The arena process (what `swarm run` starts; same as the `arena` binary)
+    #[command(hide = true)]
+    Arena(arena::node::ArenaArgs),
+    /// An agent process (what `swarm run` starts; same as the `agent` binary)
+    #[command(hide = true)]
+    Agent(agent::node::AgentArgs),
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
@@ -39,11 +46,13 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) if a.in_process => run::run_in_process(&a),
-        Command::Run(_) => Err(anyhow::anyhow!("distributed runs are not available yet: use --in-process")),
+        Command::Run(a) => distributed::run_distributed(&a),
         Command::Presets => run::list_presets(),
         Command::Sim(a) => sim::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
+        Command::Arena(a) => return arena::node::main(a),
+        Command::Agent(a) => return agent::node::main(a),
     };
     if let Err(e) = result {
         // Print the chain ourselves: with RUST_BACKTRACE set, returning the
@@ -52,6 +61,7 @@ fn main() {
         for cause in e.chain().skip(1) {
             eprintln!("  caused by: {cause}");
         }
-        std::process::exit(1);
+        return std::process::ExitCode::FAILURE;
     }
+    std::process::ExitCode::SUCCESS
 }

@@ -48,6 +48,9 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Loopback port of the arena's router (distributed runs) [default: a free one].
+    #[arg(long)]
+    pub port: Option<u16>,
 }
 
 /// Loads the experiment the arguments name, with their overrides applied.
@@ -85,7 +88,7 @@ pub fn out_dir(args: &RunArgs, exp: &Experiment) -> PathBuf {
 /// A progress bar over iterations.
 pub struct Progress {
     bar: ProgressBar,
-    started: Instant,
+    pub started: Instant,
     /// Wall-clock seconds at the end of each iteration.
     pub iteration_times: Vec<f64>,
     stop: Arc<AtomicBool>,

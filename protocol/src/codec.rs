@@ -195,12 +195,27 @@ mod tests {
             (any::<u64>(), prop::collection::vec((any::<u16>(), any::<u32>(), any::<u32>(), prop::collection::vec(finite(), 1..30)), 0..5))
                 .prop_map(|(round, es)| Message::Assignment(Assignment {
                     round,
+                    done: round % 2 == 0,
                     entries: es.into_iter().map(|(robot, particle, serial, params)| AssignmentEntry { robot, candidate: CandidateId { particle, serial }, params }).collect(),
                 })),
             (any::<u16>(), any::<u64>(), any::<u32>(), any::<u64>(), finite(), any::<u64>()).prop_map(|(robot, round, iteration, evaluations, best_estimate, best_samples)| {
                 Message::Progress(Progress { robot, round, iteration, evaluations, best_estimate, best_samples })
             }),
             Just(Message::Control(Control::Stop)),
+            (any::<u64>(), any::<bool>()).prop_map(|(rounds, completed)| Message::RunEnd(RunEnd { rounds, completed })),
+            (any::<u16>(), any::<bool>(), prop::collection::vec((any::<u32>(), any::<u64>(), prop::collection::vec(finite(), 1..10), stats()), 0..4))
+                .prop_map(|(robot, coordinator, es)| Message::History(AgentHistory {
+                    robot,
+                    coordinator,
+                    owns_particles: !coordinator,
+                    evaluations: es.len() as u64,
+                    entries: es.into_iter().map(|(iteration, evaluations, params, stats)| HistoryEntry {
+                        iteration,
+                        evaluations,
+                        best: BestCandidate { id: CandidateId { particle: 1, serial: iteration }, params, stats },
+                    }).collect(),
+                    fillers: vec![FillerRecord { round: 3, candidate: CandidateId { particle: 0, serial: 1 }, fitness: 0.5 }],
+                })),
         ]
     }
 

@@ -9,12 +9,15 @@
 //! |----------------------------|--------------------|-----------------------------|
 //! | `arena/round/start`        | `RoundStart`       | arena -> agents             |
 //! | `arena/round/end`          | `RoundEnd`         | arena -> agents, launcher   |
+//! | `arena/run/end`            | `RunEnd`           | arena -> everyone           |
 //! | `robot/<id>/reading`       | `SensorReading`    | arena -> agent `<id>`       |
 //! | `robot/<id>/command`       | `WheelCommand`     | agent `<id>` -> arena       |
 //! | `robot/<id>/ready`         | `Ready`            | agent `<id>` -> arena       |
 //! | `robot/<id>/report`        | `RoundReport`      | agent `<id>` -> neighbours  |
 //! | `coordinator/assign`       | `Assignment`       | coordinator -> agents       |
 //! | `progress/<id>`            | `Progress`         | agents -> launcher          |
+//! | `history/<id>`             | `AgentHistory`     | agents -> launcher          |
+//! | `history/coordinator`      | `AgentHistory`     | coordinator -> launcher     |
 //! | `control`                  | `Control`          | launcher -> everyone        |
 //! | `alive/arena`              | liveliness token   | arena                       |
 //! | `alive/robot/<id>`         | liveliness token   | agent `<id>`                |
@@ -69,6 +72,26 @@ impl KeySpace {
 
     pub fn round_end(&self) -> String {
         format!("{}/arena/round/end", self.prefix)
+    }
+
+    pub fn run_end(&self) -> String {
+        format!("{}/arena/run/end", self.prefix)
+    }
+
+    pub fn history(&self, robot: RobotId) -> String {
+        format!("{}/history/{robot}", self.prefix)
+    }
+
+    pub fn coordinator_history(&self) -> String {
+        format!("{}/history/coordinator", self.prefix)
+    }
+
+    pub fn all_history(&self) -> String {
+        format!("{}/history/*", self.prefix)
+    }
+
+    pub fn all_reports(&self) -> String {
+        format!("{}/robot/*/report", self.prefix)
     }
 
     pub fn reading(&self, robot: RobotId) -> String {
@@ -135,7 +158,7 @@ impl KeySpace {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
         let mut parts = rest.split('/');
         let id = match parts.next()? {
-            "robot" | "progress" => parts.next()?,
+            "robot" | "progress" | "history" => parts.next()?,
             "alive" if parts.next()? == "robot" => parts.next()?,
             _ => return None,
         };

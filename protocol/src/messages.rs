@@ -182,6 +182,9 @@ pub struct RoundReport {
 pub struct Assignment {
     pub round: u64,
     pub entries: Vec<AssignmentEntry>,
+    /// The coordinator's swarm has finished its iterations (entries then
+    /// still say what to run, so the run can end cleanly).
+    pub done: bool,
 }
 
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -205,6 +208,59 @@ pub struct Progress {
     pub best_samples: u64,
 }
 
+/// A candidate as an optimiser believes it: what it is and how good it
+/// seems (estimated fitness = `stats.mean`, supported by `stats.count`
+/// samples).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct BestCandidate {
+    pub id: CandidateId,
+    pub params: Vec<f64>,
+    pub stats: Stats,
+}
+
+/// One iteration of an optimiser's history.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct HistoryEntry {
+    pub iteration: u32,
+    /// Evaluations used so far by the particles this history covers.
+    pub evaluations: u64,
+    pub best: BestCandidate,
+}
+
+/// A re-evaluation of its best that a robot ran while it had nothing to
+/// evaluate.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct FillerRecord {
+    pub round: u64,
+    pub candidate: CandidateId,
+    pub fitness: f64,
+}
+
+/// What a learner hands over at the end of a run (or when asked): the
+/// history of its particles. Sent by each agent (and by the coordinator,
+/// with `coordinator = true`) so that the launcher can merge the swarm's
+/// history without reading any process's files.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct AgentHistory {
+    pub robot: RobotId,
+    pub coordinator: bool,
+    /// Whether this learner owns particles (robots without particles send an
+    /// empty history that does not take part in the merge).
+    pub owns_particles: bool,
+    pub evaluations: u64,
+    pub entries: Vec<HistoryEntry>,
+    pub fillers: Vec<FillerRecord>,
+}
+
+/// The arena ends the run: every learner is done (or the launcher said stop).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct RunEnd {
+    /// Rounds played.
+    pub rounds: u64,
+    /// Whether the learners finished (false: stopped early).
+    pub completed: bool,
+}
+
 /// Orders from the launcher.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Control {
@@ -225,6 +281,8 @@ pub enum Message {
     Assignment(Assignment),
     Progress(Progress),
     Control(Control),
+    History(AgentHistory),
+    RunEnd(RunEnd),
 }
 
 /// Why a decoded message is not well formed.
@@ -357,6 +415,25 @@ impl Validate for Assignment {
     }
 }
 
+impl Validate for AgentHistory {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        for e in &self.entries {
+            if e.best.params.is_empty() {
+                return Err(InvalidMessage::Empty { field: "history.best.params" });
+            }
+            bounded("history.best.params", &e.best.params, MAX_PARAMS)?;
+            for &p in &e.best.params {
+                finite("history.best.params", p)?;
+            }
+            e.best.stats.validate()?;
+        }
+        for f in &self.fillers {
+            finite("fillers.fitness", f.fitness)?;
+        }
+        Ok(())
+    }
+}
+
 impl Validate for Message {
     fn validate(&self) -> Result<(), InvalidMessage> {
         match self {
@@ -365,7 +442,8 @@ impl Validate for Message {
             Message::Neighbour(m) => m.validate(),
             Message::RoundStart(m) => m.validate(),
             Message::RoundEnd(m) => m.validate(),
-            Message::Ready(_) | Message::Control(_) => Ok(()),
+            Message::Ready(_) | Message::Control(_) | Message::RunEnd(_) => Ok(()),
+            Message::History(m) => m.validate(),
             Message::Report(m) => m.validate(),
             Message::Assignment(m) => m.validate(),
             Message::Progress(m) => finite("progress.best_estimate", m.best_estimate),

@@ -10,12 +10,14 @@
 
 use std::collections::BTreeMap;
 
-use protocol::{CandidateId, CandidateStats, Stats};
+use protocol::{CandidateId, CandidateStats, Stats, Validate};
+use serde::{Deserialize, Serialize};
 
 use super::Belief;
+use super::checkpoint::{self, Inconsistent};
 
 /// A candidate solution as one particle knows it.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Candidate {
     pub id: CandidateId,
     pub params: Vec<f64>,
@@ -93,6 +95,17 @@ impl Candidate {
             params: self.params.clone(),
             stats,
         })
+    }
+
+    /// Checks a restored candidate: `dimension` finite parameters and valid
+    /// statistics.
+    pub(crate) fn check(&self, dimension: usize) -> Result<(), Inconsistent> {
+        checkpoint::ensure(
+            self.params.len() == dimension
+                && self.params.iter().all(|v| v.is_finite())
+                && self.contributions.values().all(|s| s.validate().is_ok()),
+            || format!("candidate {:?} has bad parameters or statistics", self.id),
+        )
     }
 
     /// The candidate with its total statistics.

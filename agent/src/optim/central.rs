@@ -10,27 +10,29 @@
 //! A position that becomes the personal best keeps all its samples.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
-use protocol::{CandidateId, Stats};
+use protocol::{CandidateId, Stats, Validate};
+use serde::{Deserialize, Serialize};
 
 use super::candidate::Candidate;
+use super::checkpoint::{self, Inconsistent};
 use super::config::Algorithm;
 use super::particle::Settings;
 use super::pso::Motion;
 use super::ring::Ring;
 use super::{Belief, EvalKey, IterationRecord, Request, TellError, ocba};
 
-#[derive(Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 struct Member {
     motion: Motion,
     position: CandidateId,
     pbest: Option<CandidateId>,
 }
 
-#[derive(Clone, Debug)]
+/// The whole swarm's state between two calls (all of it goes into a
+/// checkpoint; the settings are lent by the group on every call).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub(crate) struct Central {
-    settings: Arc<Settings>,
     ring: Ring,
     members: Vec<Member>,
     /// Positions and personal bests; each sample is recorded as contributed
@@ -48,7 +50,7 @@ pub(crate) struct Central {
 }
 
 impl Central {
-    pub fn new(settings: Arc<Settings>, ring: Ring) -> Self {
+    pub fn new(settings: &Settings, ring: Ring) -> Self {
         let n = settings.pso.population;
         let mut candidates = BTreeMap::new();
         let members = (0..n as u32)
@@ -67,7 +69,6 @@ impl Central {
             })
             .collect();
         let mut c = Self {
-            settings,
             ring,
             members,
             candidates,
@@ -80,12 +81,13 @@ impl Central {
             history: Vec::new(),
             done: false,
         };
-        c.begin_iteration();
+        c.begin_iteration(settings);
         c
     }
 
-    fn params(&self) -> (u32, u32, u32) {
-        match self.settings.algorithm {
+    /// B_i, n_0 and Delta.
+    fn params(settings: &Settings) -> (u32, u32, u32) {
+        match settings.algorithm {
             Algorithm::OcbaC {
                 iteration_budget,
                 initial_samples,
@@ -97,6 +99,66 @@ impl Central {
 
     pub fn done(&self) -> bool {
         self.done
+    }
+
+    /// Checks the invariants the methods rely on (a restored checkpoint must
+    /// satisfy them, or the machine could panic or silently diverge).
+    pub fn check(&self, settings: &Settings, ring: &Ring) -> Result<(), Inconsistent> {
+        let n = settings.pso.population;
+        let dimension = settings.pso.dimension;
+        let (budget, initial, _) = Self::params(settings);
+        checkpoint::ensure(self.ring == *ring, || format!("ocbaC ring {:?}, expected {ring:?}", self.ring))?;
+        checkpoint::ensure(self.members.len() == n && self.next_index.len() == n, || {
+            format!("ocbaC holds {} members and {} request counters for {n} particles", self.members.len(), self.next_index.len())
+        })?;
+        checkpoint::ensure(self.iteration < settings.iterations, || {
+            format!("ocbaC is at iteration {} of {}", self.iteration, settings.iterations)
+        })?;
+        checkpoint::ensure(self.remaining <= budget - initial * n as u32, || {
+            format!("ocbaC has {} samples left of an iteration budget of {budget}", self.remaining)
+        })?;
+        for (id, c) in &self.candidates {
+            checkpoint::ensure(c.id == *id && (id.particle as usize) < n, || {
+                format!("ocbaC holds candidate {:?} under {id:?}", c.id)
+            })?;
+            c.check(dimension).map_err(|e| e.context("ocbaC".to_string()))?;
+        }
+        for (p, m) in self.members.iter().enumerate() {
+            m.motion.check(dimension).map_err(|e| e.context(format!("ocbaC particle {p}")))?;
+            let position = CandidateId { particle: p as u32, serial: self.iteration };
+            let pbest_ok = match m.pbest {
+                Some(pbest) => pbest.particle == p as u32 && self.candidates.contains_key(&pbest),
+                None => self.iteration == 0 && !self.done,
+            };
+            checkpoint::ensure(m.position == position && self.candidates.contains_key(&position) && pbest_ok, || {
+                format!("ocbaC particle {p} has a bad position {:?} or personal best {:?}", m.position, m.pbest)
+            })?;
+        }
+        let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
+        let consistent = if self.done {
+            self.pending.is_empty() && self.unanswered == 0
+        } else {
+            open > 0 && open == self.unanswered
+        };
+        checkpoint::ensure(consistent, || {
+            format!("ocbaC has {} requests, {open} of them open, {} counted unanswered", self.pending.len(), self.unanswered)
+        })?;
+        for (key, (candidate, value)) in &self.pending {
+            checkpoint::ensure(
+                self.next_index.get(key.particle as usize).is_some_and(|&next| key.index < next)
+                    && self.candidates.contains_key(candidate)
+                    && value.is_none_or(f64::is_finite),
+                || format!("ocbaC has a bad request {}/{} for {candidate:?}", key.particle, key.index),
+            )?;
+        }
+        let finished = self.iteration as usize + usize::from(self.done);
+        checkpoint::ensure(
+            self.history.len() == finished
+                && self.history.iter().enumerate().all(|(t, r)| {
+                    r.iteration as usize == t && r.best.params.len() == dimension && r.best.stats.validate().is_ok()
+                }),
+            || format!("ocbaC has finished {finished} iterations but records {}", self.history.len()),
+        )
     }
 
     pub fn history(&self) -> &[IterationRecord] {
@@ -114,7 +176,7 @@ impl Central {
             })
     }
 
-    pub fn tell(&mut self, key: EvalKey, fitness: f64) -> Result<(), TellError> {
+    pub fn tell(&mut self, settings: &Settings, key: EvalKey, fitness: f64) -> Result<(), TellError> {
         if !fitness.is_finite() {
             return Err(TellError::NotFinite(fitness));
         }
@@ -132,7 +194,7 @@ impl Central {
         slot.1 = Some(fitness);
         self.unanswered -= 1;
         if self.unanswered == 0 {
-            self.finish_step();
+            self.finish_step(settings);
         }
         Ok(())
     }
@@ -150,15 +212,15 @@ impl Central {
         }
     }
 
-    fn begin_iteration(&mut self) {
-        let (budget, initial, _) = self.params();
+    fn begin_iteration(&mut self, settings: &Settings) {
+        let (budget, initial, _) = Self::params(settings);
         for p in 0..self.members.len() {
             self.ask(self.members[p].position, initial as u64);
         }
         self.remaining = budget - initial * self.members.len() as u32;
     }
 
-    fn finish_step(&mut self) {
+    fn finish_step(&mut self, settings: &Settings) {
         for (key, (candidate, value)) in std::mem::take(&mut self.pending) {
             self.candidates
                 .get_mut(&candidate)
@@ -167,7 +229,7 @@ impl Central {
             self.evaluations += 1;
         }
         if self.remaining > 0 {
-            let (_, _, delta) = self.params();
+            let (_, _, delta) = Self::params(settings);
             let step = delta.min(self.remaining);
             self.remaining -= step;
             let list: Vec<(CandidateId, Stats)> = self
@@ -181,10 +243,10 @@ impl Central {
             }
             return;
         }
-        self.end_iteration();
+        self.end_iteration(settings);
     }
 
-    fn end_iteration(&mut self) {
+    fn end_iteration(&mut self, settings: &Settings) {
         // Personal bests: the new position replaces it only when its mean is
         // strictly higher.
         for m in &mut self.members {
@@ -214,11 +276,10 @@ impl Central {
         });
         let pbests: Vec<CandidateId> = beliefs.iter().map(|b| b.id).collect();
         self.candidates.retain(|id, _| pbests.contains(id));
-        if self.iteration + 1 >= self.settings.iterations {
+        if self.iteration + 1 >= settings.iterations {
             self.done = true;
             return;
         }
-        let s = Arc::clone(&self.settings);
         for p in 0..self.members.len() {
             let nbest = self
                 .ring
@@ -229,8 +290,8 @@ impl Central {
                 .expect("a neighbourhood contains its particle");
             let m = &mut self.members[p];
             m.motion.step(
-                &s.pso,
-                s.seed,
+                &settings.pso,
+                settings.seed,
                 p as u32,
                 self.iteration,
                 &beliefs[p].params,
@@ -246,6 +307,6 @@ impl Central {
             );
         }
         self.iteration += 1;
-        self.begin_iteration();
+        self.begin_iteration(settings);
     }
 }

@@ -3,8 +3,10 @@
 use std::sync::Arc;
 
 use protocol::{InvalidMessage, NeighbourUpdate, Validate};
+use serde::{Deserialize, Serialize};
 
 use super::central::Central;
+use super::checkpoint::{self, Inconsistent};
 use super::config::{Algorithm, ConfigError, OptimizerConfig};
 use super::particle::{Particle, Settings};
 use super::ring::Ring;
@@ -13,7 +15,7 @@ use super::{IterationRecord, Request, TellError, extend_merged};
 /// An update to send, with the particles it is for: the sender's ring
 /// neighbours that live in other groups (neighbours in the same group have
 /// already received it).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Outgoing {
     /// Destination particles, ascending.
     pub to: Vec<u32>,
@@ -37,7 +39,7 @@ pub enum DeliverError {
     Invalid { from: u32, error: InvalidMessage },
 }
 
-#[derive(Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 enum Kind {
     Particles {
         ring: Ring,
@@ -62,12 +64,20 @@ enum Kind {
 /// PSO ocbaC is centralised: robot 0's group holds the whole swarm (and the
 /// other robots' groups are empty), and its requests may be run by any
 /// robot.
-#[derive(Clone, Debug)]
+///
+/// A group is plain data between two calls: [`checkpoint`](Self::checkpoint)
+/// writes all of it (with the outbox not yet taken), and
+/// [`restore`](Self::restore) gives back a group that continues exactly as
+/// this one would. (The serde implementations are what the checkpoint
+/// encodes; deserialise through `restore`, which also checks the state.)
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Group {
     robot: usize,
     robots: usize,
     population: u32,
     dimension: usize,
+    /// The run's parameters, lent to the particles on every call.
+    settings: Settings,
     kind: Kind,
     history: Vec<IterationRecord>,
 }
@@ -108,21 +118,15 @@ impl Group {
             return Err(ConfigError::Robot { robot, robots });
         }
         let ring = Ring::new(config.pso.population, config.pso.neighbourhood_size)?;
-        let settings = Arc::new(Settings {
-            pso: config.pso.clone(),
-            algorithm: config.algorithm,
-            iterations: config.iterations(),
-            seed,
-        });
+        let settings = Settings::of(config, seed);
         let kind = match config.algorithm {
             Algorithm::OcbaC { .. } if robot == 0 => {
-                Kind::Central(Box::new(Central::new(settings, ring)))
+                Kind::Central(Box::new(Central::new(&settings, ring)))
             }
             Algorithm::OcbaC { .. } => Kind::Empty,
             _ => {
-                let particles: Vec<Particle> = (robot as u32..ring.population())
-                    .step_by(robots)
-                    .map(|p| Particle::new(p, ring.neighbours(p), Arc::clone(&settings)))
+                let particles: Vec<Particle> = Self::indexes(robot, robots, ring.population())
+                    .map(|p| Particle::new(p, ring.neighbours(p), &settings))
                     .collect();
                 if particles.is_empty() {
                     Kind::Empty
@@ -140,6 +144,7 @@ impl Group {
             robots,
             population: config.pso.population as u32,
             dimension: config.pso.dimension,
+            settings,
             kind,
             history: Vec::new(),
         };
@@ -151,6 +156,91 @@ impl Group {
     /// The robot this group belongs to.
     pub fn robot(&self) -> usize {
         self.robot
+    }
+
+    /// The number of robots the particles are split over.
+    pub fn robots(&self) -> usize {
+        self.robots
+    }
+
+    /// The parameters the group was built with, with N_i resolved.
+    pub(crate) fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The particles robot `robot` of `robots` owns: `p mod robots == robot`.
+    fn indexes(robot: usize, robots: usize, population: u32) -> impl Iterator<Item = u32> {
+        (robot as u64..population as u64).step_by(robots).map(|p| p as u32)
+    }
+
+    /// Checks the invariants the methods rely on, for a state that was not
+    /// built by [`new`](Self::new) and the calls since (a restored
+    /// checkpoint): what `new` would have built for these settings and robot,
+    /// and a consistent state in every machine.
+    pub(crate) fn check(&self) -> Result<(), Inconsistent> {
+        let s = &self.settings;
+        let config = OptimizerConfig::new(s.pso.clone(), s.algorithm);
+        config.validate().map_err(|e| Inconsistent::new(format!("its configuration is invalid: {e}")))?;
+        checkpoint::ensure(config.iterations() == s.iterations, || {
+            format!("{} iterations, the configuration says {}", s.iterations, config.iterations())
+        })?;
+        checkpoint::ensure(self.robots >= 1 && self.robot < self.robots, || {
+            format!("robot {} of {} robots", self.robot, self.robots)
+        })?;
+        checkpoint::ensure(
+            self.population as usize == s.pso.population && self.dimension == s.pso.dimension,
+            || format!("{} particles of {} parameters, the configuration says {} of {}", self.population, self.dimension, s.pso.population, s.pso.dimension),
+        )?;
+        let ring = Ring::new(s.pso.population, s.pso.neighbourhood_size)
+            .map_err(|e| Inconsistent::new(format!("its ring is invalid: {e}")))?;
+        let expected: Vec<u32> = match s.algorithm {
+            Algorithm::OcbaC { .. } => Vec::new(),
+            _ => Self::indexes(self.robot, self.robots, self.population).collect(),
+        };
+        match &self.kind {
+            Kind::Particles { ring: held, particles, outbox } => {
+                let indexes: Vec<u32> = particles.iter().map(Particle::index).collect();
+                checkpoint::ensure(!indexes.is_empty() && indexes == expected && *held == ring, || {
+                    format!("robot {} of {} holds particles {indexes:?}, expected {expected:?}", self.robot, self.robots)
+                })?;
+                for p in particles {
+                    p.check(s, &ring, self.history.len())?;
+                }
+                for out in outbox {
+                    checkpoint::ensure(
+                        indexes.contains(&out.update.from)
+                            && !out.to.is_empty()
+                            && out.to.iter().all(|&to| ring.are_neighbours(to, out.update.from))
+                            && out.update.validate().is_ok()
+                            && out.update.entries.iter().all(|e| e.params.len() == self.dimension),
+                        || format!("a bad outgoing update from particle {}", out.update.from),
+                    )?;
+                }
+            }
+            Kind::Central(c) => {
+                checkpoint::ensure(matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0, || {
+                    format!("robot {} holds the central machine of {}", self.robot, s.algorithm.kind())
+                })?;
+                c.check(s, &ring)?;
+                checkpoint::ensure(self.history == c.history(), || {
+                    format!("the group records {} iterations, its machine {}", self.history.len(), c.history().len())
+                })?;
+            }
+            Kind::Empty => {
+                let central = matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0;
+                checkpoint::ensure(expected.is_empty() && !central, || {
+                    format!("robot {} holds no particles, expected {expected:?}", self.robot)
+                })?;
+                checkpoint::ensure(self.history.is_empty(), || "a group without particles has a history".to_string())?;
+            }
+        }
+        checkpoint::ensure(
+            self.history.len() <= s.iterations as usize
+                && self.history.iter().enumerate().all(|(t, r)| {
+                    r.iteration as usize == t && r.best.params.len() == self.dimension && r.best.stats.validate().is_ok()
+                }),
+            || format!("a bad history of {} records", self.history.len()),
+        )
     }
 
     /// The robot that owns particle `particle` among `robots`.
@@ -199,11 +289,11 @@ impl Group {
                 particles
                     .get_mut(slot)
                     .ok_or(unknown)?
-                    .tell(key.index, fitness)?;
+                    .tell(&self.settings, key.index, fitness)?;
                 self.settle(vec![slot]);
             }
             Kind::Central(c) => {
-                c.tell(key, fitness)?;
+                c.tell(&self.settings, key, fitness)?;
                 self.settle(Vec::new());
             }
             Kind::Empty => return Err(unknown),
@@ -288,7 +378,7 @@ impl Group {
                 outbox,
             } => {
                 while let Some(slot) = touched.pop() {
-                    particles[slot].advance();
+                    particles[slot].advance(&self.settings);
                     for update in particles[slot].take_sent() {
                         let mut remote = Vec::new();
                         for to in ring.neighbours(update.from) {

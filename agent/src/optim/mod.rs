@@ -34,11 +34,13 @@
 //! neighbourhood), [`ocba`] (budget allocation, equations 11.2 and 11.3),
 //! [`budget`] (evaluation counts and times, equations 5.1 to 5.4), [`pso`]
 //! (particle motion, equations 3.7 and 3.8), [`candidate`] (statistics per
-//! contributor).
+//! contributor), [`checkpoint`] (a group's state as bytes, for crash
+//! recovery).
 
 pub mod budget;
 pub mod candidate;
 mod central;
+pub mod checkpoint;
 pub mod config;
 mod executor;
 mod group;
@@ -50,6 +52,7 @@ pub mod ring;
 use protocol::{CandidateId, SimRng, Stats};
 use serde::{Deserialize, Serialize};
 
+pub use checkpoint::CheckpointError;
 pub use config::{Algorithm, AlgorithmKind, ConfigError, OptimizerConfig, PsoConfig};
 pub use executor::{DeliveryOrder, Executor, Outcome, RunError, Stop};
 pub use group::{DeliverError, Group, Outgoing, build_groups};
@@ -131,6 +134,26 @@ pub struct IterationRecord {
     pub evaluations: u64,
     /// The best personal best, as the algorithm believes it.
     pub best: Belief,
+}
+
+impl IterationRecord {
+    /// The record as the protocol carries it.
+    pub fn to_entry(&self) -> protocol::HistoryEntry {
+        protocol::HistoryEntry {
+            iteration: self.iteration,
+            evaluations: self.evaluations,
+            best: protocol::BestCandidate { id: self.best.id, params: self.best.params.clone(), stats: self.best.stats },
+        }
+    }
+
+    /// The record a protocol entry describes.
+    pub fn from_entry(e: &protocol::HistoryEntry) -> Self {
+        IterationRecord {
+            iteration: e.iteration,
+            evaluations: e.evaluations,
+            best: Belief { id: e.best.id, params: e.best.params.clone(), stats: e.best.stats },
+        }
+    }
 }
 
 /// Merges per-group histories into the swarm's: record t exists once every

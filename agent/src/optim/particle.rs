@@ -27,23 +27,48 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use protocol::{CandidateId, NeighbourUpdate};
+use protocol::{CandidateId, NeighbourUpdate, Validate};
+use serde::{Deserialize, Serialize};
 
 use super::candidate::Candidate;
-use super::config::{Algorithm, PsoConfig};
+use super::checkpoint::{self, Inconsistent};
+use super::config::{Algorithm, OptimizerConfig, PsoConfig};
 use super::pso::Motion;
+use super::ring::Ring;
 use super::{EvalKey, IterationRecord, Request, TellError, better, ocba};
 
-/// What every machine of a run shares.
-#[derive(Clone, Debug)]
+/// What every machine of a run shares. The [`Group`](super::Group) owns the
+/// one copy and lends it to its particles (or to the central machine) on
+/// every call, so a checkpoint holds it once.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub(crate) struct Settings {
     pub pso: PsoConfig,
+    /// Serialised through a mirror type: the configuration's own serde form
+    /// is an internally tagged enum (for TOML), which bincode cannot read.
+    #[serde(with = "checkpoint::algorithm_by_variant")]
     pub algorithm: Algorithm,
     pub iterations: u32,
     pub seed: u64,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+impl Settings {
+    /// The settings of a run of `config` with `seed` (N_i resolved).
+    pub fn of(config: &OptimizerConfig, seed: u64) -> Self {
+        Self {
+            pso: config.pso.clone(),
+            algorithm: config.algorithm,
+            iterations: config.iterations(),
+            seed,
+        }
+    }
+}
+
+/// Updates held until their (iteration, phase) comes, by sender. The `Arc`s
+/// share one delivered update between the particles of a group; a checkpoint
+/// stores them by value (see [`checkpoint::updates_by_value`]).
+pub(crate) type Inbox = BTreeMap<(u32, u32), BTreeMap<u32, Arc<NeighbourUpdate>>>;
+
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 enum Stage {
     /// Some requests of the current phase are unanswered.
     Evaluating,
@@ -52,11 +77,13 @@ enum Stage {
     Done,
 }
 
-#[derive(Clone, Debug)]
+/// The whole state of a particle between two calls (all of it goes into a
+/// checkpoint). Its randomness is not state: every draw comes from a
+/// generator built from (seed, particle, iteration) when it is needed.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub(crate) struct Particle {
     index: u32,
     neighbours: Vec<u32>,
-    settings: Arc<Settings>,
     motion: Motion,
     position: CandidateId,
     pbest: Option<CandidateId>,
@@ -72,7 +99,11 @@ pub(crate) struct Particle {
     unanswered: usize,
     /// Requests of the current phase by index, with their answer once told.
     pending: BTreeMap<u64, (CandidateId, Option<f64>)>,
-    inbox: BTreeMap<(u32, u32), BTreeMap<u32, Arc<NeighbourUpdate>>>,
+    #[serde(with = "checkpoint::updates_by_value::inbox")]
+    inbox: Inbox,
+    /// Updates produced by the last call, until the group takes them (so
+    /// always empty between two calls to the group).
+    #[serde(with = "checkpoint::updates_by_value::list")]
     sent: Vec<Arc<NeighbourUpdate>>,
     next_index: u64,
     evaluations: u64,
@@ -81,7 +112,7 @@ pub(crate) struct Particle {
 }
 
 impl Particle {
-    pub fn new(index: u32, neighbours: Vec<u32>, settings: Arc<Settings>) -> Self {
+    pub fn new(index: u32, neighbours: Vec<u32>, settings: &Settings) -> Self {
         let motion = Motion::initial(&settings.pso, settings.seed, index);
         let position = CandidateId {
             particle: index,
@@ -92,7 +123,6 @@ impl Particle {
         let mut p = Self {
             index,
             neighbours,
-            settings,
             motion,
             position,
             pbest: None,
@@ -109,7 +139,7 @@ impl Particle {
             evaluations: 0,
             records: VecDeque::new(),
         };
-        p.begin_iteration();
+        p.begin_iteration(settings);
         p
     }
 
@@ -119,6 +149,96 @@ impl Particle {
 
     pub fn done(&self) -> bool {
         self.stage == Stage::Done
+    }
+
+    /// Checks the invariants the methods rely on (a restored checkpoint must
+    /// satisfy them, or the particle could panic or silently diverge).
+    /// `recorded`: how many iteration records the group has already taken.
+    pub fn check(&self, settings: &Settings, ring: &Ring, recorded: usize) -> Result<(), Inconsistent> {
+        let who = self.index;
+        let dimension = settings.pso.dimension;
+        let ocbad = matches!(settings.algorithm, Algorithm::OcbaD { .. });
+        checkpoint::ensure(self.neighbours == ring.neighbours(who), || {
+            format!("particle {who} has neighbours {:?}, the ring says {:?}", self.neighbours, ring.neighbours(who))
+        })?;
+        self.motion.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
+        checkpoint::ensure(self.iteration < settings.iterations, || {
+            format!("particle {who} is at iteration {} of {}", self.iteration, settings.iterations)
+        })?;
+        let position = CandidateId { particle: who, serial: self.iteration };
+        checkpoint::ensure(self.position == position, || {
+            format!("particle {who} at iteration {} has position {:?}", self.iteration, self.position)
+        })?;
+        for (id, c) in &self.table {
+            checkpoint::ensure(c.id == *id && (c.id.particle == who || self.neighbours.contains(&c.id.particle)), || {
+                format!("particle {who} holds candidate {:?} under {:?}", c.id, id)
+            })?;
+            c.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
+        }
+        checkpoint::ensure(self.table.contains_key(&self.position), || {
+            format!("particle {who} does not hold its position {:?}", self.position)
+        })?;
+        let needs_pbest = self.iteration > 0 || self.stage == Stage::Done || (self.stage == Stage::Waiting && !ocbad);
+        match self.pbest {
+            Some(pbest) => checkpoint::ensure(pbest.particle == who && self.table.contains_key(&pbest), || {
+                format!("particle {who} does not hold its personal best {pbest:?}")
+            })?,
+            None => checkpoint::ensure(!needs_pbest, || format!("particle {who} has no personal best"))?,
+        }
+        let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
+        let consistent = match self.stage {
+            Stage::Evaluating => open > 0 && open == self.unanswered,
+            Stage::Waiting | Stage::Done => self.pending.is_empty() && self.unanswered == 0,
+        };
+        checkpoint::ensure(consistent, || {
+            format!(
+                "particle {who} is {:?} with {} requests, {open} of them open, {} counted unanswered",
+                self.stage,
+                self.pending.len(),
+                self.unanswered
+            )
+        })?;
+        for (&index, (candidate, value)) in &self.pending {
+            checkpoint::ensure(
+                index < self.next_index && self.table.contains_key(candidate) && value.is_none_or(f64::is_finite),
+                || format!("particle {who} has a bad request {index} for {candidate:?}"),
+            )?;
+        }
+        let phases_ok = match settings.algorithm {
+            Algorithm::OcbaD { iteration_budget, initial_samples, .. } => {
+                self.remaining <= iteration_budget - initial_samples
+            }
+            _ => self.phase == 0 && self.remaining == 0,
+        };
+        checkpoint::ensure(phases_ok, || {
+            format!("particle {who} is in phase {} with {} samples left", self.phase, self.remaining)
+        })?;
+        for (&(iteration, phase), by_sender) in &self.inbox {
+            checkpoint::ensure(
+                (iteration, phase) >= (self.iteration, self.phase) && iteration <= self.iteration.saturating_add(1),
+                || format!("particle {who} at {}/{} holds updates of {iteration}/{phase}", self.iteration, self.phase),
+            )?;
+            for (&from, u) in by_sender {
+                checkpoint::ensure(
+                    u.from == from
+                        && (u.iteration, u.phase) == (iteration, phase)
+                        && self.neighbours.contains(&from)
+                        && u.validate().is_ok()
+                        && u.entries.iter().all(|e| e.params.len() == dimension),
+                    || format!("particle {who} holds a bad update from {from} for {iteration}/{phase}"),
+                )?;
+            }
+        }
+        checkpoint::ensure(self.sent.is_empty(), || {
+            format!("particle {who} has updates its group has not taken")
+        })?;
+        let finished = self.iteration as usize + usize::from(self.done());
+        checkpoint::ensure(
+            recorded + self.records.len() == finished
+                && self.records.iter().enumerate().all(|(k, r)| r.iteration as usize == recorded + k),
+            || format!("particle {who} has finished {finished} iterations, but {recorded} + {} are recorded", self.records.len()),
+        )?;
+        Ok(())
     }
 
     /// The oldest record of a finished iteration not taken yet.
@@ -146,7 +266,7 @@ impl Particle {
             })
     }
 
-    pub fn tell(&mut self, index: u64, fitness: f64) -> Result<(), TellError> {
+    pub fn tell(&mut self, settings: &Settings, index: u64, fitness: f64) -> Result<(), TellError> {
         if !fitness.is_finite() {
             return Err(TellError::NotFinite(fitness));
         }
@@ -166,7 +286,7 @@ impl Particle {
         slot.1 = Some(fitness);
         self.unanswered -= 1;
         if self.unanswered == 0 {
-            self.finish_phase();
+            self.finish_phase(settings);
         }
         Ok(())
     }
@@ -201,7 +321,7 @@ impl Particle {
 
     /// Processes the neighbours' updates of the current phase once all are
     /// in. Returns whether it did.
-    pub fn advance(&mut self) -> bool {
+    pub fn advance(&mut self, settings: &Settings) -> bool {
         if self.stage != Stage::Waiting {
             return false;
         }
@@ -217,8 +337,8 @@ impl Particle {
             .unwrap_or_default()
             .into_values()
             .collect();
-        match self.settings.algorithm {
-            Algorithm::OcbaD { delta, .. } => self.advance_ocbad(&updates, delta),
+        match settings.algorithm {
+            Algorithm::OcbaD { delta, .. } => self.advance_ocbad(settings, &updates, delta),
             _ => {
                 // The best personal best of the neighbourhood: own, or one a
                 // neighbour shared (its own candidate).
@@ -234,13 +354,13 @@ impl Particle {
                     }
                 }
                 let nbest = best_params.clone();
-                self.end_iteration(&nbest);
+                self.end_iteration(settings, &nbest);
             }
         }
         true
     }
 
-    fn advance_ocbad(&mut self, updates: &[Arc<NeighbourUpdate>], delta: u32) {
+    fn advance_ocbad(&mut self, settings: &Settings, updates: &[Arc<NeighbourUpdate>], delta: u32) {
         if self.phase == 0 {
             // The neighbourhood's candidates of this iteration are those the
             // neighbours announce as their own.
@@ -281,7 +401,7 @@ impl Particle {
             .map(Candidate::belief)
             .reduce(|a, b| if b.beats(&a) { b } else { a })
             .expect("own candidates are in the table");
-        self.end_iteration(&nbest.params);
+        self.end_iteration(settings, &nbest.params);
     }
 
     fn ask(&mut self, candidate: CandidateId, times: u32) {
@@ -292,10 +412,10 @@ impl Particle {
         }
     }
 
-    fn begin_iteration(&mut self) {
+    fn begin_iteration(&mut self, settings: &Settings) {
         self.phase = 0;
         self.stage = Stage::Evaluating;
-        match self.settings.algorithm {
+        match settings.algorithm {
             Algorithm::Std => self.ask(self.position, 1),
             Algorithm::Rep { evaluations } => self.ask(self.position, evaluations),
             Algorithm::Pbest => {
@@ -317,7 +437,7 @@ impl Particle {
     }
 
     /// All requests of the phase are answered: fold them, share, wait.
-    fn finish_phase(&mut self) {
+    fn finish_phase(&mut self, settings: &Settings) {
         for (_, (candidate, value)) in std::mem::take(&mut self.pending) {
             let value = value.expect("all answered");
             self.table
@@ -327,7 +447,7 @@ impl Particle {
             self.evaluations += 1;
         }
         let mut entries = Vec::new();
-        match self.settings.algorithm {
+        match settings.algorithm {
             Algorithm::OcbaD { .. } => {
                 for id in [Some(self.position), self.pbest].into_iter().flatten() {
                     entries.extend(self.table[&id].entries());
@@ -377,7 +497,7 @@ impl Particle {
     }
 
     /// Records the iteration and moves (equations 3.7 and 3.8).
-    fn end_iteration(&mut self, nbest: &[f64]) {
+    fn end_iteration(&mut self, settings: &Settings, nbest: &[f64]) {
         let pbest = self.pbest.expect("set by the first iteration");
         self.records.push_back(IterationRecord {
             iteration: self.iteration,
@@ -386,16 +506,15 @@ impl Particle {
         });
         // Only the personal best survives the iteration.
         self.table.retain(|&id, _| id == pbest);
-        if self.iteration + 1 >= self.settings.iterations {
+        if self.iteration + 1 >= settings.iterations {
             self.stage = Stage::Done;
             self.inbox.clear();
             return;
         }
         let pbest_params = self.table[&pbest].params.clone();
-        let s = &self.settings;
         self.motion.step(
-            &s.pso,
-            s.seed,
+            &settings.pso,
+            settings.seed,
             self.index,
             self.iteration,
             &pbest_params,
@@ -410,6 +529,6 @@ impl Particle {
             Candidate::new(self.position, self.motion.position.clone()),
         );
         self.iteration += 1;
-        self.begin_iteration();
+        self.begin_iteration(settings);
     }
 }

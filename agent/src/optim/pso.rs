@@ -3,11 +3,13 @@
 
 use protocol::{SimRng, Stream, rng_for};
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
+use super::checkpoint::{self, Inconsistent};
 use super::config::PsoConfig;
 
 /// A particle's position in the search space and its velocity.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Motion {
     pub position: Vec<f64>,
     pub velocity: Vec<f64>,
@@ -34,6 +36,16 @@ impl Motion {
             .map(|_| rng.random_range(-x..=x))
             .collect();
         Self { position, velocity }
+    }
+
+    /// Checks a restored motion: `dimension` finite components each.
+    pub(crate) fn check(&self, dimension: usize) -> Result<(), Inconsistent> {
+        checkpoint::ensure(
+            self.position.len() == dimension
+                && self.velocity.len() == dimension
+                && self.position.iter().chain(&self.velocity).all(|v| v.is_finite()),
+            || format!("motion of {} / {} components, expected {dimension} finite ones", self.position.len(), self.velocity.len()),
+        )
     }
 
     /// Moves the particle at the end of iteration `iteration`.

@@ -3,15 +3,35 @@
 //! (itself included). It depends only on the indexes, not on where particles
 //! are in the search space or where robots are in the arena.
 
+use serde::{Deserialize, Serialize};
+
 use super::config::{ConfigError, check_neighbourhood};
 
 /// Ring neighbourhood of size `size` (N_n, counting the particle itself) over
 /// `population` particles. Sizes of at least the population mean the whole
 /// swarm (chapter 12's N_n = 24 with 24 particles).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+///
+/// Deserialising goes through [`Ring::new`], so a stored ring is valid too.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(try_from = "RingParts")]
 pub struct Ring {
     population: u32,
     size: u32,
+}
+
+/// A ring as stored, before validation.
+#[derive(Deserialize)]
+struct RingParts {
+    population: u32,
+    size: u32,
+}
+
+impl TryFrom<RingParts> for Ring {
+    type Error = ConfigError;
+
+    fn try_from(parts: RingParts) -> Result<Self, ConfigError> {
+        Ring::new(parts.population as usize, parts.size as usize)
+    }
 }
 
 impl Ring {

@@ -1,0 +1,20 @@
+//! The `agent` process: one robot's learner (or the coordinator of a
+//! centralised algorithm) over Zenoh. See `agent::node` and
+//! `docs/protocol.md`.
+
+use clap::Parser;
+
+#[derive(Parser, Debug)]
+#[command(name = "agent", version, about = "The agent process of a swarm learning run: one robot's learner")]
+struct Cli {
+    #[command(flatten)]
+    args: agent::node::AgentArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    agent::node::main(Cli::parse().args)
+}

@@ -1,0 +1,383 @@
+//! The arena process: a thin shell that moves messages between Zenoh and an
+//! [`ArenaSession`]. It is the only module of this crate that touches the
+//! network or the clock; the round protocol it plays is in
+//! `docs/protocol.md`.
+//!
+//! The `arena` binary and `swarm arena` both call [`main`].
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::time::Duration;
+
+use fitness::{MetricConfig, MetricKind, Scope};
+use net::{Bus, Liveliness, Mode, Pub, Qos, ZenohArgs};
+use protocol::{KeySpace, Message, RobotId, RunEnd, WheelCommand};
+use serde::Deserialize;
+use tokio::time::Instant;
+
+use crate::session::{ArenaConfig, ArenaSession, Pacing};
+
+/// Command line of the arena process.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ArenaArgs {
+    /// The experiment file (the launcher writes the run's experiment.toml).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Expect a coordinator (centralised algorithms, homogeneous teams): the
+    /// run ends when its assignment says the swarm is done.
+    #[arg(long)]
+    pub coordinator: bool,
+    /// Override the experiment's pacing.
+    #[arg(long, value_enum)]
+    pub pacing: Option<PacingArg>,
+    /// How long a step waits for a robot's command before the robot is
+    /// treated as gone for the rest of the round, ms.
+    #[arg(long, default_value_t = 2_000)]
+    pub command_timeout_ms: u64,
+    /// How long the arena waits for every robot's agent to appear at start, ms.
+    #[arg(long, default_value_t = 60_000)]
+    pub join_timeout_ms: u64,
+    /// How long a round waits for the live agents' Ready (and the run for
+    /// reports and assignments) before going on without the silent ones, ms.
+    #[arg(long, default_value_t = 10_000)]
+    pub round_timeout_ms: u64,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PacingArg {
+    Lockstep,
+    RealTime,
+}
+
+/// The parts of an experiment file the arena reads (the rest is the agents').
+#[derive(Deserialize, Debug)]
+#[serde(rename_all = "kebab-case")]
+struct ArenaView {
+    name: String,
+    #[serde(default = "one")]
+    seed: u64,
+    robots: usize,
+    arena: ArenaConfig,
+    learning: LearningView,
+}
+
+fn one() -> u64 {
+    1
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(rename_all = "kebab-case")]
+struct LearningView {
+    metric: MetricKind,
+    #[serde(default)]
+    metric_config: MetricConfig,
+}
+
+/// Why the arena stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error("cannot read experiment file {path}: {reason}")]
+    Config { path: String, reason: String },
+    #[error(transparent)]
+    Net(#[from] net::NetError),
+    #[error(transparent)]
+    Arena(#[from] crate::ArenaError),
+    #[error("{0}")]
+    Metric(#[from] fitness::MetricError),
+    #[error("only {seen} of {expected} agents appeared within {ms} ms")]
+    JoinTimeout { seen: usize, expected: usize, ms: u64 },
+}
+
+/// Runs the arena until the run ends. Returns the rounds played.
+pub async fn serve(args: ArenaArgs) -> Result<u64, NodeError> {
+    let text = std::fs::read_to_string(&args.config)
+        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
+    let mut view: ArenaView = toml::from_str(&text)
+        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
+    if let Some(p) = args.pacing {
+        view.arena.pacing = match p {
+            PacingArg::Lockstep => Pacing::Lockstep,
+            PacingArg::RealTime => Pacing::RealTime,
+        };
+    }
+    let keys = KeySpace::new(&view.name)
+        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
+    let global = match view.learning.metric.scope() {
+        Scope::Global => Some(view.learning.metric.build_global(&view.learning.metric_config)?),
+        Scope::Local => None,
+    };
+    let mut session = ArenaSession::new(&view.arena, view.robots, view.seed, global)?;
+    let bus = Bus::open(&args.zenoh, Mode::Router, keys.clone()).await?;
+    let node = Node::declare(&bus, view.robots).await?;
+    let _token = bus.token(keys.alive_arena()).await?;
+    tracing::info!(experiment = %view.name, robots = view.robots, "arena up");
+    let rounds = node.run(&mut session, &args, view.robots, view.arena.pacing).await;
+    bus.close().await;
+    rounds
+}
+
+/// Subscriptions and publishers of the arena.
+struct Node {
+    keys: KeySpace,
+    ready: net::Sub,
+    commands: net::Sub,
+    reports: net::Sub,
+    assignments: net::Sub,
+    control: net::Sub,
+    live: net::LiveWatch,
+    round_start: Pub,
+    round_end: Pub,
+    run_end: Pub,
+    readings: Vec<Pub>,
+}
+
+/// What the arena knows about the agents between rounds.
+#[derive(Default)]
+struct Agents {
+    /// Robots whose agent's liveliness token is up.
+    alive: BTreeSet<RobotId>,
+    /// Ready messages received, by round.
+    ready: BTreeMap<u64, BTreeSet<RobotId>>,
+    /// Done flags of the reports received, by round.
+    reports: BTreeMap<u64, BTreeMap<RobotId, bool>>,
+    /// Done flags of the coordinator's assignments, by round.
+    assignment_done: BTreeMap<u64, bool>,
+    stop: bool,
+}
+
+impl Node {
+    async fn declare(bus: &Bus, robots: usize) -> Result<Node, NodeError> {
+        let keys = bus.keys().clone();
+        let mut readings = Vec::with_capacity(robots);
+        for r in 0..robots {
+            readings.push(bus.publisher(keys.reading(r as RobotId), Qos::Step).await?);
+        }
+        Ok(Node {
+            ready: bus.subscribe(keys.all_ready()).await?,
+            commands: bus.subscribe(keys.all_commands()).await?,
+            reports: bus.subscribe(keys.all_reports()).await?,
+            assignments: bus.subscribe(keys.assign()).await?,
+            control: bus.subscribe(keys.control()).await?,
+            live: bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?,
+            round_start: bus.publisher(keys.round_start(), Qos::Round).await?,
+            round_end: bus.publisher(keys.round_end(), Qos::Round).await?,
+            run_end: bus.publisher(keys.run_end(), Qos::Round).await?,
+            readings,
+            keys,
+        })
+    }
+
+    /// Takes in everything queued on the round-level keys.
+    fn drain(&self, agents: &mut Agents) -> Result<(), NodeError> {
+        while let Some(change) = self.live.try_next()? {
+            match change {
+                Liveliness::Alive(k) => {
+                    if let Some(r) = self.keys.robot_of(&k) {
+                        agents.alive.insert(r);
+                    }
+                }
+                Liveliness::Gone(k) => {
+                    if let Some(r) = self.keys.robot_of(&k) {
+                        tracing::warn!(robot = r, "agent gone");
+                        agents.alive.remove(&r);
+                    }
+                }
+            }
+        }
+        while let Some(m) = self.ready.try_recv()? {
+            if let Message::Ready(r) = m.message {
+                agents.ready.entry(r.round).or_default().insert(r.robot);
+            }
+        }
+        while let Some(m) = self.reports.try_recv()? {
+            if let Message::Report(r) = m.message {
+                agents.reports.entry(r.round).or_default().insert(r.robot, r.done);
+            }
+        }
+        while let Some(m) = self.assignments.try_recv()? {
+            if let Message::Assignment(a) = m.message {
+                agents.assignment_done.insert(a.round, a.done);
+            }
+        }
+        while let Some(m) = self.control.try_recv()? {
+            if let Message::Control(protocol::Control::Stop) = m.message {
+                agents.stop = true;
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits until `until(agents)` holds, the deadline passes, or a stop is
+    /// asked for; returns whether the condition held.
+    async fn wait(
+        &self,
+        agents: &mut Agents,
+        deadline: Instant,
+        mut until: impl FnMut(&Agents) -> bool,
+    ) -> Result<bool, NodeError> {
+        loop {
+            self.drain(agents)?;
+            if until(agents) {
+                return Ok(true);
+            }
+            if agents.stop || Instant::now() >= deadline {
+                return Ok(false);
+            }
+            tokio::time::sleep(Duration::from_micros(200)).await;
+        }
+    }
+
+    async fn run(
+        &self,
+        session: &mut ArenaSession,
+        args: &ArenaArgs,
+        robots: usize,
+        pacing: Pacing,
+    ) -> Result<u64, NodeError> {
+        let mut agents = Agents::default();
+        let join = Instant::now() + Duration::from_millis(args.join_timeout_ms);
+        if !self.wait(&mut agents, join, |a| a.alive.len() >= robots).await? {
+            if agents.stop {
+                return self.end(0, false).await;
+            }
+            return Err(NodeError::JoinTimeout { seen: agents.alive.len(), expected: robots, ms: args.join_timeout_ms });
+        }
+        let round_timeout = Duration::from_millis(args.round_timeout_ms);
+        let command_timeout = Duration::from_millis(args.command_timeout_ms);
+        let mut round = 0u64;
+        loop {
+            // Ready barrier: every live agent has chosen what it runs.
+            let deadline = Instant::now() + round_timeout;
+            self.wait(&mut agents, deadline, |a| {
+                let ready = a.ready.get(&round);
+                !a.alive.is_empty() && a.alive.iter().all(|r| ready.is_some_and(|s| s.contains(r)))
+            })
+            .await?;
+            if agents.stop {
+                return self.end(round, false).await;
+            }
+            let participants: Vec<RobotId> = agents
+                .ready
+                .remove(&round)
+                .unwrap_or_default()
+                .into_iter()
+                .filter(|r| agents.alive.contains(r))
+                .collect();
+            if participants.is_empty() {
+                tracing::warn!(round, "no agent is ready; waiting");
+                continue;
+            }
+            let start = session.start_round(round, &participants)?;
+            self.round_start.send(&Message::RoundStart(start)).await?;
+            self.play(session, &mut agents, pacing, command_timeout).await?;
+            let end = session.end_round();
+            let survivors = end.robots.clone();
+            self.round_end.send(&Message::RoundEnd(end)).await?;
+            agents.ready.retain(|&r, _| r > round);
+
+            // Is the run over?
+            let deadline = Instant::now() + round_timeout;
+            let done = if args.coordinator {
+                self.wait(&mut agents, deadline, |a| a.assignment_done.contains_key(&(round + 1))).await?;
+                agents.assignment_done.get(&(round + 1)).copied().unwrap_or(false)
+            } else {
+                self.wait(&mut agents, deadline, |a| {
+                    let got = a.reports.get(&round);
+                    survivors.iter().filter(|r| a.alive.contains(r)).all(|r| got.is_some_and(|g| g.contains_key(r)))
+                })
+                .await?;
+                let got = agents.reports.get(&round);
+                let live: Vec<_> = survivors.iter().filter(|r| agents.alive.contains(r)).collect();
+                !live.is_empty() && live.iter().all(|r| got.and_then(|g| g.get(r)).copied().unwrap_or(false))
+            };
+            agents.reports.retain(|&r, _| r > round);
+            agents.assignment_done.retain(|&r, _| r > round);
+            round += 1;
+            if done {
+                return self.end(round, true).await;
+            }
+            if agents.stop {
+                return self.end(round, false).await;
+            }
+        }
+    }
+
+    /// Plays the steps of the current round.
+    async fn play(
+        &self,
+        session: &mut ArenaSession,
+        agents: &mut Agents,
+        pacing: Pacing,
+        command_timeout: Duration,
+    ) -> Result<(), NodeError> {
+        let round = session.round().unwrap_or_default();
+        let period = Duration::from_secs_f64(session.config().step_seconds);
+        let t0 = Instant::now();
+        let mut commands: Vec<WheelCommand> = Vec::with_capacity(self.readings.len());
+        while !session.round_over() {
+            let step = session.step();
+            for reading in session.readings() {
+                self.readings[reading.robot as usize].send(&Message::Reading(reading.clone())).await?;
+            }
+            commands.clear();
+            let mut missing: BTreeSet<RobotId> = session.participants().iter().copied().collect();
+            let deadline = Instant::now() + command_timeout;
+            while !missing.is_empty() {
+                let left = deadline.saturating_duration_since(Instant::now());
+                let Some(m) = self.commands.recv(left).await? else {
+                    break;
+                };
+                if let Message::Command(c) = m.message {
+                    if c.round == round && c.step == step && missing.remove(&c.robot) {
+                        commands.push(c);
+                    }
+                }
+            }
+            for robot in missing {
+                tracing::warn!(robot, round, step, "no command before the deadline: robot stops for this round");
+                session.drop_robot(robot);
+            }
+            // A liveliness change mid-round (a killed agent) also stops its robot.
+            self.drain(agents)?;
+            let gone: Vec<RobotId> =
+                session.participants().iter().copied().filter(|r| !agents.alive.contains(r)).collect();
+            for robot in gone {
+                session.drop_robot(robot);
+            }
+            commands.sort_by_key(|c| c.robot);
+            session.apply(&commands);
+            if pacing == Pacing::RealTime {
+                tokio::time::sleep_until(t0 + period * (step + 1)).await;
+            }
+        }
+        Ok(())
+    }
+
+    async fn end(&self, rounds: u64, completed: bool) -> Result<u64, NodeError> {
+        tracing::info!(rounds, completed, "run over");
+        self.run_end.send(&Message::RunEnd(RunEnd { rounds, completed })).await?;
+        // Give the message time to leave before the session closes.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        Ok(rounds)
+    }
+}
+
+/// Entry point of the `arena` binary and of `swarm arena`.
+pub fn main(args: ArenaArgs) -> std::process::ExitCode {
+    let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(serve(args)) {
+        Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: arena: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
