@@ -16,6 +16,8 @@ use agent::controllers::Controller;
 use agent::controllers::fixed::{Braitenberg, Constant};
 use anyhow::{Context, bail};
 use arena::{Environment, NoiseConfig, RobotStatus, World, WorldConfig};
+use launch::engine::Observer;
+use launch::rundir::TraceWriter;
 
 /// Which fixed controller drives the robots.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,7 +53,7 @@ pub struct SimArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Write the trajectories to this CSV file: one row per robot and
-    /// control step (time, robot, true x, y, heading, the 9 normalised IR
+    /// control step (round, time, robot, true x, y, heading, the 9 normalised IR
     /// values, wheel speeds).
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -67,6 +69,11 @@ pub struct SimArgs {
     /// List the arena presets and exit.
     #[arg(long)]
     pub list_arenas: bool,
+    /// Run a learnt controller on every robot instead: a weights file
+    /// (`best.json` of a run directory) naming any thesis controller and
+    /// its parameters. Overrides --controller.
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<PathBuf>,
 }
 
 /// An arena given on the command line: a TOML file if the argument names
@@ -109,70 +116,74 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     }
     let mut world = World::new(config, args.seed)
         .with_context(|| format!("cannot build arena '{name}' with {robots} robots (seed {})", args.seed))?;
+    let weights = match &args.weights {
+        Some(path) => Some(launch::rundir::Weights::load(path).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
     let mut controllers: Vec<Box<dyn Controller>> = (0..robots)
-        .map(|_| -> Box<dyn Controller> {
-            match args.controller {
+        .map(|_| -> anyhow::Result<Box<dyn Controller>> {
+            if let Some(w) = &weights {
+                return Ok(w.controller.build(&w.params)?);
+            }
+            Ok(match args.controller {
                 ControllerKind::Braitenberg => Box::new(Braitenberg::default()),
                 ControllerKind::Constant => Box::new(Constant::new(args.left, args.right)),
-            }
+            })
         })
-        .collect();
+        .collect::<anyhow::Result<_>>()?;
     controllers.iter_mut().for_each(|c| c.reset());
+    let controller_name = match &weights {
+        Some(w) => format!("{} (weights {})", w.controller, args.weights.as_ref().expect("given").display()),
+        None => format!("{:?}", args.controller).to_lowercase(),
+    };
 
     let mut trace = match &args.trace {
         Some(path) => {
-            let mut w = csv::Writer::from_path(path)
-                .with_context(|| format!("cannot create trace file '{}'", path.display()))?;
-            let mut header = vec!["time".to_string(), "robot".into(), "x".into(), "y".into(), "heading".into()];
-            header.extend((0..protocol::IR_SENSORS).map(|k| format!("ir{k}")));
-            header.extend(["left".to_string(), "right".into()]);
-            w.write_record(&header)?;
-            Some(w)
+            let file =
+                std::fs::File::create(path).with_context(|| format!("cannot create trace file '{}'", path.display()))?;
+            Some(TraceWriter::new(std::io::BufWriter::new(file))?)
         }
         None => None,
     };
 
     let steps = (args.seconds / world.config().step_seconds).round().max(1.0) as u64;
     let started = Instant::now();
-    let mut rows = 0u64;
     let mut commands = vec![(0.0, 0.0); robots];
+    let mut wheel_commands = Vec::with_capacity(robots);
     for _ in 0..steps {
         let readings = world.sense_all();
-        let time = world.truth().time;
+        wheel_commands.clear();
         for (i, reading) in readings.iter().enumerate() {
-            let truth = world.truth().robots[i];
-            if truth.status != RobotStatus::Active {
-                commands[i] = (0.0, 0.0);
-                continue;
-            }
-            let speeds = controllers[i].step(reading);
+            let speeds = if world.truth().robots[i].status == RobotStatus::Active {
+                controllers[i].step(reading)
+            } else {
+                Default::default()
+            };
             commands[i] = (speeds.left, speeds.right);
-            if let Some(w) = trace.as_mut() {
-                let mut record = vec![
-                    time.to_string(),
-                    i.to_string(),
-                    truth.pose.x.to_string(),
-                    truth.pose.y.to_string(),
-                    truth.pose.theta.to_string(),
-                ];
-                record.extend(reading.ir.iter().map(|v| v.to_string()));
-                record.extend([speeds.left.to_string(), speeds.right.to_string()]);
-                w.write_record(&record)?;
-                rows += 1;
-            }
+            wheel_commands.push(protocol::WheelCommand {
+                robot: reading.robot,
+                round: 0,
+                step: reading.step,
+                left: speeds.left,
+                right: speeds.right,
+            });
+        }
+        if let Some(t) = trace.as_mut() {
+            t.step(world.truth(), &readings, &wheel_commands);
         }
         world.step(&commands);
     }
     let elapsed = started.elapsed().as_secs_f64();
-    if let Some(mut w) = trace {
-        w.flush().context("cannot write the trace file")?;
-    }
+    let rows = match trace {
+        Some(t) => t.finish().context("cannot write the trace file")?,
+        None => 0,
+    };
 
     let truth = world.truth();
     let simulated = truth.time;
     let collisions: u32 = truth.robots.iter().map(|r| r.collisions).sum();
     let contact_steps: u32 = truth.robots.iter().map(|r| r.contact_steps).sum();
-    println!("arena:      {name} ({robots} robots, seed {}, {:?} controller)", args.seed, args.controller);
+    println!("arena:      {name} ({robots} robots, seed {}, {controller_name} controller)", args.seed);
     println!("steps:      {steps} of {} s, {simulated:.2} s simulated", world.config().step_seconds);
     println!(
         "wall-clock: {:.3} s, {:.0}x real time",

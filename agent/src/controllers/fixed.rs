@@ -38,13 +38,17 @@ pub struct Braitenberg {
     /// uses the mirror image.
     pub left_weights: [f64; 9],
     pub bias: f64,
+    /// An obstacle straight ahead activates the two front sensors (ds3, ds4)
+    /// equally, and a mirror-symmetric vehicle would drive straight into it:
+    /// their sum turns the robot to the right with this gain.
+    pub front_turn: f64,
 }
 
 impl Default for Braitenberg {
     fn default() -> Self {
         // ds0 back-left .. ds8 back. Sensors on the right (ds4..ds6) slow the
         // left wheel; sensors on the left (ds1..ds3) speed it up.
-        Self { left_weights: [0.0, 0.8, 1.2, 1.6, -1.8, -1.4, -1.0, 0.0, 0.0], bias: 1.0 }
+        Self { left_weights: [0.0, 1.0, 2.0, 2.5, -3.0, -2.0, -1.0, 0.0, 0.0], bias: 0.8, front_turn: 2.0 }
     }
 }
 
@@ -65,6 +69,9 @@ impl Controller for Braitenberg {
             left += self.left_weights[k] * reading.ir[k];
             right += self.left_weights[mirror(k)] * reading.ir[k];
         }
+        let front = reading.ir[3] + reading.ir[4];
+        left += self.front_turn * front;
+        right -= self.front_turn * front;
         WheelSpeeds::new(left, right).clamped()
     }
 }
@@ -92,6 +99,12 @@ mod tests {
         ir[3] = 0.8;
         let s = b.step(&reading(ir));
         assert!(s.left > s.right, "{s:?}");
+        // Head-on (ds3 and ds4 alike): it still turns, instead of driving in.
+        let mut ir = [0.0; 9];
+        ir[3] = 0.7;
+        ir[4] = 0.7;
+        let s = b.step(&reading(ir));
+        assert!(s.left - s.right > 1.0, "{s:?}");
     }
 
     #[test]
