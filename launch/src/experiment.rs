@@ -171,8 +171,21 @@ impl Experiment {
 
     /// Evaluations and times of the run (equations 5.1 and 5.2, generalised
     /// to every algorithm).
+    ///
+    /// A homogeneous team evaluates one candidate per round with every robot
+    /// running it, so each evaluation is on the critical path and occupies
+    /// all N_rob robots for t_e.
     pub fn budget(&self) -> TimeBudget {
-        TimeBudget::of(&self.learning.optimizer(), self.robots, self.arena.evaluation_seconds)
+        let b = TimeBudget::of(&self.learning.optimizer(), self.robots, self.arena.evaluation_seconds);
+        match self.learning.team {
+            agent::session::Team::Heterogeneous => b,
+            agent::session::Team::Homogeneous => TimeBudget {
+                evaluations: b.evaluations,
+                sequential_evaluations: b.evaluations,
+                total_time: b.evaluations as f64 * self.arena.evaluation_seconds * self.robots as f64,
+                wall_clock_time: b.evaluations as f64 * self.arena.evaluation_seconds,
+            },
+        }
     }
 }
 
@@ -197,6 +210,14 @@ mod tests {
         let b = e.budget();
         assert_eq!(b.evaluations, 12_000);
         assert!((b.wall_clock_time / 3600.0 - 25.0).abs() < 1e-9, "{}", b.wall_clock_time);
+    }
+
+    #[test]
+    fn a_homogeneous_team_runs_one_evaluation_per_round() {
+        let e = Experiment::preset("table-9.1-homogeneous").unwrap();
+        let b = e.budget();
+        assert_eq!(b.sequential_evaluations, b.evaluations);
+        assert!((b.wall_clock_time - b.evaluations as f64 * 45.0).abs() < 1e-9);
     }
 
     #[test]

@@ -295,22 +295,27 @@ pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
     finish_run(&exp, &run, &outcome, &progress, "in-process", serde_json::Value::Null)
 }
 
-/// `swarm presets`.
+/// `swarm presets`: every shipped experiment with its derived totals:
+/// evaluations, total evaluation time (equation 5.1) and wall-clock time
+/// (equation 5.2), generalised to every algorithm.
 pub fn list_presets() -> anyhow::Result<()> {
-    println!("{:<24} {:>6} {:>6} {:>10} {:>10}  description", "preset", "robots", "algo", "evals", "t_wc (h)");
+    println!(
+        "{:<24} {:>6} {:>6} {:>8} {:>9} {:>8}  description",
+        "preset", "robots", "algo", "evals", "t_tot (h)", "t_wc (h)"
+    );
     for p in launch::PRESETS {
         let e = Experiment::preset(p.name)?;
         let b = e.budget();
         println!(
-            "{:<24} {:>6} {:>6} {:>10} {:>10.1}  {}",
+            "{:<24} {:>6} {:>6} {:>8} {:>9.1} {:>8.1}  {}",
             p.name,
             e.robots,
             e.learning.optimizer.algorithm.kind().to_string(),
             b.evaluations,
+            b.total_time / 3600.0,
             b.wall_clock_time / 3600.0,
             e.description
         );
-        println!("{:<24} total evaluation time (eq 5.1) {:.1} h, wall-clock (eq 5.2) {:.1} h", "", b.total_time / 3600.0, b.wall_clock_time / 3600.0);
     }
     Ok(())
 }
