@@ -304,6 +304,8 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
             continue;
         }
         session.start(&start)?;
+        let now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
+        let mut trace: Vec<String> = Vec::new();
         // The steps: answer every reading until the round ends.
         let end = loop {
             if let Some(end) = heard.ends.remove(&round) {
@@ -312,8 +314,12 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
             tokio::select! {
                 r = readings.recv(timeout) => match r? {
                     Some(Received { message: Message::Reading(reading), .. }) if reading.round == round => {
+                        let q0 = now();
                         let command = session.command(&reading);
+                        let q1 = now();
                         command_pub.send(&Message::Command(command)).await?;
+                        let q2 = now();
+                        trace.push(format!("TG {robot} {round} {} r={q0} c={q1} s={q2}", reading.step));
                     }
                     Some(_) => {}
                     None => {
@@ -333,6 +339,7 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
                 }
             }
         };
+        eprintln!("{}", trace.join("\n"));
         let Some(end) = end else {
             break heard.ending.unwrap_or(Ending::RunEnd);
         };

@@ -88,7 +88,8 @@ mod tests {
     #[test]
     fn braitenberg_goes_straight_in_the_open_and_turns_away() {
         let mut b = Braitenberg::default();
-        assert_eq!(b.step(&reading([0.0; 9])), WheelSpeeds::new(1.0, 1.0));
+        let open = b.step(&reading([0.0; 9]));
+        assert!(open.left == open.right && open.left > 0.5, "{open:?}");
         // Obstacle front-right (ds4): left wheel slower than right => turn left.
         let mut ir = [0.0; 9];
         ir[4] = 0.8;

@@ -107,31 +107,57 @@ impl Central {
         let n = settings.pso.population;
         let dimension = settings.pso.dimension;
         let (budget, initial, _) = Self::params(settings);
-        checkpoint::ensure(self.ring == *ring, || format!("ocbaC ring {:?}, expected {ring:?}", self.ring))?;
-        checkpoint::ensure(self.members.len() == n && self.next_index.len() == n, || {
-            format!("ocbaC holds {} members and {} request counters for {n} particles", self.members.len(), self.next_index.len())
+        checkpoint::ensure(self.ring == *ring, || {
+            format!("ocbaC ring {:?}, expected {ring:?}", self.ring)
         })?;
+        checkpoint::ensure(
+            self.members.len() == n && self.next_index.len() == n,
+            || {
+                format!(
+                    "ocbaC holds {} members and {} request counters for {n} particles",
+                    self.members.len(),
+                    self.next_index.len()
+                )
+            },
+        )?;
         checkpoint::ensure(self.iteration < settings.iterations, || {
-            format!("ocbaC is at iteration {} of {}", self.iteration, settings.iterations)
+            format!(
+                "ocbaC is at iteration {} of {}",
+                self.iteration, settings.iterations
+            )
         })?;
         checkpoint::ensure(self.remaining <= budget - initial * n as u32, || {
-            format!("ocbaC has {} samples left of an iteration budget of {budget}", self.remaining)
+            format!(
+                "ocbaC has {} samples left of an iteration budget of {budget}",
+                self.remaining
+            )
         })?;
         for (id, c) in &self.candidates {
             checkpoint::ensure(c.id == *id && (id.particle as usize) < n, || {
                 format!("ocbaC holds candidate {:?} under {id:?}", c.id)
             })?;
-            c.check(dimension).map_err(|e| e.context("ocbaC".to_string()))?;
+            c.check(dimension)
+                .map_err(|e| e.context("ocbaC".to_string()))?;
         }
         for (p, m) in self.members.iter().enumerate() {
-            m.motion.check(dimension).map_err(|e| e.context(format!("ocbaC particle {p}")))?;
-            let position = CandidateId { particle: p as u32, serial: self.iteration };
+            m.motion
+                .check(dimension)
+                .map_err(|e| e.context(format!("ocbaC particle {p}")))?;
+            let position = CandidateId {
+                particle: p as u32,
+                serial: self.iteration,
+            };
             let pbest_ok = match m.pbest {
                 Some(pbest) => pbest.particle == p as u32 && self.candidates.contains_key(&pbest),
                 None => self.iteration == 0 && !self.done,
             };
-            checkpoint::ensure(m.position == position && self.candidates.contains_key(&position) && pbest_ok, || {
-                format!("ocbaC particle {p} has a bad position {:?} or personal best {:?}", m.position, m.pbest)
+            // (Once done, only the personal bests are kept.)
+            let held = self.done || self.candidates.contains_key(&position);
+            checkpoint::ensure(m.position == position && held && pbest_ok, || {
+                format!(
+                    "ocbaC particle {p} has a bad position {:?} or personal best {:?}",
+                    m.position, m.pbest
+                )
             })?;
         }
         let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
@@ -141,23 +167,41 @@ impl Central {
             open > 0 && open == self.unanswered
         };
         checkpoint::ensure(consistent, || {
-            format!("ocbaC has {} requests, {open} of them open, {} counted unanswered", self.pending.len(), self.unanswered)
+            format!(
+                "ocbaC has {} requests, {open} of them open, {} counted unanswered",
+                self.pending.len(),
+                self.unanswered
+            )
         })?;
         for (key, (candidate, value)) in &self.pending {
             checkpoint::ensure(
-                self.next_index.get(key.particle as usize).is_some_and(|&next| key.index < next)
+                self.next_index
+                    .get(key.particle as usize)
+                    .is_some_and(|&next| key.index < next)
                     && self.candidates.contains_key(candidate)
                     && value.is_none_or(f64::is_finite),
-                || format!("ocbaC has a bad request {}/{} for {candidate:?}", key.particle, key.index),
+                || {
+                    format!(
+                        "ocbaC has a bad request {}/{} for {candidate:?}",
+                        key.particle, key.index
+                    )
+                },
             )?;
         }
         let finished = self.iteration as usize + usize::from(self.done);
         checkpoint::ensure(
             self.history.len() == finished
                 && self.history.iter().enumerate().all(|(t, r)| {
-                    r.iteration as usize == t && r.best.params.len() == dimension && r.best.stats.validate().is_ok()
+                    r.iteration as usize == t
+                        && r.best.params.len() == dimension
+                        && r.best.stats.validate().is_ok()
                 }),
-            || format!("ocbaC has finished {finished} iterations but records {}", self.history.len()),
+            || {
+                format!(
+                    "ocbaC has finished {finished} iterations but records {}",
+                    self.history.len()
+                )
+            },
         )
     }
 
@@ -176,7 +220,12 @@ impl Central {
             })
     }
 
-    pub fn tell(&mut self, settings: &Settings, key: EvalKey, fitness: f64) -> Result<(), TellError> {
+    pub fn tell(
+        &mut self,
+        settings: &Settings,
+        key: EvalKey,
+        fitness: f64,
+    ) -> Result<(), TellError> {
         if !fitness.is_finite() {
             return Err(TellError::NotFinite(fitness));
         }

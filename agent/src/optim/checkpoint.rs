@@ -68,11 +68,15 @@ pub enum CheckpointError {
     TooShort { len: usize },
     #[error("checkpoint starts with {found:?}, not the magic \"SWCK\"")]
     BadMagic { found: [u8; 4] },
-    #[error("checkpoint format version {found} is not supported (this build reads version {supported})")]
+    #[error(
+        "checkpoint format version {found} is not supported (this build reads version {supported})"
+    )]
     UnsupportedVersion { found: u16, supported: u16 },
     #[error("checkpoint body is {actual} bytes, its header says {declared} (torn or padded write)")]
     Length { declared: u64, actual: u64 },
-    #[error("checkpoint body hash {computed:#018x} does not match the stored {stored:#018x} (corrupted)")]
+    #[error(
+        "checkpoint body hash {computed:#018x} does not match the stored {stored:#018x} (corrupted)"
+    )]
     Checksum { stored: u64, computed: u64 },
     #[error("checkpoint body does not decode: {0}")]
     Decode(String),
@@ -80,7 +84,9 @@ pub enum CheckpointError {
     TrailingBytes { extra: usize },
     #[error("checkpoint holds an inconsistent state: {0}")]
     Inconsistent(String),
-    #[error("checkpoint is of robot {found_robot} of {found_robots}, expected robot {robot} of {robots}")]
+    #[error(
+        "checkpoint is of robot {found_robot} of {found_robots}, expected robot {robot} of {robots}"
+    )]
     WrongRobot {
         found_robot: usize,
         found_robots: usize,
@@ -97,7 +103,9 @@ pub enum CheckpointError {
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
     const PRIME: u64 = 0x0000_0100_0000_01b3;
-    bytes.iter().fold(OFFSET, |h, &b| (h ^ b as u64).wrapping_mul(PRIME))
+    bytes
+        .iter()
+        .fold(OFFSET, |h, &b| (h ^ b as u64).wrapping_mul(PRIME))
 }
 
 impl Group {
@@ -146,14 +154,17 @@ impl Group {
         if stored != computed {
             return Err(CheckpointError::Checksum { stored, computed });
         }
-        let (group, used): (Group, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| CheckpointError::Decode(e.to_string()))?;
+        let (group, used): (Group, usize) =
+            bincode::serde::decode_from_slice(body, bincode::config::standard())
+                .map_err(|e| CheckpointError::Decode(e.to_string()))?;
         if used != body.len() {
             return Err(CheckpointError::TrailingBytes {
                 extra: body.len() - used,
             });
         }
-        group.check().map_err(|e| CheckpointError::Inconsistent(e.0))?;
+        group
+            .check()
+            .map_err(|e| CheckpointError::Inconsistent(e.0))?;
         Ok(group)
     }
 
@@ -209,7 +220,11 @@ impl Inconsistent {
 
 /// `Ok` when `ok`, otherwise the inconsistency `what` describes.
 pub(crate) fn ensure(ok: bool, what: impl FnOnce() -> String) -> Result<(), Inconsistent> {
-    if ok { Ok(()) } else { Err(Inconsistent(what())) }
+    if ok {
+        Ok(())
+    } else {
+        Err(Inconsistent(what()))
+    }
 }
 
 /// Serde for [`Algorithm`] in a checkpoint. The configuration's own serde
@@ -238,7 +253,10 @@ pub(crate) mod algorithm_by_variant {
         },
     }
 
-    pub fn serialize<S: Serializer>(algorithm: &Algorithm, serializer: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer>(
+        algorithm: &Algorithm,
+        serializer: S,
+    ) -> Result<S::Ok, S::Error> {
         let variant = match *algorithm {
             Algorithm::Std => Variant::Std,
             Algorithm::Rep { evaluations } => Variant::Rep { evaluations },
@@ -312,10 +330,18 @@ pub(crate) mod updates_by_value {
         }
 
         pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Inbox, D::Error> {
-            let plain = BTreeMap::<(u32, u32), BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
+            let plain =
+                BTreeMap::<(u32, u32), BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
             Ok(plain
                 .into_iter()
-                .map(|(k, by)| (k, by.into_iter().map(|(from, u)| (from, Arc::new(u))).collect()))
+                .map(|(k, by)| {
+                    (
+                        k,
+                        by.into_iter()
+                            .map(|(from, u)| (from, Arc::new(u)))
+                            .collect(),
+                    )
+                })
                 .collect())
         }
     }
@@ -324,13 +350,21 @@ pub(crate) mod updates_by_value {
     pub mod list {
         use super::*;
 
-        pub fn serialize<S: Serializer>(list: &[Arc<NeighbourUpdate>], serializer: S) -> Result<S::Ok, S::Error> {
+        pub fn serialize<S: Serializer>(
+            list: &[Arc<NeighbourUpdate>],
+            serializer: S,
+        ) -> Result<S::Ok, S::Error> {
             let plain: Vec<&NeighbourUpdate> = list.iter().map(Arc::as_ref).collect();
             plain.serialize(serializer)
         }
 
-        pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<Arc<NeighbourUpdate>>, D::Error> {
-            Ok(Vec::<NeighbourUpdate>::deserialize(deserializer)?.into_iter().map(Arc::new).collect())
+        pub fn deserialize<'de, D: Deserializer<'de>>(
+            deserializer: D,
+        ) -> Result<Vec<Arc<NeighbourUpdate>>, D::Error> {
+            Ok(Vec::<NeighbourUpdate>::deserialize(deserializer)?
+                .into_iter()
+                .map(Arc::new)
+                .collect())
         }
     }
 }
@@ -362,8 +396,14 @@ mod tests {
         let body = &bytes[HEADER_LEN..];
         assert_eq!(&bytes[0..4], b"SWCK");
         assert_eq!(u16::from_le_bytes([bytes[4], bytes[5]]), FORMAT_VERSION);
-        assert_eq!(u64::from_le_bytes(bytes[6..14].try_into().unwrap()), body.len() as u64);
-        assert_eq!(u64::from_le_bytes(bytes[14..22].try_into().unwrap()), fnv1a64(body));
+        assert_eq!(
+            u64::from_le_bytes(bytes[6..14].try_into().unwrap()),
+            body.len() as u64
+        );
+        assert_eq!(
+            u64::from_le_bytes(bytes[14..22].try_into().unwrap()),
+            fnv1a64(body)
+        );
     }
 
     /// Pins the encoding of one small group of every algorithm. If this
@@ -373,11 +413,11 @@ mod tests {
     #[test]
     fn format_fingerprint() {
         let expected: [(AlgorithmKind, u64); 5] = [
-            (AlgorithmKind::Std, 0),
-            (AlgorithmKind::Rep, 0),
-            (AlgorithmKind::Pbest, 0),
-            (AlgorithmKind::OcbaC, 0),
-            (AlgorithmKind::OcbaD, 0),
+            (AlgorithmKind::Std, 0x8024a320614b7823),
+            (AlgorithmKind::Rep, 0x289a332ab807dd46),
+            (AlgorithmKind::Pbest, 0xf18e87dfc743c7eb),
+            (AlgorithmKind::OcbaC, 0xedf54950860b8073),
+            (AlgorithmKind::OcbaD, 0x6e03221efbfe316d),
         ];
         let found: Vec<(AlgorithmKind, u64)> = expected
             .iter()
@@ -401,7 +441,10 @@ mod tests {
                 (kind, fnv1a64(&group.checkpoint()))
             })
             .collect();
-        assert_eq!(FORMAT_VERSION, 1, "update the fingerprints with the version");
+        assert_eq!(
+            FORMAT_VERSION, 1,
+            "update the fingerprints with the version"
+        );
         assert_eq!(found, expected, "format version {FORMAT_VERSION}");
     }
 }

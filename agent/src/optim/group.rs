@@ -170,7 +170,9 @@ impl Group {
 
     /// The particles robot `robot` of `robots` owns: `p mod robots == robot`.
     fn indexes(robot: usize, robots: usize, population: u32) -> impl Iterator<Item = u32> {
-        (robot as u64..population as u64).step_by(robots).map(|p| p as u32)
+        (robot as u64..population as u64)
+            .step_by(robots)
+            .map(|p| p as u32)
     }
 
     /// Checks the invariants the methods rely on, for a state that was not
@@ -180,16 +182,27 @@ impl Group {
     pub(crate) fn check(&self) -> Result<(), Inconsistent> {
         let s = &self.settings;
         let config = OptimizerConfig::new(s.pso.clone(), s.algorithm);
-        config.validate().map_err(|e| Inconsistent::new(format!("its configuration is invalid: {e}")))?;
+        config
+            .validate()
+            .map_err(|e| Inconsistent::new(format!("its configuration is invalid: {e}")))?;
         checkpoint::ensure(config.iterations() == s.iterations, || {
-            format!("{} iterations, the configuration says {}", s.iterations, config.iterations())
+            format!(
+                "{} iterations, the configuration says {}",
+                s.iterations,
+                config.iterations()
+            )
         })?;
         checkpoint::ensure(self.robots >= 1 && self.robot < self.robots, || {
             format!("robot {} of {} robots", self.robot, self.robots)
         })?;
         checkpoint::ensure(
             self.population as usize == s.pso.population && self.dimension == s.pso.dimension,
-            || format!("{} particles of {} parameters, the configuration says {} of {}", self.population, self.dimension, s.pso.population, s.pso.dimension),
+            || {
+                format!(
+                    "{} particles of {} parameters, the configuration says {} of {}",
+                    self.population, self.dimension, s.pso.population, s.pso.dimension
+                )
+            },
         )?;
         let ring = Ring::new(s.pso.population, s.pso.neighbourhood_size)
             .map_err(|e| Inconsistent::new(format!("its ring is invalid: {e}")))?;
@@ -198,11 +211,21 @@ impl Group {
             _ => Self::indexes(self.robot, self.robots, self.population).collect(),
         };
         match &self.kind {
-            Kind::Particles { ring: held, particles, outbox } => {
+            Kind::Particles {
+                ring: held,
+                particles,
+                outbox,
+            } => {
                 let indexes: Vec<u32> = particles.iter().map(Particle::index).collect();
-                checkpoint::ensure(!indexes.is_empty() && indexes == expected && *held == ring, || {
-                    format!("robot {} of {} holds particles {indexes:?}, expected {expected:?}", self.robot, self.robots)
-                })?;
+                checkpoint::ensure(
+                    !indexes.is_empty() && indexes == expected && *held == ring,
+                    || {
+                        format!(
+                            "robot {} of {} holds particles {indexes:?}, expected {expected:?}",
+                            self.robot, self.robots
+                        )
+                    },
+                )?;
                 for p in particles {
                     p.check(s, &ring, self.history.len())?;
                 }
@@ -210,34 +233,58 @@ impl Group {
                     checkpoint::ensure(
                         indexes.contains(&out.update.from)
                             && !out.to.is_empty()
-                            && out.to.iter().all(|&to| ring.are_neighbours(to, out.update.from))
+                            && out.to.iter().all(|&to| {
+                                to < self.population && ring.are_neighbours(to, out.update.from)
+                            })
                             && out.update.validate().is_ok()
-                            && out.update.entries.iter().all(|e| e.params.len() == self.dimension),
+                            && out
+                                .update
+                                .entries
+                                .iter()
+                                .all(|e| e.params.len() == self.dimension),
                         || format!("a bad outgoing update from particle {}", out.update.from),
                     )?;
                 }
             }
             Kind::Central(c) => {
-                checkpoint::ensure(matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0, || {
-                    format!("robot {} holds the central machine of {}", self.robot, s.algorithm.kind())
-                })?;
+                checkpoint::ensure(
+                    matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0,
+                    || {
+                        format!(
+                            "robot {} holds the central machine of {}",
+                            self.robot,
+                            s.algorithm.kind()
+                        )
+                    },
+                )?;
                 c.check(s, &ring)?;
                 checkpoint::ensure(self.history == c.history(), || {
-                    format!("the group records {} iterations, its machine {}", self.history.len(), c.history().len())
+                    format!(
+                        "the group records {} iterations, its machine {}",
+                        self.history.len(),
+                        c.history().len()
+                    )
                 })?;
             }
             Kind::Empty => {
                 let central = matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0;
                 checkpoint::ensure(expected.is_empty() && !central, || {
-                    format!("robot {} holds no particles, expected {expected:?}", self.robot)
+                    format!(
+                        "robot {} holds no particles, expected {expected:?}",
+                        self.robot
+                    )
                 })?;
-                checkpoint::ensure(self.history.is_empty(), || "a group without particles has a history".to_string())?;
+                checkpoint::ensure(self.history.is_empty(), || {
+                    "a group without particles has a history".to_string()
+                })?;
             }
         }
         checkpoint::ensure(
             self.history.len() <= s.iterations as usize
                 && self.history.iter().enumerate().all(|(t, r)| {
-                    r.iteration as usize == t && r.best.params.len() == self.dimension && r.best.stats.validate().is_ok()
+                    r.iteration as usize == t
+                        && r.best.params.len() == self.dimension
+                        && r.best.stats.validate().is_ok()
                 }),
             || format!("a bad history of {} records", self.history.len()),
         )

@@ -154,36 +154,70 @@ impl Particle {
     /// Checks the invariants the methods rely on (a restored checkpoint must
     /// satisfy them, or the particle could panic or silently diverge).
     /// `recorded`: how many iteration records the group has already taken.
-    pub fn check(&self, settings: &Settings, ring: &Ring, recorded: usize) -> Result<(), Inconsistent> {
+    pub fn check(
+        &self,
+        settings: &Settings,
+        ring: &Ring,
+        recorded: usize,
+    ) -> Result<(), Inconsistent> {
         let who = self.index;
         let dimension = settings.pso.dimension;
         let ocbad = matches!(settings.algorithm, Algorithm::OcbaD { .. });
         checkpoint::ensure(self.neighbours == ring.neighbours(who), || {
-            format!("particle {who} has neighbours {:?}, the ring says {:?}", self.neighbours, ring.neighbours(who))
+            format!(
+                "particle {who} has neighbours {:?}, the ring says {:?}",
+                self.neighbours,
+                ring.neighbours(who)
+            )
         })?;
-        self.motion.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
+        self.motion
+            .check(dimension)
+            .map_err(|e| e.context(format!("particle {who}")))?;
         checkpoint::ensure(self.iteration < settings.iterations, || {
-            format!("particle {who} is at iteration {} of {}", self.iteration, settings.iterations)
+            format!(
+                "particle {who} is at iteration {} of {}",
+                self.iteration, settings.iterations
+            )
         })?;
-        let position = CandidateId { particle: who, serial: self.iteration };
+        let position = CandidateId {
+            particle: who,
+            serial: self.iteration,
+        };
         checkpoint::ensure(self.position == position, || {
-            format!("particle {who} at iteration {} has position {:?}", self.iteration, self.position)
+            format!(
+                "particle {who} at iteration {} has position {:?}",
+                self.iteration, self.position
+            )
         })?;
         for (id, c) in &self.table {
-            checkpoint::ensure(c.id == *id && (c.id.particle == who || self.neighbours.contains(&c.id.particle)), || {
-                format!("particle {who} holds candidate {:?} under {:?}", c.id, id)
-            })?;
-            c.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
+            checkpoint::ensure(
+                c.id == *id && (c.id.particle == who || self.neighbours.contains(&c.id.particle)),
+                || format!("particle {who} holds candidate {:?} under {:?}", c.id, id),
+            )?;
+            c.check(dimension)
+                .map_err(|e| e.context(format!("particle {who}")))?;
         }
-        checkpoint::ensure(self.table.contains_key(&self.position), || {
-            format!("particle {who} does not hold its position {:?}", self.position)
-        })?;
-        let needs_pbest = self.iteration > 0 || self.stage == Stage::Done || (self.stage == Stage::Waiting && !ocbad);
+        // (Once done, only the personal best is kept.)
+        checkpoint::ensure(
+            self.done() || self.table.contains_key(&self.position),
+            || {
+                format!(
+                    "particle {who} does not hold its position {:?}",
+                    self.position
+                )
+            },
+        )?;
+        let needs_pbest = self.iteration > 0
+            || self.stage == Stage::Done
+            || (self.stage == Stage::Waiting && !ocbad);
         match self.pbest {
-            Some(pbest) => checkpoint::ensure(pbest.particle == who && self.table.contains_key(&pbest), || {
-                format!("particle {who} does not hold its personal best {pbest:?}")
+            Some(pbest) => checkpoint::ensure(
+                pbest.particle == who && self.table.contains_key(&pbest),
+                || format!("particle {who} does not hold its personal best {pbest:?}"),
+            )?,
+            None => checkpoint::ensure(!needs_pbest, || {
+                format!("particle {who} has no personal best")
             })?,
-            None => checkpoint::ensure(!needs_pbest, || format!("particle {who} has no personal best"))?,
         }
         let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
         let consistent = match self.stage {
@@ -200,23 +234,36 @@ impl Particle {
         })?;
         for (&index, (candidate, value)) in &self.pending {
             checkpoint::ensure(
-                index < self.next_index && self.table.contains_key(candidate) && value.is_none_or(f64::is_finite),
+                index < self.next_index
+                    && self.table.contains_key(candidate)
+                    && value.is_none_or(f64::is_finite),
                 || format!("particle {who} has a bad request {index} for {candidate:?}"),
             )?;
         }
         let phases_ok = match settings.algorithm {
-            Algorithm::OcbaD { iteration_budget, initial_samples, .. } => {
-                self.remaining <= iteration_budget - initial_samples
-            }
+            Algorithm::OcbaD {
+                iteration_budget,
+                initial_samples,
+                ..
+            } => self.remaining <= iteration_budget - initial_samples,
             _ => self.phase == 0 && self.remaining == 0,
         };
         checkpoint::ensure(phases_ok, || {
-            format!("particle {who} is in phase {} with {} samples left", self.phase, self.remaining)
+            format!(
+                "particle {who} is in phase {} with {} samples left",
+                self.phase, self.remaining
+            )
         })?;
         for (&(iteration, phase), by_sender) in &self.inbox {
             checkpoint::ensure(
-                (iteration, phase) >= (self.iteration, self.phase) && iteration <= self.iteration.saturating_add(1),
-                || format!("particle {who} at {}/{} holds updates of {iteration}/{phase}", self.iteration, self.phase),
+                (iteration, phase) >= (self.iteration, self.phase)
+                    && iteration <= self.iteration.saturating_add(1),
+                || {
+                    format!(
+                        "particle {who} at {}/{} holds updates of {iteration}/{phase}",
+                        self.iteration, self.phase
+                    )
+                },
             )?;
             for (&from, u) in by_sender {
                 checkpoint::ensure(
@@ -225,7 +272,11 @@ impl Particle {
                         && self.neighbours.contains(&from)
                         && u.validate().is_ok()
                         && u.entries.iter().all(|e| e.params.len() == dimension),
-                    || format!("particle {who} holds a bad update from {from} for {iteration}/{phase}"),
+                    || {
+                        format!(
+                            "particle {who} holds a bad update from {from} for {iteration}/{phase}"
+                        )
+                    },
                 )?;
             }
         }
@@ -235,8 +286,17 @@ impl Particle {
         let finished = self.iteration as usize + usize::from(self.done());
         checkpoint::ensure(
             recorded + self.records.len() == finished
-                && self.records.iter().enumerate().all(|(k, r)| r.iteration as usize == recorded + k),
-            || format!("particle {who} has finished {finished} iterations, but {recorded} + {} are recorded", self.records.len()),
+                && self
+                    .records
+                    .iter()
+                    .enumerate()
+                    .all(|(k, r)| r.iteration as usize == recorded + k),
+            || {
+                format!(
+                    "particle {who} has finished {finished} iterations, but {recorded} + {} are recorded",
+                    self.records.len()
+                )
+            },
         )?;
         Ok(())
     }

@@ -43,8 +43,18 @@ impl Motion {
         checkpoint::ensure(
             self.position.len() == dimension
                 && self.velocity.len() == dimension
-                && self.position.iter().chain(&self.velocity).all(|v| v.is_finite()),
-            || format!("motion of {} / {} components, expected {dimension} finite ones", self.position.len(), self.velocity.len()),
+                && self
+                    .position
+                    .iter()
+                    .chain(&self.velocity)
+                    .all(|v| v.is_finite()),
+            || {
+                format!(
+                    "motion of {} / {} components, expected {dimension} finite ones",
+                    self.position.len(),
+                    self.velocity.len()
+                )
+            },
         )
     }
 
