@@ -89,7 +89,10 @@ pub async fn serve(args: AgentArgs) -> Result<Ending, NodeError> {
     let view = read_view(&args.config)?;
     let keys = KeySpace::new(&view.name)
         .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
-    let bus = Bus::open(&args.zenoh, Mode::Client, keys.clone()).await?;
+    // Without a router there is no arena either: give up on both together.
+    let mut zenoh = args.zenoh.clone();
+    zenoh.connect_timeout_ms = zenoh.connect_timeout_ms.min(args.give_up_ms);
+    let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await?;
     let ending = if args.coordinator {
         let coordinator = Coordinator::new(view.seed, &view.learning)?;
         run_coordinator(&bus, coordinator, view.robots, &args).await
@@ -304,9 +307,8 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
             continue;
         }
         session.start(&start)?;
-        let now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
-        let mut trace: Vec<String> = Vec::new();
         // The steps: answer every reading until the round ends.
+        let mut last_heard = Instant::now();
         let end = loop {
             if let Some(end) = heard.ends.remove(&round) {
                 break Some(end);
@@ -314,12 +316,9 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
             tokio::select! {
                 r = readings.recv(timeout) => match r? {
                     Some(Received { message: Message::Reading(reading), .. }) if reading.round == round => {
-                        let q0 = now();
+                        last_heard = Instant::now();
                         let command = session.command(&reading);
-                        let q1 = now();
                         command_pub.send(&Message::Command(command)).await?;
-                        let q2 = now();
-                        trace.push(format!("TG {robot} {round} {} r={q0} c={q1} s={q2}", reading.step));
                     }
                     Some(_) => {}
                     None => {
@@ -327,6 +326,9 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
                             break None;
                         }
                         tracing::warn!(robot, round, "no reading for {timeout:?}");
+                        if last_heard.elapsed() >= give_up {
+                            return Err(NodeError::GaveUp { robot: who, what: "reading", ms: args.give_up_ms });
+                        }
                     }
                 },
                 m = inbox.next(timeout) => {
@@ -339,13 +341,11 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
                 }
             }
         };
-        eprintln!("{}", trace.join("\n"));
         let Some(end) = end else {
             break heard.ending.unwrap_or(Ending::RunEnd);
         };
         let report = session.finish(&end)?;
         report_pub.send(&Message::Report(report)).await?;
-        progress_pub.send(&Message::Progress(session.progress(round))).await?;
 
         // Neighbours' reports of this round, from those that took part and live.
         let expected: Vec<RobotId> =
@@ -360,6 +360,9 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
                 session.receive(report)?;
             }
         }
+        // After the neighbours' updates: an iteration that they completed
+        // shows in this progress.
+        progress_pub.send(&Message::Progress(session.progress(round))).await?;
         if !got {
             break heard.ending.unwrap_or(Ending::RunEnd);
         }

@@ -275,7 +275,7 @@ impl AgentSession {
             },
         };
         self.prepared = Some((round, job));
-        Ok(Ready { robot: self.robot, round })
+        Ok(Ready { robot: self.robot, round, done: self.done() })
     }
 
     /// The arena started a round: build the controller for the prepared job.

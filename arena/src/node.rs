@@ -86,6 +86,8 @@ pub enum NodeError {
     Arena(#[from] crate::ArenaError),
     #[error("{0}")]
     Metric(#[from] fitness::MetricError),
+    #[error("every agent is gone, and none came back within {ms} ms")]
+    AllGone { ms: u64 },
     #[error("only {seen} of {expected} agents appeared within {ms} ms")]
     JoinTimeout { seen: usize, expected: usize, ms: u64 },
 }
@@ -123,7 +125,6 @@ struct Node {
     keys: KeySpace,
     ready: net::Sub,
     commands: net::Sub,
-    reports: net::Sub,
     assignments: net::Sub,
     control: net::Sub,
     live: net::LiveWatch,
@@ -138,10 +139,8 @@ struct Node {
 struct Agents {
     /// Robots whose agent's liveliness token is up.
     alive: BTreeSet<RobotId>,
-    /// Ready messages received, by round.
-    ready: BTreeMap<u64, BTreeSet<RobotId>>,
-    /// Done flags of the reports received, by round.
-    reports: BTreeMap<u64, BTreeMap<RobotId, bool>>,
+    /// Ready messages received, by round, with the agents' done flags.
+    ready: BTreeMap<u64, BTreeMap<RobotId, bool>>,
     /// Done flags of the coordinator's assignments, by round.
     assignment_done: BTreeMap<u64, bool>,
     stop: bool,
@@ -157,7 +156,6 @@ impl Node {
         Ok(Node {
             ready: bus.subscribe(keys.all_ready()).await?,
             commands: bus.subscribe(keys.all_commands()).await?,
-            reports: bus.subscribe(keys.all_reports()).await?,
             assignments: bus.subscribe(keys.assign()).await?,
             control: bus.subscribe(keys.control()).await?,
             live: bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?,
@@ -188,12 +186,7 @@ impl Node {
         }
         while let Some(m) = self.ready.try_recv()? {
             if let Message::Ready(r) = m.message {
-                agents.ready.entry(r.round).or_default().insert(r.robot);
-            }
-        }
-        while let Some(m) = self.reports.try_recv()? {
-            if let Message::Report(r) = m.message {
-                agents.reports.entry(r.round).or_default().insert(r.robot, r.done);
+                agents.ready.entry(r.round).or_default().insert(r.robot, r.done);
             }
         }
         while let Some(m) = self.assignments.try_recv()? {
@@ -245,6 +238,10 @@ impl Node {
             return Err(NodeError::JoinTimeout { seen: agents.alive.len(), expected: robots, ms: args.join_timeout_ms });
         }
         let round_timeout = Duration::from_millis(args.round_timeout_ms);
+        let join_timeout = Duration::from_millis(args.join_timeout_ms);
+        // Since when no agent at all has been alive (the run ends after the
+        // join timeout: nobody is left to learn).
+        let mut gone_since: Option<Instant> = None;
         let command_timeout = Duration::from_millis(args.command_timeout_ms);
         let mut round = 0u64;
         loop {
@@ -252,51 +249,53 @@ impl Node {
             let deadline = Instant::now() + round_timeout;
             self.wait(&mut agents, deadline, |a| {
                 let ready = a.ready.get(&round);
-                !a.alive.is_empty() && a.alive.iter().all(|r| ready.is_some_and(|s| s.contains(r)))
+                !a.alive.is_empty() && a.alive.iter().all(|r| ready.is_some_and(|s| s.contains_key(r)))
             })
             .await?;
             if agents.stop {
                 return self.end(round, false).await;
             }
-            let participants: Vec<RobotId> = agents
+            let ready: BTreeMap<RobotId, bool> = agents
                 .ready
                 .remove(&round)
                 .unwrap_or_default()
                 .into_iter()
-                .filter(|r| agents.alive.contains(r))
+                .filter(|(r, _)| agents.alive.contains(r))
                 .collect();
-            if participants.is_empty() {
+            if ready.is_empty() {
+                if agents.alive.is_empty() {
+                    if gone_since.get_or_insert_with(Instant::now).elapsed() >= join_timeout {
+                        self.end(round, false).await?;
+                        return Err(NodeError::AllGone { ms: args.join_timeout_ms });
+                    }
+                } else {
+                    gone_since = None;
+                }
                 tracing::warn!(round, "no agent is ready; waiting");
                 continue;
             }
+            gone_since = None;
+            // The run is over when every learner is done (the in-process
+            // engine's `while !swarm.done()`), or the coordinator says so.
+            if !args.coordinator && ready.values().all(|&done| done) {
+                return self.end(round, true).await;
+            }
+            let participants: Vec<RobotId> = ready.into_keys().collect();
             let start = session.start_round(round, &participants)?;
             self.round_start.send(&Message::RoundStart(start)).await?;
             self.play(session, &mut agents, pacing, command_timeout).await?;
             let end = session.end_round();
-            let survivors = end.robots.clone();
             self.round_end.send(&Message::RoundEnd(end)).await?;
             agents.ready.retain(|&r, _| r > round);
-
-            // Is the run over?
-            let deadline = Instant::now() + round_timeout;
-            let done = if args.coordinator {
-                self.wait(&mut agents, deadline, |a| a.assignment_done.contains_key(&(round + 1))).await?;
-                agents.assignment_done.get(&(round + 1)).copied().unwrap_or(false)
-            } else {
-                self.wait(&mut agents, deadline, |a| {
-                    let got = a.reports.get(&round);
-                    survivors.iter().filter(|r| a.alive.contains(r)).all(|r| got.is_some_and(|g| g.contains_key(r)))
-                })
-                .await?;
-                let got = agents.reports.get(&round);
-                let live: Vec<_> = survivors.iter().filter(|r| agents.alive.contains(r)).collect();
-                !live.is_empty() && live.iter().all(|r| got.and_then(|g| g.get(r)).copied().unwrap_or(false))
-            };
-            agents.reports.retain(|&r, _| r > round);
-            agents.assignment_done.retain(|&r, _| r > round);
             round += 1;
-            if done {
-                return self.end(round, true).await;
+            if args.coordinator {
+                let deadline = Instant::now() + round_timeout;
+                self.wait(&mut agents, deadline, |a| a.assignment_done.contains_key(&round)).await?;
+                let done = agents.assignment_done.get(&round).copied().unwrap_or(false);
+                agents.assignment_done.retain(|&r, _| r >= round);
+                if done {
+                    return self.end(round, true).await;
+                }
             }
             if agents.stop {
                 return self.end(round, false).await;

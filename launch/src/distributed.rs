@@ -11,6 +11,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use agent::session::swarm_history;
@@ -37,12 +38,23 @@ pub struct Spawned {
 
 /// Resident set size of a process, kB (Linux `/proc`; 0 elsewhere).
 pub fn rss_kb(pid: u32) -> u64 {
+    status_kb(pid, "VmRSS:")
+}
+
+/// Peak resident set size of a process since it started (its high-water
+/// mark), kB (Linux `/proc`; 0 elsewhere). Unlike sampling [`rss_kb`], it
+/// misses no short-lived peak.
+pub fn peak_rss_kb(pid: u32) -> u64 {
+    status_kb(pid, "VmHWM:")
+}
+
+fn status_kb(pid: u32, field: &str) -> u64 {
     let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
         return 0;
     };
     status
         .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .find_map(|l| l.strip_prefix(field))
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or(0)
@@ -81,8 +93,11 @@ pub struct System {
 }
 
 impl System {
-    /// Starts the arena, then every agent and the coordinator.
-    pub fn start(exp: &Experiment, run_dir: &Path, port: u16, arena_extra: &[String]) -> anyhow::Result<System> {
+    /// Starts the arena alone; [`start_learners`](Self::start_learners)
+    /// starts the rest. In between, the launcher can connect and subscribe
+    /// before the run can begin (a short run could otherwise end before the
+    /// launcher hears anything).
+    pub fn start_arena(exp: &Experiment, run_dir: &Path, port: u16, arena_extra: &[String]) -> anyhow::Result<System> {
         let exe = std::env::current_exe().context("cannot find the swarm executable")?;
         let config = run_dir.join("experiment.toml");
         let logs = run_dir.join("logs");
@@ -94,17 +109,43 @@ impl System {
         }
         extra.extend(arena_extra.iter().cloned());
         let arena = spawn(role_command(&exe, "arena", &config, &extra, &logs.join("arena.log"))?, "arena".into())?;
-        let mut system =
-            System { arena, agents: BTreeMap::new(), coordinator: None, endpoint, exe, config, logs };
+        Ok(System { arena, agents: BTreeMap::new(), coordinator: None, endpoint, exe, config, logs })
+    }
+
+    /// Starts every robot's agent and the coordinator, if the experiment has one.
+    pub fn start_learners(&mut self, exp: &Experiment) -> anyhow::Result<()> {
         for r in 0..exp.robots as RobotId {
-            system.start_agent(r)?;
+            self.start_agent(r)?;
         }
         if exp.learning.needs_coordinator() {
-            let extra = vec!["--coordinator".to_string(), "--connect".into(), system.endpoint.clone()];
-            let cmd = role_command(&system.exe, "agent", &system.config, &extra, &system.logs.join("coordinator.log"))?;
-            system.coordinator = Some(spawn(cmd, "coordinator".into())?);
+            let extra = vec!["--coordinator".to_string(), "--connect".into(), self.endpoint.clone()];
+            let cmd = role_command(&self.exe, "agent", &self.config, &extra, &self.logs.join("coordinator.log"))?;
+            self.coordinator = Some(spawn(cmd, "coordinator".into())?);
         }
-        Ok(system)
+        Ok(())
+    }
+
+    /// Waits until the arena accepts connections on `port` (so that clients
+    /// connect at their first attempt instead of retrying a second later),
+    /// failing if the arena exits or `timeout` passes.
+    pub async fn wait_for_arena(&mut self, port: u16, timeout: Duration) -> anyhow::Result<()> {
+        let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+        let deadline = Instant::now() + timeout;
+        loop {
+            if std::net::TcpStream::connect_timeout(&address, Duration::from_millis(50)).is_ok() {
+                return Ok(());
+            }
+            if let Some(failure) = self.failed() {
+                bail!("{failure}; see the logs in {}", self.logs.display());
+            }
+            if Instant::now() >= deadline {
+                bail!(
+                    "the arena did not listen on {address} within {timeout:?}; see the logs in {}",
+                    self.logs.display()
+                );
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
     }
 
     /// Starts (or restarts) robot `r`'s agent.
@@ -123,7 +164,7 @@ impl System {
     /// Samples every process's memory.
     pub fn sample_memory(&mut self) {
         for p in self.all_mut() {
-            p.max_rss_kb = p.max_rss_kb.max(rss_kb(p.pid));
+            p.max_rss_kb = p.max_rss_kb.max(rss_kb(p.pid)).max(peak_rss_kb(p.pid));
         }
     }
 
@@ -169,12 +210,38 @@ impl System {
     }
 }
 
+/// Facts of a distributed run beyond its outcome (`summary.json`'s `extra`).
 #[derive(Serialize)]
-struct Extra {
-    endpoint: String,
-    max_rss_kb: BTreeMap<String, u64>,
-    exits: Vec<(String, String)>,
-    completed: bool,
+pub struct Extra {
+    pub endpoint: String,
+    /// Peak resident set of every process, kB.
+    pub max_rss_kb: BTreeMap<String, u64>,
+    pub exits: Vec<(String, String)>,
+    pub completed: bool,
+    pub timing: Timing,
+}
+
+/// When the run's landmarks reached the launcher, in seconds after it
+/// started the processes: what separates start-up from learning.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Timing {
+    /// The first `RoundStart`: every process is up, joined and ready.
+    pub first_round_start: Option<f64>,
+    /// `RunEnd`: learning is over (the a posteriori evaluation follows).
+    pub run_end: f64,
+    /// Sum over rounds of `RoundEnd` minus `RoundStart`: the time spent in
+    /// control steps; the rest of the learning time is the round protocol
+    /// (ready barrier, reports) between them.
+    pub stepping: f64,
+    /// Rounds whose start and end were both seen.
+    pub rounds_timed: u64,
+}
+
+impl Timing {
+    /// Wall-clock seconds of the learning phase: first round start to run end.
+    pub fn learning_seconds(&self) -> f64 {
+        self.run_end - self.first_round_start.unwrap_or(0.0)
+    }
 }
 
 /// `swarm run` (distributed).
@@ -183,24 +250,59 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let dir = out_dir(args, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
-    let (outcome, extra) = runtime.block_on(drive(&exp, run.path(), &mut progress, args))?;
+    let (outcome, extra) = run_experiment(&exp, run.path(), args.port, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
+}
+
+/// Runs the learning phase of `exp` distributed (arena, agents and
+/// coordinator as processes of this executable) and returns its outcome
+/// without the a posteriori evaluation. `run_dir` must hold the run's
+/// `experiment.toml`; the processes' logs go to `run_dir/logs`. `port`: the
+/// arena router's loopback port (a free one when `None`).
+pub fn run_experiment(
+    exp: &Experiment,
+    run_dir: &Path,
+    port: Option<u16>,
+    progress: &mut Progress,
+) -> anyhow::Result<(RunOutcome, Extra)> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    runtime.block_on(drive(exp, run_dir, progress, port))
+}
+
+/// Records when each round's message on `sub` arrives (seconds after
+/// `origin`), into the map it returns, until the task is aborted.
+fn clock_task(sub: net::Sub, origin: Instant) -> (tokio::task::JoinHandle<()>, Arc<Mutex<BTreeMap<u64, f64>>>) {
+    let seen = Arc::new(Mutex::new(BTreeMap::new()));
+    let map = seen.clone();
+    let task = tokio::spawn(async move {
+        while let Ok(m) = sub.recv(Duration::from_secs(3600)).await {
+            let at = origin.elapsed().as_secs_f64();
+            let round = match m.map(|m| m.message) {
+                Some(Message::RoundStart(s)) => s.round,
+                Some(Message::RoundEnd(e)) => e.round,
+                _ => continue,
+            };
+            map.lock().expect("clock map").entry(round).or_insert(at);
+        }
+    });
+    (task, seen)
 }
 
 async fn drive(
     exp: &Experiment,
     run_dir: &Path,
     progress: &mut Progress,
-    args: &RunArgs,
+    port: Option<u16>,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
-    let port = match args.port {
+    let port = match port {
         Some(p) => p,
         None => free_port()?,
     };
     let keys = KeySpace::new(&exp.name)?;
-    let mut system = System::start(exp, run_dir, port, &[])?;
+    let origin = Instant::now();
+    let mut system = System::start_arena(exp, run_dir, port, &[])?;
+    system.wait_for_arena(port, Duration::from_secs(20)).await?;
     let zenoh = ZenohArgs { connect: vec![system.endpoint.clone()], connect_timeout_ms: 20_000, ..Default::default() };
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await.context("the launcher cannot reach the arena")?;
     let progress_sub = bus.subscribe(keys.all_progress()).await?;
@@ -208,19 +310,19 @@ async fn drive(
     let round_end_sub = bus.subscribe(keys.round_end()).await?;
     let run_end_sub = bus.subscribe(keys.run_end()).await?;
     let control = bus.publisher(keys.control(), Qos::Round).await?;
+    let starts = clock_task(bus.subscribe(keys.round_start()).await?, origin);
+    let ends = clock_task(bus.subscribe(keys.round_end()).await?, origin);
+    // Everything the launcher listens to is in place: the run may begin.
+    system.start_learners(exp)?;
 
     let steps = exp.arena.steps_per_round() as f64;
     let mut rounds = 0u64;
     let mut agent_progress: BTreeMap<RobotId, protocol::Progress> = BTreeMap::new();
     let mut histories: BTreeMap<(bool, RobotId), AgentHistory> = BTreeMap::new();
     let mut stop_sent = false;
+    let mut arena_gone_at: Option<Instant> = None;
     let mut last_sample = Instant::now();
-    let run_end = loop {
-        if let Some(m) = run_end_sub.try_recv()? {
-            if let Message::RunEnd(e) = m.message {
-                break e;
-            }
-        }
+    let (run_end, run_end_at) = loop {
         if let Some(failure) = system.failed() {
             let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
             system.wait_all(Duration::from_secs(5)).await;
@@ -229,6 +331,16 @@ async fn drive(
         if progress.stopped() && !stop_sent {
             control.send(&Message::Control(protocol::Control::Stop)).await?;
             stop_sent = true;
+        }
+        // The arena exited cleanly but its end of run never arrived (the
+        // launcher connected too late, or it was lost): do not wait forever.
+        if let Ok(Some(_)) = system.arena.child.try_wait() {
+            let since = *arena_gone_at.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_secs(2) {
+                let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
+                system.wait_all(Duration::from_secs(5)).await;
+                bail!("the arena exited before the launcher saw the end of the run; see the logs in {}", system.logs.display());
+            }
         }
         while let Some(m) = round_end_sub.try_recv()? {
             if let Message::RoundEnd(e) = m.message {
@@ -257,7 +369,12 @@ async fn drive(
             system.sample_memory();
             last_sample = Instant::now();
         }
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        // Wait for the run's end (20 ms at most), so its time is exact.
+        if let Some(m) = run_end_sub.recv(Duration::from_millis(20)).await? {
+            if let Message::RunEnd(e) = m.message {
+                break (e, origin.elapsed().as_secs_f64());
+            }
+        }
     };
     // Every learner hands over its history after the run's end.
     let expected = system.agents.len() + usize::from(system.coordinator.is_some());
@@ -271,6 +388,10 @@ async fn drive(
     }
     system.sample_memory();
     let exits = system.wait_all(Duration::from_secs(10)).await;
+    starts.0.abort();
+    ends.0.abort();
+    let starts = std::mem::take(&mut *starts.1.lock().expect("clock map"));
+    let ends = std::mem::take(&mut *ends.1.lock().expect("clock map"));
     bus.close().await;
     if histories.len() < expected {
         bail!(
@@ -300,6 +421,19 @@ async fn drive(
     if progress.stopped() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");
     }
-    let extra = Extra { endpoint: system.endpoint.clone(), max_rss_kb: system.memory(), exits, completed: run_end.completed };
+    let timed: Vec<f64> = ends.iter().filter_map(|(r, end)| starts.get(r).map(|start| end - start)).collect();
+    let timing = Timing {
+        first_round_start: starts.values().copied().reduce(f64::min),
+        run_end: run_end_at,
+        stepping: timed.iter().sum(),
+        rounds_timed: timed.len() as u64,
+    };
+    let extra = Extra {
+        endpoint: system.endpoint.clone(),
+        max_rss_kb: system.memory(),
+        exits,
+        completed: run_end.completed,
+        timing,
+    };
     Ok((outcome, extra))
 }

@@ -58,7 +58,7 @@ fn default_seed() -> u64 {
 
 /// The a posteriori evaluation of a run's results.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(rename_all = "kebab-case", default, deny_unknown_fields)]
 pub struct EvaluationConfig {
     /// Evaluations of the final best (40 in section 5.2).
     pub final_evaluations: u32,
@@ -210,6 +210,16 @@ mod tests {
         let b = e.budget();
         assert_eq!(b.evaluations, 12_000);
         assert!((b.wall_clock_time / 3600.0 - 25.0).abs() < 1e-9, "{}", b.wall_clock_time);
+    }
+
+    #[test]
+    fn a_partial_evaluation_section_keeps_the_other_defaults() {
+        let text = Experiment::preset("quick").unwrap().to_toml();
+        let start = text.find("[evaluation]").expect("serialised");
+        let partial = format!("{}[evaluation]\nfinal-evaluations = 7\n", &text[..start]);
+        let e = Experiment::from_toml(&partial, "test").unwrap();
+        assert_eq!(e.evaluation.final_evaluations, 7);
+        assert_eq!(e.evaluation.ground_truth_evaluations, 100);
     }
 
     #[test]

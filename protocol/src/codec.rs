@@ -183,7 +183,7 @@ mod tests {
             ),
             (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite()))
                 .prop_map(|(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })),
-            (any::<u16>(), any::<u64>()).prop_map(|(robot, round)| Message::Ready(Ready { robot, round })),
+            (any::<u16>(), any::<u64>(), any::<bool>()).prop_map(|(robot, round, done)| Message::Ready(Ready { robot, round, done })),
             (any::<u16>(), any::<u64>(), prop::option::of((any::<u32>(), any::<u32>(), finite())), prop::collection::vec(neighbour(), 0..3), any::<bool>())
                 .prop_map(|(robot, round, ev, updates, done)| Message::Report(RoundReport {
                     robot,

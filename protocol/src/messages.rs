@@ -151,6 +151,10 @@ pub struct RoundEnd {
 pub struct Ready {
     pub robot: RobotId,
     pub round: u64,
+    /// Every particle of this agent has finished its iterations (a follower:
+    /// its coordinator said so). When every ready agent is done, the arena
+    /// ends the run instead of starting the round.
+    pub done: bool,
 }
 
 /// One evaluation a robot ran in a round, as the agent measured it.

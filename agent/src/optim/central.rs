@@ -322,6 +322,7 @@ impl Central {
             iteration: self.iteration,
             evaluations: self.evaluations,
             best: best.clone(),
+            skipped: false,
         });
         let pbests: Vec<CandidateId> = beliefs.iter().map(|b| b.id).collect();
         self.candidates.retain(|id, _| pbests.contains(id));

@@ -5,8 +5,10 @@
 //! # What a checkpoint holds
 //! Everything a group holds between two calls: its particles (or ocbaC's
 //! central machine) with their open requests and the answers already told,
-//! the updates received ahead of their phase, the outbox not yet taken, the
-//! history, and the run's settings (configuration and seed). No generator
+//! the updates received ahead of their phase, their links to their
+//! neighbours (with the ring changes still to come) and the legacy of lost
+//! ones, the retired particles, the outbox not yet taken, the history, and
+//! the run's settings (configuration and seed). No generator
 //! state: every random draw comes from `rng_for(seed, Stream::Optimizer,
 //! particle, iteration)` when it is made. So `Group::restore(&g.checkpoint())`
 //! is equal to `g` and makes the same requests, updates and history from then
@@ -19,7 +21,11 @@
 //! must be sent again (repeated and stale updates are dropped, so sending
 //! again is always safe), and the outbox it holds must be sent (again).
 //!
-//! # Format (version 1)
+//! A group whose robot was retired while it was down is behind the swarm:
+//! restore it, then [`Group::fast_forward`] it to the iteration at which the
+//! survivors [`Group::rejoin`] it (see [`Group`]).
+//!
+//! # Format (version 2)
 //! All integers little endian.
 //!
 //! | bytes  | content                                                    |
@@ -56,7 +62,7 @@ use super::particle::Settings;
 pub const MAGIC: [u8; 4] = *b"SWCK";
 
 /// The version of the checkpoint format this build writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 
 /// Magic, version, body length and body hash.
 pub const HEADER_LEN: usize = 4 + 2 + 8 + 8;
@@ -346,25 +352,21 @@ pub(crate) mod updates_by_value {
         }
     }
 
-    /// A list of updates.
-    pub mod list {
+    /// An optional update.
+    pub mod option {
         use super::*;
 
         pub fn serialize<S: Serializer>(
-            list: &[Arc<NeighbourUpdate>],
+            update: &Option<Arc<NeighbourUpdate>>,
             serializer: S,
         ) -> Result<S::Ok, S::Error> {
-            let plain: Vec<&NeighbourUpdate> = list.iter().map(Arc::as_ref).collect();
-            plain.serialize(serializer)
+            update.as_deref().serialize(serializer)
         }
 
         pub fn deserialize<'de, D: Deserializer<'de>>(
             deserializer: D,
-        ) -> Result<Vec<Arc<NeighbourUpdate>>, D::Error> {
-            Ok(Vec::<NeighbourUpdate>::deserialize(deserializer)?
-                .into_iter()
-                .map(Arc::new)
-                .collect())
+        ) -> Result<Option<Arc<NeighbourUpdate>>, D::Error> {
+            Ok(Option::<NeighbourUpdate>::deserialize(deserializer)?.map(Arc::new))
         }
     }
 }
@@ -413,11 +415,11 @@ mod tests {
     #[test]
     fn format_fingerprint() {
         let expected: [(AlgorithmKind, u64); 5] = [
-            (AlgorithmKind::Std, 0x8024a320614b7823),
-            (AlgorithmKind::Rep, 0x289a332ab807dd46),
-            (AlgorithmKind::Pbest, 0xf18e87dfc743c7eb),
-            (AlgorithmKind::OcbaC, 0xedf54950860b8073),
-            (AlgorithmKind::OcbaD, 0x6e03221efbfe316d),
+            (AlgorithmKind::Std, 0x11bd926e1f2f82ef),
+            (AlgorithmKind::Rep, 0x79396f4fb7d173d2),
+            (AlgorithmKind::Pbest, 0x10976501676b260d),
+            (AlgorithmKind::OcbaC, 0x106c84766395b51e),
+            (AlgorithmKind::OcbaD, 0xc4085923458f88b4),
         ];
         let found: Vec<(AlgorithmKind, u64)> = expected
             .iter()
@@ -442,7 +444,7 @@ mod tests {
             })
             .collect();
         assert_eq!(
-            FORMAT_VERSION, 1,
+            FORMAT_VERSION, 2,
             "update the fingerprints with the version"
         );
         assert_eq!(found, expected, "format version {FORMAT_VERSION}");

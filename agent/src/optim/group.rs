@@ -1,5 +1,7 @@
-//! The particles one robot owns, behind one ask/tell interface.
+//! The particles one robot owns, behind one ask/tell interface, and what
+//! the survivors do when a robot is lost or comes back.
 
+use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use protocol::{InvalidMessage, NeighbourUpdate, Validate};
@@ -8,9 +10,9 @@ use serde::{Deserialize, Serialize};
 use super::central::Central;
 use super::checkpoint::{self, Inconsistent};
 use super::config::{Algorithm, ConfigError, OptimizerConfig};
-use super::particle::{Particle, Settings};
+use super::particle::{Frozen, Particle, Settings};
 use super::ring::Ring;
-use super::{IterationRecord, Request, TellError, extend_merged};
+use super::{Belief, IterationRecord, Request, Step, TellError, merge_records};
 
 /// An update to send, with the particles it is for: the sender's ring
 /// neighbours that live in other groups (neighbours in the same group have
@@ -39,12 +41,57 @@ pub enum DeliverError {
     Invalid { from: u32, error: InvalidMessage },
 }
 
+/// Why a ring change was refused (the group is left as it was).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FaultError {
+    #[error(
+        "ocbaC is centralised: a lost robot only loses the evaluations it was running, there is no ring to repair"
+    )]
+    Centralised,
+    #[error("particle {particle} does not exist among {population}")]
+    UnknownParticle { particle: u32, population: u32 },
+    #[error("retiring particles {lost:?} would leave no particle in the swarm")]
+    NoSurvivor { lost: Vec<u32> },
+    #[error("particle {particle} is not retired, it cannot rejoin")]
+    NotRetired { particle: u32 },
+    #[error(
+        "particle {particle} belongs to this group: restore the group and fast-forward it instead"
+    )]
+    OwnParticle { particle: u32 },
+    #[error(
+        "particle {particle} of this group was retired: only a group with all its particles can fast-forward"
+    )]
+    Incomplete { particle: u32 },
+    #[error(
+        "particle {particle} is in iteration {iteration}: a ring change involving it must take effect at a later iteration than {at}"
+    )]
+    TooLate {
+        particle: u32,
+        iteration: u32,
+        at: u32,
+    },
+    #[error("particle {particle} is in iteration {iteration}, it cannot go back to {at}")]
+    Backwards {
+        particle: u32,
+        iteration: u32,
+        at: u32,
+    },
+    #[error("iteration {at} is not before the end of the run ({iterations} iterations)")]
+    AfterEnd { at: u32, iterations: u32 },
+}
+
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 enum Kind {
     Particles {
         ring: Ring,
+        /// The live particles of this group, ascending.
         particles: Vec<Particle>,
         outbox: Vec<Outgoing>,
+        /// The retired particles, as this group was told: the ring is the
+        /// ring over the others.
+        absent: BTreeSet<u32>,
+        /// This group's own retired particles, for its history.
+        frozen: Vec<Frozen>,
     },
     Central(Box<Central>),
     /// A robot without particles (more robots than particles, or a robot
@@ -70,6 +117,94 @@ enum Kind {
 /// [`restore`](Self::restore) gives back a group that continues exactly as
 /// this one would. (The serde implementations are what the checkpoint
 /// encodes; deserialise through `restore`, which also checks the state.)
+///
+/// # Faults: losing particles and getting them back
+/// PSO std, rep, pbest and ocbaD (ocbaC is centralised: a lost robot only
+/// loses its running evaluations, there is nothing to repair, and these
+/// calls return [`FaultError::Centralised`]). A ring change takes effect
+/// between two evaluations; it is made on every surviving group with the
+/// same arguments (and, for a comeback, `fast_forward` on the returning
+/// group), in the same order of changes everywhere, and before any update
+/// a group sends after its call is delivered to another. For the history
+/// not to depend on timing, a retire comes after every update the lost
+/// particles sent has been delivered (or is known lost). In the round
+/// protocol: every agent at the same round boundary, after it has
+/// delivered the reports of the previous rounds, before it delivers the
+/// next ones.
+///
+/// * [`retire`](Self::retire)`(lost, at)`: the particles in `lost` are
+///   gone. **Links to them end** at the first step (iteration, phase) at
+///   which they count and their update is not held: the survivors use
+///   everything the lost particles sent before the call, wait for nothing
+///   more from them, and drop what arrives later. **Legacy**: the best
+///   candidate a lost neighbour last shared (its personal best; for ocbaD
+///   the better of its position and personal best, with the statistics
+///   that update carried, and for the iteration in which it was lost also
+///   those the survivor gathered) becomes a frozen candidate that takes part
+///   in every later neighbourhood-best computation of that survivor. So the
+///   neighbourhood best never gets worse through a loss, and what the lost
+///   robot learnt stays in the swarm (ocbaD survivors also keep sampling
+///   its candidates of the current iteration, which are in their tables).
+///   **The ring closes** from the first phase of iteration `at`: it is
+///   re-formed over the survivors in index order with the same N_n
+///   ([`Ring::neighbours_among`]); the lost particles' neighbours count
+///   their new neighbours from there.
+/// * [`fast_forward`](Self::fast_forward)`(at, absent)` on a group coming
+///   back (restored from a checkpoint, or a fresh [`Group::new`] when there
+///   is none): its particles skip to the start of iteration `at`, keeping
+///   position, velocity, personal best and every sample of their own
+///   candidates (so no completed iteration of theirs is lost), the skipped
+///   iterations are recorded as such ([`IterationRecord::skipped`], with the
+///   unchanged personal best), and their neighbours are those of the ring
+///   over every particle but `absent`, counting from `at`.
+/// * [`rejoin`](Self::rejoin)`(particles, at)` on the survivors: the ring
+///   is re-formed with `particles` back, from the first phase of `at`
+///   (links to them count from there, links that the returning particles
+///   displace stop there).
+///
+/// **`at`** is the iteration at which the ring change takes effect for
+/// both ends of every changed link. It must be one that no particle whose
+/// links change has started: the maximum of [`frontier`](Self::frontier)
+/// over the surviving groups is always accepted (a call with an earlier one
+/// is refused with [`FaultError::TooLate`] and changes nothing). Until then
+/// a survivor that lost neighbours goes on with the others and the legacy.
+/// Each change applies, from its own `at`, the difference between the rings
+/// before and after it; a later change overrides an earlier one from its
+/// `at` on (a robot back before the ring closed around it cancels the
+/// closing).
+///
+/// ## Why it cannot deadlock, and why histories do not depend on timing
+/// A particle waits only for updates of neighbours that count at its
+/// current step. (1) A lost neighbour counts only at steps whose update is
+/// held. (2) Every other link changes at step (`at`, 0) at both ends, so
+/// the two ends agree, at every step, on whether they count each other;
+/// each particle sends each update to every neighbour that counts at that
+/// step, and since neither end had reached iteration `at` at the call, no
+/// update either needs from the other was sent before the link existed, so
+/// nothing has to be sent again. (3) A receiver keeps every update of a
+/// counting neighbour for a step it has not processed (a neighbour that
+/// counts is at most one phase ahead, or at the first step from which it
+/// counts, which it cannot pass alone). Now take the surviving particle
+/// with the earliest unfinished step: if it is evaluating, its requests
+/// can run; if it waits, each neighbour that counts is lost (its update is
+/// held, by 1) or has reached that step too and has sent or will send its
+/// update, which reaches it (2, 3). So the earliest step always advances:
+/// every survivor finishes.
+///
+/// Ending a link immediately and closing the ring at an agreed later
+/// iteration is deliberate. Waiting for new neighbours at once, from each
+/// particle's current step, needs updates the new neighbour sent before it
+/// knew of the change, and new neighbours can be several phases apart (with
+/// N_rob = 2 and N_n = 3, PSO std, particles 0 and 2 can be two iterations
+/// apart when 1 dies), so no fixed window of re-sent updates suffices; and
+/// which step each particle is at when the call comes depends on message
+/// timing, so the history would too. Here every rule depends only on what
+/// was delivered before the call and on `at`: the same losses with the same
+/// `at`, after the lost particles' updates were delivered, give the same
+/// history for any split of the particles over robots, any delivery order
+/// and any moment of the call. (A lost particle's last update that reached
+/// only some of its neighbours does not stall anybody, by 1; those
+/// neighbours' histories then differ from the fully delivered case.)
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Group {
     robot: usize,
@@ -135,6 +270,8 @@ impl Group {
                         ring,
                         particles,
                         outbox: Vec::new(),
+                        absent: BTreeSet::new(),
+                        frozen: Vec::new(),
                     }
                 }
             }
@@ -215,27 +352,53 @@ impl Group {
                 ring: held,
                 particles,
                 outbox,
+                absent,
+                frozen,
             } => {
                 let indexes: Vec<u32> = particles.iter().map(Particle::index).collect();
+                let live: Vec<u32> = expected
+                    .iter()
+                    .copied()
+                    .filter(|p| !absent.contains(p))
+                    .collect();
+                let retired: Vec<u32> = expected
+                    .iter()
+                    .copied()
+                    .filter(|p| absent.contains(p))
+                    .collect();
+                let frozen_ids: Vec<u32> = frozen.iter().map(|f| f.particle).collect();
                 checkpoint::ensure(
-                    !indexes.is_empty() && indexes == expected && *held == ring,
+                    !expected.is_empty()
+                        && indexes == live
+                        && frozen_ids == retired
+                        && *held == ring,
                     || {
                         format!(
-                            "robot {} of {} holds particles {indexes:?}, expected {expected:?}",
+                            "robot {} of {} holds particles {indexes:?} and retired {frozen_ids:?}, expected {expected:?}",
                             self.robot, self.robots
                         )
                     },
                 )?;
+                checkpoint::ensure(
+                    absent.iter().all(|&p| p < self.population)
+                        && absent.len() < self.population as usize,
+                    || format!("retired particles {absent:?} of {}", self.population),
+                )?;
                 for p in particles {
-                    p.check(s, &ring, self.history.len())?;
+                    p.check(s, self.history.len())?;
+                }
+                for f in frozen {
+                    f.check(self.history.len())?;
                 }
                 for out in outbox {
                     checkpoint::ensure(
                         indexes.contains(&out.update.from)
                             && !out.to.is_empty()
-                            && out.to.iter().all(|&to| {
-                                to < self.population && ring.are_neighbours(to, out.update.from)
-                            })
+                            && out.to.windows(2).all(|w| w[0] < w[1])
+                            && out
+                                .to
+                                .iter()
+                                .all(|&to| to < self.population && to != out.update.from)
                             && out.update.validate().is_ok()
                             && out
                                 .update
@@ -332,11 +495,8 @@ impl Group {
                 if Self::owner(key.particle, self.robots) != self.robot {
                     return Err(unknown);
                 }
-                let slot = (key.particle as usize - self.robot) / self.robots;
-                particles
-                    .get_mut(slot)
-                    .ok_or(unknown)?
-                    .tell(&self.settings, key.index, fitness)?;
+                let slot = slot_of(particles, key.particle).ok_or(unknown)?;
+                particles[slot].tell(&self.settings, key.index, fitness)?;
                 self.settle(vec![slot]);
             }
             Kind::Central(c) => {
@@ -415,23 +575,25 @@ impl Group {
     /// each may act on what it holds; the updates it sent go to its
     /// neighbours in this group, which are settled in turn, and to the outbox
     /// for the others. (Only a tell makes a particle send, and only a
-    /// received update makes a waiting particle move on.) Then extends the
-    /// group's history.
+    /// received update or a ring change makes a waiting particle move on.)
+    /// Then extends the group's history.
     fn settle(&mut self, mut touched: Vec<usize>) {
         match &mut self.kind {
             Kind::Particles {
-                ring,
                 particles,
                 outbox,
+                frozen,
+                ..
             } => {
                 while let Some(slot) = touched.pop() {
                     particles[slot].advance(&self.settings);
-                    for update in particles[slot].take_sent() {
+                    for sent in particles[slot].take_sent() {
                         let mut remote = Vec::new();
-                        for to in ring.neighbours(update.from) {
+                        for &to in &sent.to {
                             if Self::owner(to, self.robots) == self.robot {
-                                let local = (to as usize - self.robot) / self.robots;
-                                if particles[local].receive(&update) {
+                                if let Some(local) = slot_of(particles, to)
+                                    && particles[local].receive(&sent.update)
+                                {
                                     touched.push(local);
                                 }
                             } else {
@@ -441,24 +603,23 @@ impl Group {
                         if !remote.is_empty() {
                             outbox.push(Outgoing {
                                 to: remote,
-                                update: update.as_ref().clone(),
+                                update: sent.update.as_ref().clone(),
                             });
                         }
                     }
                 }
                 // The group's record of an iteration: once every particle has
                 // finished it, their evaluations added up and the best of their
-                // personal bests (the rule of `merge_histories`).
-                while particles.iter().all(|p| p.next_record().is_some()) {
-                    let records: Vec<IterationRecord> = particles
+                // personal bests (the rule of `merge_histories`), its retired
+                // particles' frozen records included (`merge_with_retired`).
+                while !particles.is_empty() && particles.iter().all(|p| p.next_record().is_some()) {
+                    let t = self.history.len() as u32;
+                    let mut records: Vec<IterationRecord> = particles
                         .iter_mut()
                         .map(|p| p.take_record().expect("checked"))
                         .collect();
-                    let slices: Vec<&[IterationRecord]> =
-                        records.iter().map(std::slice::from_ref).collect();
-                    let mut merged = Vec::new();
-                    extend_merged(&mut merged, &slices);
-                    self.history.extend(merged);
+                    records.extend(frozen.iter_mut().filter_map(|f| f.record_for(t)));
+                    self.history.push(merge_records(t, &records));
                 }
             }
             Kind::Central(c) => {
@@ -468,4 +629,318 @@ impl Group {
             Kind::Empty => {}
         }
     }
+
+    /// The smallest iteration at which a ring change may take effect for
+    /// this group's particles: one none of them has started (the run's
+    /// end for those that are done), and not before the links to retired
+    /// particles have ended. The maximum over the surviving groups is an
+    /// `at` every call accepts. (0 for a group without particles; for ocbaC,
+    /// which has no ring, its current iteration.)
+    pub fn frontier(&self) -> u32 {
+        match &self.kind {
+            Kind::Particles { particles, .. } => particles
+                .iter()
+                .map(|p| p.frontier(&self.settings))
+                .max()
+                .unwrap_or(0),
+            Kind::Central(_) => self.history.len() as u32,
+            Kind::Empty => 0,
+        }
+    }
+
+    /// The retired particles, as this group was told, ascending.
+    pub fn retired(&self) -> Vec<u32> {
+        match &self.kind {
+            Kind::Particles { absent, .. } => absent.iter().copied().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The step (iteration, phase) particle `particle` of this group is in;
+    /// `None` once it is done, or if it is not here.
+    pub fn step(&self, particle: u32) -> Option<Step> {
+        self.particle(particle)
+            .filter(|p| !p.done())
+            .map(Particle::step)
+    }
+
+    /// The neighbours particle `particle` of this group waits for in its
+    /// current step (none once done); `None` if it is not here.
+    pub fn neighbours(&self, particle: u32) -> Option<Vec<u32>> {
+        self.particle(particle).map(Particle::neighbours)
+    }
+
+    /// The live particles whose updates this group's particles still need,
+    /// now or later, ascending: the agents hosting them are those whose
+    /// reports this agent waits for (recompute it after every ring change).
+    pub fn peers(&self) -> Vec<u32> {
+        let Kind::Particles { particles, .. } = &self.kind else {
+            return Vec::new();
+        };
+        let mut peers: Vec<u32> = particles.iter().flat_map(Particle::peers).collect();
+        peers.sort_unstable();
+        peers.dedup();
+        peers
+    }
+
+    /// The personal best of particle `particle` of this group, with the
+    /// statistics it holds (`None` if it is not here or has none yet).
+    pub fn personal_best(&self, particle: u32) -> Option<Belief> {
+        self.particle(particle)?.personal_best()
+    }
+
+    /// The best candidate particle `particle`'s neighbourhood-best
+    /// computation can draw on now: its personal best, the candidates its
+    /// neighbours last shared, and its lost neighbours' legacy.
+    pub fn neighbourhood_best(&self, particle: u32) -> Option<Belief> {
+        self.particle(particle)?.neighbourhood_best()
+    }
+
+    /// The legacy candidates particle `particle` keeps of its lost
+    /// neighbours (the legacy rule, see [`Group`]).
+    pub fn legacy(&self, particle: u32) -> Vec<Belief> {
+        self.particle(particle)
+            .map(|p| p.legacy().collect())
+            .unwrap_or_default()
+    }
+
+    fn particle(&self, particle: u32) -> Option<&Particle> {
+        match &self.kind {
+            Kind::Particles { particles, .. } => {
+                slot_of(particles, particle).map(|s| &particles[s])
+            }
+            _ => None,
+        }
+    }
+
+    fn known(&self, particles: &[u32]) -> Result<(), FaultError> {
+        match particles.iter().find(|&&p| p >= self.population) {
+            Some(&particle) => Err(FaultError::UnknownParticle {
+                particle,
+                population: self.population,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// Retires the particles in `lost` (see [`Group`] for the rules): links
+    /// to them end after what they sent, their last shared candidates stay
+    /// as legacy, and from iteration `at` the ring is re-formed over the
+    /// others. Particles already retired are ignored; this group's own
+    /// particles in `lost` are removed (their records stay in its history,
+    /// frozen). `at` at or after the end of the run: the ring never closes.
+    pub fn retire(&mut self, lost: &[u32], at: u32) -> Result<(), FaultError> {
+        self.known(lost)?;
+        let population = self.population;
+        let iterations = self.settings.iterations;
+        let (robot, robots) = (self.robot, self.robots);
+        let Kind::Particles {
+            ring,
+            particles,
+            absent,
+            frozen,
+            ..
+        } = &mut self.kind
+        else {
+            return match self.kind {
+                Kind::Central(_) => Err(FaultError::Centralised),
+                _ => Ok(()),
+            };
+        };
+        let before: BTreeSet<u32> = (0..population).filter(|p| !absent.contains(p)).collect();
+        let newly: BTreeSet<u32> = lost
+            .iter()
+            .copied()
+            .filter(|p| before.contains(p))
+            .collect();
+        if newly.is_empty() {
+            return Ok(());
+        }
+        let after: BTreeSet<u32> = before.difference(&newly).copied().collect();
+        if after.is_empty() {
+            return Err(FaultError::NoSurvivor {
+                lost: newly.into_iter().collect(),
+            });
+        }
+        let plans = plan(ring, particles, &before, &after, &newly);
+        if at < iterations {
+            for (p, (gains, drops)) in particles.iter().zip(&plans) {
+                if (!gains.is_empty() || !drops.is_empty())
+                    && let Some(iteration) = p.too_late(&self.settings, at, &[])
+                {
+                    return Err(FaultError::TooLate {
+                        particle: p.index(),
+                        iteration,
+                        at,
+                    });
+                }
+            }
+        }
+        absent.extend(newly.iter().copied());
+        let mut kept = Vec::new();
+        for (p, plan) in std::mem::take(particles).into_iter().zip(plans) {
+            if newly.contains(&p.index()) {
+                debug_assert_eq!(Self::owner(p.index(), robots), robot);
+                frozen.push(p.into_frozen());
+            } else {
+                kept.push((p, plan));
+            }
+        }
+        frozen.sort_by_key(|f| f.particle);
+        for (mut p, (gains, drops)) in kept {
+            p.change(&self.settings, at, &gains, &drops, &newly);
+            particles.push(p);
+        }
+        let all = (0..particles.len()).collect();
+        self.settle(all);
+        Ok(())
+    }
+
+    /// The survivors' side of bringing retired `particles` back (another
+    /// group's, which [`fast_forward`](Self::fast_forward)s to the same
+    /// `at`): from the first phase of iteration `at` the ring is re-formed
+    /// with them (links to them count from there, links they displace stop
+    /// there). A returning particle's last shared candidate stays as
+    /// legacy.
+    pub fn rejoin(&mut self, particles: &[u32], at: u32) -> Result<(), FaultError> {
+        self.known(particles)?;
+        let population = self.population;
+        let iterations = self.settings.iterations;
+        let (robot, robots) = (self.robot, self.robots);
+        let Kind::Particles {
+            ring,
+            particles: own,
+            absent,
+            ..
+        } = &mut self.kind
+        else {
+            return match self.kind {
+                Kind::Central(_) => Err(FaultError::Centralised),
+                _ => Ok(()),
+            };
+        };
+        if at >= iterations {
+            return Err(FaultError::AfterEnd { at, iterations });
+        }
+        if let Some(&particle) = particles.iter().find(|&&p| Self::owner(p, robots) == robot) {
+            return Err(FaultError::OwnParticle { particle });
+        }
+        if let Some(&particle) = particles.iter().find(|p| !absent.contains(p)) {
+            return Err(FaultError::NotRetired { particle });
+        }
+        let before: BTreeSet<u32> = (0..population).filter(|p| !absent.contains(p)).collect();
+        let mut after = before.clone();
+        after.extend(particles.iter().copied());
+        let plans = plan(ring, own, &before, &after, &BTreeSet::new());
+        for (p, (gains, drops)) in own.iter().zip(&plans) {
+            if (!gains.is_empty() || !drops.is_empty())
+                && let Some(iteration) = p.too_late(&self.settings, at, gains)
+            {
+                return Err(FaultError::TooLate {
+                    particle: p.index(),
+                    iteration,
+                    at,
+                });
+            }
+        }
+        for p in particles {
+            absent.remove(p);
+        }
+        for (p, (gains, drops)) in own.iter_mut().zip(plans) {
+            p.change(&self.settings, at, &gains, &drops, &BTreeSet::new());
+        }
+        let all = (0..own.len()).collect();
+        self.settle(all);
+        Ok(())
+    }
+
+    /// Brings this group back after its robot was retired (restored from a
+    /// checkpoint, or a fresh [`Group::new`] when there is none): every
+    /// particle skips to the start of iteration `at` (the `at` the
+    /// survivors [`rejoin`](Self::rejoin) it with), keeping position,
+    /// velocity, personal best and the samples of its own candidates, and
+    /// recording the skipped iterations as such; its neighbours are those of
+    /// the ring over every particle but `absent` (the particles retired
+    /// now, as the survivors know them), counting from `at`. Updates it
+    /// held or had not sent yet are dropped: they are out of date.
+    pub fn fast_forward(&mut self, at: u32, absent: &[u32]) -> Result<(), FaultError> {
+        self.known(absent)?;
+        let population = self.population;
+        let iterations = self.settings.iterations;
+        let (robot, robots) = (self.robot, self.robots);
+        let Kind::Particles {
+            ring,
+            particles,
+            outbox,
+            absent: held,
+            frozen,
+        } = &mut self.kind
+        else {
+            return match self.kind {
+                Kind::Central(_) => Err(FaultError::Centralised),
+                _ => Ok(()),
+            };
+        };
+        if at >= iterations {
+            return Err(FaultError::AfterEnd { at, iterations });
+        }
+        if let Some(f) = frozen.first() {
+            return Err(FaultError::Incomplete {
+                particle: f.particle,
+            });
+        }
+        if let Some(&particle) = absent.iter().find(|&&p| Self::owner(p, robots) == robot) {
+            return Err(FaultError::OwnParticle { particle });
+        }
+        if let Some(p) = particles.iter().find(|p| p.done() || p.step().0 > at) {
+            return Err(FaultError::Backwards {
+                particle: p.index(),
+                iteration: if p.done() { iterations } else { p.step().0 },
+                at,
+            });
+        }
+        *held = absent.iter().copied().collect();
+        let members: BTreeSet<u32> = (0..population).filter(|p| !held.contains(p)).collect();
+        for p in particles.iter_mut() {
+            let neighbours = ring.neighbours_among(p.index(), &members);
+            p.fast_forward(&self.settings, at, &neighbours);
+        }
+        outbox.clear();
+        let all = (0..particles.len()).collect();
+        self.settle(all);
+        Ok(())
+    }
+}
+
+/// The slot of particle `p` among `particles` (ascending).
+fn slot_of(particles: &[Particle], p: u32) -> Option<usize> {
+    particles.binary_search_by_key(&p, Particle::index).ok()
+}
+
+/// For each particle: the neighbours it gains and the (not lost) ones it
+/// drops when the ring over `before` becomes the ring over `after`.
+fn plan(
+    ring: &Ring,
+    particles: &[Particle],
+    before: &BTreeSet<u32>,
+    after: &BTreeSet<u32>,
+    lost: &BTreeSet<u32>,
+) -> Vec<(Vec<u32>, Vec<u32>)> {
+    particles
+        .iter()
+        .map(|p| {
+            if lost.contains(&p.index()) {
+                return (Vec::new(), Vec::new());
+            }
+            let old = ring.neighbours_among(p.index(), before);
+            let new = ring.neighbours_among(p.index(), after);
+            let gains = new.iter().copied().filter(|n| !old.contains(n)).collect();
+            let drops = old
+                .iter()
+                .copied()
+                .filter(|n| !new.contains(n) && !lost.contains(n))
+                .collect();
+            (gains, drops)
+        })
+        .collect()
 }

@@ -29,6 +29,17 @@
 //! iteration)`. So any split of the particles over groups, any interleaving
 //! and any delivery order give bit-identical histories.
 //!
+//! # Faults
+//! A robot whose agent dies takes its particles with it. The survivors
+//! [`Group::retire`] them: their neighbours stop waiting for them after the
+//! last update they sent, keep what they shared as a frozen legacy
+//! candidate, and from an agreed iteration the ring closes over the
+//! survivors. A group restored from a checkpoint (or started afresh)
+//! [`Group::fast_forward`]s to an agreed iteration and the survivors
+//! [`Group::rejoin`] its particles there. The rules and why they cannot
+//! deadlock are on [`Group`]. ocbaC is centralised: a lost robot there only
+//! loses the evaluations it was running; there is no ring to repair.
+//!
 //! # Modules
 //! [`config`] (parameters, thesis defaults, validation), [`ring`] (ring
 //! neighbourhood), [`ocba`] (budget allocation, equations 11.2 and 11.3),
@@ -55,7 +66,8 @@ use serde::{Deserialize, Serialize};
 pub use checkpoint::CheckpointError;
 pub use config::{Algorithm, AlgorithmKind, ConfigError, OptimizerConfig, PsoConfig};
 pub use executor::{DeliveryOrder, Executor, Outcome, RunError, Stop};
-pub use group::{DeliverError, Group, Outgoing, build_groups};
+pub use group::{DeliverError, FaultError, Group, Outgoing, build_groups};
+pub use particle::Step;
 pub use ring::Ring;
 
 /// What the optimisers maximise: one (possibly noisy) evaluation of a
@@ -113,7 +125,16 @@ impl Belief {
 
 /// `true` when (a, a_id) is preferred to (b, b_id) under the rule of
 /// [`Belief::beats`].
+///
+/// A candidate without samples is no evidence: any sampled one is preferred
+/// to it (only the placeholder belief of a particle that skipped iterations
+/// before it had a personal best has none).
 pub fn better(a: &Stats, a_id: CandidateId, b: &Stats, b_id: CandidateId) -> bool {
+    match (a.count == 0, b.count == 0) {
+        (true, false) => return false,
+        (false, true) => return true,
+        _ => {}
+    }
     match a.mean.total_cmp(&b.mean) {
         std::cmp::Ordering::Greater => true,
         std::cmp::Ordering::Less => false,
@@ -134,6 +155,13 @@ pub struct IterationRecord {
     pub evaluations: u64,
     /// The best personal best, as the algorithm believes it.
     pub best: Belief,
+    /// None of the particles behind the record took part in the iteration:
+    /// it was skipped by a group that came back late
+    /// ([`Group::fast_forward`]) or its particles were retired; the record
+    /// repeats their last belief and evaluations. (Not carried by
+    /// `protocol::HistoryEntry`: it reads back as `false`.)
+    #[serde(default)]
+    pub skipped: bool,
 }
 
 impl IterationRecord {
@@ -142,7 +170,11 @@ impl IterationRecord {
         protocol::HistoryEntry {
             iteration: self.iteration,
             evaluations: self.evaluations,
-            best: protocol::BestCandidate { id: self.best.id, params: self.best.params.clone(), stats: self.best.stats },
+            best: protocol::BestCandidate {
+                id: self.best.id,
+                params: self.best.params.clone(),
+                stats: self.best.stats,
+            },
         }
     }
 
@@ -151,7 +183,22 @@ impl IterationRecord {
         IterationRecord {
             iteration: e.iteration,
             evaluations: e.evaluations,
-            best: Belief { id: e.best.id, params: e.best.params.clone(), stats: e.best.stats },
+            best: Belief {
+                id: e.best.id,
+                params: e.best.params.clone(),
+                stats: e.best.stats,
+            },
+            skipped: false,
+        }
+    }
+
+    /// This record standing for iteration `iteration` of particles that took
+    /// no part in it (retired): same belief and evaluations, `skipped`.
+    pub fn frozen_at(&self, iteration: u32) -> Self {
+        IterationRecord {
+            iteration,
+            skipped: true,
+            ..self.clone()
         }
     }
 }
@@ -165,23 +212,55 @@ pub fn merge_histories(histories: &[&[IterationRecord]]) -> Vec<IterationRecord>
     merged
 }
 
+/// The swarm's history when some groups are retired: record t exists once
+/// every history in `live` has it; a history in `retired` (a group whose
+/// robot was lost, as it was when it was lost) contributes its record t if
+/// it has one, else its last record, frozen ([`IterationRecord::frozen_at`]):
+/// the evaluations its particles spent and the best they found still count.
+/// A group retires its own particles by the same rule, so the swarm's
+/// history does not depend on which robot held the lost particles.
+pub fn merge_with_retired(
+    live: &[&[IterationRecord]],
+    retired: &[&[IterationRecord]],
+) -> Vec<IterationRecord> {
+    let len = live.iter().map(|h| h.len()).min().unwrap_or(0);
+    (0..len)
+        .map(|t| {
+            let mut records: Vec<IterationRecord> = live.iter().map(|h| h[t].clone()).collect();
+            records.extend(retired.iter().filter_map(|h| match h.get(t) {
+                Some(r) => Some(r.clone()),
+                None => h.last().map(|r| r.frozen_at(t as u32)),
+            }));
+            merge_records(t as u32, &records)
+        })
+        .collect()
+}
+
+/// One record of several: evaluations add up, the best is the best of the
+/// bests, skipped when all are.
+pub(crate) fn merge_records(iteration: u32, records: &[IterationRecord]) -> IterationRecord {
+    let mut best = &records[0];
+    let mut evaluations = 0;
+    for r in records {
+        evaluations += r.evaluations;
+        if r.best.beats(&best.best) {
+            best = r;
+        }
+    }
+    IterationRecord {
+        iteration,
+        evaluations,
+        best: best.best.clone(),
+        skipped: records.iter().all(|r| r.skipped),
+    }
+}
+
 /// Appends to `merged` the records of [`merge_histories`] it does not have yet.
 pub(crate) fn extend_merged(merged: &mut Vec<IterationRecord>, histories: &[&[IterationRecord]]) {
     let len = histories.iter().map(|h| h.len()).min().unwrap_or(0);
     for t in merged.len()..len {
-        let mut best = &histories[0][t];
-        let mut evaluations = 0;
-        for h in histories {
-            evaluations += h[t].evaluations;
-            if h[t].best.beats(&best.best) {
-                best = &h[t];
-            }
-        }
-        merged.push(IterationRecord {
-            iteration: best.iteration,
-            evaluations,
-            best: best.best.clone(),
-        });
+        let records: Vec<IterationRecord> = histories.iter().map(|h| h[t].clone()).collect();
+        merged.push(merge_records(t as u32, &records));
     }
 }
 

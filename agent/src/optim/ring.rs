@@ -3,6 +3,8 @@
 //! (itself included). It depends only on the indexes, not on where particles
 //! are in the search space or where robots are in the arena.
 
+use std::collections::BTreeSet;
+
 use serde::{Deserialize, Serialize};
 
 use super::config::{ConfigError, check_neighbourhood};
@@ -84,6 +86,43 @@ impl Ring {
         m
     }
 
+    /// The neighbours of `particle` on the ring re-formed over `members`
+    /// (the particles still in the swarm, `particle` among them): the ring
+    /// closes around the missing particles.
+    ///
+    /// The rule: the members, in index order, form a ring of their own with
+    /// the same neighbourhood size N_n; a member's neighbours are its
+    /// (N_n - 1) / 2 nearest members on each side, or every other member
+    /// when no more than N_n remain (a global neighbourhood stays global).
+    /// With every particle a member this is [`neighbours`](Self::neighbours).
+    ///
+    /// Why this rule: it is what the thesis' ring (figure 3.6) is when the
+    /// swarm is smaller, so a survivor keeps as many neighbours as it had
+    /// (as long as enough survive), the relation stays symmetric, and
+    /// removing members never takes a surviving neighbour away from anybody
+    /// (a member's nearest members on one side are still among its nearest
+    /// once others are gone), so only the lost particles' neighbours gain
+    /// new ones. It depends on indexes only, so every robot computes it alike.
+    pub fn neighbours_among(&self, particle: u32, members: &BTreeSet<u32>) -> Vec<u32> {
+        debug_assert!(members.contains(&particle));
+        let list: Vec<u32> = members.iter().copied().collect();
+        let s = list.len();
+        let Ok(i) = list.binary_search(&particle) else {
+            return Vec::new();
+        };
+        let mut out: Vec<u32> = if self.size as usize >= s {
+            list.iter().copied().filter(|&q| q != particle).collect()
+        } else {
+            let radius = (self.size as usize - 1) / 2;
+            (1..=radius)
+                .flat_map(|k| [list[(i + k) % s], list[(i + s - k % s) % s]])
+                .collect()
+        };
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
     /// Whether `a` and `b` are neighbours (the relation is symmetric).
     pub fn are_neighbours(&self, a: u32, b: u32) -> bool {
         a != b
@@ -132,7 +171,51 @@ mod tests {
         assert_eq!(Ring::new(3, 3).unwrap().neighbours(1), vec![0, 2]);
     }
 
+    #[test]
+    fn the_ring_closes_around_missing_particles() {
+        let r = Ring::new(12, 3).unwrap();
+        let members: BTreeSet<u32> = (0..12).filter(|p| p % 4 != 1).collect();
+        assert_eq!(r.neighbours_among(0, &members), vec![2, 11]);
+        assert_eq!(r.neighbours_among(2, &members), vec![0, 3]);
+        let r5 = Ring::new(12, 5).unwrap();
+        assert_eq!(r5.neighbours_among(4, &members), vec![2, 3, 6, 7]);
+        // Fewer members than N_n: everybody else.
+        let few: BTreeSet<u32> = [3, 7, 8].into_iter().collect();
+        assert_eq!(r5.neighbours_among(7, &few), vec![3, 8]);
+        let alone: BTreeSet<u32> = [6].into_iter().collect();
+        assert!(r.neighbours_among(6, &alone).is_empty());
+    }
+
     proptest! {
+        /// Over any members: symmetric, N_n - 1 neighbours (or all others),
+        /// the plain ring when nobody is missing, and removing members never
+        /// takes a remaining neighbour away.
+        #[test]
+        fn closing_keeps_the_ring_properties(population in 1usize..40, half in 1usize..8, gone in prop::collection::vec(0u32..40, 0..30), more in prop::collection::vec(0u32..40, 0..10)) {
+            let size = 2 * half + 1;
+            let r = Ring::new(population, size).unwrap();
+            let all: BTreeSet<u32> = (0..population as u32).collect();
+            let members: BTreeSet<u32> = all.iter().copied().filter(|p| !gone.contains(p)).collect();
+            let fewer: BTreeSet<u32> = members.iter().copied().filter(|p| !more.contains(p)).collect();
+            for &a in &all {
+                prop_assert_eq!(r.neighbours_among(a, &all), r.neighbours(a));
+            }
+            for &a in &members {
+                let na = r.neighbours_among(a, &members);
+                prop_assert_eq!(na.len(), (size - 1).min(members.len() - 1));
+                for &b in &na {
+                    prop_assert!(members.contains(&b) && b != a);
+                    prop_assert!(r.neighbours_among(b, &members).contains(&a));
+                }
+                if fewer.contains(&a) {
+                    let nf = r.neighbours_among(a, &fewer);
+                    for b in na.iter().filter(|b| fewer.contains(b)) {
+                        prop_assert!(nf.contains(b), "{} lost {} when others left", a, b);
+                    }
+                }
+            }
+        }
+
         #[test]
         fn symmetric_and_consistent(population in 1usize..60, half in 1usize..30, a in 0u32..60, b in 0u32..60) {
             let size = 2 * half + 1;
