@@ -72,6 +72,10 @@ pub fn role_command(exe: &Path, role: &str, config: &Path, extra: &[String], log
     let mut cmd = Command::new(exe);
     cmd.arg(role).arg("--config").arg(config).args(extra);
     cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::from(log_file)).kill_on_drop(true);
+    // A process group of its own: a Ctrl-C in the terminal reaches only the
+    // launcher, which then stops every role cleanly over the protocol.
+    #[cfg(unix)]
+    cmd.process_group(0);
     Ok(cmd)
 }
 

@@ -4,6 +4,7 @@
 //! calls the core, and reports. Errors carry context and say which value was
 //! wrong.
 
+mod bench;
 mod bench_fn;
 mod distributed;
 mod run;
@@ -30,6 +31,8 @@ enum Command {
     BenchFn(bench_fn::BenchFnArgs),
     /// The noisy benchmark table of the five algorithms
     BenchFnTable(bench_fn::BenchTableArgs),
+    /// Measure the transport, the distributed loop and the in-process engine
+    Bench(bench::BenchArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
     Arena(arena::node::ArenaArgs),
@@ -51,6 +54,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => sim::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
+        Command::Bench(a) => bench::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
     };
