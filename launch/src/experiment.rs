@@ -86,12 +86,14 @@ pub enum ExperimentError {
     UnknownPreset { name: String, known: String },
     #[error("experiment '{name}': robots is {robots}, must be between 1 and {max}")]
     Robots { name: String, robots: usize, max: usize },
-    #[error("experiment '{name}': {source}")]
-    Name { name: String, source: protocol::keys::KeyError },
-    #[error("experiment '{name}', section [arena]: {source}")]
-    Arena { name: String, source: arena::ArenaError },
-    #[error("experiment '{name}', section [learning]: {source}")]
-    Learning { name: String, source: agent::session::SessionError },
+    // The inner errors are part of the message, not `source`s, so that a
+    // report does not print them twice.
+    #[error("experiment '{name}': {error}")]
+    Name { name: String, error: protocol::keys::KeyError },
+    #[error("experiment '{name}', section [arena]: {error}")]
+    Arena { name: String, error: arena::ArenaError },
+    #[error("experiment '{name}', section [learning]: {error}")]
+    Learning { name: String, error: agent::session::SessionError },
     #[error("experiment '{name}', section [evaluation]: final-evaluations must be at least 1")]
     Evaluations { name: String },
 }
@@ -157,12 +159,12 @@ impl Experiment {
     /// Checks every section; errors name the experiment, section and field.
     pub fn validate(&self) -> Result<(), ExperimentError> {
         let name = self.name.clone();
-        protocol::KeySpace::new(&self.name).map_err(|source| ExperimentError::Name { name: name.clone(), source })?;
+        protocol::KeySpace::new(&self.name).map_err(|error| ExperimentError::Name { name: name.clone(), error })?;
         if self.robots == 0 || self.robots > protocol::MAX_ROBOTS {
             return Err(ExperimentError::Robots { name, robots: self.robots, max: protocol::MAX_ROBOTS });
         }
-        self.arena.world_config(self.robots).map_err(|source| ExperimentError::Arena { name: name.clone(), source })?;
-        self.learning.validate().map_err(|source| ExperimentError::Learning { name: name.clone(), source })?;
+        self.arena.world_config(self.robots).map_err(|error| ExperimentError::Arena { name: name.clone(), error })?;
+        self.learning.validate().map_err(|error| ExperimentError::Learning { name: name.clone(), error })?;
         if self.evaluation.final_evaluations == 0 {
             return Err(ExperimentError::Evaluations { name });
         }
