@@ -7,8 +7,8 @@ mod common;
 
 use agent::optim::checkpoint::{FORMAT_VERSION, HEADER_LEN, fnv1a64};
 use agent::optim::{
-    Algorithm, AlgorithmKind, CheckpointError, DeliveryOrder, Executor, Group, IterationRecord,
-    Objective, OptimizerConfig, PsoConfig, Stop, build_groups, merge_histories,
+    AlgorithmKind, CheckpointError, DeliveryOrder, Executor, Group, IterationRecord,
+    Objective, OptimizerConfig, Stop, build_groups, merge_histories,
 };
 use std::sync::OnceLock;
 
@@ -21,29 +21,7 @@ const SEED: u64 = 5;
 const ITERATIONS: u32 = 8;
 
 fn config(kind: AlgorithmKind) -> OptimizerConfig {
-    let algorithm = match kind {
-        // Small budgets keep the test fast; they still take several phases.
-        AlgorithmKind::OcbaC => Algorithm::OcbaC {
-            iteration_budget: 40,
-            initial_samples: 2,
-            delta: 3,
-        },
-        AlgorithmKind::OcbaD => Algorithm::OcbaD {
-            iteration_budget: 6,
-            initial_samples: 2,
-            delta: 1,
-        },
-        AlgorithmKind::Rep => Algorithm::Rep { evaluations: 3 },
-        k => k.thesis_default(),
-    };
-    let pso = PsoConfig {
-        dimension: 5,
-        population: 12,
-        iterations: Some(ITERATIONS),
-        initial_range: 5.12,
-        ..PsoConfig::table_11_1()
-    };
-    OptimizerConfig::new(pso, algorithm)
+    common::small_config(kind, 12, 3, Some(ITERATIONS))
 }
 
 /// When the agents die: every `period` steps each group writes a checkpoint;

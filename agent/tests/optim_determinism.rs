@@ -5,33 +5,11 @@
 mod common;
 
 use agent::optim::{
-    Algorithm, AlgorithmKind, DeliveryOrder, Executor, OptimizerConfig, Outcome, PsoConfig, Stop,
+    AlgorithmKind, DeliveryOrder, Executor, OptimizerConfig, Outcome, Stop,
 };
 
 fn config(kind: AlgorithmKind, neighbourhood: usize) -> OptimizerConfig {
-    let algorithm = match kind {
-        // Small budgets keep the test fast; they still take several phases.
-        AlgorithmKind::OcbaC => Algorithm::OcbaC {
-            iteration_budget: 40,
-            initial_samples: 2,
-            delta: 3,
-        },
-        AlgorithmKind::OcbaD => Algorithm::OcbaD {
-            iteration_budget: 6,
-            initial_samples: 2,
-            delta: 1,
-        },
-        AlgorithmKind::Rep => Algorithm::Rep { evaluations: 3 },
-        k => k.thesis_default(),
-    };
-    let pso = PsoConfig {
-        dimension: 5,
-        population: 12,
-        neighbourhood_size: neighbourhood,
-        initial_range: 5.12,
-        ..PsoConfig::table_11_1()
-    };
-    OptimizerConfig::new(pso, algorithm)
+    common::small_config(kind, 12, neighbourhood, None)
 }
 
 fn run(

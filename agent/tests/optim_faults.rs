@@ -18,7 +18,7 @@ use agent::optim::budget::evaluations;
 use agent::optim::pso::Motion;
 use agent::optim::{
     Algorithm, AlgorithmKind, Belief, DeliveryOrder, FaultError, Group, IterationRecord, Objective,
-    OptimizerConfig, PsoConfig, Request, Ring, build_groups, merge_with_retired,
+    OptimizerConfig, Request, Ring, build_groups, merge_with_retired,
 };
 use protocol::{NeighbourUpdate, SimRng, Stream, rng_for};
 use rand::seq::SliceRandom;
@@ -49,30 +49,7 @@ const KINDS: [AlgorithmKind; 4] = [
 ];
 
 fn config(kind: AlgorithmKind, neighbourhood: usize) -> OptimizerConfig {
-    let algorithm = match kind {
-        AlgorithmKind::OcbaC => Algorithm::OcbaC {
-            iteration_budget: 40,
-            initial_samples: 2,
-            delta: 3,
-        },
-        // Small budgets keep the test fast; they still take several phases.
-        AlgorithmKind::OcbaD => Algorithm::OcbaD {
-            iteration_budget: 6,
-            initial_samples: 2,
-            delta: 1,
-        },
-        AlgorithmKind::Rep => Algorithm::Rep { evaluations: 3 },
-        k => k.thesis_default(),
-    };
-    let pso = PsoConfig {
-        dimension: 5,
-        population: POPULATION as usize,
-        neighbourhood_size: neighbourhood,
-        iterations: Some(ITERATIONS),
-        initial_range: 5.12,
-        ..PsoConfig::table_11_1()
-    };
-    OptimizerConfig::new(pso, algorithm)
+    common::small_config(kind, POPULATION as usize, neighbourhood, Some(ITERATIONS))
 }
 
 /// Evaluations one particle performs in `iterations` iterations.

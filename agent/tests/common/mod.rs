@@ -2,7 +2,33 @@
 #![allow(dead_code)]
 
 use agent::benchfn::{Function, Noise, NoisyFunction};
-use agent::optim::{AlgorithmKind, Executor, OptimizerConfig, Outcome, PsoConfig, Stop};
+use agent::optim::{Algorithm, AlgorithmKind, Executor, OptimizerConfig, Outcome, PsoConfig, Stop};
+
+/// A small optimiser of 5 dimensions for the state-machine tests: budgets
+/// small enough to keep the tests fast, yet every algorithm still takes
+/// several phases per iteration.
+pub fn small_config(
+    kind: AlgorithmKind,
+    population: usize,
+    neighbourhood: usize,
+    iterations: Option<u32>,
+) -> OptimizerConfig {
+    let algorithm = match kind {
+        AlgorithmKind::OcbaC => Algorithm::OcbaC { iteration_budget: 40, initial_samples: 2, delta: 3 },
+        AlgorithmKind::OcbaD => Algorithm::OcbaD { iteration_budget: 6, initial_samples: 2, delta: 1 },
+        AlgorithmKind::Rep => Algorithm::Rep { evaluations: 3 },
+        k => k.thesis_default(),
+    };
+    let pso = PsoConfig {
+        dimension: 5,
+        population,
+        neighbourhood_size: neighbourhood,
+        iterations,
+        initial_range: 5.12,
+        ..PsoConfig::table_11_1()
+    };
+    OptimizerConfig::new(pso, algorithm)
+}
 
 /// One-sided Mann-Whitney U test that the values in `a` tend to be smaller
 /// than those in `b`: returns (U, p) with U the number of pairs (x in a, y in
