@@ -21,7 +21,6 @@ use agent::optim::{
     OptimizerConfig, Request, Ring, build_groups, merge_with_retired,
 };
 use protocol::{NeighbourUpdate, SimRng, Stream, rng_for};
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 const SEED: u64 = 9;
@@ -315,22 +314,10 @@ fn drive(f: Faults) -> Ended {
             }
             break;
         }
-        let mut deliver_now = mail.len();
-        if let Some(rng) = shuffle.as_mut() {
-            work.shuffle(rng);
-            mail.shuffle(rng);
-            let take = rng.random_range(0..=work.len());
-            deliver_now = rng.random_range(0..=mail.len());
-            if take + deliver_now == 0 {
-                if work.is_empty() {
-                    deliver_now = 1;
-                } else {
-                    work.truncate(1);
-                }
-            } else {
-                work.truncate(take);
-            }
-        }
+        let deliver_now = match shuffle.as_mut() {
+            Some(rng) => agent::optim::shuffled_step(rng, &mut work, &mut mail),
+            None => mail.len(),
+        };
         for (g, request) in work {
             let mut rng = rng_for(
                 SEED,

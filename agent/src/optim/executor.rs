@@ -181,22 +181,10 @@ impl Executor {
                 }
                 return Err(RunError::Stalled);
             }
-            let mut deliver_now = mail.len();
-            if let Some(rng) = shuffle.as_mut() {
-                work.shuffle(rng);
-                mail.shuffle(rng);
-                let take_work = rng.random_range(0..=work.len());
-                deliver_now = rng.random_range(0..=mail.len());
-                if take_work + deliver_now == 0 {
-                    if work.is_empty() {
-                        deliver_now = 1
-                    } else {
-                        work.truncate(1)
-                    }
-                } else {
-                    work.truncate(take_work);
-                }
-            }
+            let deliver_now = match shuffle.as_mut() {
+                Some(rng) => shuffled_step(rng, &mut work, &mut mail),
+                None => mail.len(),
+            };
             for (g, request) in work {
                 let mut rng = rng_for(
                     self.seed,
@@ -235,4 +223,27 @@ impl Executor {
             config,
         })
     }
+}
+
+/// One step of a shuffled schedule (`DeliveryOrder::Shuffled`): shuffles the
+/// runnable evaluations and the messages in flight, keeps a random prefix of
+/// the evaluations to run now, and returns how many messages (from the front)
+/// to deliver now; at least one thing happens, so the run progresses. Tests
+/// that drive groups by hand use it too, so every shuffled schedule has the
+/// same shape.
+pub fn shuffled_step<W, M>(rng: &mut protocol::SimRng, work: &mut Vec<W>, mail: &mut [M]) -> usize {
+    work.shuffle(rng);
+    mail.shuffle(rng);
+    let take_work = rng.random_range(0..=work.len());
+    let mut deliver_now = rng.random_range(0..=mail.len());
+    if take_work + deliver_now == 0 {
+        if work.is_empty() {
+            deliver_now = 1;
+        } else {
+            work.truncate(1);
+        }
+    } else {
+        work.truncate(take_work);
+    }
+    deliver_now
 }

@@ -65,7 +65,7 @@ use serde::{Deserialize, Serialize};
 
 pub use checkpoint::CheckpointError;
 pub use config::{Algorithm, AlgorithmKind, ConfigError, OptimizerConfig, PsoConfig};
-pub use executor::{DeliveryOrder, Executor, Outcome, RunError, Stop};
+pub use executor::{DeliveryOrder, Executor, Outcome, RunError, Stop, shuffled_step};
 pub use group::{DeliverError, FaultError, Group, Outgoing, build_groups};
 pub use particle::Step;
 pub use ring::Ring;
