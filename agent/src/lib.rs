@@ -8,3 +8,4 @@ pub mod optim;
 pub mod benchfn;
 pub mod session;
 pub mod node;
+pub mod store;

@@ -22,14 +22,15 @@ use std::collections::BTreeMap;
 
 use fitness::{LocalMetric, MetricConfig, MetricKind, MetricError, Scope};
 use protocol::{
-    AgentHistory, Assignment, AssignmentEntry, CandidateId, Evaluation, FillerRecord, NeighbourUpdate, Progress, Ready,
-    RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
+    AgentHistory, Assignment, AssignmentEntry, CandidateId, ChangeKind, Evaluation, FillerRecord, NeighbourUpdate,
+    Progress, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::controllers::{Controller, ControllerError, ControllerKind};
 use crate::optim::{
-    Algorithm, Belief, ConfigError, DeliverError, Group, IterationRecord, OptimizerConfig, Request, Ring, TellError,
+    Algorithm, Belief, CheckpointError, ConfigError, DeliverError, FaultError, Group, IterationRecord,
+    OptimizerConfig, Request, TellError,
 };
 
 /// Who the robots of a run are learning for.
@@ -93,6 +94,10 @@ pub enum SessionError {
     Tell(#[from] TellError),
     #[error(transparent)]
     Deliver(#[from] DeliverError),
+    #[error("robot {robot}: {source}")]
+    Fault { robot: RobotId, source: FaultError },
+    #[error("robot {robot}'s checkpoint cannot be used: {source}")]
+    Checkpoint { robot: RobotId, source: CheckpointError },
 }
 
 impl LearningConfig {
@@ -173,6 +178,13 @@ pub struct AgentSession {
     fillers: Vec<FillerEvaluation>,
     rounds: u64,
     coordinator_done: bool,
+    /// Whether this robot's particles are in the ring. `false` for an agent
+    /// restarted from its checkpoint, or one the arena announced retired:
+    /// it says `joining` in its Ready until the arena brings it back.
+    in_swarm: bool,
+    /// Brought back when the run was already over for the ring (the agreed
+    /// iteration is past the last): nothing is left for its particles.
+    late_for_good: bool,
 }
 
 impl AgentSession {
@@ -188,32 +200,16 @@ impl AgentSession {
         } else {
             Some(Group::new(&optimizer, seed, robot as usize, robots)?)
         };
-        let neighbours = match &group {
-            Some(g) => {
-                let ring = Ring::new(optimizer.pso.population, optimizer.pso.neighbourhood_size)?;
-                let mut hosts: Vec<RobotId> = g
-                    .particles()
-                    .into_iter()
-                    .flat_map(|p| ring.neighbours(p))
-                    .map(|n| Group::owner(n, robots) as RobotId)
-                    .filter(|&r| r != robot)
-                    .collect();
-                hosts.sort_unstable();
-                hosts.dedup();
-                hosts
-            }
-            None => Vec::new(),
-        };
         let metric = match config.metric.scope() {
             Scope::Local => Some(config.metric.build_local(&config.metric_config)?),
             Scope::Global => None,
         };
-        Ok(Self {
+        let mut session = Self {
             robot,
             robots,
             config: config.clone(),
             group,
-            neighbours,
+            neighbours: Vec::new(),
             metric,
             assignment: None,
             prepared: None,
@@ -222,7 +218,139 @@ impl AgentSession {
             fillers: Vec::new(),
             rounds: 0,
             coordinator_done: false,
-        })
+            in_swarm: true,
+            late_for_good: false,
+        };
+        session.neighbours = session.hosts_of_peers();
+        Ok(session)
+    }
+
+    /// The agent of robot `robot` restarted from its checkpoint (the bytes
+    /// [`checkpoint`](Self::checkpoint) gave): its particles as they were
+    /// after their last completed iteration. It starts out of the ring and
+    /// says it is joining until the arena brings it back.
+    pub fn resume(
+        robot: RobotId,
+        robots: usize,
+        seed: u64,
+        config: &LearningConfig,
+        checkpoint: &[u8],
+    ) -> Result<Self, SessionError> {
+        let mut session = Self::new(robot, robots, seed, config)?;
+        if session.group.is_some() {
+            let group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, robots)
+                .map_err(|source| SessionError::Checkpoint { robot, source })?;
+            session.evaluations = group.evaluations();
+            session.group = Some(group);
+            session.neighbours = session.hosts_of_peers();
+        }
+        session.in_swarm = false;
+        Ok(session)
+    }
+
+    /// The state a restarted agent resumes from ([`resume`](Self::resume)):
+    /// its particles (`None` for a follower, which holds nothing). Taken
+    /// between rounds; written after every completed iteration.
+    pub fn checkpoint(&self) -> Option<Vec<u8>> {
+        self.group.as_ref().map(Group::checkpoint)
+    }
+
+    /// Robots hosting the particles this agent's particles still need.
+    fn hosts_of_peers(&self) -> Vec<RobotId> {
+        let Some(g) = &self.group else {
+            return Vec::new();
+        };
+        let mut hosts: Vec<RobotId> = g
+            .peers()
+            .into_iter()
+            .map(|p| Group::owner(p, self.robots) as RobotId)
+            .filter(|&r| r != self.robot)
+            .collect();
+        hosts.sort_unstable();
+        hosts.dedup();
+        hosts
+    }
+
+    /// The particles robot `robot` hosts.
+    fn particles_of(&self, robot: RobotId) -> Vec<u32> {
+        let population = self.config.optimizer().pso.population as u32;
+        (0..population).filter(|&p| Group::owner(p, self.robots) == robot as usize).collect()
+    }
+
+    /// Whether this robot's particles are in the ring (see
+    /// [`apply`](Self::apply)).
+    pub fn in_swarm(&self) -> bool {
+        self.in_swarm
+    }
+
+    /// The first iteration none of this agent's particles has started (what
+    /// its Ready reports; see `Group::frontier`).
+    pub fn frontier(&self) -> u32 {
+        self.group.as_ref().map_or(0, Group::frontier)
+    }
+
+    /// Applies the ring changes a round's start announces, in order, before
+    /// anything of that round (every agent does, taking part or not): a
+    /// retired robot's particles leave this agent's ring, a returning one's
+    /// come back; this robot's own retirement takes it out of the swarm, and
+    /// its own return fast-forwards its particles to the agreed iteration.
+    /// Returns whether this agent's set of neighbour robots changed.
+    pub fn apply(&mut self, start: &RoundStart) -> Result<bool, SessionError> {
+        let before = self.neighbours.clone();
+        let robot = self.robot;
+        let fault = |source| SessionError::Fault { robot, source };
+        for change in &start.changes {
+            let own = change.robot == robot;
+            // A follower, or ocbaC's central machine: no ring to change, the
+            // coordinator hands work to whoever is there.
+            let ring = self.group.as_ref().filter(|g| !g.is_central());
+            match (change.kind, own, ring) {
+                (ChangeKind::Retire, true, _) => self.in_swarm = false,
+                (ChangeKind::Rejoin, true, None) => self.in_swarm = true,
+                (ChangeKind::Rejoin, true, Some(group)) => {
+                    if !self.in_swarm && change.at >= group.iterations() {
+                        self.late_for_good = true;
+                    } else if !self.in_swarm {
+                        let absent: Vec<u32> = start
+                            .retired
+                            .iter()
+                            .filter(|&&r| r != robot)
+                            .flat_map(|&r| self.particles_of(r))
+                            .collect();
+                        self.group.as_mut().expect("checked").fast_forward(change.at, &absent).map_err(fault)?;
+                    }
+                    self.in_swarm = true;
+                }
+                // Out of the ring, this agent's view of the others is rebuilt
+                // when it comes back (fast_forward takes the retired list).
+                (_, false, None) => {}
+                (_, false, Some(_)) if !self.in_swarm => {}
+                (ChangeKind::Retire, false, Some(_)) => {
+                    let lost = self.particles_of(change.robot);
+                    self.group.as_mut().expect("checked").retire(&lost, change.at).map_err(fault)?;
+                }
+                (ChangeKind::Rejoin, false, Some(group)) => {
+                    let retired = group.retired();
+                    let back: Vec<u32> =
+                        self.particles_of(change.robot).into_iter().filter(|p| retired.contains(p)).collect();
+                    if !back.is_empty() && change.at < group.iterations() {
+                        self.group.as_mut().expect("checked").rejoin(&back, change.at).map_err(fault)?;
+                    }
+                }
+            }
+        }
+        if start.retired.contains(&robot) {
+            // Retired by an arena this agent did not hear announce it.
+            self.in_swarm = false;
+        }
+        self.neighbours = self.hosts_of_peers();
+        Ok(self.neighbours != before)
+    }
+
+    /// The round in flight is abandoned (the arena went away): nothing of
+    /// it counts; what was prepared runs again when a round starts.
+    pub fn abort(&mut self) {
+        self.controller = None;
     }
 
     pub fn robot(&self) -> RobotId {
@@ -262,7 +390,7 @@ impl AgentSession {
                 Some((r, entry)) if r == round => Job::Assigned(entry),
                 _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
             },
-            Some(group) => match group.requests().into_iter().next() {
+            Some(group) => match group.requests().into_iter().next().filter(|_| !self.late_for_good) {
                 Some(request) => Job::Request(request),
                 None => {
                     let best = group.history().last().map(|r| r.best.clone());
@@ -275,7 +403,7 @@ impl AgentSession {
             },
         };
         self.prepared = Some((round, job));
-        Ok(Ready { robot: self.robot, round, done: self.done() })
+        Ok(Ready { robot: self.robot, round, done: self.done(), frontier: self.frontier(), joining: !self.in_swarm })
     }
 
     /// The arena started a round: build the controller for the prepared job.
@@ -376,6 +504,7 @@ impl AgentSession {
     /// coordinator's last assignment said so).
     pub fn done(&self) -> bool {
         match &self.group {
+            Some(_) if self.late_for_good => true,
             Some(g) => g.done(),
             None => self.coordinator_done,
         }

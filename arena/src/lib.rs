@@ -21,6 +21,7 @@
 pub mod contacts;
 pub mod environment;
 pub mod error;
+pub mod membership;
 pub(crate) mod geometry;
 pub(crate) mod grid;
 pub mod node;

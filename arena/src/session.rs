@@ -230,6 +230,8 @@ impl ArenaSession {
             robots: self.participants.clone(),
             steps: self.steps,
             step_seconds: self.config.step_seconds,
+            changes: Vec::new(),
+            retired: Vec::new(),
         })
     }
 

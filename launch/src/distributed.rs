@@ -421,6 +421,7 @@ async fn drive(
         evaluations,
         fillers,
         simulated_seconds: run_end.rounds as f64 * steps * exp.arena.step_seconds,
+        faults: Vec::new(),
     };
     if progress.stopped() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");

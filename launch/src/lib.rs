@@ -5,6 +5,7 @@
 pub mod engine;
 pub mod evaluate;
 pub mod experiment;
+pub mod faults;
 pub mod rundir;
 
 pub use engine::{RunOutcome, run as run_in_process};

@@ -14,7 +14,7 @@
 //! leaves either the old file or the new one, never a torn one.
 
 use std::collections::BTreeMap;
-use std::fs::{self, File};
+use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
@@ -27,23 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::engine::Observer;
 use crate::evaluate::IterationTruth;
 
-/// Writes `bytes` to `path` atomically (temporary file, fsync, rename, fsync
-/// of the directory).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| io::Error::other(format!("'{}' has no file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
-    {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    fs::rename(&tmp, path)?;
-    if let Ok(d) = File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
+pub use agent::store::write_atomic;
 
 /// A learnt controller, as `best.json` stores it.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]

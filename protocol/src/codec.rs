@@ -178,12 +178,30 @@ mod tests {
             reading().prop_map(Message::Reading),
             command().prop_map(Message::Command),
             neighbour().prop_map(Message::Neighbour),
-            (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), any::<u32>(), 0.001f64..1.0).prop_map(
-                |(round, robots, steps, step_seconds)| Message::RoundStart(RoundStart { round, robots, steps, step_seconds })
-            ),
+            (
+                any::<u64>(),
+                prop::collection::vec(any::<u16>(), 0..10),
+                any::<u32>(),
+                0.001f64..1.0,
+                prop::collection::vec((any::<u16>(), any::<bool>(), any::<u32>()), 0..4),
+                prop::collection::vec(any::<u16>(), 0..4),
+            )
+                .prop_map(|(round, robots, steps, step_seconds, changes, retired)| {
+                    let changes = changes
+                        .into_iter()
+                        .map(|(robot, back, at)| RingChange {
+                            robot,
+                            kind: if back { ChangeKind::Rejoin } else { ChangeKind::Retire },
+                            at,
+                        })
+                        .collect();
+                    Message::RoundStart(RoundStart { round, robots, steps, step_seconds, changes, retired })
+                }),
             (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite()))
                 .prop_map(|(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })),
-            (any::<u16>(), any::<u64>(), any::<bool>()).prop_map(|(robot, round, done)| Message::Ready(Ready { robot, round, done })),
+            (any::<u16>(), any::<u64>(), any::<bool>(), any::<u32>(), any::<bool>()).prop_map(
+                |(robot, round, done, frontier, joining)| Message::Ready(Ready { robot, round, done, frontier, joining })
+            ),
             (any::<u16>(), any::<u64>(), prop::option::of((any::<u32>(), any::<u32>(), finite())), prop::collection::vec(neighbour(), 0..3), any::<bool>())
                 .prop_map(|(robot, round, ev, updates, done)| Message::Report(RoundReport {
                     robot,
@@ -213,6 +231,7 @@ mod tests {
                         iteration,
                         evaluations,
                         best: BestCandidate { id: CandidateId { particle: 1, serial: iteration }, params, stats },
+                        skipped: iteration % 3 == 0,
                     }).collect(),
                     fillers: vec![FillerRecord { round: 3, candidate: CandidateId { particle: 0, serial: 1 }, fitness: 0.5 }],
                 })),

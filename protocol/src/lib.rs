@@ -24,4 +24,4 @@ pub use stats::Stats;
 
 /// Version of the wire format. Bumped on every incompatible change; a frame
 /// of another version is rejected, never guessed at.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;

@@ -132,6 +132,34 @@ pub struct RoundStart {
     pub steps: u32,
     /// Control step length, seconds.
     pub step_seconds: f64,
+    /// Ring changes every learner applies when the round starts, before any
+    /// report of this round, in this order (faults: a robot lost, or back).
+    pub changes: Vec<RingChange>,
+    /// The robots whose particles are retired once `changes` are applied,
+    /// ascending: a returning agent's ring is the ring over all the others.
+    pub retired: Vec<RobotId>,
+}
+
+/// Whether a ring change takes a robot's particles out or brings them back.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChangeKind {
+    /// The robot's agent is gone: its particles retire and the ring closes
+    /// around them.
+    Retire,
+    /// The robot's agent is back (restarted from its checkpoint, fresh, or
+    /// late): its particles take their place in the ring again.
+    Rejoin,
+}
+
+/// One ring change the arena announces in a [`RoundStart`].
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RingChange {
+    pub robot: RobotId,
+    pub kind: ChangeKind,
+    /// The iteration from which the new ring counts: the largest frontier
+    /// the ready agents reported, so that no particle whose links change has
+    /// started it.
+    pub at: u32,
 }
 
 /// The arena closes an evaluation round.
@@ -155,6 +183,14 @@ pub struct Ready {
     /// its coordinator said so). When every ready agent is done, the arena
     /// ends the run instead of starting the round.
     pub done: bool,
+    /// The first iteration none of this agent's particles has started: the
+    /// arena announces ring changes at the largest frontier of the ready
+    /// agents.
+    pub frontier: u32,
+    /// The agent is (re)joining a running experiment: it waits for the
+    /// arena to bring its particles back into the ring and does not take
+    /// part in this round.
+    pub joining: bool,
 }
 
 /// One evaluation a robot ran in a round, as the agent measured it.
@@ -229,6 +265,9 @@ pub struct HistoryEntry {
     /// Evaluations used so far by the particles this history covers.
     pub evaluations: u64,
     pub best: BestCandidate,
+    /// The iteration was skipped (its particles were away: a lost robot
+    /// that came back); `best` is the unchanged personal best.
+    pub skipped: bool,
 }
 
 /// A re-evaluation of its best that a robot ran while it had nothing to
@@ -379,6 +418,8 @@ impl Validate for NeighbourUpdate {
 impl Validate for RoundStart {
     fn validate(&self) -> Result<(), InvalidMessage> {
         bounded("robots", &self.robots, MAX_ROBOTS)?;
+        bounded("changes", &self.changes, 2 * MAX_ROBOTS)?;
+        bounded("retired", &self.retired, MAX_ROBOTS)?;
         within("step_seconds", self.step_seconds, f64::MIN_POSITIVE, 3600.0)
     }
 }

@@ -24,7 +24,7 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 }
 
 /// Source files of the sans-IO cores: every library module of protocol,
-/// fitness, arena and agent except the process shells.
+/// fitness, arena and agent except the process shells and the agent's files.
 fn core_sources() -> Vec<PathBuf> {
     let root = workspace();
     let mut files = Vec::new();
@@ -33,7 +33,8 @@ fn core_sources() -> Vec<PathBuf> {
     }
     files.retain(|f| {
         let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        name != "node.rs" && name != "main.rs"
+        // node.rs: the process shells; store.rs: the agent's files.
+        name != "node.rs" && name != "main.rs" && name != "store.rs"
     });
     assert!(
         files.len() > 20,

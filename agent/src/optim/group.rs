@@ -305,6 +305,12 @@ impl Group {
         &self.settings
     }
 
+    /// N_i, the iterations of the run (resolved from the budget if the
+    /// configuration left it open).
+    pub fn iterations(&self) -> u32 {
+        self.settings.iterations
+    }
+
     /// The particles robot `robot` of `robots` owns: `p mod robots == robot`.
     fn indexes(robot: usize, robots: usize, population: u32) -> impl Iterator<Item = u32> {
         (robot as u64..population as u64)
@@ -569,6 +575,16 @@ impl Group {
     /// [`crate::optim::merge_histories`].
     pub fn history(&self) -> &[IterationRecord] {
         &self.history
+    }
+
+    /// Evaluations told to this group's live particles so far (for ocbaC's
+    /// central machine, to the swarm).
+    pub fn evaluations(&self) -> u64 {
+        match &self.kind {
+            Kind::Particles { particles, .. } => particles.iter().map(Particle::evaluations).sum(),
+            Kind::Central(_) => self.history.last().map_or(0, |r| r.evaluations),
+            Kind::Empty => 0,
+        }
     }
 
     /// Settles the group after particles in `touched` (slots) changed:

@@ -158,8 +158,7 @@ pub struct IterationRecord {
     /// None of the particles behind the record took part in the iteration:
     /// it was skipped by a group that came back late
     /// ([`Group::fast_forward`]) or its particles were retired; the record
-    /// repeats their last belief and evaluations. (Not carried by
-    /// `protocol::HistoryEntry`: it reads back as `false`.)
+    /// repeats their last belief and evaluations.
     #[serde(default)]
     pub skipped: bool,
 }
@@ -175,6 +174,7 @@ impl IterationRecord {
                 params: self.best.params.clone(),
                 stats: self.best.stats,
             },
+            skipped: self.skipped,
         }
     }
 
@@ -188,7 +188,7 @@ impl IterationRecord {
                 params: e.best.params.clone(),
                 stats: e.best.stats,
             },
-            skipped: false,
+            skipped: e.skipped,
         }
     }
 

@@ -313,6 +313,11 @@ fn shared_best(update: &NeighbourUpdate) -> Option<Candidate> {
 }
 
 impl Particle {
+    /// Evaluations this particle was told so far.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
     pub fn new(index: u32, neighbours: Vec<u32>, settings: &Settings) -> Self {
         let motion = Motion::initial(&settings.pso, settings.seed, index);
         let position = CandidateId {

@@ -1,0 +1,267 @@
+//! Who takes part in each round, and the ring changes the arena announces
+//! when robots are lost or come back (issue 5's fault tolerance). Sans-IO:
+//! the arena process feeds it liveliness changes and `Ready` messages, the
+//! in-process engine its fault schedule; both get the same decisions.
+//!
+//! # Rules
+//! * A robot whose agent is **gone** (liveliness token deleted) is *lost*;
+//!   at the next complete Ready barrier the arena announces
+//!   `Retire { robot, at }`. Every robot that went, even one already back,
+//!   is retired: a restarted process lost what it had not checkpointed, so
+//!   its neighbours must stop waiting for its old state.
+//! * A retired robot's agent that says it is **joining** (`Ready::joining`)
+//!   is brought back with `Rejoin { robot, at }` at the next complete
+//!   barrier; it takes part from the round after.
+//! * `at` is the largest `frontier` of every Ready heard at the barrier: no
+//!   particle whose links change has started it, which is what
+//!   `agent::optim::Group::retire` / `rejoin` / `fast_forward` require.
+//! * Changes are announced only at a **complete** barrier (every live agent
+//!   heard): a frontier missing from the maximum could make `at` too early.
+//!   Until then, lost robots just do not take part.
+//! * Participants of round `r` are the live, not retired, not lost robots
+//!   whose Ready is for round `r`; a live agent whose Ready is for an earlier
+//!   round (it was behind, e.g. when a restarted arena resumed at the
+//!   largest round it heard) sits the round out and catches up.
+//! * The run is over when every participant is done.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use protocol::{ChangeKind, Ready, RingChange, RobotId, RoundStart};
+
+/// What the arena knows of the agents, between and across rounds.
+#[derive(Clone, Debug, Default)]
+pub struct Membership {
+    /// Robots whose agent's liveliness token is up.
+    alive: BTreeSet<RobotId>,
+    /// Gone robots not yet announced as retired.
+    lost: BTreeSet<RobotId>,
+    /// Robots whose retirement was announced and who are not back.
+    retired: BTreeSet<RobotId>,
+    /// The latest Ready of each robot since the last round started.
+    ready: BTreeMap<RobotId, Ready>,
+}
+
+/// What the arena does at a Ready barrier.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// Robots taking part in the round, ascending.
+    pub participants: Vec<RobotId>,
+    /// Ring changes to announce in the round's start, in order.
+    pub changes: Vec<RingChange>,
+    /// Retired robots once the changes apply, ascending.
+    pub retired: Vec<RobotId>,
+    /// Every participant is done: end the run instead of starting the round.
+    pub done: bool,
+}
+
+impl Plan {
+    /// Writes the changes into the round's start message.
+    pub fn stamp(&self, start: &mut RoundStart) {
+        start.changes = self.changes.clone();
+        start.retired = self.retired.clone();
+    }
+}
+
+impl Membership {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A robot's agent appeared (its liveliness token).
+    pub fn appeared(&mut self, robot: RobotId) {
+        self.alive.insert(robot);
+    }
+
+    /// A robot's agent went (token deleted): it is lost until its
+    /// retirement is announced.
+    pub fn gone(&mut self, robot: RobotId) {
+        self.alive.remove(&robot);
+        self.ready.remove(&robot);
+        if !self.retired.contains(&robot) {
+            self.lost.insert(robot);
+        }
+    }
+
+    /// A robot that never appeared before the run started: retired at the
+    /// first barrier like a lost one, so that it can join later.
+    pub fn missing(&mut self, robot: RobotId) {
+        if !self.alive.contains(&robot) && !self.retired.contains(&robot) {
+            self.lost.insert(robot);
+        }
+    }
+
+    /// An agent's Ready (the latest one of a robot counts).
+    pub fn ready(&mut self, ready: Ready) {
+        self.ready.insert(ready.robot, ready);
+    }
+
+    pub fn alive(&self) -> &BTreeSet<RobotId> {
+        &self.alive
+    }
+
+    pub fn retired(&self) -> &BTreeSet<RobotId> {
+        &self.retired
+    }
+
+    pub fn lost(&self) -> &BTreeSet<RobotId> {
+        &self.lost
+    }
+
+    /// The largest round a (non-joining) Ready names: where an arena that
+    /// starts in the middle of a run resumes.
+    pub fn latest_round(&self) -> Option<u64> {
+        self.ready.values().filter(|r| !r.joining).map(|r| r.round).max()
+    }
+
+    /// Whether every live agent has said Ready (for `round`, an earlier one,
+    /// or joining): the barrier is complete.
+    pub fn complete(&self) -> bool {
+        !self.alive.is_empty() && self.alive.iter().all(|r| self.ready.contains_key(r))
+    }
+
+    /// Whether a robot is in the swarm: alive, neither lost nor retired.
+    pub fn member(&self, robot: RobotId) -> bool {
+        self.alive.contains(&robot) && !self.lost.contains(&robot) && !self.retired.contains(&robot)
+    }
+
+    /// Decides round `round` from what was heard. `complete`: the barrier
+    /// is complete (see [`complete`](Self::complete)); only then are ring
+    /// changes announced. The Readies heard are consumed.
+    pub fn plan(&mut self, round: u64, complete: bool) -> Plan {
+        let participants: Vec<RobotId> = self
+            .ready
+            .values()
+            .filter(|r| !r.joining && r.round == round && self.member(r.robot))
+            .map(|r| r.robot)
+            .collect();
+        let done = !participants.is_empty() && participants.iter().all(|r| self.ready[r].done);
+        let mut changes = Vec::new();
+        if complete && !done {
+            let at = self.ready.values().map(|r| r.frontier).max().unwrap_or(0);
+            // Joiners retired at an earlier barrier come back; the others
+            // (lost now, or a joiner a restarted arena did not know was
+            // retired) are retired now and come back at the next barrier.
+            let joiners: Vec<RobotId> = self.ready.values().filter(|r| r.joining).map(|r| r.robot).collect();
+            let back: Vec<RobotId> =
+                joiners.iter().copied().filter(|r| self.retired.contains(r) && self.alive.contains(r)).collect();
+            let mut leaving: BTreeSet<RobotId> = std::mem::take(&mut self.lost);
+            leaving.extend(joiners.iter().copied().filter(|&r| self.member(r)));
+            for robot in leaving {
+                changes.push(RingChange { robot, kind: ChangeKind::Retire, at });
+                self.retired.insert(robot);
+            }
+            for robot in back {
+                changes.push(RingChange { robot, kind: ChangeKind::Rejoin, at });
+                self.retired.remove(&robot);
+            }
+        }
+        self.ready.retain(|_, r| !r.joining && r.round > round);
+        Plan { participants, changes, retired: self.retired.iter().copied().collect(), done }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ready(robot: RobotId, round: u64, frontier: u32) -> Ready {
+        Ready { robot, round, done: false, frontier, joining: false }
+    }
+
+    fn joining(robot: RobotId, frontier: u32) -> Ready {
+        Ready { robot, round: 0, done: false, frontier, joining: true }
+    }
+
+    fn with(robots: &[RobotId]) -> Membership {
+        let mut m = Membership::new();
+        for &r in robots {
+            m.appeared(r);
+        }
+        m
+    }
+
+    #[test]
+    fn a_lost_robot_is_retired_at_the_largest_frontier_then_rejoins() {
+        let mut m = with(&[0, 1, 2, 3]);
+        m.gone(2);
+        for (r, f) in [(0, 3), (1, 5), (3, 4)] {
+            m.ready(ready(r, 7, f));
+        }
+        assert!(m.complete());
+        let plan = m.plan(7, true);
+        assert_eq!(plan.participants, vec![0, 1, 3]);
+        assert_eq!(plan.changes, vec![RingChange { robot: 2, kind: ChangeKind::Retire, at: 5 }]);
+        assert_eq!(plan.retired, vec![2]);
+        // It comes back and says it is joining: rejoined, not a participant.
+        m.appeared(2);
+        m.ready(joining(2, 2));
+        for (r, f) in [(0, 6), (1, 6), (3, 6)] {
+            m.ready(ready(r, 8, f));
+        }
+        let plan = m.plan(8, m.complete());
+        assert_eq!(plan.participants, vec![0, 1, 3]);
+        assert_eq!(plan.changes, vec![RingChange { robot: 2, kind: ChangeKind::Rejoin, at: 6 }]);
+        assert!(plan.retired.is_empty());
+        // And takes part from the next round.
+        for r in 0..4 {
+            m.ready(ready(r, 9, 7));
+        }
+        assert_eq!(m.plan(9, m.complete()).participants, vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn no_change_is_announced_before_the_barrier_is_complete() {
+        let mut m = with(&[0, 1, 2]);
+        m.gone(1);
+        m.ready(ready(0, 4, 2));
+        assert!(!m.complete());
+        let plan = m.plan(4, m.complete());
+        assert_eq!(plan.participants, vec![0]);
+        assert!(plan.changes.is_empty(), "robot 2's frontier is unknown");
+        m.ready(ready(0, 5, 2));
+        m.ready(ready(2, 5, 3));
+        let plan = m.plan(5, m.complete());
+        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Retire, at: 3 }]);
+    }
+
+    #[test]
+    fn a_robot_gone_and_back_before_the_barrier_is_still_retired_first() {
+        let mut m = with(&[0, 1]);
+        m.gone(1);
+        m.appeared(1);
+        m.ready(ready(0, 2, 1));
+        m.ready(ready(1, 0, 0)); // restarted without a checkpoint: behind
+        let plan = m.plan(2, m.complete());
+        assert_eq!(plan.participants, vec![0]);
+        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Retire, at: 1 }]);
+    }
+
+    #[test]
+    fn a_joiner_a_new_arena_did_not_know_is_retired_then_rejoined() {
+        let mut m = with(&[0, 1]);
+        m.ready(ready(0, 12, 4));
+        m.ready(joining(1, 3));
+        assert_eq!(m.latest_round(), Some(12));
+        let plan = m.plan(12, m.complete());
+        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Retire, at: 4 }]);
+        m.ready(ready(0, 13, 4));
+        m.ready(joining(1, 3));
+        let plan = m.plan(13, m.complete());
+        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Rejoin, at: 4 }]);
+    }
+
+    #[test]
+    fn behind_agents_sit_out_and_the_run_ends_when_participants_are_done() {
+        let mut m = with(&[0, 1, 2]);
+        m.ready(ready(0, 9, 1));
+        m.ready(ready(1, 8, 1));
+        m.ready(Ready { done: true, ..ready(2, 9, 1) });
+        let plan = m.plan(9, m.complete());
+        assert_eq!(plan.participants, vec![0, 2]);
+        assert!(!plan.done);
+        m.ready(Ready { done: true, ..ready(0, 10, 10) });
+        m.ready(Ready { done: true, ..ready(2, 10, 10) });
+        m.ready(Ready { done: true, ..ready(1, 10, 10) });
+        assert!(m.plan(10, m.complete()).done);
+    }
+}
