@@ -16,6 +16,7 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 use crate::session::{AgentSession, Coordinator, LearningConfig, SessionError};
+use crate::store::{checkpoint_path, read_checkpoint, write_atomic};
 
 /// Command line of the agent process.
 #[derive(clap::Args, Debug, Clone)]
@@ -37,6 +38,11 @@ pub struct AgentArgs {
     /// with an error, ms.
     #[arg(long, default_value_t = 120_000)]
     pub give_up_ms: u64,
+    /// Directory of the agents' checkpoints: the agent writes its own there
+    /// after every completed iteration (atomically), and resumes from it
+    /// when it starts and finds one (a restarted agent).
+    #[arg(long)]
+    pub checkpoint_dir: Option<PathBuf>,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
 }
@@ -65,6 +71,8 @@ pub enum NodeError {
     Net(#[from] net::NetError),
     #[error(transparent)]
     Session(#[from] SessionError),
+    #[error("cannot write checkpoint {path}: {reason}")]
+    Checkpoint { path: String, reason: String },
     #[error("robot {robot}: no {what} for {ms} ms; giving up")]
     GaveUp { robot: String, what: &'static str, ms: u64 },
 }
@@ -98,8 +106,27 @@ pub async fn serve(args: AgentArgs) -> Result<Ending, NodeError> {
         run_coordinator(&bus, coordinator, view.robots, &args).await
     } else {
         let robot = args.robot.expect("clap requires --robot without --coordinator");
-        let session = AgentSession::new(robot, view.robots, view.seed, &view.learning)?;
-        run_agent(&bus, session, &args).await
+        let path = args.checkpoint_dir.as_ref().map(|d| checkpoint_path(d, robot));
+        let saved = match &path {
+            Some(p) => {
+                let dir = p.parent().expect("a checkpoint path has a directory");
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| NodeError::Checkpoint { path: dir.display().to_string(), reason: e.to_string() })?;
+                read_checkpoint(p)
+                    .map_err(|e| NodeError::Checkpoint { path: p.display().to_string(), reason: e.to_string() })?
+            }
+            None => None,
+        };
+        let session = match &saved {
+            Some(bytes) => {
+                let s = AgentSession::resume(robot, view.robots, view.seed, &view.learning, bytes)?;
+                tracing::info!(robot, iterations = s.history().len(), "resuming from checkpoint");
+                s
+            }
+            None => AgentSession::new(robot, view.robots, view.seed, &view.learning)?,
+        };
+        let checkpoints = Checkpoints { path, held: session.history().len() };
+        run_agent(&bus, session, &args, checkpoints).await
     };
     // Let the last messages leave before the session closes.
     tokio::time::sleep(Duration::from_millis(50)).await;
@@ -122,36 +149,66 @@ async fn wait_for_arena(bus: &Bus, give_up: Duration, who: &str) -> Result<(), N
     }
 }
 
-/// Messages of the round-level keys, merged into one queue.
+/// What reaches an agent on its round-level keys and liveliness watches.
+enum Event {
+    Message(Message),
+    Live(Liveliness),
+}
+
+/// Messages of the round-level keys and liveliness changes, merged into one
+/// queue (subscriptions can be added as the ring changes).
 struct Inbox {
-    rx: mpsc::UnboundedReceiver<Received>,
+    tx: mpsc::UnboundedSender<Event>,
+    rx: mpsc::UnboundedReceiver<Event>,
     /// Tasks forwarding subscriptions into the queue.
-    _tasks: Vec<tokio::task::JoinHandle<()>>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
 impl Inbox {
-    fn new(subs: Vec<Sub>) -> Inbox {
+    fn new(subs: Vec<Sub>, watches: Vec<net::LiveWatch>) -> Inbox {
         let (tx, rx) = mpsc::unbounded_channel();
-        let tasks = subs
-            .into_iter()
-            .map(|sub| {
-                let tx = tx.clone();
-                tokio::spawn(async move {
-                    while let Ok(m) = sub.recv(Duration::from_secs(3600)).await {
-                        if let Some(m) = m {
-                            if tx.send(m).is_err() {
-                                return;
-                            }
+        let mut inbox = Inbox { tx, rx, tasks: Vec::new() };
+        for sub in subs {
+            inbox.add(sub);
+        }
+        for watch in watches {
+            let tx = inbox.tx.clone();
+            inbox.tasks.push(tokio::spawn(async move {
+                while let Ok(change) = watch.next(Duration::from_secs(3600)).await {
+                    if let Some(change) = change {
+                        if tx.send(Event::Live(change)).is_err() {
+                            return;
                         }
                     }
-                })
-            })
-            .collect();
-        Inbox { rx, _tasks: tasks }
+                }
+            }));
+        }
+        inbox
     }
 
-    async fn next(&mut self, timeout: Duration) -> Option<Message> {
-        tokio::time::timeout(timeout, self.rx.recv()).await.ok().flatten().map(|r| r.message)
+    fn add(&mut self, sub: Sub) {
+        let tx = self.tx.clone();
+        self.tasks.push(tokio::spawn(async move {
+            while let Ok(m) = sub.recv(Duration::from_secs(3600)).await {
+                if let Some(m) = m {
+                    if tx.send(Event::Message(m.message)).is_err() {
+                        return;
+                    }
+                }
+            }
+        }));
+    }
+
+    async fn next(&mut self, timeout: Duration) -> Option<Event> {
+        tokio::time::timeout(timeout, self.rx.recv()).await.ok().flatten()
+    }
+}
+
+impl Drop for Inbox {
+    fn drop(&mut self) {
+        for t in &self.tasks {
+            t.abort();
+        }
     }
 }
 
@@ -163,11 +220,39 @@ struct Heard {
     reports: BTreeMap<u64, BTreeMap<RobotId, RoundReport>>,
     assignments: BTreeMap<u64, protocol::Assignment>,
     ending: Option<Ending>,
+    /// Robots whose agent's liveliness token is up.
     alive: BTreeSet<RobotId>,
+    /// Whether the arena's token is up.
+    arena_up: bool,
+    /// How many times the arena's token appeared: a new arena (after one
+    /// was lost) must hear this agent's Ready again.
+    arena_epoch: u64,
 }
 
 impl Heard {
-    fn take(&mut self, m: Message) {
+    fn take(&mut self, event: Event, keys: &KeySpace) {
+        match event {
+            Event::Message(m) => self.take_message(m),
+            Event::Live(Liveliness::Alive(k)) => {
+                if k == keys.alive_arena() {
+                    self.arena_up = true;
+                    self.arena_epoch += 1;
+                } else if let Some(r) = keys.robot_of(&k) {
+                    self.alive.insert(r);
+                }
+            }
+            Event::Live(Liveliness::Gone(k)) => {
+                if k == keys.alive_arena() {
+                    tracing::warn!("the arena is gone; waiting for it to come back");
+                    self.arena_up = false;
+                } else if let Some(r) = keys.robot_of(&k) {
+                    self.alive.remove(&r);
+                }
+            }
+        }
+    }
+
+    fn take_message(&mut self, m: Message) {
         match m {
             Message::RoundStart(s) => {
                 self.starts.insert(s.round, s);
@@ -195,62 +280,88 @@ impl Heard {
     }
 }
 
-/// Waits on the inbox (and liveliness) until `until` holds; `Ok(false)` when
-/// the run ends first, an error when nothing useful comes for `give_up`.
-async fn wait_for(
-    inbox: &mut Inbox,
-    live: &net::LiveWatch,
-    keys: &KeySpace,
-    heard: &mut Heard,
+/// How long to wait, and who is waiting (for error messages).
+struct Patience {
     timeout: Duration,
     give_up: Duration,
-    who: &str,
+    who: String,
+}
+
+/// Waits on the inbox until `until` holds; `Ok(false)` when the run ends
+/// first, an error when nothing at all comes for `give_up`. A wait for
+/// `reports` ends after `timeout` (a hung neighbour's reports are not
+/// waited for).
+async fn wait_for(
+    inbox: &mut Inbox,
+    keys: &KeySpace,
+    heard: &mut Heard,
+    patience: &Patience,
     what: &'static str,
     mut until: impl FnMut(&Heard) -> bool,
 ) -> Result<bool, NodeError> {
     let started = Instant::now();
     let mut last_progress = Instant::now();
     loop {
-        while let Some(change) = live.try_next()? {
-            match change {
-                Liveliness::Alive(k) => {
-                    if let Some(r) = keys.robot_of(&k) {
-                        heard.alive.insert(r);
-                    }
-                }
-                Liveliness::Gone(k) => {
-                    if let Some(r) = keys.robot_of(&k) {
-                        heard.alive.remove(&r);
-                    }
-                }
-            }
-        }
         if until(heard) {
             return Ok(true);
         }
         if heard.ending.is_some() {
             return Ok(false);
         }
-        if started.elapsed() >= timeout && what == "reports" {
-            // Reports of a hung neighbour: go on without them.
+        if started.elapsed() >= patience.timeout && what == "reports" {
             return Ok(true);
         }
-        if last_progress.elapsed() >= give_up {
-            return Err(NodeError::GaveUp { robot: who.to_string(), what, ms: give_up.as_millis() as u64 });
+        if last_progress.elapsed() >= patience.give_up {
+            let ms = patience.give_up.as_millis() as u64;
+            return Err(NodeError::GaveUp { robot: patience.who.clone(), what, ms });
         }
-        if let Some(m) = inbox.next(Duration::from_millis(20)).await {
-            heard.take(m);
+        if let Some(event) = inbox.next(Duration::from_millis(20)).await {
+            heard.take(event, keys);
             last_progress = Instant::now();
         }
     }
 }
 
-async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Result<Ending, NodeError> {
+/// Where this agent's checkpoint goes, and how many iterations it holds.
+struct Checkpoints {
+    path: Option<PathBuf>,
+    held: usize,
+}
+
+impl Checkpoints {
+    /// Writes the session's checkpoint if it completed an iteration since
+    /// the last one (atomically: a kill never leaves a torn file).
+    fn save(&mut self, session: &AgentSession) -> Result<(), NodeError> {
+        let Some(path) = &self.path else {
+            return Ok(());
+        };
+        let iterations = session.history().len();
+        if iterations <= self.held {
+            return Ok(());
+        }
+        if let Some(bytes) = session.checkpoint() {
+            write_atomic(path, &bytes)
+                .map_err(|e| NodeError::Checkpoint { path: path.display().to_string(), reason: e.to_string() })?;
+        }
+        self.held = iterations;
+        Ok(())
+    }
+}
+
+async fn run_agent(
+    bus: &Bus,
+    mut session: AgentSession,
+    args: &AgentArgs,
+    mut checkpoints: Checkpoints,
+) -> Result<Ending, NodeError> {
     let keys = bus.keys().clone();
     let robot = session.robot();
-    let who = robot.to_string();
-    let timeout = Duration::from_millis(args.wait_timeout_ms);
-    let give_up = Duration::from_millis(args.give_up_ms);
+    let patience = Patience {
+        timeout: Duration::from_millis(args.wait_timeout_ms),
+        give_up: Duration::from_millis(args.give_up_ms),
+        who: robot.to_string(),
+    };
+    let timeout = patience.timeout;
 
     // Subscribe to everything before saying anything (no slow joiners).
     let readings = bus.subscribe(keys.reading(robot)).await?;
@@ -263,94 +374,146 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
     if session.is_follower() {
         subs.push(bus.subscribe(keys.assign()).await?);
     }
+    let mut subscribed: BTreeSet<RobotId> = BTreeSet::new();
     for &n in session.neighbour_robots() {
         subs.push(bus.subscribe(keys.report(n)).await?);
+        subscribed.insert(n);
     }
-    let mut inbox = Inbox::new(subs);
-    let live = bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?;
+    let watches = vec![
+        bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?,
+        bus.watch(keys.alive_arena()).await?,
+    ];
+    let mut inbox = Inbox::new(subs, watches);
     let ready_pub = bus.publisher(keys.ready(robot), Qos::Round).await?;
     let command_pub = bus.publisher(keys.command(robot), Qos::Step).await?;
     let report_pub = bus.publisher(keys.report(robot), Qos::Round).await?;
     let progress_pub = bus.publisher(keys.progress(robot), Qos::Telemetry).await?;
     let history_pub = bus.publisher(keys.history(robot), Qos::Round).await?;
     let _token = bus.token(keys.alive_robot(robot)).await?;
-    wait_for_arena(bus, give_up, &who).await?;
+    wait_for_arena(bus, patience.give_up, &patience.who).await?;
 
-    let mut heard = Heard::default();
+    let mut heard = Heard { arena_up: true, ..Heard::default() };
     let mut round = 0u64;
-    let ending = loop {
+    // A follower's current assignment: kept until its round is over, so
+    // that a round the arena abandoned runs again with it.
+    let mut assigned: Option<protocol::Assignment> = None;
+    let ending = 'run: loop {
+        if let Some(ending) = heard.ending {
+            break ending;
+        }
         if session.is_follower() {
-            let got = wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "assignment", |h| {
-                h.assignments.contains_key(&round)
-            })
-            .await?;
-            if !got {
-                break heard.ending.unwrap_or(Ending::RunEnd);
+            if !assigned.as_ref().is_some_and(|a| a.round >= round) {
+                let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "assignment", |h| {
+                    h.assignments.range(round..).next().is_some()
+                })
+                .await?;
+                if !got {
+                    continue 'run;
+                }
+                // The latest one (a restarted follower catches up at once).
+                let latest = *heard.assignments.range(round..).next_back().expect("waited for it").0;
+                assigned = heard.assignments.remove(&latest);
             }
-            let a = heard.assignments.remove(&round).expect("waited for it");
-            session.assign(&a);
+            let a = assigned.as_ref().expect("just set");
+            round = a.round;
+            session.assign(a);
         }
         let ready = session.prepare(round)?;
         ready_pub.send(&Message::Ready(ready)).await?;
-        let got = wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "round start", |h| {
-            h.starts.contains_key(&round)
+        // A round at or after ours starts; if a new arena comes up meanwhile,
+        // it must hear the Ready again.
+        let epoch = heard.arena_epoch;
+        let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "round start", |h| {
+            h.starts.range(round..).next().is_some() || h.arena_epoch != epoch
         })
         .await?;
         if !got {
-            break heard.ending.unwrap_or(Ending::RunEnd);
+            continue 'run;
         }
-        let start = heard.starts.remove(&round).expect("waited for it");
-        if !start.robots.contains(&robot) {
-            // The arena started without us (we were late): take part next time.
-            tracing::warn!(robot, round, "round started without this robot");
-            round += 1;
-            continue;
-        }
-        session.start(&start)?;
-        // The steps: answer every reading until the round ends.
-        let mut last_heard = Instant::now();
-        let end = loop {
-            if let Some(end) = heard.ends.remove(&round) {
-                break Some(end);
+        let Some(r) = heard.starts.range(round..).next().map(|(&r, _)| r) else {
+            continue 'run; // a new arena: say Ready again
+        };
+        let start = heard.starts.remove(&r).expect("found it");
+        round = r;
+        if session.apply(&start)? {
+            for &n in session.neighbour_robots() {
+                if subscribed.insert(n) {
+                    inbox.add(bus.subscribe(keys.report(n)).await?);
+                }
             }
-            tokio::select! {
-                r = readings.recv(timeout) => match r? {
-                    Some(Received { message: Message::Reading(reading), .. }) if reading.round == round => {
-                        last_heard = Instant::now();
-                        let command = session.command(&reading);
-                        command_pub.send(&Message::Command(command)).await?;
-                    }
-                    Some(_) => {}
-                    None => {
-                        if heard.ending.is_some() {
-                            break None;
+        }
+        if !session.in_swarm() {
+            // Retired (or joining): sit the round out and say joining again.
+            if ready.joining {
+                tracing::info!(robot, round, "waiting to rejoin the ring");
+            }
+            round += 1;
+            heard.forget_before(round);
+            continue 'run;
+        }
+        let taking_part = start.robots.contains(&robot) && ready.round == round && !ready.joining;
+        let end = if taking_part {
+            session.start(&start)?;
+            // The steps: answer every reading until the round ends.
+            let mut last_heard = Instant::now();
+            loop {
+                if let Some(end) = heard.ends.remove(&round) {
+                    break Some(end);
+                }
+                if heard.ending.is_some() || !heard.arena_up {
+                    break None;
+                }
+                tokio::select! {
+                    r = readings.recv(timeout) => match r? {
+                        Some(Received { message: Message::Reading(reading), .. }) if reading.round == round => {
+                            last_heard = Instant::now();
+                            let command = session.command(&reading);
+                            command_pub.send(&Message::Command(command)).await?;
                         }
-                        tracing::warn!(robot, round, "no reading for {timeout:?}");
-                        if last_heard.elapsed() >= give_up {
-                            return Err(NodeError::GaveUp { robot: who, what: "reading", ms: args.give_up_ms });
+                        Some(_) => {}
+                        None => {
+                            tracing::warn!(robot, round, "no reading for {timeout:?}");
+                            if last_heard.elapsed() >= patience.give_up {
+                                return Err(NodeError::GaveUp { robot: patience.who, what: "reading", ms: args.give_up_ms });
+                            }
                         }
-                    }
-                },
-                m = inbox.next(timeout) => {
-                    if let Some(m) = m {
-                        heard.take(m);
-                    }
-                    if heard.ending.is_some() {
-                        break None;
+                    },
+                    e = inbox.next(timeout) => {
+                        if let Some(e) = e {
+                            heard.take(e, &keys);
+                        }
                     }
                 }
             }
+        } else {
+            let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "round end", |h| {
+                h.ends.contains_key(&round) || !h.arena_up
+            })
+            .await?;
+            if got { heard.ends.remove(&round) } else { None }
         };
         let Some(end) = end else {
-            break heard.ending.unwrap_or(Ending::RunEnd);
+            if heard.ending.is_some() {
+                continue 'run;
+            }
+            // The arena went away mid-round: nothing of the round counts; it
+            // runs again when an arena is back.
+            session.abort();
+            wait_for(&mut inbox, &keys, &mut heard, &patience, "arena", |h| h.arena_up).await?;
+            continue 'run;
         };
-        let report = session.finish(&end)?;
-        report_pub.send(&Message::Report(report)).await?;
+        if taking_part {
+            let report = session.finish(&end)?;
+            report_pub.send(&Message::Report(report)).await?;
+        }
 
-        // Neighbours' reports of this round, from those that took part and live.
+        // Neighbours' reports of this round, from those that completed it and
+        // live (one that died in the round sends none, even if a restarted
+        // process with its id is already back; one dropped for a missed
+        // deadline made no evaluation, so it has nothing to send either).
         let expected: Vec<RobotId> =
-            session.neighbour_robots().iter().copied().filter(|n| start.robots.contains(n)).collect();
-        let got = wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "reports", |h| {
+            session.neighbour_robots().iter().copied().filter(|n| end.robots.contains(n)).collect();
+        let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "reports", |h| {
             let reports = h.reports.get(&round);
             expected.iter().all(|n| !h.alive.contains(n) || reports.is_some_and(|r| r.contains_key(n)))
         })
@@ -360,11 +523,12 @@ async fn run_agent(bus: &Bus, mut session: AgentSession, args: &AgentArgs) -> Re
                 session.receive(report)?;
             }
         }
+        checkpoints.save(&session)?;
         // After the neighbours' updates: an iteration that they completed
         // shows in this progress.
         progress_pub.send(&Message::Progress(session.progress(round))).await?;
         if !got {
-            break heard.ending.unwrap_or(Ending::RunEnd);
+            continue 'run;
         }
         round += 1;
         heard.forget_before(round);
@@ -380,27 +544,29 @@ async fn run_coordinator(
     args: &AgentArgs,
 ) -> Result<Ending, NodeError> {
     let keys = bus.keys().clone();
-    let who = "coordinator".to_string();
-    let timeout = Duration::from_millis(args.wait_timeout_ms);
-    let give_up = Duration::from_millis(args.give_up_ms);
+    let patience = Patience {
+        timeout: Duration::from_millis(args.wait_timeout_ms),
+        give_up: Duration::from_millis(args.give_up_ms),
+        who: "coordinator".to_string(),
+    };
     let subs = vec![
         bus.subscribe(keys.round_end()).await?,
         bus.subscribe(keys.run_end()).await?,
         bus.subscribe(keys.control()).await?,
         bus.subscribe(keys.all_reports()).await?,
     ];
-    let mut inbox = Inbox::new(subs);
-    let live = bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?;
+    let watches = vec![bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?];
+    let mut inbox = Inbox::new(subs, watches);
     let assign_pub: Pub = bus.publisher(keys.assign(), Qos::Round).await?;
     let history_pub = bus.publisher(keys.coordinator_history(), Qos::Round).await?;
     let _token = bus.token(keys.alive_coordinator()).await?;
-    wait_for_arena(bus, give_up, &who).await?;
+    wait_for_arena(bus, patience.give_up, &patience.who).await?;
     let mut heard = Heard::default();
 
     // Every robot's agent must be there (and subscribed) before the first
     // assignment, or it would miss it.
-    let all = wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "agents", |h| h.alive.len() >= robots)
-        .await?;
+    let all =
+        wait_for(&mut inbox, &keys, &mut heard, &patience, "agents", |h| h.alive.len() >= robots).await?;
     if !all {
         let ending = heard.ending.unwrap_or(Ending::RunEnd);
         history_pub.send(&Message::History(coordinator.final_history())).await?;
@@ -408,19 +574,19 @@ async fn run_coordinator(
     }
     let mut round = 0u64;
     let ending = loop {
+        // Robots that come and go get work while they are there; a round the
+        // arena abandons is played again with the same assignment.
         let robots_now: Vec<RobotId> = heard.alive.iter().copied().collect();
         let assignment = coordinator.assign(round, &robots_now);
         assign_pub.send(&Message::Assignment(assignment)).await?;
-        let got = wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "round end", |h| {
-            h.ends.contains_key(&round)
-        })
-        .await?;
+        let got =
+            wait_for(&mut inbox, &keys, &mut heard, &patience, "round end", |h| h.ends.contains_key(&round)).await?;
         if !got {
             break heard.ending.unwrap_or(Ending::RunEnd);
         }
         let end = heard.ends.remove(&round).expect("waited for it");
         let expected = end.robots.clone();
-        wait_for(&mut inbox, &live, &keys, &mut heard, timeout, give_up, &who, "reports", |h| {
+        wait_for(&mut inbox, &keys, &mut heard, &patience, "reports", |h| {
             let reports = h.reports.get(&round);
             expected.iter().all(|n| !h.alive.contains(n) || reports.is_some_and(|r| r.contains_key(n)))
         })

@@ -575,6 +575,26 @@ pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
     crate::optim::merge_histories(&slices)
 }
 
+/// [`swarm_history`] when some agents died and never came back: `dead` are
+/// the histories their checkpoints hold, frozen from their end on (the rule
+/// of `merge_with_retired`, as the in-process engine applies it).
+pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
+    if dead.is_empty() || histories.iter().any(|h| h.coordinator) {
+        return swarm_history(histories);
+    }
+    let records = |hs: &[&AgentHistory]| -> Vec<Vec<IterationRecord>> {
+        hs.iter().map(|h| h.entries.iter().map(IterationRecord::from_entry).collect()).collect()
+    };
+    let mut live: Vec<&AgentHistory> = histories.iter().filter(|h| h.owns_particles).collect();
+    live.sort_by_key(|h| h.robot);
+    let mut gone: Vec<&AgentHistory> = dead.iter().filter(|h| h.owns_particles).collect();
+    gone.sort_by_key(|h| h.robot);
+    let (live, gone) = (records(&live), records(&gone));
+    let live: Vec<&[IterationRecord]> = live.iter().map(Vec::as_slice).collect();
+    let gone: Vec<&[IterationRecord]> = gone.iter().map(Vec::as_slice).collect();
+    crate::optim::merge_with_retired(&live, &gone)
+}
+
 /// The coordinator of the centralised algorithms: it holds the whole swarm
 /// and tells each robot what to run. Under PSO ocbaC (figure 11.1) it hands
 /// distinct candidates to the robots; with a homogeneous team (chapter 9) it

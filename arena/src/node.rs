@@ -15,6 +15,7 @@ use protocol::{KeySpace, Message, RobotId, RunEnd, WheelCommand};
 use serde::Deserialize;
 use tokio::time::Instant;
 
+use crate::membership::Membership;
 use crate::session::{ArenaConfig, ArenaSession, Pacing};
 
 /// Command line of the arena process.
@@ -137,10 +138,8 @@ struct Node {
 /// What the arena knows about the agents between rounds.
 #[derive(Default)]
 struct Agents {
-    /// Robots whose agent's liveliness token is up.
-    alive: BTreeSet<RobotId>,
-    /// Ready messages received, by round, with the agents' done flags.
-    ready: BTreeMap<u64, BTreeMap<RobotId, bool>>,
+    /// Liveliness, Ready messages and the ring changes they lead to.
+    membership: Membership,
     /// Done flags of the coordinator's assignments, by round.
     assignment_done: BTreeMap<u64, bool>,
     stop: bool,
@@ -173,20 +172,21 @@ impl Node {
             match change {
                 Liveliness::Alive(k) => {
                     if let Some(r) = self.keys.robot_of(&k) {
-                        agents.alive.insert(r);
+                        tracing::info!(robot = r, "agent up");
+                        agents.membership.appeared(r);
                     }
                 }
                 Liveliness::Gone(k) => {
                     if let Some(r) = self.keys.robot_of(&k) {
                         tracing::warn!(robot = r, "agent gone");
-                        agents.alive.remove(&r);
+                        agents.membership.gone(r);
                     }
                 }
             }
         }
         while let Some(m) = self.ready.try_recv()? {
             if let Message::Ready(r) = m.message {
-                agents.ready.entry(r.round).or_default().insert(r.robot, r.done);
+                agents.membership.ready(r);
             }
         }
         while let Some(m) = self.assignments.try_recv()? {
@@ -230,12 +230,32 @@ impl Node {
         pacing: Pacing,
     ) -> Result<u64, NodeError> {
         let mut agents = Agents::default();
+        // Start-up: every robot's agent, or (an arena restarted in a running
+        // experiment) the agents that are there, whose Ready say where the run is.
         let join = Instant::now() + Duration::from_millis(args.join_timeout_ms);
-        if !self.wait(&mut agents, join, |a| a.alive.len() >= robots).await? {
-            if agents.stop {
-                return self.end(0, false).await;
-            }
-            return Err(NodeError::JoinTimeout { seen: agents.alive.len(), expected: robots, ms: args.join_timeout_ms });
+        let running = |a: &Agents| a.membership.latest_round().is_some_and(|r| r > 0);
+        self.wait(&mut agents, join, |a| a.membership.alive().len() >= robots || running(a)).await?;
+        if agents.stop {
+            return self.end(0, false).await;
+        }
+        if running(&agents) {
+            // Let the other agents' Ready arrive before deciding the round.
+            let settle = Instant::now() + Duration::from_millis(300);
+            self.wait(&mut agents, settle, |a| a.membership.complete() && a.membership.alive().len() >= robots).await?;
+        }
+        let alive = agents.membership.alive().len();
+        if alive == 0 {
+            return Err(NodeError::JoinTimeout { seen: 0, expected: robots, ms: args.join_timeout_ms });
+        }
+        if alive < robots {
+            tracing::warn!(alive, robots, "starting without every agent: the missing ones can join later");
+        }
+        for r in 0..robots as RobotId {
+            agents.membership.missing(r);
+        }
+        let mut round = agents.membership.latest_round().unwrap_or(0);
+        if round > 0 {
+            tracing::info!(round, "resuming a running experiment");
         }
         let round_timeout = Duration::from_millis(args.round_timeout_ms);
         let join_timeout = Duration::from_millis(args.join_timeout_ms);
@@ -243,50 +263,53 @@ impl Node {
         // join timeout: nobody is left to learn).
         let mut gone_since: Option<Instant> = None;
         let command_timeout = Duration::from_millis(args.command_timeout_ms);
-        let mut round = 0u64;
         loop {
-            // Ready barrier: every live agent has chosen what it runs.
+            // Ready barrier: every live agent has said what it does.
             let deadline = Instant::now() + round_timeout;
-            self.wait(&mut agents, deadline, |a| {
-                let ready = a.ready.get(&round);
-                !a.alive.is_empty() && a.alive.iter().all(|r| ready.is_some_and(|s| s.contains_key(r)))
-            })
-            .await?;
+            self.wait(&mut agents, deadline, |a| a.membership.complete()).await?;
             if agents.stop {
                 return self.end(round, false).await;
             }
-            let ready: BTreeMap<RobotId, bool> = agents
-                .ready
-                .remove(&round)
-                .unwrap_or_default()
-                .into_iter()
-                .filter(|(r, _)| agents.alive.contains(r))
-                .collect();
-            if ready.is_empty() {
-                if agents.alive.is_empty() {
-                    if gone_since.get_or_insert_with(Instant::now).elapsed() >= join_timeout {
-                        self.end(round, false).await?;
-                        return Err(NodeError::AllGone { ms: args.join_timeout_ms });
-                    }
-                } else {
-                    gone_since = None;
+            if agents.membership.alive().is_empty() {
+                if gone_since.get_or_insert_with(Instant::now).elapsed() >= join_timeout {
+                    self.end(round, false).await?;
+                    return Err(NodeError::AllGone { ms: args.join_timeout_ms });
                 }
-                tracing::warn!(round, "no agent is ready; waiting");
+                tokio::time::sleep(Duration::from_millis(20)).await;
                 continue;
             }
             gone_since = None;
+            // Agents ahead of this arena (it was restarted, and decided its
+            // round before their Ready came): resume where they are.
+            if let Some(latest) = agents.membership.latest_round().filter(|&r| r > round) {
+                tracing::info!(round = latest, "resuming a running experiment");
+                round = latest;
+            }
+            let complete = agents.membership.complete();
+            let plan = agents.membership.plan(round, complete);
             // The run is over when every learner is done (the in-process
-            // engine's `while !swarm.done()`), or the coordinator says so.
-            if !args.coordinator && ready.values().all(|&done| done) {
+            // engine's rule), or the coordinator says so.
+            if !args.coordinator && plan.done {
                 return self.end(round, true).await;
             }
-            let participants: Vec<RobotId> = ready.into_keys().collect();
-            let start = session.start_round(round, &participants)?;
+            if plan.participants.is_empty() && plan.changes.is_empty() {
+                tracing::warn!(round, "no agent is ready; waiting");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+            for c in &plan.changes {
+                tracing::warn!(robot = c.robot, kind = ?c.kind, at = c.at, round, "ring change");
+            }
+            // (A round with nobody in it still carries ring changes: robots
+            // that rejoin while every other agent is gone.)
+            let mut start = session.start_round(round, &plan.participants)?;
+            plan.stamp(&mut start);
             self.round_start.send(&Message::RoundStart(start)).await?;
-            self.play(session, &mut agents, pacing, command_timeout).await?;
+            if !plan.participants.is_empty() {
+                self.play(session, &mut agents, pacing, command_timeout).await?;
+            }
             let end = session.end_round();
             self.round_end.send(&Message::RoundEnd(end)).await?;
-            agents.ready.retain(|&r, _| r > round);
             round += 1;
             if args.coordinator {
                 let deadline = Instant::now() + round_timeout;
@@ -341,7 +364,7 @@ impl Node {
             // A liveliness change mid-round (a killed agent) also stops its robot.
             self.drain(agents)?;
             let gone: Vec<RobotId> =
-                session.participants().iter().copied().filter(|r| !agents.alive.contains(r)).collect();
+                session.participants().iter().copied().filter(|r| !agents.membership.alive().contains(r)).collect();
             for robot in gone {
                 session.drop_robot(robot);
             }

@@ -14,10 +14,11 @@ use std::process::Stdio;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use agent::session::swarm_history;
+use agent::session::swarm_history_with_dead;
 use anyhow::{Context, bail};
 use launch::engine::RunOutcome;
 use launch::experiment::Experiment;
+use launch::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target};
 use launch::rundir::RunDir;
 use net::{Bus, Mode, Qos, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Message, RobotId};
@@ -87,13 +88,25 @@ pub fn spawn(mut cmd: Command, name: String) -> anyhow::Result<Spawned> {
 
 /// The processes of a distributed run.
 pub struct System {
-    pub arena: Spawned,
+    /// `None` while a killed arena is down.
+    pub arena: Option<Spawned>,
     pub agents: BTreeMap<RobotId, Spawned>,
     pub coordinator: Option<Spawned>,
+    /// A router of its own when the arena may be killed (so the network
+    /// outlives it); otherwise the arena is the router.
+    pub router: Option<Spawned>,
+    /// Processes killed on purpose (reaped), with their peak memory.
+    pub killed: Vec<Spawned>,
     pub endpoint: String,
     pub exe: PathBuf,
     pub config: PathBuf,
     pub logs: PathBuf,
+    /// The arena's arguments, for a restart.
+    arena_extra: Vec<String>,
+    /// Where the agents keep their checkpoints.
+    pub checkpoints: PathBuf,
+    /// How many times each role was started (log file names).
+    starts: BTreeMap<String, u32>,
 }
 
 impl System {
@@ -101,19 +114,94 @@ impl System {
     /// starts the rest. In between, the launcher can connect and subscribe
     /// before the run can begin (a short run could otherwise end before the
     /// launcher hears anything).
-    pub fn start_arena(exp: &Experiment, run_dir: &Path, port: u16, arena_extra: &[String]) -> anyhow::Result<System> {
+    ///
+    /// With `own_router`, a router
+    /// process listens on `port` and the arena connects to it as a client,
+    /// so that killing the arena does not take the network down.
+    pub fn start(
+        exp: &Experiment,
+        run_dir: &Path,
+        port: u16,
+        arena_extra: &[String],
+        own_router: bool,
+    ) -> anyhow::Result<System> {
         let exe = std::env::current_exe().context("cannot find the swarm executable")?;
         let config = run_dir.join("experiment.toml");
         let logs = run_dir.join("logs");
         std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let mut extra = vec!["--listen".to_string(), endpoint.clone()];
+        let mut extra = Vec::new();
+        let mut router = None;
+        if own_router {
+            let mut cmd = role_command(&exe, "router", &config, &["--listen".into(), endpoint.clone()], &logs.join("router.log"))?;
+            cmd.kill_on_drop(true);
+            router = Some(spawn(cmd, "router".into())?);
+            extra.extend(["--mode".to_string(), "client".into(), "--connect".into(), endpoint.clone()]);
+        } else {
+            extra.extend(["--listen".to_string(), endpoint.clone()]);
+        }
         if exp.learning.needs_coordinator() {
             extra.push("--coordinator".into());
         }
         extra.extend(arena_extra.iter().cloned());
-        let arena = spawn(role_command(&exe, "arena", &config, &extra, &logs.join("arena.log"))?, "arena".into())?;
-        Ok(System { arena, agents: BTreeMap::new(), coordinator: None, endpoint, exe, config, logs })
+        let mut system = System {
+            arena: None,
+            agents: BTreeMap::new(),
+            coordinator: None,
+            router,
+            killed: Vec::new(),
+            endpoint,
+            exe,
+            config,
+            checkpoints: run_dir.join("checkpoints"),
+            logs,
+            arena_extra: extra,
+            starts: BTreeMap::new(),
+        };
+        if own_router {
+            // The arena connects as a client: the router must be up first.
+            let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+            let deadline = std::time::Instant::now() + Duration::from_secs(20);
+            while std::net::TcpStream::connect_timeout(&address, Duration::from_millis(50)).is_err() {
+                if std::time::Instant::now() >= deadline {
+                    bail!("the router did not listen on {address} within 20 s; see {}", system.logs.display());
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        system.start_arena_process()?;
+        Ok(system)
+    }
+
+    /// The log file of the next start of `role` (`arena.log`, then `arena-2.log`, ...).
+    fn log_for(&mut self, role: &str) -> PathBuf {
+        let n = self.starts.entry(role.to_string()).or_insert(0);
+        *n += 1;
+        if *n == 1 { self.logs.join(format!("{role}.log")) } else { self.logs.join(format!("{role}-{n}.log")) }
+    }
+
+    /// Starts (or restarts) the arena process.
+    pub fn start_arena_process(&mut self) -> anyhow::Result<()> {
+        let log = self.log_for("arena");
+        let cmd = role_command(&self.exe, "arena", &self.config, &self.arena_extra, &log)?;
+        self.arena = Some(spawn(cmd, "arena".into())?);
+        Ok(())
+    }
+
+    /// SIGKILLs a process of the run and reaps it.
+    pub async fn kill(&mut self, target: Target) -> anyhow::Result<()> {
+        let p = match target {
+            Target::Arena => self.arena.take(),
+            Target::Robot(r) => self.agents.remove(&r),
+        };
+        let Some(mut p) = p else {
+            return Ok(()); // already dead
+        };
+        p.max_rss_kb = p.max_rss_kb.max(peak_rss_kb(p.pid));
+        p.child.start_kill().with_context(|| format!("cannot kill {}", p.name))?;
+        let _ = tokio::time::timeout(Duration::from_secs(5), p.child.wait()).await;
+        self.killed.push(p);
+        Ok(())
     }
 
     /// Starts every robot's agent and the coordinator, if the experiment has one.
@@ -154,15 +242,22 @@ impl System {
 
     /// Starts (or restarts) robot `r`'s agent.
     pub fn start_agent(&mut self, r: RobotId) -> anyhow::Result<()> {
-        let extra = vec!["--robot".to_string(), r.to_string(), "--connect".into(), self.endpoint.clone()];
-        let log = self.logs.join(format!("agent-{r}.log"));
+        let extra = vec![
+            "--robot".to_string(),
+            r.to_string(),
+            "--connect".into(),
+            self.endpoint.clone(),
+            "--checkpoint-dir".into(),
+            self.checkpoints.display().to_string(),
+        ];
+        let log = self.log_for(&format!("agent-{r}"));
         let cmd = role_command(&self.exe, "agent", &self.config, &extra, &log)?;
         self.agents.insert(r, spawn(cmd, format!("agent {r}"))?);
         Ok(())
     }
 
     fn all_mut(&mut self) -> impl Iterator<Item = &mut Spawned> {
-        std::iter::once(&mut self.arena).chain(self.agents.values_mut()).chain(self.coordinator.iter_mut())
+        self.arena.iter_mut().chain(self.agents.values_mut()).chain(self.coordinator.iter_mut())
     }
 
     /// Samples every process's memory.
@@ -206,11 +301,12 @@ impl System {
 
     /// Memory of every process, for the report.
     pub fn memory(&self) -> BTreeMap<String, u64> {
-        std::iter::once(&self.arena)
-            .chain(self.agents.values())
-            .chain(self.coordinator.iter())
-            .map(|p| (p.name.clone(), p.max_rss_kb))
-            .collect()
+        let mut memory = BTreeMap::new();
+        for p in self.killed.iter().chain(self.arena.iter()).chain(self.agents.values()).chain(self.coordinator.iter()) {
+            let kb = memory.entry(p.name.clone()).or_insert(0);
+            *kb = p.max_rss_kb.max(*kb);
+        }
+        memory
     }
 }
 
@@ -255,7 +351,8 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
-    let (outcome, extra) = run_experiment(&exp, run.path(), args.port, &mut progress)?;
+    let plan = args.fault_plan(&exp)?;
+    let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
 
@@ -270,8 +367,31 @@ pub fn run_experiment(
     port: Option<u16>,
     progress: &mut Progress,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
+    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), progress)
+}
+
+/// [`run_experiment`], carrying out a fault schedule with real SIGKILLs.
+pub fn run_experiment_with_faults(
+    exp: &Experiment,
+    run_dir: &Path,
+    port: Option<u16>,
+    plan: &FaultPlan,
+    progress: &mut Progress,
+) -> anyhow::Result<(RunOutcome, Extra)> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(drive(exp, run_dir, progress, port))
+    runtime.block_on(drive(exp, run_dir, progress, port, plan))
+}
+
+/// The history a robot's checkpoint holds (`None`: no checkpoint).
+fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::Result<Option<AgentHistory>> {
+    let path = agent::store::checkpoint_path(dir, robot);
+    let Some(bytes) = agent::store::read_checkpoint(&path).with_context(|| format!("cannot read {}", path.display()))?
+    else {
+        return Ok(None);
+    };
+    let session = agent::session::AgentSession::resume(robot, exp.robots, exp.seed, &exp.learning, &bytes)
+        .with_context(|| format!("checkpoint {}", path.display()))?;
+    Ok(Some(session.final_history()))
 }
 
 /// Records when each round's message on `sub` arrives (seconds after
@@ -298,6 +418,7 @@ async fn drive(
     run_dir: &Path,
     progress: &mut Progress,
     port: Option<u16>,
+    plan: &FaultPlan,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
     let port = match port {
         Some(p) => p,
@@ -305,7 +426,7 @@ async fn drive(
     };
     let keys = KeySpace::new(&exp.name)?;
     let origin = Instant::now();
-    let mut system = System::start_arena(exp, run_dir, port, &[])?;
+    let mut system = System::start(exp, run_dir, port, &[], plan.kills_arena())?;
     system.wait_for_arena(port, Duration::from_secs(20)).await?;
     let zenoh = ZenohArgs { connect: vec![system.endpoint.clone()], connect_timeout_ms: 20_000, ..Default::default() };
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await.context("the launcher cannot reach the arena")?;
@@ -326,7 +447,60 @@ async fn drive(
     let mut stop_sent = false;
     let mut arena_gone_at: Option<Instant> = None;
     let mut last_sample = Instant::now();
+    let mut kills: std::collections::VecDeque<Kill> = plan.kills.iter().copied().collect();
+    let mut restarts: Vec<(Instant, Target)> = Vec::new();
+    let mut faults: Vec<FaultEvent> = Vec::new();
     let (run_end, run_end_at) = loop {
+        // The fault schedule: kills when the swarm reaches their iteration,
+        // restarts when their delay is over.
+        let live_iteration = agent_progress
+            .iter()
+            .filter(|(r, _)| system.agents.contains_key(r))
+            .map(|(_, p)| p.iteration)
+            .min()
+            .unwrap_or(0);
+        while kills.front().is_some_and(|k| k.iteration <= live_iteration) {
+            let k = kills.pop_front().expect("checked");
+            let alive = match k.target {
+                Target::Arena => system.arena.is_some(),
+                Target::Robot(r) => system.agents.contains_key(&r),
+            };
+            if !alive {
+                continue;
+            }
+            system.kill(k.target).await?;
+            let seconds = origin.elapsed().as_secs_f64();
+            progress.bar().println(format!("fault: killed {} at iteration {live_iteration}", k.target));
+            faults.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration: live_iteration, round: rounds, seconds });
+            if let Some(after) = k.restart_after {
+                restarts.push((Instant::now() + Duration::from_secs_f64(after), k.target));
+            }
+        }
+        restarts.sort_by_key(|r| r.0);
+        while restarts.first().is_some_and(|(at, _)| *at <= Instant::now()) {
+            let (_, target) = restarts.remove(0);
+            let checkpoint_iterations = match target {
+                Target::Arena => {
+                    system.start_arena_process()?;
+                    arena_gone_at = None;
+                    None
+                }
+                Target::Robot(r) => {
+                    let held = checkpoint_history(exp, &system.checkpoints, r)?.map(|h| h.entries.len() as u32);
+                    system.start_agent(r)?;
+                    held
+                }
+            };
+            let seconds = origin.elapsed().as_secs_f64();
+            progress.bar().println(format!("fault: restarted {target}"));
+            faults.push(FaultEvent {
+                target,
+                what: FaultKind::Restarted { checkpoint_iterations },
+                iteration: live_iteration,
+                round: rounds,
+                seconds,
+            });
+        }
         if let Some(failure) = system.failed() {
             let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
             system.wait_all(Duration::from_secs(5)).await;
@@ -338,7 +512,7 @@ async fn drive(
         }
         // The arena exited cleanly but its end of run never arrived (the
         // launcher connected too late, or it was lost): do not wait forever.
-        if let Ok(Some(_)) = system.arena.child.try_wait() {
+        if let Some(Ok(Some(_))) = system.arena.as_mut().map(|a| a.child.try_wait()) {
             let since = *arena_gone_at.get_or_insert_with(Instant::now);
             if since.elapsed() > Duration::from_secs(2) {
                 let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
@@ -380,7 +554,8 @@ async fn drive(
             }
         }
     };
-    // Every learner hands over its history after the run's end.
+    // Every learner hands over its history after the run's end (those
+    // killed and not restarted: their checkpoint holds what they did).
     let expected = system.agents.len() + usize::from(system.coordinator.is_some());
     let deadline = Instant::now() + Duration::from_secs(20);
     while histories.len() < expected && Instant::now() < deadline {
@@ -391,7 +566,12 @@ async fn drive(
         }
     }
     system.sample_memory();
-    let exits = system.wait_all(Duration::from_secs(10)).await;
+    let mut exits = system.wait_all(Duration::from_secs(10)).await;
+    if let Some(mut router) = system.router.take() {
+        let _ = router.child.start_kill();
+        let _ = tokio::time::timeout(Duration::from_secs(5), router.child.wait()).await;
+        exits.push(("router".into(), "stopped by the launcher".into()));
+    }
     starts.0.abort();
     ends.0.abort();
     let starts = std::mem::take(&mut *starts.1.lock().expect("clock map"));
@@ -404,8 +584,18 @@ async fn drive(
             system.logs.display()
         );
     }
+    let mut dead = Vec::new();
+    if !exp.learning.needs_coordinator() {
+        for r in 0..exp.robots as RobotId {
+            if !histories.contains_key(&(false, r)) {
+                if let Some(h) = checkpoint_history(exp, &system.checkpoints, r)? {
+                    dead.push(h);
+                }
+            }
+        }
+    }
     let histories: Vec<AgentHistory> = histories.into_values().collect();
-    let history = swarm_history(&histories);
+    let history = swarm_history_with_dead(&histories, &dead);
     let evaluations = histories.iter().filter(|h| !h.coordinator).map(|h| h.evaluations).sum();
     let fillers = histories
         .iter()
@@ -421,7 +611,7 @@ async fn drive(
         evaluations,
         fillers,
         simulated_seconds: run_end.rounds as f64 * steps * exp.arena.step_seconds,
-        faults: Vec::new(),
+        faults,
     };
     if progress.stopped() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");

@@ -333,6 +333,9 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
         membership.appeared(r);
     }
     let round_seconds = exp.arena.steps_per_round() as f64 * exp.arena.step_seconds;
+    // Simulated time after `played` rounds, computed as the distributed
+    // launcher computes it (same floating-point result).
+    let simulated = |played: u64| played as f64 * exp.arena.steps_per_round() as f64 * exp.arena.step_seconds;
     let limit = round_limit(exp) + 2 * plan.kills.len() as u64;
     let mut kills: std::collections::VecDeque<Kill> = plan.kills.iter().copied().collect();
     let mut restarts: Vec<(f64, Target)> = Vec::new();
@@ -371,16 +374,16 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
         }
         let Some(live_arena) = arena.as_mut() else {
             // No arena: time passes, nothing is evaluated.
-            seconds += round_seconds;
             played += 1;
+            seconds = simulated(played);
             continue;
         };
         if swarm.agents.is_empty() {
             if restarts.is_empty() {
                 break; // nobody left and nobody coming back
             }
-            seconds += round_seconds;
             played += 1;
+            seconds = simulated(played);
             continue;
         }
         // A kill strikes in the first round the swarm reaches its iteration.
@@ -413,7 +416,7 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
             break;
         }
         played += 1;
-        seconds += round_seconds;
+        seconds = simulated(played);
         match outcome {
             Played::RunOver => unreachable!("left the loop"),
             Played::Abandoned => {

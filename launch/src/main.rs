@@ -39,6 +39,31 @@ enum Command {
     /// An agent process (what `swarm run` starts; same as the `agent` binary)
     #[command(hide = true)]
     Agent(agent::node::AgentArgs),
+    /// A bare Zenoh router (what `swarm run` starts when the arena may be
+    /// killed, so that the network outlives it); runs until killed
+    #[command(hide = true)]
+    Router(RouterArgs),
+}
+
+/// Command line of the router role.
+#[derive(clap::Args, Debug)]
+struct RouterArgs {
+    /// Accepted for symmetry with the other roles (the router reads nothing).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    zenoh: net::ZenohArgs,
+}
+
+fn router(args: RouterArgs) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    runtime.block_on(async {
+        let keys = protocol::KeySpace::new("router")?;
+        let bus = net::Bus::open(&args.zenoh, net::Mode::Router, keys).await?;
+        tokio::signal::ctrl_c().await?;
+        bus.close().await;
+        Ok(())
+    })
 }
 
 fn main() -> std::process::ExitCode {
@@ -57,6 +82,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(a) => bench::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
+        Command::Router(a) => router(a),
     };
     if let Err(e) = result {
         // Print the chain ourselves: with RUST_BACKTRACE set, returning the

@@ -13,6 +13,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use launch::engine::{self, Observer, RoundSummary, RunOutcome};
+use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
 use launch::evaluate::{self, IterationTruth};
 use launch::experiment::Experiment;
 use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
@@ -51,6 +52,34 @@ pub struct RunArgs {
     /// Loopback port of the arena's router (distributed runs) [default: a free one].
     #[arg(long)]
     pub port: Option<u16>,
+    /// SIGKILL robot ROBOT's agent (or `arena`) once the swarm reaches
+    /// iteration ITERATION (repeatable).
+    #[arg(long = "kill", value_name = "ROBOT@ITERATION")]
+    pub kill: Vec<String>,
+    /// Kill K distinct agents at seeded random iterations.
+    #[arg(long, value_name = "K")]
+    pub kill_random: Option<usize>,
+    /// Start killed processes again this many seconds later (an agent
+    /// resumes from its checkpoint) [default: they stay dead].
+    #[arg(long, value_name = "SECONDS")]
+    pub restart_after: Option<f64>,
+    /// Kill and restart agents, and once the arena, at seeded random times.
+    #[arg(long)]
+    pub chaos: bool,
+}
+
+impl RunArgs {
+    /// The fault schedule the options ask for, for `exp`.
+    pub fn fault_plan(&self, exp: &Experiment) -> anyhow::Result<FaultPlan> {
+        let options = FaultOptions {
+            kills: self.kill.clone(),
+            kill_random: self.kill_random,
+            restart_after: self.restart_after,
+            chaos: self.chaos,
+        };
+        let iterations = exp.learning.optimizer().iterations();
+        Ok(FaultPlan::build(&options, exp.seed, exp.robots, iterations)?)
+    }
 }
 
 /// Loads the experiment the arguments name, with their overrides applied.
@@ -173,9 +202,49 @@ pub struct Summary<'a> {
     pub ground_truth: &'a [IterationTruth],
     pub rmse: Option<f64>,
     pub filler_evaluations: usize,
+    /// Kills and restarts, in order (empty without faults).
+    pub faults: &'a [FaultEvent],
+    /// Per robot that was killed: what it cost.
+    pub losses: Vec<Loss>,
     /// Extra facts of the mode (process memory, faults, ...).
     #[serde(skip_serializing_if = "serde_json::Value::is_null")]
     pub extra: serde_json::Value,
+}
+
+/// What losing a robot cost: how long it was away, in rounds and seconds.
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct Loss {
+    pub target: String,
+    pub killed_at_iteration: u32,
+    /// Rounds it missed (until its restart, or the end of the run).
+    pub rounds_away: Option<u64>,
+    pub seconds_away: Option<f64>,
+    /// Iterations its checkpoint held when it came back.
+    pub resumed_with_iterations: Option<u32>,
+}
+
+/// Pairs each kill with the restart that followed it.
+pub fn losses(faults: &[FaultEvent]) -> Vec<Loss> {
+    let mut out = Vec::new();
+    for (i, f) in faults.iter().enumerate() {
+        if f.what != FaultKind::Killed {
+            continue;
+        }
+        let back = faults[i + 1..]
+            .iter()
+            .find(|g| g.target == f.target && matches!(g.what, FaultKind::Restarted { .. }));
+        out.push(Loss {
+            target: f.target.to_string(),
+            killed_at_iteration: f.iteration,
+            rounds_away: back.map(|b| b.round.saturating_sub(f.round)),
+            seconds_away: back.map(|b| b.seconds - f.seconds),
+            resumed_with_iterations: back.and_then(|b| match b.what {
+                FaultKind::Restarted { checkpoint_iterations } => checkpoint_iterations,
+                FaultKind::Killed => None,
+            }),
+        });
+    }
+    out
 }
 
 #[derive(Serialize, Clone)]
@@ -251,10 +320,20 @@ pub fn finish_run(
         ground_truth: &truths,
         rmse: evaluate::rmse(&truths),
         filler_evaluations: outcome.fillers.len(),
+        faults: &outcome.faults,
+        losses: losses(&outcome.faults),
         extra,
     };
     run.write_json("summary.json", &summary)?;
     progress.finish();
+    for f in &outcome.faults {
+        let what = match &f.what {
+            FaultKind::Killed => "killed".to_string(),
+            FaultKind::Restarted { checkpoint_iterations: Some(n) } => format!("restarted from its checkpoint ({n} iterations)"),
+            FaultKind::Restarted { checkpoint_iterations: None } => "restarted".to_string(),
+        };
+        println!("fault:        {} {what} at iteration {}, round {}, {:.1} s", f.target, f.iteration, f.round, f.seconds);
+    }
     println!("run:          {} ({mode}, seed {}, {} robots)", exp.name, exp.seed, exp.robots);
     println!(
         "learning:     {} iterations, {} evaluations, {:.2} simulated hours in {:.1} s ({:.0}x real time)",
@@ -284,7 +363,8 @@ pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
-    let outcome = match engine::run(&exp, &mut progress) {
+    let plan = args.fault_plan(&exp)?;
+    let outcome = match engine::run_with_faults(&exp, &plan, &mut progress) {
         Ok(o) => o,
         Err(engine::EngineError::Stopped { round }) => {
             progress.finish();

@@ -207,7 +207,7 @@ pub fn report_subscriptions(log: &str, experiment: &str) -> Vec<RobotId> {
     let prefix = format!("swarm/{experiment}/robot/");
     let mut robots: Vec<RobotId> = log
         .lines()
-        .filter(|l| l.contains("declare_subscriber("))
+        .filter(|l| l.contains("declare_subscriber(") && !l.contains("undeclare_subscriber("))
         .filter_map(|l| {
             let rest = &l[l.find(&prefix)? + prefix.len()..];
             let (id, tail) = rest.split_once('/')?;
@@ -222,7 +222,7 @@ pub fn report_subscriptions(log: &str, experiment: &str) -> Vec<RobotId> {
 /// reports (`robot/*/report`, `robot/**`, `**`).
 pub fn wildcard_report_subscription(log: &str, experiment: &str) -> Option<String> {
     let prefix = format!("swarm/{experiment}");
-    log.lines().filter(|l| l.contains("declare_subscriber(")).find_map(|l| {
+    log.lines().filter(|l| l.contains("declare_subscriber(") && !l.contains("undeclare_subscriber(")).find_map(|l| {
         let at = l.find(&prefix)?;
         let key: String = l[at..].chars().take_while(|c| !matches!(c, '`' | ')' | '"' | ' ')).collect();
         let rest = &key[prefix.len()..];

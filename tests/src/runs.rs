@@ -108,6 +108,18 @@ pub fn swarm_run(exp: &Experiment, mode: Mode, dir: &Path, timeout: Duration) ->
 /// [`swarm_run`] with extra environment variables for `swarm run` and the
 /// processes it starts.
 pub fn swarm_run_with(exp: &Experiment, mode: Mode, dir: &Path, timeout: Duration, env: &[(&str, &str)]) -> RunResult {
+    swarm_run_full(exp, mode, dir, timeout, env, &[])
+}
+
+/// [`swarm_run_with`] with extra arguments for `swarm run` (fault options).
+pub fn swarm_run_full(
+    exp: &Experiment,
+    mode: Mode,
+    dir: &Path,
+    timeout: Duration,
+    env: &[(&str, &str)],
+    args: &[&str],
+) -> RunResult {
     let config = write_experiment(dir, exp);
     let label = match mode {
         Mode::Distributed { .. } => "distributed",
@@ -124,6 +136,7 @@ pub fn swarm_run_with(exp: &Experiment, mode: Mode, dir: &Path, timeout: Duratio
             cmd.arg("--in-process");
         }
     }
+    cmd.args(args);
     for (k, v) in env {
         cmd.env(k, v);
     }
