@@ -277,6 +277,18 @@ impl AgentSession {
         (0..population).filter(|&p| Group::owner(p, self.robots) == robot as usize).collect()
     }
 
+    /// The robot's particles (`None` for a follower), for inspection.
+    pub fn group(&self) -> Option<&Group> {
+        self.group.as_ref()
+    }
+
+    /// Whether this robot's particles are out of the ring for good or for
+    /// now (retired, waiting to rejoin, or back too late): at the end of a
+    /// run their history counts frozen, as a dead agent's.
+    pub fn out_of_ring(&self) -> bool {
+        self.group.is_some() && (!self.in_swarm || self.late_for_good)
+    }
+
     /// Whether this robot's particles are in the ring (see
     /// [`apply`](Self::apply)).
     pub fn in_swarm(&self) -> bool {
@@ -549,6 +561,7 @@ impl AgentSession {
             robot: self.robot,
             coordinator: false,
             owns_particles: self.owns_particles(),
+            retired: self.out_of_ring(),
             evaluations: self.evaluations,
             entries: self.history().iter().map(IterationRecord::to_entry).collect(),
             fillers: self
@@ -577,11 +590,15 @@ pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
 
 /// [`swarm_history`] when some agents died and never came back: `dead` are
 /// the histories their checkpoints hold, frozen from their end on (the rule
-/// of `merge_with_retired`, as the in-process engine applies it).
+/// of `merge_with_retired`, as the in-process engine applies it); so are
+/// the histories of agents whose particles ended out of the ring.
 pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
-    if dead.is_empty() || histories.iter().any(|h| h.coordinator) {
+    if histories.iter().any(|h| h.coordinator) || (dead.is_empty() && !histories.iter().any(|h| h.retired)) {
         return swarm_history(histories);
     }
+    let (out, live): (Vec<AgentHistory>, Vec<AgentHistory>) = histories.iter().cloned().partition(|h| h.retired);
+    let dead: Vec<AgentHistory> = dead.iter().cloned().chain(out).collect();
+    let (histories, dead) = (&live[..], &dead[..]);
     let records = |hs: &[&AgentHistory]| -> Vec<Vec<IterationRecord>> {
         hs.iter().map(|h| h.entries.iter().map(IterationRecord::from_entry).collect()).collect()
     };
@@ -694,6 +711,7 @@ impl Coordinator {
             robot: RobotId::MAX,
             coordinator: true,
             owns_particles: true,
+            retired: false,
             evaluations: self.history().last().map_or(0, |r| r.evaluations),
             entries: self.history().iter().map(IterationRecord::to_entry).collect(),
             fillers: Vec::new(),

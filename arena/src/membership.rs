@@ -14,7 +14,10 @@
 //!   barrier; it takes part from the round after.
 //! * `at` is the largest `frontier` of every Ready heard at the barrier: no
 //!   particle whose links change has started it, which is what
-//!   `agent::optim::Group::retire` / `rejoin` / `fast_forward` require.
+//!   `agent::optim::Group::retire` / `rejoin` / `fast_forward` require. A
+//!   return is also later than the retirement it undoes (so a robot always
+//!   misses at least one iteration of the ring, and a closing is never
+//!   cancelled by a return at the same iteration: one rule fewer to trust).
 //! * Changes are announced only at a **complete** barrier (every live agent
 //!   heard): a frontier missing from the maximum could make `at` too early.
 //!   Until then, lost robots just do not take part.
@@ -39,6 +42,9 @@ pub struct Membership {
     retired: BTreeSet<RobotId>,
     /// The latest Ready of each robot since the last round started.
     ready: BTreeMap<RobotId, Ready>,
+    /// The `at` of each retired robot's retirement: it comes back at a later
+    /// iteration (a closing and a return at one iteration would cancel).
+    retired_at: BTreeMap<RobotId, u32>,
 }
 
 /// What the arena does at a Ready barrier.
@@ -149,8 +155,10 @@ impl Membership {
             for robot in leaving {
                 changes.push(RingChange { robot, kind: ChangeKind::Retire, at });
                 self.retired.insert(robot);
+                self.retired_at.insert(robot, at);
             }
             for robot in back {
+                let at = at.max(self.retired_at.remove(&robot).map_or(0, |a| a + 1));
                 changes.push(RingChange { robot, kind: ChangeKind::Rejoin, at });
                 self.retired.remove(&robot);
             }
@@ -247,7 +255,8 @@ mod tests {
         m.ready(ready(0, 13, 4));
         m.ready(joining(1, 3));
         let plan = m.plan(13, m.complete());
-        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Rejoin, at: 4 }]);
+        // Back after the iteration its retirement took effect at.
+        assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Rejoin, at: 5 }]);
     }
 
     #[test]

@@ -140,12 +140,16 @@ impl Swarm {
         match &self.coordinator {
             Some(c) => c.history().to_vec(),
             None => {
+                let owners = || self.agents.values().filter(|a| a.owns_particles());
                 let live: Vec<&[IterationRecord]> =
-                    self.agents.values().filter(|a| a.owns_particles()).map(AgentSession::history).collect();
-                if self.dead.is_empty() {
+                    owners().filter(|a| !a.out_of_ring()).map(AgentSession::history).collect();
+                let out: Vec<&[IterationRecord]> =
+                    owners().filter(|a| a.out_of_ring()).map(AgentSession::history).collect();
+                if self.dead.is_empty() && out.is_empty() {
                     return merge_histories(&live);
                 }
-                let dead: Vec<&[IterationRecord]> = self.dead.values().map(Vec::as_slice).collect();
+                let dead: Vec<&[IterationRecord]> =
+                    self.dead.values().map(Vec::as_slice).chain(out).collect();
                 merge_with_retired(&live, &dead)
             }
         }

@@ -226,6 +226,7 @@ mod tests {
                     robot,
                     coordinator,
                     owns_particles: !coordinator,
+                    retired: robot % 2 == 1,
                     evaluations: es.len() as u64,
                     entries: es.into_iter().map(|(iteration, evaluations, params, stats)| HistoryEntry {
                         iteration,

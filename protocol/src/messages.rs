@@ -290,6 +290,10 @@ pub struct AgentHistory {
     /// Whether this learner owns particles (robots without particles send an
     /// empty history that does not take part in the merge).
     pub owns_particles: bool,
+    /// Its particles were out of the ring at the end (lost and not brought
+    /// back in time): their history counts frozen from its last record, as
+    /// a dead agent's does.
+    pub retired: bool,
     pub evaluations: u64,
     pub entries: Vec<HistoryEntry>,
     pub fillers: Vec<FillerRecord>,

@@ -188,6 +188,12 @@ impl Link {
             .map(|e| e.0)
     }
 
+    /// Whether a counting stretch begins at step `k` (a new or returning
+    /// neighbour's first step).
+    fn starts_at(&self, k: Step) -> bool {
+        self.edges.iter().any(|&(s, c)| s == k && c)
+    }
+
     /// From `at` on the neighbour counts iff `counts` (whatever earlier
     /// changes said about those steps).
     fn set_from(&mut self, at: Step, counts: bool) {
@@ -686,8 +692,12 @@ impl Particle {
         let Some(link) = self.links.get(&update.from) else {
             return false;
         };
+        // A counting neighbour is at most one phase ahead, or at the first
+        // step from which it counts (again: a neighbour that came back may
+        // be far ahead while its old self still counts here), which it
+        // cannot pass alone.
         if !link.counts(k)
-            || (k.0 > self.iteration.saturating_add(1) && link.next_counting(now) != Some(k))
+            || (k.0 > self.iteration.saturating_add(1) && link.next_counting(now) != Some(k) && !link.starts_at(k))
         {
             return false;
         }
@@ -963,11 +973,17 @@ impl Particle {
                 .table
                 .remove(&self.position)
                 .expect("an unfinished particle holds its position");
+            let old = c.id;
             c.id = CandidateId {
                 particle: own,
                 serial: at,
             };
             self.position = c.id;
+            // The position may also be the personal best: one candidate,
+            // one new name.
+            if self.pbest == Some(old) {
+                self.pbest = Some(c.id);
+            }
             self.table.insert(c.id, c);
         }
         let best = self.personal_best().unwrap_or_else(|| Belief {
