@@ -18,7 +18,7 @@ use agent::session::swarm_history_with_dead;
 use anyhow::{Context, bail};
 use launch::engine::RunOutcome;
 use launch::experiment::Experiment;
-use launch::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target};
+use launch::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target, unix_ms};
 use launch::rundir::RunDir;
 use net::{Bus, Mode, Qos, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Message, RobotId};
@@ -471,7 +471,14 @@ async fn drive(
             system.kill(k.target).await?;
             let seconds = origin.elapsed().as_secs_f64();
             progress.bar().println(format!("fault: killed {} at iteration {live_iteration}", k.target));
-            faults.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration: live_iteration, round: rounds, seconds });
+            faults.push(FaultEvent {
+                target: k.target,
+                what: FaultKind::Killed,
+                iteration: live_iteration,
+                round: rounds,
+                seconds,
+                unix_ms: unix_ms(),
+            });
             if let Some(after) = k.restart_after {
                 restarts.push((Instant::now() + Duration::from_secs_f64(after), k.target));
             }
@@ -499,6 +506,7 @@ async fn drive(
                 iteration: live_iteration,
                 round: rounds,
                 seconds,
+                unix_ms: unix_ms(),
             });
         }
         if let Some(failure) = system.failed() {

@@ -374,7 +374,7 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
                     FaultKind::Restarted { checkpoint_iterations: None }
                 }
             };
-            events.push(FaultEvent { target, what, iteration: swarm.history().len() as u32, round, seconds });
+            events.push(FaultEvent { target, what, iteration: swarm.history().len() as u32, round, seconds, unix_ms: 0 });
         }
         let Some(live_arena) = arena.as_mut() else {
             // No arena: time passes, nothing is evaluated.
@@ -401,14 +401,14 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
                         if let Some(after) = k.restart_after {
                             restarts.push((seconds + round_seconds + after, k.target));
                         }
-                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds });
+                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds, unix_ms: 0 });
                         Some(Strike::Robot(r))
                     }
                     Target::Arena => {
                         if let Some(after) = k.restart_after {
                             restarts.push((seconds + round_seconds / 2.0 + after, k.target));
                         }
-                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds });
+                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds, unix_ms: 0 });
                         Some(Strike::Arena)
                     }
                 }

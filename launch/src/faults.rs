@@ -174,6 +174,15 @@ pub struct FaultEvent {
     /// Seconds after the run started (wall clock distributed, simulated in
     /// process).
     pub seconds: f64,
+    /// Wall-clock time, ms since the Unix epoch (distributed runs; 0 in
+    /// process): to line the event up with the roles' logs.
+    #[serde(default)]
+    pub unix_ms: u64,
+}
+
+/// Now, ms since the Unix epoch.
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
 }
 
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
