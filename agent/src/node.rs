@@ -418,8 +418,9 @@ async fn run_agent(
             round = a.round;
             session.assign(a);
         }
-        let ready = session.prepare(round)?;
-        ready_pub.send(&Message::Ready(ready)).await?;
+        let mut ready = session.prepare(round)?;
+        ready.proposals = session.proposals(&heard.alive);
+        ready_pub.send(&Message::Ready(ready.clone())).await?;
         // A round at or after ours starts; if a new arena comes up meanwhile,
         // it must hear the Ready again.
         let epoch = heard.arena_epoch;

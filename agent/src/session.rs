@@ -359,6 +359,35 @@ impl AgentSession {
         Ok(self.neighbours != before)
     }
 
+    /// The ring changes this agent expects, given the robots whose agents it
+    /// knows are alive, with the earliest iteration its particles accept
+    /// each at (`Ready::proposals`): a robot hosting particles that is gone
+    /// and not yet retired here, and a retired one that is back. Empty out
+    /// of the ring, for followers and for ocbaC.
+    pub fn proposals(&self, alive: &std::collections::BTreeSet<RobotId>) -> Vec<protocol::RingChange> {
+        let Some(group) = self.group.as_ref().filter(|g| !g.is_central() && self.in_swarm) else {
+            return Vec::new();
+        };
+        let retired = group.retired();
+        let mut out = Vec::new();
+        for robot in (0..self.robots as RobotId).filter(|&r| r != self.robot) {
+            let particles = self.particles_of(robot);
+            if particles.is_empty() {
+                continue;
+            }
+            let is_retired = particles.iter().all(|p| retired.contains(p));
+            let change = match (alive.contains(&robot), is_retired) {
+                (false, false) => Some((ChangeKind::Retire, group.earliest_retire(&particles))),
+                (true, true) => Some((ChangeKind::Rejoin, group.earliest_rejoin(&particles))),
+                _ => None,
+            };
+            if let Some((kind, at)) = change {
+                out.push(protocol::RingChange { robot, kind, at });
+            }
+        }
+        out
+    }
+
     /// The round in flight is abandoned (the arena went away): nothing of
     /// it counts; what was prepared runs again when a round starts.
     pub fn abort(&mut self) {
@@ -415,7 +444,14 @@ impl AgentSession {
             },
         };
         self.prepared = Some((round, job));
-        Ok(Ready { robot: self.robot, round, done: self.done(), frontier: self.frontier(), joining: !self.in_swarm })
+        Ok(Ready {
+            robot: self.robot,
+            round,
+            done: self.done(),
+            frontier: self.frontier(),
+            joining: !self.in_swarm,
+            proposals: Vec::new(),
+        })
     }
 
     /// The arena started a round: build the controller for the prepared job.

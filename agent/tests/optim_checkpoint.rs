@@ -13,7 +13,7 @@ use agent::optim::{
 use std::sync::OnceLock;
 
 use proptest::prelude::*;
-use protocol::{NeighbourUpdate, SimRng, Stream, rng_for};
+use protocol::{NeighbourUpdate, SimRng};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 
@@ -94,12 +94,7 @@ fn drive(
             None => mail.len(),
         };
         for (g, request) in work {
-            let mut rng = rng_for(
-                SEED,
-                Stream::FunctionNoise,
-                request.key.particle as u64,
-                request.key.index,
-            );
+            let mut rng = request.noise(SEED);
             let fitness = objective.evaluate(&request.params, &mut rng);
             groups[g].tell(&request, fitness).unwrap();
         }
@@ -225,12 +220,7 @@ fn mid_run(kind: AlgorithmKind, robots: usize, steps: usize) -> Vec<Group> {
             requests.shuffle(&mut rng);
             requests.truncate(requests.len().div_ceil(2));
             for r in requests {
-                let mut noise = rng_for(
-                    SEED,
-                    Stream::FunctionNoise,
-                    r.key.particle as u64,
-                    r.key.index,
-                );
+                let mut noise = r.noise(SEED);
                 let fitness = objective.evaluate(&r.params, &mut noise);
                 g.tell(&r, fitness).unwrap();
             }

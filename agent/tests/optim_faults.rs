@@ -20,7 +20,7 @@ use agent::optim::{
     Algorithm, AlgorithmKind, Belief, DeliveryOrder, FaultError, Group, IterationRecord, Objective,
     OptimizerConfig, Request, Ring, build_groups, merge_with_retired,
 };
-use protocol::{NeighbourUpdate, SimRng, Stream, rng_for};
+use protocol::{NeighbourUpdate, SimRng};
 use rand::{Rng, SeedableRng};
 
 const SEED: u64 = 9;
@@ -319,12 +319,7 @@ fn drive(f: Faults) -> Ended {
             None => mail.len(),
         };
         for (g, request) in work {
-            let mut rng = rng_for(
-                SEED,
-                Stream::FunctionNoise,
-                request.key.particle as u64,
-                request.key.index,
-            );
+            let mut rng = request.noise(SEED);
             let fitness = objective.evaluate(&request.params, &mut rng);
             *told.entry(request.key.particle).or_default() += 1;
             groups[g].tell(&request, fitness).unwrap();
@@ -727,12 +722,7 @@ fn the_legacy_steers_the_survivors() {
             break;
         }
         for (g, r) in work {
-            let mut noise = rng_for(
-                SEED,
-                Stream::FunctionNoise,
-                r.key.particle as u64,
-                r.key.index,
-            );
+            let mut noise = r.noise(SEED);
             let fitness = objective.evaluate(&r.params, &mut noise);
             seen.insert(
                 (r.key.particle, r.key.index as u32),
@@ -826,12 +816,7 @@ fn at_the_loss(kind: AlgorithmKind) -> Vec<Group> {
                 if r.key.particle % 4 == 1 && r.key.index >= kill {
                     continue;
                 }
-                let mut noise = rng_for(
-                    SEED,
-                    Stream::FunctionNoise,
-                    r.key.particle as u64,
-                    r.key.index,
-                );
+                let mut noise = r.noise(SEED);
                 let fitness = objective.evaluate(&r.params, &mut noise);
                 g.tell(&r, fitness).unwrap();
             }
@@ -925,4 +910,42 @@ fn ocbac_is_centralised_and_refuses() {
             .to_string()
             .contains("no ring to repair")
     );
+}
+
+/// The earliest `at` a group reports for a change is accepted, the one
+/// before it is refused, and it is never later than the group's frontier:
+/// only the particles next to the change constrain it.
+#[test]
+fn the_earliest_change_is_accepted_and_one_earlier_is_not() {
+    for kind in KINDS {
+        let groups = at_the_loss(kind);
+        let lost = lost();
+        for (i, g) in groups.iter().enumerate() {
+            if i == 1 {
+                continue; // the lost robot's own group
+            }
+            let at = g.earliest_retire(&lost);
+            assert!(at <= g.frontier().max(1), "{kind:?} group {i}: {at} > frontier {}", g.frontier());
+            let mut ok = g.clone();
+            ok.retire(&lost, at).unwrap_or_else(|e| panic!("{kind:?} group {i} refused its earliest {at}: {e}"));
+            if at > 0 {
+                let mut early = g.clone();
+                assert!(
+                    matches!(early.retire(&lost, at - 1), Err(FaultError::TooLate { .. })),
+                    "{kind:?} group {i}: {} is accepted too",
+                    at - 1
+                );
+            }
+            // Back again, later: the earliest return is accepted too.
+            let back = ok.earliest_rejoin(&lost).max(at + 1);
+            if back < ITERATIONS {
+                ok.rejoin(&lost, back).unwrap_or_else(|e| panic!("{kind:?} group {i} refused rejoin at {back}: {e}"));
+            }
+        }
+        // Over the survivors, the agreed earliest is at most the largest
+        // frontier (the rule before), usually less.
+        let earliest = groups.iter().enumerate().filter(|(i, _)| *i != 1).map(|(_, g)| g.earliest_retire(&lost)).max();
+        let frontier = groups.iter().map(Group::frontier).max();
+        assert!(earliest <= frontier, "{kind:?}: {earliest:?} vs {frontier:?}");
+    }
 }

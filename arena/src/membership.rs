@@ -12,8 +12,13 @@
 //! * A retired robot's agent that says it is **joining** (`Ready::joining`)
 //!   is brought back with `Rejoin { robot, at }` at the next complete
 //!   barrier; it takes part from the round after.
-//! * `at` is the largest `frontier` of every Ready heard at the barrier: no
-//!   particle whose links change has started it, which is what
+//! * `at` is, for a change that comes alone, the largest earliest iteration
+//!   the members propose for it in their Ready (`Ready::proposals`, from
+//!   `Group::earliest_retire` / `earliest_rejoin`: only the particles whose
+//!   links change constrain it; a member that proposes nothing counts with
+//!   its whole frontier, a returning robot with its own frontier); for
+//!   several changes at one barrier, the largest `frontier` heard. Either way
+//!   no particle whose links change has started it, which is what
 //!   `agent::optim::Group::retire` / `rejoin` / `fast_forward` require. A
 //!   return is also later than the retirement it undoes (so a robot always
 //!   misses at least one iteration of the ring, and a closing is never
@@ -130,6 +135,25 @@ impl Membership {
         self.alive.contains(&robot) && !self.lost.contains(&robot) && !self.retired.contains(&robot)
     }
 
+    /// The iteration at which a lone change of `robot` takes effect: the
+    /// largest earliest-acceptable iteration the members' Ready propose for
+    /// it (their whole frontier when they propose nothing for it: they had
+    /// not seen the change coming, and the frontier is always accepted),
+    /// and for a return also the returning agent's frontier.
+    fn earliest(&self, robot: RobotId, kind: ChangeKind) -> u32 {
+        self.ready
+            .values()
+            .filter(|r| (!r.joining && self.member(r.robot) && r.robot != robot) || (r.robot == robot && kind == ChangeKind::Rejoin))
+            .map(|r| {
+                if r.robot == robot {
+                    return r.frontier;
+                }
+                r.proposals.iter().find(|p| p.robot == robot && p.kind == kind).map_or(r.frontier, |p| p.at)
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
     /// Decides round `round` from what was heard. `complete`: the barrier
     /// is complete (see [`complete`](Self::complete)); only then are ring
     /// changes announced. The Readies heard are consumed.
@@ -143,7 +167,7 @@ impl Membership {
         let done = !participants.is_empty() && participants.iter().all(|r| self.ready[r].done);
         let mut changes = Vec::new();
         if complete && !done {
-            let at = self.ready.values().map(|r| r.frontier).max().unwrap_or(0);
+            let frontier = self.ready.values().map(|r| r.frontier).max().unwrap_or(0);
             // Joiners retired at an earlier barrier come back; the others
             // (lost now, or a joiner a restarted arena did not know was
             // retired) are retired now and come back at the next barrier.
@@ -152,12 +176,15 @@ impl Membership {
                 joiners.iter().copied().filter(|r| self.retired.contains(r) && self.alive.contains(r)).collect();
             let mut leaving: BTreeSet<RobotId> = std::mem::take(&mut self.lost);
             leaving.extend(joiners.iter().copied().filter(|&r| self.member(r)));
+            let single = leaving.len() + back.len() == 1;
             for robot in leaving {
+                let at = if single { self.earliest(robot, ChangeKind::Retire) } else { frontier };
                 changes.push(RingChange { robot, kind: ChangeKind::Retire, at });
                 self.retired.insert(robot);
                 self.retired_at.insert(robot, at);
             }
             for robot in back {
+                let at = if single { self.earliest(robot, ChangeKind::Rejoin) } else { frontier };
                 let at = at.max(self.retired_at.remove(&robot).map_or(0, |a| a + 1));
                 changes.push(RingChange { robot, kind: ChangeKind::Rejoin, at });
                 self.retired.remove(&robot);
@@ -173,11 +200,11 @@ mod tests {
     use super::*;
 
     fn ready(robot: RobotId, round: u64, frontier: u32) -> Ready {
-        Ready { robot, round, done: false, frontier, joining: false }
+        Ready { robot, round, done: false, frontier, joining: false, proposals: Vec::new() }
     }
 
     fn joining(robot: RobotId, frontier: u32) -> Ready {
-        Ready { robot, round: 0, done: false, frontier, joining: true }
+        Ready { robot, round: 0, done: false, frontier, joining: true, proposals: Vec::new() }
     }
 
     fn with(robots: &[RobotId]) -> Membership {

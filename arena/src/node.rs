@@ -166,23 +166,27 @@ impl Node {
         })
     }
 
+    fn take_liveliness(&self, agents: &mut Agents, change: Liveliness) {
+        match change {
+            Liveliness::Alive(k) => {
+                if let Some(r) = self.keys.robot_of(&k) {
+                    tracing::info!(robot = r, "agent up");
+                    agents.membership.appeared(r);
+                }
+            }
+            Liveliness::Gone(k) => {
+                if let Some(r) = self.keys.robot_of(&k) {
+                    tracing::warn!(robot = r, "agent gone");
+                    agents.membership.gone(r);
+                }
+            }
+        }
+    }
+
     /// Takes in everything queued on the round-level keys.
     fn drain(&self, agents: &mut Agents) -> Result<(), NodeError> {
         while let Some(change) = self.live.try_next()? {
-            match change {
-                Liveliness::Alive(k) => {
-                    if let Some(r) = self.keys.robot_of(&k) {
-                        tracing::info!(robot = r, "agent up");
-                        agents.membership.appeared(r);
-                    }
-                }
-                Liveliness::Gone(k) => {
-                    if let Some(r) = self.keys.robot_of(&k) {
-                        tracing::warn!(robot = r, "agent gone");
-                        agents.membership.gone(r);
-                    }
-                }
-            }
+            self.take_liveliness(agents, change);
         }
         while let Some(m) = self.ready.try_recv()? {
             if let Message::Ready(r) = m.message {
@@ -348,12 +352,30 @@ impl Node {
             let deadline = Instant::now() + command_timeout;
             while !missing.is_empty() {
                 let left = deadline.saturating_duration_since(Instant::now());
-                let Some(m) = self.commands.recv(left).await? else {
-                    break;
-                };
-                if let Message::Command(c) = m.message {
-                    if c.round == round && c.step == step && missing.remove(&c.robot) {
-                        commands.push(c);
+                tokio::select! {
+                    m = self.commands.recv(left) => {
+                        let Some(m) = m? else {
+                            break;
+                        };
+                        if let Message::Command(c) = m.message {
+                            if c.round == round && c.step == step && missing.remove(&c.robot) {
+                                commands.push(c);
+                            }
+                        }
+                    }
+                    // A killed agent's token goes within milliseconds: do not
+                    // wait for its command until the deadline.
+                    change = self.live.next(left) => {
+                        if let Some(change) = change? {
+                            self.take_liveliness(agents, change);
+                        }
+                        let gone: Vec<RobotId> =
+                            missing.iter().copied().filter(|r| !agents.membership.alive().contains(r)).collect();
+                        for robot in gone {
+                            missing.remove(&robot);
+                            tracing::warn!(robot, round, step, "agent gone mid-round: robot stops for this round");
+                            session.drop_robot(robot);
+                        }
                     }
                 }
             }

@@ -543,7 +543,14 @@ async fn drive(
                 histories.insert((h.coordinator, h.robot), h);
             }
         }
-        let iteration = agent_progress.values().map(|p| p.iteration).min().unwrap_or(0);
+        // The swarm's iteration: the least of the live agents' (a dead one's
+        // progress stays where it stopped).
+        let iteration = agent_progress
+            .iter()
+            .filter(|(r, _)| system.agents.contains_key(r))
+            .map(|(_, p)| p.iteration)
+            .min()
+            .unwrap_or(0);
         let evaluations: u64 = agent_progress.values().map(|p| p.evaluations).sum();
         let best = agent_progress
             .values()
@@ -604,7 +611,9 @@ async fn drive(
     }
     let histories: Vec<AgentHistory> = histories.into_values().collect();
     let history = swarm_history_with_dead(&histories, &dead);
-    let evaluations = histories.iter().filter(|h| !h.coordinator).map(|h| h.evaluations).sum();
+    // As in process: the live learners' evaluations, and the dead agents' up
+    // to their last checkpoint.
+    let evaluations = histories.iter().chain(&dead).filter(|h| !h.coordinator).map(|h| h.evaluations).sum();
     let fillers = histories
         .iter()
         .flat_map(|h| {

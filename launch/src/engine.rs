@@ -100,8 +100,9 @@ pub struct Swarm {
     /// restarted agent resumes from, and what a dead one contributes to the
     /// swarm's history.
     checkpoints: BTreeMap<RobotId, (usize, Vec<u8>)>,
-    /// Histories of dead agents' particles (from their checkpoints).
-    dead: BTreeMap<RobotId, Vec<IterationRecord>>,
+    /// Histories of dead agents' particles, and the evaluations they hold
+    /// (from their checkpoints).
+    dead: BTreeMap<RobotId, (Vec<IterationRecord>, u64)>,
     robots: usize,
     seed: u64,
     learning: agent::session::LearningConfig,
@@ -149,14 +150,17 @@ impl Swarm {
                     return merge_histories(&live);
                 }
                 let dead: Vec<&[IterationRecord]> =
-                    self.dead.values().map(Vec::as_slice).chain(out).collect();
+                    self.dead.values().map(|d| d.0.as_slice()).chain(out).collect();
                 merge_with_retired(&live, &dead)
             }
         }
     }
 
+    /// Evaluations whose results the swarm kept: the live agents', and the
+    /// dead ones' up to their last checkpoint (what a dead agent ran after
+    /// it is lost with it).
     pub fn evaluations(&self) -> u64 {
-        self.agents.values().map(AgentSession::evaluations).sum()
+        self.agents.values().map(AgentSession::evaluations).sum::<u64>() + self.dead.values().map(|d| d.1).sum::<u64>()
     }
 
     /// Keeps every live agent's checkpoint up to date (after each of its
@@ -176,13 +180,14 @@ impl Swarm {
     fn kill(&mut self, robot: RobotId) -> Result<(), EngineError> {
         if let Some(a) = self.agents.remove(&robot) {
             if a.owns_particles() {
-                let history = match self.checkpoints.get(&robot) {
+                let kept = match self.checkpoints.get(&robot) {
                     Some((_, bytes)) => {
-                        AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?.history().to_vec()
+                        let s = AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?;
+                        (s.history().to_vec(), s.evaluations())
                     }
-                    None => Vec::new(),
+                    None => (Vec::new(), 0),
                 };
-                self.dead.insert(robot, history);
+                self.dead.insert(robot, kept);
             }
         }
         Ok(())
@@ -247,8 +252,11 @@ pub fn play_round(
             a.assign(&assignment);
         }
     }
+    let alive: std::collections::BTreeSet<RobotId> = swarm.agents.keys().copied().collect();
     for a in swarm.agents.values_mut() {
-        membership.ready(a.prepare(round)?);
+        let mut ready = a.prepare(round)?;
+        ready.proposals = a.proposals(&alive);
+        membership.ready(ready);
     }
     let complete = membership.complete();
     let plan = membership.plan(round, complete);

@@ -199,8 +199,15 @@ mod tests {
                 }),
             (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite()))
                 .prop_map(|(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })),
-            (any::<u16>(), any::<u64>(), any::<bool>(), any::<u32>(), any::<bool>()).prop_map(
-                |(robot, round, done, frontier, joining)| Message::Ready(Ready { robot, round, done, frontier, joining })
+            (any::<u16>(), any::<u64>(), any::<bool>(), any::<u32>(), any::<bool>(), prop::collection::vec((any::<u16>(), any::<u32>()), 0..3)).prop_map(
+                |(robot, round, done, frontier, joining, ps)| Message::Ready(Ready {
+                    robot,
+                    round,
+                    done,
+                    frontier,
+                    joining,
+                    proposals: ps.into_iter().map(|(robot, at)| RingChange { robot, kind: ChangeKind::Retire, at }).collect(),
+                })
             ),
             (any::<u16>(), any::<u64>(), prop::option::of((any::<u32>(), any::<u32>(), finite())), prop::collection::vec(neighbour(), 0..3), any::<bool>())
                 .prop_map(|(robot, round, ev, updates, done)| Message::Report(RoundReport {

@@ -175,7 +175,7 @@ pub struct RoundEnd {
 
 /// An agent is ready for an evaluation round: it has processed every report
 /// of the previous round and chosen what its robot will run.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Ready {
     pub robot: RobotId,
     pub round: u64,
@@ -191,6 +191,12 @@ pub struct Ready {
     /// arena to bring its particles back into the ring and does not take
     /// part in this round.
     pub joining: bool,
+    /// For each ring change this agent expects (a neighbour it saw go, a
+    /// retired robot it saw come back), the earliest iteration its own
+    /// particles accept it at: the arena takes the largest of these rather
+    /// than of the frontiers, so the ring closes as early as the particles
+    /// next to the change allow.
+    pub proposals: Vec<RingChange>,
 }
 
 /// One evaluation a robot ran in a round, as the agent measured it.
@@ -491,7 +497,8 @@ impl Validate for Message {
             Message::Neighbour(m) => m.validate(),
             Message::RoundStart(m) => m.validate(),
             Message::RoundEnd(m) => m.validate(),
-            Message::Ready(_) | Message::Control(_) | Message::RunEnd(_) => Ok(()),
+            Message::Ready(m) => bounded("proposals", &m.proposals, 2 * MAX_ROBOTS),
+            Message::Control(_) | Message::RunEnd(_) => Ok(()),
             Message::History(m) => m.validate(),
             Message::Report(m) => m.validate(),
             Message::Assignment(m) => m.validate(),

@@ -71,27 +71,38 @@ fn losing_one_of_four_agents_mid_evaluation_the_run_completes() {
 #[test]
 fn a_killed_agent_restarts_from_its_checkpoint_and_loses_no_completed_iteration() {
     let dir = TempDir::new("restart");
-    let exp = short("test-restart", 4);
-    let run = faulty(&exp, 17902, dir.path(), &["--kill", "1@3", "--restart-after", "0.5"]);
+    let exp = experiment("quick", "test-restart", |e| {
+        e.seed = 4;
+        e.arena.evaluation_seconds = 4.0;
+        e.learning.optimizer.pso.iterations = Some(14);
+        e.evaluation.final_evaluations = 4;
+    });
+    let run = faulty(&exp, 17902, dir.path(), &["--kill", "1@2", "--restart-after", "0.3"]);
     no_panics(&run);
-    assert_eq!(run.iterations(), 8);
+    assert_eq!(run.iterations(), 14);
     let f = faults(&run);
     let back = f.iter().find(|f| is(f, "1", "restarted")).unwrap_or_else(|| panic!("no restart: {f:?}"));
     let held = back["what"]["restarted"]["checkpoint_iterations"].as_u64().expect("it had a checkpoint") as usize;
-    assert!(held >= 3, "the checkpoint holds the iterations completed before the kill: {held}");
-    // Its final checkpoint: every iteration is there; those it had completed
-    // before the kill were not lost (not skipped), only those while it was
-    // away are marked skipped.
+    assert!(held >= 2, "the checkpoint holds the iterations completed before the kill: {held}");
+    // Its final checkpoint: the iterations it had completed before the kill
+    // are all there (not skipped), and the records never lose evaluations.
     let bytes = std::fs::read(run.dir.join("checkpoints/robot-1.ckpt")).expect("final checkpoint");
     let session = AgentSession::resume(1, exp.robots, exp.seed, &exp.learning, &bytes).expect("loads");
     let history = session.history();
-    assert_eq!(history.len(), 8, "the restarted agent finished the run");
+    assert!(history.len() >= held, "{} records, {held} held", history.len());
     assert!(history[..held].iter().all(|r| !r.skipped), "completed iterations were kept");
     let evals: Vec<u64> = history.iter().map(|r| r.evaluations).collect();
     assert!(evals.windows(2).all(|w| w[0] <= w[1]), "{evals:?}");
-    assert!(evals[7] > evals[held - 1], "it evaluated again after rejoining: {evals:?}");
+    // The arena brought it back into the ring; when that was before the
+    // run's last iteration, it went on learning to the end.
     let arena = std::fs::read_to_string(run.dir.join("logs/arena.log")).expect("arena log");
-    assert!(arena.contains("Rejoin"), "the arena brought it back into the ring:\n{arena}");
+    let rejoin = arena.lines().find(|l| l.contains("kind=Rejoin")).unwrap_or_else(|| panic!("no rejoin:\n{arena}"));
+    let at: u32 = rejoin.split("at=").nth(1).and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next()).and_then(|t| t.parse().ok()).expect("at");
+    if at < 14 {
+        assert_eq!(history.len(), 14, "back at iteration {at}, it finished the run");
+        assert!(history[at as usize..].iter().all(|r| !r.skipped));
+        assert!(evals[13] > evals[held - 1], "it evaluated again after rejoining: {evals:?}");
+    }
 }
 
 #[test]

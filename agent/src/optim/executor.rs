@@ -2,7 +2,7 @@
 //! every group of a run, evaluates their requests on an [`Objective`],
 //! delivers their messages and reports each iteration to an observer.
 
-use protocol::{NeighbourUpdate, SimRng, Stream, rng_for};
+use protocol::{NeighbourUpdate, SimRng};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
@@ -186,12 +186,7 @@ impl Executor {
                 None => mail.len(),
             };
             for (g, request) in work {
-                let mut rng = rng_for(
-                    self.seed,
-                    Stream::FunctionNoise,
-                    request.key.particle as u64,
-                    request.key.index,
-                );
+                let mut rng = request.noise(self.seed);
                 let fitness = objective.evaluate(&request.params, &mut rng);
                 performed += 1;
                 groups[g].tell(&request, fitness)?;

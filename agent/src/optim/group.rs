@@ -739,6 +739,65 @@ impl Group {
         }
     }
 
+    /// The earliest `at` this group accepts for [`retire`](Self::retire)
+    /// `(lost, at)`: only its particles whose links change constrain it
+    /// (not the whole group, as [`frontier`](Self::frontier) does), so a
+    /// ring closes as soon as the particles next to the loss allow. 0 when
+    /// nothing here changes; for ocbaC, its frontier.
+    pub fn earliest_retire(&self, lost: &[u32]) -> u32 {
+        let Kind::Particles { ring, particles, absent, .. } = &self.kind else {
+            return self.frontier();
+        };
+        let before: BTreeSet<u32> = (0..self.population).filter(|p| !absent.contains(p)).collect();
+        let newly: BTreeSet<u32> = lost.iter().copied().filter(|p| before.contains(p)).collect();
+        if newly.is_empty() {
+            return 0;
+        }
+        let after: BTreeSet<u32> = before.difference(&newly).copied().collect();
+        self.earliest_change(ring, particles, &before, &after, &newly, false)
+    }
+
+    /// The earliest `at` this group accepts for [`rejoin`](Self::rejoin)
+    /// `(back, at)` (see [`earliest_retire`](Self::earliest_retire)).
+    pub fn earliest_rejoin(&self, back: &[u32]) -> u32 {
+        let Kind::Particles { ring, particles, absent, .. } = &self.kind else {
+            return self.frontier();
+        };
+        let before: BTreeSet<u32> = (0..self.population).filter(|p| !absent.contains(p)).collect();
+        let mut after = before.clone();
+        after.extend(back.iter().copied().filter(|p| absent.contains(p)));
+        self.earliest_change(ring, particles, &before, &after, &BTreeSet::new(), true)
+    }
+
+    /// The smallest `at` at which no particle whose links change from the
+    /// ring over `before` to the ring over `after` is too late (the check
+    /// `retire` and `rejoin` make).
+    fn earliest_change(
+        &self,
+        ring: &Ring,
+        particles: &[Particle],
+        before: &BTreeSet<u32>,
+        after: &BTreeSet<u32>,
+        lost: &BTreeSet<u32>,
+        rejoining: bool,
+    ) -> u32 {
+        let iterations = self.settings.iterations;
+        let plans = plan(ring, particles, before, after, lost);
+        let mut at = 0;
+        for (p, (gains, drops)) in particles.iter().zip(&plans) {
+            if gains.is_empty() && drops.is_empty() {
+                continue;
+            }
+            let checked: &[u32] = if rejoining { gains } else { &[] };
+            let mut a = p.step().0.max(at);
+            while a < iterations && p.too_late(&self.settings, a, checked).is_some() {
+                a += 1;
+            }
+            at = at.max(a);
+        }
+        at
+    }
+
     /// Retires the particles in `lost` (see [`Group`] for the rules): links
     /// to them end after what they sent, their last shared candidates stay
     /// as legacy, and from iteration `at` the ring is re-formed over the

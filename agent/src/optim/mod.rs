@@ -72,8 +72,8 @@ pub use ring::Ring;
 
 /// What the optimisers maximise: one (possibly noisy) evaluation of a
 /// parameter vector. The generator is the evaluation's own noise stream
-/// (`rng_for(seed, Stream::FunctionNoise, key.particle, key.index)` in the
-/// [`Executor`]), so results do not depend on evaluation order.
+/// ([`Request::noise`] in the [`Executor`]), so results do not depend on
+/// evaluation order.
 pub trait Objective {
     fn evaluate(&mut self, params: &[f64], rng: &mut SimRng) -> f64;
 }
@@ -102,6 +102,14 @@ pub struct Request {
     pub key: EvalKey,
     pub candidate: CandidateId,
     pub params: Vec<f64>,
+}
+
+impl Request {
+    /// The evaluation's own noise stream in a run seeded `seed`: the same
+    /// request gets the same noise whoever runs it and in whatever order.
+    pub fn noise(&self, seed: u64) -> SimRng {
+        protocol::rng_for(seed, protocol::Stream::FunctionNoise, self.key.particle as u64, self.key.index)
+    }
 }
 
 /// The candidate an optimiser believes best, and that belief.

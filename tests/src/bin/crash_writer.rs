@@ -145,12 +145,7 @@ fn run(dir: &Path, seed: u64) -> Result<std::convert::Infallible, String> {
                 ));
             }
             for r in requests.iter().take(EVALUATIONS_PER_STEP) {
-                let mut noise = rng_for(
-                    gen_seed,
-                    Stream::FunctionNoise,
-                    r.key.particle as u64,
-                    r.key.index,
-                );
+                let mut noise = r.noise(gen_seed);
                 let fitness = objective.fitness(&r.params, &mut noise);
                 group
                     .tell(r, fitness)
