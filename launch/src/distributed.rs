@@ -107,6 +107,10 @@ pub struct System {
     pub checkpoints: PathBuf,
     /// How many times each role was started (log file names).
     starts: BTreeMap<String, u32>,
+    /// Arguments every role gets (the Zenoh lease).
+    common: Vec<String>,
+    /// Agents hung on purpose (SIGSTOP): alive, silent, killed at the end.
+    pub hung: std::collections::BTreeSet<RobotId>,
 }
 
 impl System {
@@ -124,7 +128,9 @@ impl System {
         port: u16,
         arena_extra: &[String],
         own_router: bool,
+        lease_ms: Option<u64>,
     ) -> anyhow::Result<System> {
+        let common: Vec<String> = lease_ms.map(|ms| vec!["--lease-ms".to_string(), ms.to_string()]).unwrap_or_default();
         let exe = std::env::current_exe().context("cannot find the swarm executable")?;
         let config = run_dir.join("experiment.toml");
         let logs = run_dir.join("logs");
@@ -133,7 +139,9 @@ impl System {
         let mut extra = Vec::new();
         let mut router = None;
         if own_router {
-            let mut cmd = role_command(&exe, "router", &config, &["--listen".into(), endpoint.clone()], &logs.join("router.log"))?;
+            let mut args = vec!["--listen".to_string(), endpoint.clone()];
+            args.extend(common.iter().cloned());
+            let mut cmd = role_command(&exe, "router", &config, &args, &logs.join("router.log"))?;
             cmd.kill_on_drop(true);
             router = Some(spawn(cmd, "router".into())?);
             extra.extend(["--mode".to_string(), "client".into(), "--connect".into(), endpoint.clone()]);
@@ -144,6 +152,7 @@ impl System {
             extra.push("--coordinator".into());
         }
         extra.extend(arena_extra.iter().cloned());
+        extra.extend(common.iter().cloned());
         let mut system = System {
             arena: None,
             agents: BTreeMap::new(),
@@ -157,6 +166,8 @@ impl System {
             logs,
             arena_extra: extra,
             starts: BTreeMap::new(),
+            common,
+            hung: Default::default(),
         };
         if own_router {
             // The arena connects as a client: the router must be up first.
@@ -188,6 +199,20 @@ impl System {
         Ok(())
     }
 
+    /// SIGSTOPs robot `r`'s agent: it stays connected (until its lease
+    /// expires) but says nothing more.
+    pub fn hang(&mut self, r: RobotId) -> anyhow::Result<()> {
+        let Some(p) = self.agents.get(&r) else {
+            return Ok(());
+        };
+        // SAFETY: kill(2) with a pid this launcher spawned and still owns.
+        if unsafe { libc::kill(p.pid as libc::pid_t, libc::SIGSTOP) } != 0 {
+            bail!("cannot stop {}: {}", p.name, std::io::Error::last_os_error());
+        }
+        self.hung.insert(r);
+        Ok(())
+    }
+
     /// SIGKILLs a process of the run and reaps it.
     pub async fn kill(&mut self, target: Target) -> anyhow::Result<()> {
         let p = match target {
@@ -210,7 +235,8 @@ impl System {
             self.start_agent(r)?;
         }
         if exp.learning.needs_coordinator() {
-            let extra = vec!["--coordinator".to_string(), "--connect".into(), self.endpoint.clone()];
+            let mut extra = vec!["--coordinator".to_string(), "--connect".into(), self.endpoint.clone()];
+            extra.extend(self.common.iter().cloned());
             let cmd = role_command(&self.exe, "agent", &self.config, &extra, &self.logs.join("coordinator.log"))?;
             self.coordinator = Some(spawn(cmd, "coordinator".into())?);
         }
@@ -250,6 +276,7 @@ impl System {
             "--checkpoint-dir".into(),
             self.checkpoints.display().to_string(),
         ];
+        let extra: Vec<String> = extra.into_iter().chain(self.common.iter().cloned()).collect();
         let log = self.log_for(&format!("agent-{r}"));
         let cmd = role_command(&self.exe, "agent", &self.config, &extra, &log)?;
         self.agents.insert(r, spawn(cmd, format!("agent {r}"))?);
@@ -352,7 +379,7 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
     let plan = args.fault_plan(&exp)?;
-    let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, &mut progress)?;
+    let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
 
@@ -367,7 +394,7 @@ pub fn run_experiment(
     port: Option<u16>,
     progress: &mut Progress,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
-    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), progress)
+    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), None, progress)
 }
 
 /// [`run_experiment`], carrying out a fault schedule with real SIGKILLs.
@@ -376,10 +403,11 @@ pub fn run_experiment_with_faults(
     run_dir: &Path,
     port: Option<u16>,
     plan: &FaultPlan,
+    lease_ms: Option<u64>,
     progress: &mut Progress,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(drive(exp, run_dir, progress, port, plan))
+    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms))
 }
 
 /// The history a robot's checkpoint holds (`None`: no checkpoint).
@@ -419,6 +447,7 @@ async fn drive(
     progress: &mut Progress,
     port: Option<u16>,
     plan: &FaultPlan,
+    lease_ms: Option<u64>,
 ) -> anyhow::Result<(RunOutcome, Extra)> {
     let port = match port {
         Some(p) => p,
@@ -426,7 +455,7 @@ async fn drive(
     };
     let keys = KeySpace::new(&exp.name)?;
     let origin = Instant::now();
-    let mut system = System::start(exp, run_dir, port, &[], plan.kills_arena())?;
+    let mut system = System::start(exp, run_dir, port, &[], plan.kills_arena(), lease_ms)?;
     system.wait_for_arena(port, Duration::from_secs(20)).await?;
     let zenoh = ZenohArgs { connect: vec![system.endpoint.clone()], connect_timeout_ms: 20_000, ..Default::default() };
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await.context("the launcher cannot reach the arena")?;
@@ -455,7 +484,7 @@ async fn drive(
         // restarts when their delay is over.
         let live_iteration = agent_progress
             .iter()
-            .filter(|(r, _)| system.agents.contains_key(r))
+            .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
             .map(|(_, p)| p.iteration)
             .min()
             .unwrap_or(0);
@@ -463,9 +492,23 @@ async fn drive(
             let k = kills.pop_front().expect("checked");
             let alive = match k.target {
                 Target::Arena => system.arena.is_some(),
-                Target::Robot(r) => system.agents.contains_key(&r),
+                Target::Robot(r) => system.agents.contains_key(&r) && !system.hung.contains(&r),
             };
             if !alive {
+                continue;
+            }
+            if let (true, Target::Robot(r)) = (k.hang, k.target) {
+                system.hang(r)?;
+                progress.bar().println(format!("fault: hung {} at iteration {live_iteration}", k.target));
+                let seconds = origin.elapsed().as_secs_f64();
+                faults.push(FaultEvent {
+                    target: k.target,
+                    what: FaultKind::Hung,
+                    iteration: live_iteration,
+                    round: rounds,
+                    seconds,
+                    unix_ms: unix_ms(),
+                });
                 continue;
             }
             system.kill(k.target).await?;
@@ -547,7 +590,7 @@ async fn drive(
         // progress stays where it stopped).
         let iteration = agent_progress
             .iter()
-            .filter(|(r, _)| system.agents.contains_key(r))
+            .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
             .map(|(_, p)| p.iteration)
             .min()
             .unwrap_or(0);
@@ -569,6 +612,10 @@ async fn drive(
             }
         }
     };
+    // Hung agents say nothing more: they go now.
+    for r in std::mem::take(&mut system.hung) {
+        system.kill(Target::Robot(r)).await?;
+    }
     // Every learner hands over its history after the run's end (those
     // killed and not restarted: their checkpoint holds what they did).
     let expected = system.agents.len() + usize::from(system.coordinator.is_some());
@@ -592,12 +639,22 @@ async fn drive(
     let starts = std::mem::take(&mut *starts.1.lock().expect("clock map"));
     let ends = std::mem::take(&mut *ends.1.lock().expect("clock map"));
     bus.close().await;
-    if histories.len() < expected {
+    // A learner that did not hand over its history (it died at the very
+    // end) counts with its checkpoint, like a dead one; without a
+    // coordinator's history there is nothing to report.
+    let missing_coordinator = system.coordinator.is_some() && !histories.keys().any(|(c, _)| *c);
+    if histories.is_empty() || missing_coordinator {
         bail!(
             "only {} of {expected} learners handed over their history; see the logs in {}",
             histories.len(),
             system.logs.display()
         );
+    }
+    if histories.len() < expected {
+        progress.bar().println(format!(
+            "only {} of {expected} learners handed over their history; the others count with their checkpoints",
+            histories.len()
+        ));
     }
     let mut dead = Vec::new();
     if !exp.learning.needs_coordinator() {

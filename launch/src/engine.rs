@@ -409,7 +409,8 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
                         if let Some(after) = k.restart_after {
                             restarts.push((seconds + round_seconds + after, k.target));
                         }
-                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds, unix_ms: 0 });
+                        let what = if k.hang { FaultKind::Hung } else { FaultKind::Killed };
+                        events.push(FaultEvent { target: k.target, what, iteration, round, seconds, unix_ms: 0 });
                         Some(Strike::Robot(r))
                     }
                     Target::Arena => {

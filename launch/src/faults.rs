@@ -40,6 +40,11 @@ pub struct Kill {
     /// Seconds after the kill at which the process is started again (with
     /// the same id: an agent resumes from its checkpoint); `None`: never.
     pub restart_after: Option<f64>,
+    /// Not killed but hung (SIGSTOP): alive to the network until its lease
+    /// expires, silent to the protocol. It is never restarted (the
+    /// launcher kills it at the end). In process, a hang is a kill.
+    #[serde(default)]
+    pub hang: bool,
 }
 
 /// Every kill of a run, in the order they strike.
@@ -70,6 +75,8 @@ pub enum FaultError {
 pub struct FaultOptions {
     /// `--kill ROBOT@ITERATION` (or `arena@ITERATION`), repeatable.
     pub kills: Vec<String>,
+    /// `--hang ROBOT@ITERATION`, repeatable: SIGSTOP instead of SIGKILL.
+    pub hangs: Vec<String>,
     /// `--kill-random K`: K distinct robots at seeded random iterations.
     pub kill_random: Option<usize>,
     /// `--restart-after SECONDS` for the kills above.
@@ -81,7 +88,7 @@ pub struct FaultOptions {
 
 impl FaultOptions {
     pub fn is_empty(&self) -> bool {
-        self.kills.is_empty() && self.kill_random.is_none() && !self.chaos
+        self.kills.is_empty() && self.hangs.is_empty() && self.kill_random.is_none() && !self.chaos
     }
 }
 
@@ -100,7 +107,17 @@ impl FaultPlan {
             if iteration >= iterations.max(1) {
                 return Err(FaultError::TooLate { text: text.clone(), iteration, iterations });
             }
-            kills.push(Kill { target, iteration, restart_after: options.restart_after });
+            kills.push(Kill { target, iteration, restart_after: options.restart_after, hang: false });
+        }
+        for text in &options.hangs {
+            let (target, iteration) = parse_kill(text, robots)?;
+            if target == Target::Arena {
+                return Err(FaultError::Syntax { text: text.clone() });
+            }
+            if iteration >= iterations.max(1) {
+                return Err(FaultError::TooLate { text: text.clone(), iteration, iterations });
+            }
+            kills.push(Kill { target, iteration, restart_after: None, hang: true });
         }
         let mut rng = rng_for(seed, Stream::Faults, 0, 0);
         let last = iterations.saturating_sub(1).max(1);
@@ -112,7 +129,7 @@ impl FaultPlan {
             for _ in 0..count {
                 let robot = pool.remove(rng.random_range(0..pool.len()));
                 let iteration = rng.random_range(1..=last);
-                kills.push(Kill { target: Target::Robot(robot), iteration, restart_after: options.restart_after });
+                kills.push(Kill { target: Target::Robot(robot), iteration, restart_after: options.restart_after, hang: false });
             }
         }
         if options.chaos {
@@ -125,10 +142,10 @@ impl FaultPlan {
                 let robot = rng.random_range(0..robots) as RobotId;
                 let iteration = rng.random_range(1..=last);
                 let restart_after = Some(rng.random_range(0.5..3.0));
-                kills.push(Kill { target: Target::Robot(robot), iteration, restart_after });
+                kills.push(Kill { target: Target::Robot(robot), iteration, restart_after, hang: false });
             }
             let iteration = rng.random_range(1..=last);
-            kills.push(Kill { target: Target::Arena, iteration, restart_after: Some(1.0) });
+            kills.push(Kill { target: Target::Arena, iteration, restart_after: Some(1.0), hang: false });
         }
         kills.sort_by(|a, b| a.iteration.cmp(&b.iteration).then(a.target.cmp(&b.target)));
         Ok(FaultPlan { kills })
@@ -190,6 +207,8 @@ pub fn unix_ms() -> u64 {
 pub enum FaultKind {
     /// SIGKILLed (in process: dropped mid-round).
     Killed,
+    /// SIGSTOPped: hung, silent, still connected until its lease expires.
+    Hung,
     /// Started again; for an agent, the iterations its checkpoint held
     /// (`None`: there was none, it started fresh).
     Restarted { checkpoint_iterations: Option<u32> },
@@ -206,7 +225,7 @@ mod tests {
     #[test]
     fn kills_parse_and_bad_ones_name_the_value() {
         let plan = FaultPlan::build(&options(&["2@10", "arena@3"]), 1, 4, 50).unwrap();
-        assert_eq!(plan.kills[0], Kill { target: Target::Arena, iteration: 3, restart_after: None });
+        assert_eq!(plan.kills[0], Kill { target: Target::Arena, iteration: 3, restart_after: None, hang: false });
         assert_eq!(plan.kills[1].target, Target::Robot(2));
         assert!(plan.kills_arena());
         let err = FaultPlan::build(&options(&["two@1"]), 1, 4, 50).unwrap_err();

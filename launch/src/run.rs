@@ -56,6 +56,14 @@ pub struct RunArgs {
     /// iteration ITERATION (repeatable).
     #[arg(long = "kill", value_name = "ROBOT@ITERATION")]
     pub kill: Vec<String>,
+    /// Hang robot ROBOT's agent (SIGSTOP: alive to the network, silent)
+    /// once the swarm reaches iteration ITERATION (repeatable).
+    #[arg(long = "hang", value_name = "ROBOT@ITERATION")]
+    pub hang: Vec<String>,
+    /// Zenoh lease of every process, ms: how soon a hung process counts as
+    /// gone [default: zenoh's, 10 s].
+    #[arg(long, value_name = "MS")]
+    pub lease_ms: Option<u64>,
     /// Kill K distinct agents at seeded random iterations.
     #[arg(long, value_name = "K")]
     pub kill_random: Option<usize>,
@@ -73,6 +81,7 @@ impl RunArgs {
     pub fn fault_plan(&self, exp: &Experiment) -> anyhow::Result<FaultPlan> {
         let options = FaultOptions {
             kills: self.kill.clone(),
+            hangs: self.hang.clone(),
             kill_random: self.kill_random,
             restart_after: self.restart_after,
             chaos: self.chaos,
@@ -227,7 +236,7 @@ pub struct Loss {
 pub fn losses(faults: &[FaultEvent]) -> Vec<Loss> {
     let mut out = Vec::new();
     for (i, f) in faults.iter().enumerate() {
-        if f.what != FaultKind::Killed {
+        if !matches!(f.what, FaultKind::Killed | FaultKind::Hung) {
             continue;
         }
         let back = faults[i + 1..]
@@ -240,7 +249,7 @@ pub fn losses(faults: &[FaultEvent]) -> Vec<Loss> {
             seconds_away: back.map(|b| b.seconds - f.seconds),
             resumed_with_iterations: back.and_then(|b| match b.what {
                 FaultKind::Restarted { checkpoint_iterations } => checkpoint_iterations,
-                FaultKind::Killed => None,
+                FaultKind::Killed | FaultKind::Hung => None,
             }),
         });
     }
@@ -329,6 +338,7 @@ pub fn finish_run(
     for f in &outcome.faults {
         let what = match &f.what {
             FaultKind::Killed => "killed".to_string(),
+            FaultKind::Hung => "hung (SIGSTOP)".to_string(),
             FaultKind::Restarted { checkpoint_iterations: Some(n) } => format!("restarted from its checkpoint ({n} iterations)"),
             FaultKind::Restarted { checkpoint_iterations: None } => "restarted".to_string(),
         };

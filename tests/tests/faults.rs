@@ -155,3 +155,24 @@ fn twenty_chaos_runs_in_a_row() {
         assert!(run.final_best()["evaluated_mean"].as_f64().is_some(), "seed {seed} has no result");
     }
 }
+
+#[test]
+fn a_hung_agent_cannot_stall_the_swarm() {
+    let dir = TempDir::new("hang");
+    let exp = short("test-hang", 6);
+    // SIGSTOP: the agent stays connected until its lease (4 s here, longer
+    // than the 2 s command deadline) expires.
+    let run = faulty(&exp, 17905, dir.path(), &["--hang", "3@2", "--lease-ms", "4000"]);
+    no_panics(&run);
+    assert_eq!(run.iterations(), 8);
+    let f = faults(&run);
+    assert!(f.iter().any(|f| f["target"]["robot"] == 3 && f["what"] == "hung"), "{f:?}");
+    let arena = std::fs::read_to_string(run.dir.join("logs/arena.log")).expect("arena log");
+    // First the command deadline stops its robot for the round, then the
+    // lease expires and the ring closes around it.
+    let deadline = arena.find("no command before the deadline: robot stops for this round robot=3");
+    let gone = arena.find("agent gone robot=3");
+    assert!(deadline.is_some() && gone.is_some() && deadline < gone, "{arena}");
+    assert!(arena.contains("robot=3 kind=Retire"), "{arena}");
+    assert!(run.final_best()["evaluated_mean"].as_f64().is_some());
+}

@@ -9,7 +9,7 @@ use tests::runs::experiment;
 
 fn plan(kills: &[(Target, u32, Option<f64>)]) -> FaultPlan {
     FaultPlan {
-        kills: kills.iter().map(|&(target, iteration, restart_after)| Kill { target, iteration, restart_after }).collect(),
+        kills: kills.iter().map(|&(target, iteration, restart_after)| Kill { target, iteration, restart_after, hang: false }).collect(),
     }
 }
 
