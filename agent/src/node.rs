@@ -7,15 +7,16 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use net::{Bus, Liveliness, Mode, Pub, Qos, Received, Sub, ZenohArgs};
-use protocol::{KeySpace, Message, RobotId, RoundEnd, RoundReport, RoundStart};
+use net::{Bus, Liveliness, Mode, Pub, Qos, Sub, ZenohArgs};
+use protocol::{KeySpace, Message, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading};
 use serde::Deserialize;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
 
-use crate::session::{AgentSession, Coordinator, LearningConfig, SessionError};
+use crate::session::{AgentSession, Coordinator, LearningConfig, SessionError, Stepper};
 use crate::store::{checkpoint_path, read_checkpoint, write_atomic};
 
 /// Command line of the agent process.
@@ -348,6 +349,89 @@ impl Checkpoints {
     }
 }
 
+/// The step path of an agent: the stepper its session lent for the round,
+/// used by zenoh's receive thread to answer each reading at once.
+#[derive(Default)]
+struct Answering {
+    stepper: Option<Stepper>,
+    /// Readings that arrived before the round started here (the arena's
+    /// first reading can overtake its `RoundStart` through this process).
+    early: Vec<SensorReading>,
+    /// Readings answered so far (what shows the arena is alive).
+    answered: u64,
+}
+
+impl Answering {
+    fn answer(&mut self, reading: SensorReading, command_pub: &Pub) {
+        match self.stepper.as_mut() {
+            Some(s) if s.round() == Some(reading.round) => {
+                let command = s.command(&reading);
+                self.answered += 1;
+                if let Err(e) = command_pub.send_now(&Message::Command(command)) {
+                    tracing::warn!("cannot send a command: {e}");
+                }
+            }
+            Some(s) if s.round() > Some(reading.round) => {} // from an abandoned round
+            _ => self.early.push(reading),
+        }
+    }
+
+    /// Starts answering round `round` with `stepper`.
+    fn lend(&mut self, stepper: Stepper, round: u64, command_pub: &Pub) {
+        self.stepper = Some(stepper);
+        let mut early: Vec<SensorReading> = std::mem::take(&mut self.early);
+        early.retain(|r| r.round >= round);
+        early.sort_by_key(|r| (r.round, r.step));
+        for reading in early {
+            self.answer(reading, command_pub);
+        }
+    }
+
+    /// Stops answering; readings held back are dropped (they belong to
+    /// this round, or to one an arena abandoned: a new arena's first
+    /// readings come after it is seen up again).
+    fn take_back(&mut self, robot: RobotId) -> Stepper {
+        self.early.clear();
+        self.stepper.take().unwrap_or_else(|| unreachable!("robot {robot}: the stepper was lent for this round"))
+    }
+}
+
+/// Waits for the end of round `round` while the receive thread answers its
+/// readings: `Ok(None)` if the run ends or the arena goes first, an error
+/// when neither a reading nor anything else comes for `give_up`.
+async fn wait_for_end(
+    inbox: &mut Inbox,
+    keys: &KeySpace,
+    heard: &mut Heard,
+    patience: &Patience,
+    round: u64,
+    answering: &Mutex<Answering>,
+) -> Result<Option<RoundEnd>, NodeError> {
+    let mut last_progress = Instant::now();
+    let mut answered = 0;
+    loop {
+        if let Some(end) = heard.ends.remove(&round) {
+            return Ok(Some(end));
+        }
+        if heard.ending.is_some() || !heard.arena_up {
+            return Ok(None);
+        }
+        let now = answering.lock().expect("answering lock").answered;
+        if now != answered {
+            answered = now;
+            last_progress = Instant::now();
+        }
+        if last_progress.elapsed() >= patience.give_up {
+            let ms = patience.give_up.as_millis() as u64;
+            return Err(NodeError::GaveUp { robot: patience.who.clone(), what: "reading", ms });
+        }
+        if let Some(event) = inbox.next(Duration::from_millis(50)).await {
+            heard.take(event, keys);
+            last_progress = Instant::now();
+        }
+    }
+}
+
 async fn run_agent(
     bus: &Bus,
     mut session: AgentSession,
@@ -361,10 +445,22 @@ async fn run_agent(
         give_up: Duration::from_millis(args.give_up_ms),
         who: robot.to_string(),
     };
-    let timeout = patience.timeout;
 
     // Subscribe to everything before saying anything (no slow joiners).
-    let readings = bus.subscribe(keys.reading(robot)).await?;
+    // Readings are answered in zenoh's receive thread, by the stepper the
+    // session lends out for the round (`Answering`).
+    let command_pub = Arc::new(bus.publisher(keys.command(robot), Qos::Step).await?);
+    let answering = Arc::new(Mutex::new(Answering::default()));
+    let _readings = {
+        let answering = answering.clone();
+        let command_pub = command_pub.clone();
+        bus.subscribe_with(keys.reading(robot), move |received| {
+            if let Message::Reading(reading) = received.message {
+                answering.lock().expect("answering lock").answer(reading, &command_pub);
+            }
+        })
+        .await?
+    };
     let mut subs = vec![
         bus.subscribe(keys.round_start()).await?,
         bus.subscribe(keys.round_end()).await?,
@@ -385,7 +481,6 @@ async fn run_agent(
     ];
     let mut inbox = Inbox::new(subs, watches);
     let ready_pub = bus.publisher(keys.ready(robot), Qos::Round).await?;
-    let command_pub = bus.publisher(keys.command(robot), Qos::Step).await?;
     let report_pub = bus.publisher(keys.report(robot), Qos::Round).await?;
     let progress_pub = bus.publisher(keys.progress(robot), Qos::Telemetry).await?;
     let history_pub = bus.publisher(keys.history(robot), Qos::Round).await?;
@@ -455,37 +550,12 @@ async fn run_agent(
         let taking_part = start.robots.contains(&robot) && ready.round == round && !ready.joining;
         let end = if taking_part {
             session.start(&start)?;
-            // The steps: answer every reading until the round ends.
-            let mut last_heard = Instant::now();
-            loop {
-                if let Some(end) = heard.ends.remove(&round) {
-                    break Some(end);
-                }
-                if heard.ending.is_some() || !heard.arena_up {
-                    break None;
-                }
-                tokio::select! {
-                    r = readings.recv(timeout) => match r? {
-                        Some(Received { message: Message::Reading(reading), .. }) if reading.round == round => {
-                            last_heard = Instant::now();
-                            let command = session.command(&reading);
-                            command_pub.send(&Message::Command(command)).await?;
-                        }
-                        Some(_) => {}
-                        None => {
-                            tracing::warn!(robot, round, "no reading for {timeout:?}");
-                            if last_heard.elapsed() >= patience.give_up {
-                                return Err(NodeError::GaveUp { robot: patience.who, what: "reading", ms: args.give_up_ms });
-                            }
-                        }
-                    },
-                    e = inbox.next(timeout) => {
-                        if let Some(e) = e {
-                            heard.take(e, &keys);
-                        }
-                    }
-                }
-            }
+            // Lend the stepper to the receive thread, answering the readings
+            // that came before the round started here, then wait for the end.
+            answering.lock().expect("answering lock").lend(session.take_stepper(), round, &command_pub);
+            let end = wait_for_end(&mut inbox, &keys, &mut heard, &patience, round, &answering).await;
+            session.put_back(answering.lock().expect("answering lock").take_back(robot));
+            end?
         } else {
             let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "round end", |h| {
                 h.ends.contains_key(&round) || !h.arena_up
@@ -500,6 +570,7 @@ async fn run_agent(
             // The arena went away mid-round: nothing of the round counts; it
             // runs again when an arena is back.
             session.abort();
+            answering.lock().expect("answering lock").early.clear();
             wait_for(&mut inbox, &keys, &mut heard, &patience, "arena", |h| h.arena_up).await?;
             continue 'run;
         };

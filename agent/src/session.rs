@@ -151,6 +151,38 @@ impl Job {
     }
 }
 
+/// What answers a robot's readings during a round: its controller and its
+/// local metric (which sees every reading and command). Part of an
+/// [`AgentSession`], which can lend it out for the round.
+pub struct Stepper {
+    robot: RobotId,
+    /// The round it answers (`None` between rounds).
+    round: Option<u64>,
+    controller: Option<Box<dyn Controller>>,
+    metric: Option<Box<dyn LocalMetric>>,
+    /// Nothing to run (no candidate yet): the wheels stay still.
+    idle: bool,
+}
+
+impl Stepper {
+    /// The round whose readings it answers.
+    pub fn round(&self) -> Option<u64> {
+        self.round
+    }
+
+    /// The wheel command answering one reading.
+    pub fn command(&mut self, reading: &SensorReading) -> WheelCommand {
+        let speeds = match self.controller.as_mut() {
+            Some(c) if !self.idle => c.step(reading),
+            _ => Default::default(),
+        };
+        if let Some(m) = self.metric.as_mut() {
+            m.observe(reading, speeds.left, speeds.right);
+        }
+        WheelCommand { robot: self.robot, round: reading.round, step: reading.step, left: speeds.left, right: speeds.right }
+    }
+}
+
 /// A re-evaluation a robot ran while it had nothing to evaluate. Kept for
 /// the run's report, never fed to the optimiser: the evaluation budget and
 /// the history stay those of the algorithm.
@@ -170,10 +202,11 @@ pub struct AgentSession {
     group: Option<Group>,
     /// Robots hosting ring neighbours of this robot's particles, ascending.
     neighbours: Vec<RobotId>,
-    metric: Option<Box<dyn LocalMetric>>,
     assignment: Option<(u64, AssignmentEntry)>,
     prepared: Option<(u64, Job)>,
-    controller: Option<Box<dyn Controller>>,
+    /// The controller and local metric of the round in progress: what
+    /// answers readings (it can be lent out, see [`take_stepper`](Self::take_stepper)).
+    stepper: Stepper,
     evaluations: u64,
     fillers: Vec<FillerEvaluation>,
     rounds: u64,
@@ -210,10 +243,9 @@ impl AgentSession {
             config: config.clone(),
             group,
             neighbours: Vec::new(),
-            metric,
             assignment: None,
             prepared: None,
-            controller: None,
+            stepper: Stepper { robot, round: None, controller: None, metric, idle: false },
             evaluations: 0,
             fillers: Vec::new(),
             rounds: 0,
@@ -391,7 +423,24 @@ impl AgentSession {
     /// The round in flight is abandoned (the arena went away): nothing of
     /// it counts; what was prepared runs again when a round starts.
     pub fn abort(&mut self) {
-        self.controller = None;
+        self.stepper.controller = None;
+        self.stepper.round = None;
+    }
+
+    /// Lends out what answers the readings of the round just started, so
+    /// that a shell can answer them where they arrive (in the network's
+    /// receive callback) while this session waits for the round's end. Give
+    /// it back with [`put_back`](Self::put_back) before
+    /// [`finish`](Self::finish); meanwhile [`command`](Self::command)
+    /// answers with the wheels stopped.
+    pub fn take_stepper(&mut self) -> Stepper {
+        let empty = Stepper { robot: self.robot, round: None, controller: None, metric: None, idle: true };
+        std::mem::replace(&mut self.stepper, empty)
+    }
+
+    /// Takes back what [`take_stepper`](Self::take_stepper) lent.
+    pub fn put_back(&mut self, stepper: Stepper) {
+        self.stepper = stepper;
     }
 
     pub fn robot(&self) -> RobotId {
@@ -464,10 +513,13 @@ impl AgentSession {
             Job::Filler { candidate: None, params } => params.clone(),
             other => other.params().to_vec(),
         };
+        let idle = matches!(job, Job::Filler { candidate: None, .. });
         let mut controller = self.config.controller.build(&params)?;
         controller.reset();
-        self.controller = Some(controller);
-        if let Some(m) = self.metric.as_mut() {
+        self.stepper.controller = Some(controller);
+        self.stepper.idle = idle;
+        self.stepper.round = Some(start.round);
+        if let Some(m) = self.stepper.metric.as_mut() {
             m.reset();
         }
         Ok(())
@@ -475,15 +527,7 @@ impl AgentSession {
 
     /// The wheel command answering one reading.
     pub fn command(&mut self, reading: &SensorReading) -> WheelCommand {
-        let idle = matches!(self.prepared, Some((_, Job::Filler { candidate: None, .. })));
-        let speeds = match self.controller.as_mut() {
-            Some(c) if !idle => c.step(reading),
-            _ => Default::default(),
-        };
-        if let Some(m) = self.metric.as_mut() {
-            m.observe(reading, speeds.left, speeds.right);
-        }
-        WheelCommand { robot: self.robot, round: reading.round, step: reading.step, left: speeds.left, right: speeds.right }
+        self.stepper.command(reading)
     }
 
     /// The arena ended the round: score it, tell the optimiser, and report.
@@ -492,7 +536,8 @@ impl AgentSession {
         let Some((round, job)) = self.prepared.take().filter(|(r, _)| *r == end.round) else {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: end.round });
         };
-        self.controller = None;
+        self.stepper.controller = None;
+        self.stepper.round = None;
         self.rounds += 1;
         if !end.robots.contains(&self.robot) {
             // The arena stopped this robot during the round (a missed command
@@ -501,7 +546,7 @@ impl AgentSession {
             let updates = self.take_updates();
             return Ok(RoundReport { robot: self.robot, round, evaluation: None, updates, done: self.done() });
         }
-        let fitness = match &self.metric {
+        let fitness = match &self.stepper.metric {
             Some(m) => m.value(),
             None => end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round })?,
         };

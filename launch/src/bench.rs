@@ -6,7 +6,8 @@
 //!    `SensorReading` frame on a robot's reading key with the step QoS
 //!    (express, real-time priority, blocking) and a client session (as an
 //!    agent is) answers each with a `WheelCommand` on the robot's command
-//!    key, both through `net` and `protocol::codec`: once with both
+//!    key (in its receive callback, as the agents answer), both through
+//!    `net` and `protocol::codec`: once with both
 //!    sessions in this process, once with the client in another process
 //!    (`swarm bench --pong ENDPOINT`, hidden). The cross-process round trip
 //!    is the yardstick of everything else: a lockstep step can be no
@@ -440,19 +441,36 @@ fn client_args(endpoint: &str) -> ZenohArgs {
 }
 
 /// Answers every reading on robot 0's key with a command on its command key,
-/// until `idle` passes without a reading.
+/// until `idle` passes without a reading. It answers as an agent does: in
+/// zenoh's receive callback (`Bus::subscribe_with`), so the round trip is
+/// the floor of the agents' step path, not of a slower one.
 async fn pong(bus: &Bus, idle: Duration) -> anyhow::Result<u64> {
+    use std::sync::atomic::{AtomicU64, Ordering};
     let keys = bus.keys().clone();
-    let readings = bus.subscribe(keys.reading(0)).await?;
-    let commands = bus.publisher(keys.command(0), Qos::Step).await?;
-    let mut answered = 0;
-    while let Some(m) = readings.recv(idle).await? {
-        if let Message::Reading(r) = m.message {
-            commands.send(&Message::Command(command_for(&r))).await?;
-            answered += 1;
+    let commands = Arc::new(bus.publisher(keys.command(0), Qos::Step).await?);
+    let answered = Arc::new(AtomicU64::new(0));
+    let _readings = {
+        let (commands, answered) = (commands.clone(), answered.clone());
+        bus.subscribe_with(keys.reading(0), move |m| {
+            if let Message::Reading(r) = m.message {
+                if commands.send_now(&Message::Command(command_for(&r))).is_ok() {
+                    answered.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        })
+        .await?
+    };
+    let mut seen = 0;
+    let mut last = Instant::now();
+    while last.elapsed() < idle {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let now = answered.load(Ordering::Relaxed);
+        if now != seen {
+            seen = now;
+            last = Instant::now();
         }
     }
-    Ok(answered)
+    Ok(seen)
 }
 
 /// `swarm bench --pong ENDPOINT`: the client process of the cross-process

@@ -16,6 +16,7 @@ use std::time::Duration;
 
 use protocol::{KeySpace, Message, RejectCounter};
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
 pub use zenoh;
@@ -193,6 +194,33 @@ impl Bus {
         Ok(Sub { key_expr, subscriber, rejects: self.rejects.clone() })
     }
 
+    /// Subscribes to a key expression with a handler that runs in zenoh's
+    /// receive thread for every valid message (bad frames are counted and
+    /// skipped). For the per-step path: answering where the message arrives
+    /// saves the hand-off to another thread, which is most of a step's cost.
+    /// The handler must be quick and must not block on this process's other
+    /// tasks.
+    pub async fn subscribe_with(
+        &self,
+        key_expr: String,
+        handler: impl Fn(Received) + Send + Sync + 'static,
+    ) -> Result<CallbackSub, NetError> {
+        let rejects = self.rejects.clone();
+        let subscriber = self
+            .session
+            .declare_subscriber(key_expr.clone())
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str().to_string();
+                let bytes = sample.payload().to_bytes();
+                if let Some(message) = rejects.decode(&key, &bytes) {
+                    handler(Received { key, message });
+                }
+            })
+            .await
+            .map_err(|e| NetError::Declare { what: "subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+        Ok(CallbackSub { _subscriber: subscriber })
+    }
+
     /// Declares a liveliness token; the process is seen alive while it is held.
     pub async fn token(&self, key: String) -> Result<zenoh::liveliness::LivelinessToken, NetError> {
         self.session
@@ -235,6 +263,15 @@ impl Pub {
             .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
     }
 
+    /// Sends from synchronous code (a [`Bus::subscribe_with`] handler),
+    /// without an async runtime.
+    pub fn send_now(&self, message: &Message) -> Result<(), NetError> {
+        self.publisher
+            .put(protocol::encode(message))
+            .wait()
+            .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
+    }
+
     /// Whether any subscriber matches this publisher now (the slow-joiner
     /// check: data sent before a subscriber exists is lost).
     pub async fn has_subscribers(&self) -> bool {
@@ -244,6 +281,12 @@ impl Pub {
     pub fn key(&self) -> &str {
         &self.key
     }
+}
+
+/// A subscription whose handler runs in zenoh's receive thread; dropping it
+/// undeclares it.
+pub struct CallbackSub {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
 /// A typed subscriber; bad frames are counted, logged and skipped.
