@@ -60,11 +60,33 @@ impl Roles {
         Roles { config, arena, learners: Vec::new() }
     }
 
+    /// Starts robot `robot`'s agent alone (a late one), connecting to
+    /// `connect`, with `args` added.
+    pub fn start_agent(&mut self, exp: &Experiment, dir: &Path, connect: &str, robot: RobotId, args: &[&str]) {
+        let mut cmd = swarm(["agent", "--config"]);
+        cmd.arg(&self.config).args(["--robot", &robot.to_string()]).args(["--connect", connect]).args(args);
+        let log = dir.join(format!("{}-agent-{robot}.log", exp.name));
+        self.learners.push(Proc::spawn(format!("{} agent-{robot}", exp.name), cmd, &log));
+    }
+
     /// Starts every agent (and the coordinator, if the experiment has one),
     /// connecting to `connect`, with `args` added and `env` set.
     pub fn start_learners(&mut self, exp: &Experiment, dir: &Path, connect: &str, args: &[&str], env: &[(&str, &str)]) {
+        self.start_learners_of(exp, dir, connect, args, env, exp.robots);
+    }
+
+    /// [`start_learners`](Self::start_learners) for the first `robots` robots only.
+    pub fn start_learners_of(
+        &mut self,
+        exp: &Experiment,
+        dir: &Path,
+        connect: &str,
+        args: &[&str],
+        env: &[(&str, &str)],
+        robots: usize,
+    ) {
         let mut roles: Vec<(String, Vec<String>)> =
-            (0..exp.robots).map(|r| (format!("agent-{r}"), vec!["--robot".to_string(), r.to_string()])).collect();
+            (0..robots).map(|r| (format!("agent-{r}"), vec!["--robot".to_string(), r.to_string()])).collect();
         if exp.learning.needs_coordinator() {
             roles.push(("coordinator".into(), vec!["--coordinator".into()]));
         }

@@ -176,3 +176,39 @@ fn a_hung_agent_cannot_stall_the_swarm() {
     assert!(arena.contains("robot=3 kind=Retire"), "{arena}");
     assert!(run.final_best()["evaluated_mean"].as_f64().is_some());
 }
+
+/// A late agent joins a running experiment: the arena starts without it
+/// (after its join timeout), retires its robot, and brings it back when it
+/// comes; its particles start fresh, skip the iterations they missed and
+/// learn to the end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_late_agent_joins_a_running_experiment() {
+    use tests::roles::{Roles, Watcher, loopback};
+    let dir = TempDir::new("late");
+    let exp = experiment("quick", "test-late", |e| {
+        e.seed = 7;
+        e.arena.evaluation_seconds = 2.0;
+        e.learning.optimizer.pso.iterations = Some(30);
+    });
+    let endpoint = loopback(17906);
+    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone(), "--join-timeout-ms".into(), "1500".into()]);
+    let watcher = Watcher::connect(&endpoint, &exp.name).await;
+    roles.start_learners_of(&exp, dir.path(), &endpoint, &[], &[], 3);
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+    if let Err(e) = watcher.until_round(6, deadline).await {
+        panic!("{e}\n{}", roles.logs());
+    }
+    roles.start_agent(&exp, dir.path(), &endpoint, 3, &[]);
+    let heard = match watcher.until_histories(4, deadline).await {
+        Ok(h) => h,
+        Err(e) => panic!("{e}\n{}", roles.logs()),
+    };
+    roles.wait_success(std::time::Instant::now() + Duration::from_secs(20));
+    let late = heard.histories.iter().find(|h| h.robot == 3).expect("the late agent's history");
+    assert_eq!(late.entries.len(), 30, "it learnt to the end");
+    let skipped = late.entries.iter().take_while(|e| e.skipped).count();
+    assert!(skipped >= 1, "it skipped the iterations it missed");
+    assert!(late.entries[skipped..].iter().all(|e| !e.skipped), "and took part in every later one");
+    assert!(late.evaluations > 0);
+    assert!(roles.logs().contains("robot=3 kind=Rejoin"), "{}", roles.logs());
+}
