@@ -441,6 +441,17 @@ fn clock_task(sub: net::Sub, origin: Instant) -> (tokio::task::JoinHandle<()>, A
     (task, seen)
 }
 
+/// The swarm's iteration as the launcher sees it: the least of the live,
+/// answering agents' (a dead or hung one's progress stays where it stopped).
+fn swarm_iteration(progress: &BTreeMap<RobotId, protocol::Progress>, system: &System) -> u32 {
+    progress
+        .iter()
+        .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
+        .map(|(_, p)| p.iteration)
+        .min()
+        .unwrap_or(0)
+}
+
 async fn drive(
     exp: &Experiment,
     run_dir: &Path,
@@ -482,12 +493,7 @@ async fn drive(
     let (run_end, run_end_at) = loop {
         // The fault schedule: kills when the swarm reaches their iteration,
         // restarts when their delay is over.
-        let live_iteration = agent_progress
-            .iter()
-            .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
-            .map(|(_, p)| p.iteration)
-            .min()
-            .unwrap_or(0);
+        let live_iteration = swarm_iteration(&agent_progress, &system);
         while kills.front().is_some_and(|k| k.iteration <= live_iteration) {
             let k = kills.pop_front().expect("checked");
             let alive = match k.target {
@@ -586,14 +592,7 @@ async fn drive(
                 histories.insert((h.coordinator, h.robot), h);
             }
         }
-        // The swarm's iteration: the least of the live agents' (a dead one's
-        // progress stays where it stopped).
-        let iteration = agent_progress
-            .iter()
-            .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
-            .map(|(_, p)| p.iteration)
-            .min()
-            .unwrap_or(0);
+        let iteration = swarm_iteration(&agent_progress, &system);
         let evaluations: u64 = agent_progress.values().map(|p| p.evaluations).sum();
         let best = agent_progress
             .values()
