@@ -245,6 +245,29 @@ mod tests {
     }
 
     #[test]
+    fn a_lone_change_takes_effect_at_the_largest_proposal_several_at_the_largest_frontier() {
+        let propose = |robot, round, frontier, at| Ready {
+            proposals: vec![RingChange { robot: 3, kind: ChangeKind::Retire, at }],
+            ..ready(robot, round, frontier)
+        };
+        let mut m = with(&[0, 1, 2, 3]);
+        m.gone(3);
+        m.ready(propose(0, 5, 9, 0)); // no particle of robot 0 next to the loss
+        m.ready(propose(1, 5, 9, 6));
+        m.ready(ready(2, 5, 8)); // had not seen it go: its frontier counts
+        let plan = m.plan(5, m.complete());
+        assert_eq!(plan.changes, vec![RingChange { robot: 3, kind: ChangeKind::Retire, at: 8 }]);
+        // Two at once: the largest frontier for both.
+        let mut m = with(&[0, 1, 2, 3]);
+        m.gone(2);
+        m.gone(3);
+        m.ready(propose(0, 5, 9, 1));
+        m.ready(propose(1, 5, 7, 2));
+        let plan = m.plan(5, m.complete());
+        assert!(plan.changes.iter().all(|c| c.at == 9), "{:?}", plan.changes);
+    }
+
+    #[test]
     fn no_change_is_announced_before_the_barrier_is_complete() {
         let mut m = with(&[0, 1, 2]);
         m.gone(1);
