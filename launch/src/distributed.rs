@@ -374,11 +374,11 @@ impl Timing {
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let exp = load(args)?;
+    let plan = args.fault_plan(&exp)?;
     let dir = out_dir(args, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
-    let plan = args.fault_plan(&exp)?;
     let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }

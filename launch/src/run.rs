@@ -369,11 +369,11 @@ pub fn finish_run(
 /// `swarm run --in-process`.
 pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
     let exp = load(args)?;
+    let plan = args.fault_plan(&exp)?;
     let dir = out_dir(args, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = Progress::new(&exp, args.quiet, stop_flag());
-    let plan = args.fault_plan(&exp)?;
     let outcome = match engine::run_with_faults(&exp, &plan, &mut progress) {
         Ok(o) => o,
         Err(engine::EngineError::Stopped { round }) => {
