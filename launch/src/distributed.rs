@@ -19,14 +19,13 @@ use anyhow::{Context, bail};
 use launch::engine::RunOutcome;
 use launch::experiment::Experiment;
 use launch::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target, unix_ms};
-use launch::rundir::RunDir;
 use net::{Bus, Mode, Qos, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Message, RobotId};
 use serde::Serialize;
 use tokio::process::{Child, Command};
 use tokio::time::Instant;
 
-use crate::run::{Progress, RunArgs, finish_run, load, out_dir, stop_flag};
+use crate::run::{Progress, RunArgs, finish_run, start_run};
 
 /// A process the launcher started.
 pub struct Spawned {
@@ -373,12 +372,7 @@ impl Timing {
 
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
-    let exp = load(args)?;
-    let plan = args.fault_plan(&exp)?;
-    let dir = out_dir(args, &exp);
-    let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
-    run.write("experiment.toml", exp.to_toml().as_bytes())?;
-    let mut progress = Progress::new(&exp, args.quiet, stop_flag());
+    let (exp, plan, run, mut progress) = start_run(args)?;
     let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }

@@ -366,14 +366,22 @@ pub fn finish_run(
     Ok(())
 }
 
-/// `swarm run --in-process`.
-pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
+/// What every `swarm run` starts with: the experiment and its fault
+/// schedule (checked before anything is written), the run directory with
+/// the exact experiment in it, and the progress bar.
+pub fn start_run(args: &RunArgs) -> anyhow::Result<(Experiment, FaultPlan, RunDir, Progress)> {
     let exp = load(args)?;
     let plan = args.fault_plan(&exp)?;
     let dir = out_dir(args, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
-    let mut progress = Progress::new(&exp, args.quiet, stop_flag());
+    let progress = Progress::new(&exp, args.quiet, stop_flag());
+    Ok((exp, plan, run, progress))
+}
+
+/// `swarm run --in-process`.
+pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
+    let (exp, plan, run, mut progress) = start_run(args)?;
     let outcome = match engine::run_with_faults(&exp, &plan, &mut progress) {
         Ok(o) => o,
         Err(engine::EngineError::Stopped { round }) => {
