@@ -729,6 +729,24 @@ impl Group {
         }
     }
 
+    /// What every ring change checks first: the particles exist; the group
+    /// has a ring (ocbaC's central machine has none: an error; a group
+    /// without particles has nothing to change: `Ok(false)`); and, for a
+    /// return (`at` given), that it is before the run's end.
+    fn ring_change(&self, particles: &[u32], at: Option<u32>) -> Result<bool, FaultError> {
+        self.known(particles)?;
+        match self.kind {
+            Kind::Central(_) => return Err(FaultError::Centralised),
+            Kind::Empty => return Ok(false),
+            Kind::Particles { .. } => {}
+        }
+        let iterations = self.settings.iterations;
+        match at {
+            Some(at) if at >= iterations => Err(FaultError::AfterEnd { at, iterations }),
+            _ => Ok(true),
+        }
+    }
+
     fn known(&self, particles: &[u32]) -> Result<(), FaultError> {
         match particles.iter().find(|&&p| p >= self.population) {
             Some(&particle) => Err(FaultError::UnknownParticle {
@@ -805,7 +823,9 @@ impl Group {
     /// particles in `lost` are removed (their records stay in its history,
     /// frozen). `at` at or after the end of the run: the ring never closes.
     pub fn retire(&mut self, lost: &[u32], at: u32) -> Result<(), FaultError> {
-        self.known(lost)?;
+        if !self.ring_change(lost, None)? {
+            return Ok(());
+        }
         let population = self.population;
         let iterations = self.settings.iterations;
         let (robot, robots) = (self.robot, self.robots);
@@ -817,10 +837,7 @@ impl Group {
             ..
         } = &mut self.kind
         else {
-            return match self.kind {
-                Kind::Central(_) => Err(FaultError::Centralised),
-                _ => Ok(()),
-            };
+            unreachable!("ring_change checked the kind");
         };
         let before: BTreeSet<u32> = (0..population).filter(|p| !absent.contains(p)).collect();
         let newly: BTreeSet<u32> = lost
@@ -878,9 +895,10 @@ impl Group {
     /// there). A returning particle's last shared candidate stays as
     /// legacy.
     pub fn rejoin(&mut self, particles: &[u32], at: u32) -> Result<(), FaultError> {
-        self.known(particles)?;
+        if !self.ring_change(particles, Some(at))? {
+            return Ok(());
+        }
         let population = self.population;
-        let iterations = self.settings.iterations;
         let (robot, robots) = (self.robot, self.robots);
         let Kind::Particles {
             ring,
@@ -889,14 +907,8 @@ impl Group {
             ..
         } = &mut self.kind
         else {
-            return match self.kind {
-                Kind::Central(_) => Err(FaultError::Centralised),
-                _ => Ok(()),
-            };
+            unreachable!("ring_change checked the kind");
         };
-        if at >= iterations {
-            return Err(FaultError::AfterEnd { at, iterations });
-        }
         if let Some(&particle) = particles.iter().find(|&&p| Self::owner(p, robots) == robot) {
             return Err(FaultError::OwnParticle { particle });
         }
@@ -939,7 +951,9 @@ impl Group {
     /// now, as the survivors know them), counting from `at`. Updates it
     /// held or had not sent yet are dropped: they are out of date.
     pub fn fast_forward(&mut self, at: u32, absent: &[u32]) -> Result<(), FaultError> {
-        self.known(absent)?;
+        if !self.ring_change(absent, Some(at))? {
+            return Ok(());
+        }
         let population = self.population;
         let iterations = self.settings.iterations;
         let (robot, robots) = (self.robot, self.robots);
@@ -951,14 +965,8 @@ impl Group {
             frozen,
         } = &mut self.kind
         else {
-            return match self.kind {
-                Kind::Central(_) => Err(FaultError::Centralised),
-                _ => Ok(()),
-            };
+            unreachable!("ring_change checked the kind");
         };
-        if at >= iterations {
-            return Err(FaultError::AfterEnd { at, iterations });
-        }
         if let Some(f) = frozen.first() {
             return Err(FaultError::Incomplete {
                 particle: f.particle,
