@@ -48,26 +48,18 @@ pub struct AgentArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// The parts of an experiment file an agent reads.
+/// The part of an experiment file an agent reads (besides the header).
 #[derive(Deserialize, Debug)]
 #[serde(rename_all = "kebab-case")]
 struct AgentView {
-    name: String,
-    #[serde(default = "one")]
-    seed: u64,
-    robots: usize,
     learning: LearningConfig,
-}
-
-fn one() -> u64 {
-    1
 }
 
 /// Why an agent stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
-    #[error("cannot read experiment file {path}: {reason}")]
-    Config { path: String, reason: String },
+    #[error(transparent)]
+    Config(#[from] net::ConfigError),
     #[error(transparent)]
     Net(#[from] net::NetError),
     #[error(transparent)]
@@ -87,24 +79,17 @@ pub enum Ending {
     Stopped,
 }
 
-fn read_view(path: &PathBuf) -> Result<AgentView, NodeError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| NodeError::Config { path: path.display().to_string(), reason: e.to_string() })?;
-    toml::from_str(&text).map_err(|e| NodeError::Config { path: path.display().to_string(), reason: e.to_string() })
-}
-
 /// Runs an agent (or the coordinator) until the run ends.
 pub async fn serve(args: AgentArgs) -> Result<Ending, NodeError> {
-    let view = read_view(&args.config)?;
-    let keys = KeySpace::new(&view.name)
-        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
+    let config: net::RoleConfig<AgentView> = net::read_role_config(&args.config)?;
+    let (keys, seed, robots, learning) = (config.keys, config.seed, config.robots, config.part.learning);
     // Without a router there is no arena either: give up on both together.
     let mut zenoh = args.zenoh.clone();
     zenoh.connect_timeout_ms = zenoh.connect_timeout_ms.min(args.give_up_ms);
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await?;
     let ending = if args.coordinator {
-        let coordinator = Coordinator::new(view.seed, &view.learning)?;
-        run_coordinator(&bus, coordinator, view.robots, &args).await
+        let coordinator = Coordinator::new(seed, &learning)?;
+        run_coordinator(&bus, coordinator, robots, &args).await
     } else {
         let robot = args.robot.expect("clap requires --robot without --coordinator");
         let path = args.checkpoint_dir.as_ref().map(|d| checkpoint_path(d, robot));
@@ -120,11 +105,11 @@ pub async fn serve(args: AgentArgs) -> Result<Ending, NodeError> {
         };
         let session = match &saved {
             Some(bytes) => {
-                let s = AgentSession::resume(robot, view.robots, view.seed, &view.learning, bytes)?;
+                let s = AgentSession::resume(robot, robots, seed, &learning, bytes)?;
                 tracing::info!(robot, iterations = s.history().len(), "resuming from checkpoint");
                 s
             }
-            None => AgentSession::new(robot, view.robots, view.seed, &view.learning)?,
+            None => AgentSession::new(robot, robots, seed, &learning)?,
         };
         let checkpoints = Checkpoints { path, held: session.history().len() };
         run_agent(&bus, session, &args, checkpoints).await

@@ -56,16 +56,8 @@ pub enum PacingArg {
 #[derive(Deserialize, Debug)]
 #[serde(rename_all = "kebab-case")]
 struct ArenaView {
-    name: String,
-    #[serde(default = "one")]
-    seed: u64,
-    robots: usize,
     arena: ArenaConfig,
     learning: LearningView,
-}
-
-fn one() -> u64 {
-    1
 }
 
 #[derive(Deserialize, Debug)]
@@ -79,8 +71,8 @@ struct LearningView {
 /// Why the arena stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
-    #[error("cannot read experiment file {path}: {reason}")]
-    Config { path: String, reason: String },
+    #[error(transparent)]
+    Config(#[from] net::ConfigError),
     #[error(transparent)]
     Net(#[from] net::NetError),
     #[error(transparent)]
@@ -95,28 +87,24 @@ pub enum NodeError {
 
 /// Runs the arena until the run ends. Returns the rounds played.
 pub async fn serve(args: ArenaArgs) -> Result<u64, NodeError> {
-    let text = std::fs::read_to_string(&args.config)
-        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
-    let mut view: ArenaView = toml::from_str(&text)
-        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
+    let config: net::RoleConfig<ArenaView> = net::read_role_config(&args.config)?;
+    let (keys, seed, robots, mut view) = (config.keys, config.seed, config.robots, config.part);
     if let Some(p) = args.pacing {
         view.arena.pacing = match p {
             PacingArg::Lockstep => Pacing::Lockstep,
             PacingArg::RealTime => Pacing::RealTime,
         };
     }
-    let keys = KeySpace::new(&view.name)
-        .map_err(|e| NodeError::Config { path: args.config.display().to_string(), reason: e.to_string() })?;
     let global = match view.learning.metric.scope() {
         Scope::Global => Some(view.learning.metric.build_global(&view.learning.metric_config)?),
         Scope::Local => None,
     };
-    let mut session = ArenaSession::new(&view.arena, view.robots, view.seed, global)?;
+    let mut session = ArenaSession::new(&view.arena, robots, seed, global)?;
     let bus = Bus::open(&args.zenoh, Mode::Router, keys.clone()).await?;
-    let node = Node::declare(&bus, view.robots).await?;
+    let node = Node::declare(&bus, robots).await?;
     let _token = bus.token(keys.alive_arena()).await?;
-    tracing::info!(experiment = %view.name, robots = view.robots, "arena up");
-    let rounds = node.run(&mut session, &args, view.robots, view.arena.pacing).await;
+    tracing::info!(experiment = %keys.prefix(), robots, "arena up");
+    let rounds = node.run(&mut session, &args, robots, view.arena.pacing).await;
     bus.close().await;
     rounds
 }

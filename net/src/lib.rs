@@ -39,6 +39,47 @@ impl Mode {
     }
 }
 
+/// An experiment file as a role process reads it: the header every role
+/// needs (the experiment's name, giving its key space; seed; robots) and
+/// the role's own part `T` (the sections it reads; the rest is ignored).
+#[derive(Debug)]
+pub struct RoleConfig<T> {
+    pub keys: KeySpace,
+    pub seed: u64,
+    pub robots: usize,
+    pub part: T,
+}
+
+#[derive(serde::Deserialize)]
+struct Header {
+    name: String,
+    #[serde(default = "default_seed")]
+    seed: u64,
+    robots: usize,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// An experiment file a role could not use.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot read experiment file {path}: {reason}")]
+pub struct ConfigError {
+    pub path: String,
+    pub reason: String,
+}
+
+/// Reads the experiment file at `path` for a role whose own part is `T`.
+pub fn read_role_config<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<RoleConfig<T>, ConfigError> {
+    let fail = |reason: String| ConfigError { path: path.display().to_string(), reason };
+    let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+    let header: Header = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    let part: T = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    let keys = KeySpace::new(&header.name).map_err(|e| fail(e.to_string()))?;
+    Ok(RoleConfig { keys, seed: header.seed, robots: header.robots, part })
+}
+
 /// Default loopback endpoint of the router (the arena, by default).
 pub const DEFAULT_ROUTER: &str = "tcp/127.0.0.1:7447";
 
