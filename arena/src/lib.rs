@@ -11,6 +11,7 @@
 //! * [`contacts`]: robots never pass through anything; they stop or slide.
 //! * [`sensors`]: IR ([`sensors::ir`]), encoders and odometry
 //!   ([`sensors::odometry`]), range and bearing ([`sensors::range_and_bearing`]).
+//! * [`motor`]: how the wheels follow their commands ([`MotorConfig`]).
 //! * [`noise`]: every noise source and its magnitude ([`NoiseConfig`]).
 //! * [`environment`]: arenas as presets and TOML ([`Environment`]).
 //! * [`placement`]: layouts drawn before each evaluation.
@@ -25,6 +26,7 @@ pub mod membership;
 pub(crate) mod geometry;
 pub(crate) mod grid;
 pub mod node;
+pub mod motor;
 pub mod noise;
 pub mod placement;
 pub mod robot;
@@ -34,6 +36,7 @@ pub mod world;
 
 pub use environment::{Bounds, CylinderGroup, Environment, Fixture, PresetInfo, Start, presets};
 pub use error::ArenaError;
+pub use motor::{MotorConfig, MotorModel};
 pub use noise::NoiseConfig;
 pub use placement::Cylinder;
 pub use world::{GroundTruth, RobotStatus, RobotTruth, World, WorldConfig};

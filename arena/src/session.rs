@@ -14,7 +14,7 @@ use protocol::{RobotId, RoundEnd, RoundStart, SensorReading, WheelCommand};
 use serde::{Deserialize, Serialize};
 
 use crate::robot::CONTROL_STEP;
-use crate::{ArenaError, Environment, GroundTruth, NoiseConfig, RobotStatus, World, WorldConfig};
+use crate::{ArenaError, Environment, GroundTruth, MotorConfig, NoiseConfig, RobotStatus, World, WorldConfig};
 
 /// An environment given by preset name (`"cylinders-2m:15"`) or in full.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -76,6 +76,11 @@ pub struct ArenaConfig {
     pub fixed_layout: bool,
     #[serde(default)]
     pub noise: NoiseConfig,
+    /// The wheels' motor dynamics (`[arena.motors]`, see `arena::motor`):
+    /// the Khepera III's torque limit by default, `model = "ideal"` for
+    /// commands that take effect at once.
+    #[serde(default)]
+    pub motors: MotorConfig,
     /// Whether readings carry range and bearing; default: as the environment
     /// says (on for flocking).
     #[serde(default)]
@@ -103,6 +108,7 @@ impl ArenaConfig {
             step_seconds: default_step_seconds(),
             fixed_layout: false,
             noise: NoiseConfig::default(),
+            motors: MotorConfig::default(),
             range_and_bearing: None,
             pacing: Pacing::default(),
             lost_robot: LostRobot::default(),
@@ -126,6 +132,7 @@ impl ArenaConfig {
         let environment = self.environment.resolve()?;
         let mut config = WorldConfig::new(environment, robots);
         config.noise = self.noise;
+        config.motors = self.motors;
         config.step_seconds = self.step_seconds;
         config.fixed_layout = self.fixed_layout;
         if let Some(rab) = self.range_and_bearing {

@@ -22,6 +22,7 @@ use crate::contacts::{self, Body};
 use crate::environment::Environment;
 use crate::geometry::{Shape, norm};
 use crate::grid::{RobotGrid, StaticGrid};
+use crate::motor::{MotorConfig, MotorModel};
 use crate::noise::{NoiseConfig, SLIP_TRUNCATION};
 use crate::placement::{self, Cylinder};
 use crate::robot::{
@@ -53,6 +54,9 @@ pub struct WorldConfig {
     /// Every noise source and its magnitude; [`NoiseConfig::none`] for
     /// ideal sensors and wheels.
     pub noise: NoiseConfig,
+    /// How each wheel's actual speed follows its command ([`crate::motor`]):
+    /// the Khepera III's torque limit by default.
+    pub motors: MotorConfig,
     /// Length of a control step, seconds (32 ms in the thesis, section 4.1).
     pub step_seconds: f64,
     /// Obstacles are placed once (those of round 0) and kept for every
@@ -74,6 +78,7 @@ impl WorldConfig {
             environment,
             robots,
             noise: NoiseConfig::default(),
+            motors: MotorConfig::default(),
             step_seconds: CONTROL_STEP,
             fixed_layout: false,
             range_and_bearing,
@@ -85,6 +90,7 @@ impl WorldConfig {
     pub fn validate(&self) -> Result<(), ArenaError> {
         self.environment.validate()?;
         self.noise.validate()?;
+        self.motors.validate()?;
         if self.robots > protocol::MAX_ROBOTS {
             return Err(ArenaError::InvalidConfig {
                 field: "robots",
@@ -100,7 +106,8 @@ impl WorldConfig {
         Ok(())
     }
 
-    /// Longest distance a wheel can move the robot in one control step.
+    /// Longest distance a wheel can move the robot in one control step (no
+    /// motor model makes a wheel faster than its command).
     pub fn max_step_travel(&self) -> f64 {
         MAX_WHEEL_SPEED * self.step_seconds * self.noise.max_travel_factor()
     }
@@ -137,6 +144,9 @@ pub struct RobotTruth {
     /// Normalised wheel command (left, right) applied during the last step,
     /// after clamping (0 for robots that are not active).
     pub command: [f64; 2],
+    /// Normalised actual wheel speeds (left, right) at the end of the last
+    /// step: the command after the motor dynamics, before motor noise.
+    pub wheel_speeds: [f64; 2],
     /// The robot's motion was obstructed during the last step: it pushed
     /// into a wall, an obstacle or a robot (or was pushed into).
     pub in_contact: bool,
@@ -167,6 +177,15 @@ struct RobotState {
     odometry: Odometry,
     /// Wheel travel measured during the last step.
     travel: [f64; 2],
+    /// Actual surface speed of each wheel, m/s, at the end of the last step
+    /// (the state of the motor dynamics), and at the start of this one.
+    speed: [f64; 2],
+    start_speed: [f64; 2],
+    /// This step's target speeds, m/s, and noise factors: motor noise
+    /// (turned = actual travel x motor) and slip (ground = turned x slip).
+    target: [f64; 2],
+    motor: [f64; 2],
+    slip: [f64; 2],
     /// This step's distance each wheel turns (what the encoders see) and
     /// moves the robot over the ground (what the world sees), metres.
     turned: [f64; 2],
@@ -186,6 +205,11 @@ impl RobotState {
             encoders: Encoders::default(),
             odometry: Odometry::default(),
             travel: [0.0; 2],
+            speed: [0.0; 2],
+            start_speed: [0.0; 2],
+            target: [0.0; 2],
+            motor: [1.0; 2],
+            slip: [1.0; 2],
             turned: [0.0; 2],
             ground: [0.0; 2],
             was_in_contact: false,
@@ -278,6 +302,7 @@ impl World {
                 pose: Pose::default(),
                 start: Pose::default(),
                 command: [0.0; 2],
+                wheel_speeds: [0.0; 2],
                 in_contact: false,
                 contact_steps: 0,
                 collisions: 0,
@@ -340,6 +365,7 @@ impl World {
             }
             truth.start = truth.pose;
             truth.command = [0.0; 2];
+            truth.wheel_speeds = [0.0; 2];
             truth.in_contact = false;
             truth.contact_steps = 0;
             truth.collisions = 0;
@@ -581,13 +607,17 @@ impl World {
     }
 
     /// Applies one command per robot, (left, right) normalised wheel speeds
-    /// (clamped to [-1, 1], NaN read as 0), for one control step. Robots
-    /// without a command (index beyond `commands`) and robots that are not
-    /// active stand still.
+    /// (clamped to [-1, 1], NaN read as 0), for one control step. Each
+    /// wheel's actual speed follows its command through the motor model
+    /// ([`crate::motor`]); motor noise and slip act on the actual travel, and
+    /// the encoders count the travel the wheels turned. Robots without a
+    /// command (index beyond `commands`) are commanded to stop, and slow
+    /// down as their motors allow; robots that are not active stand still.
     pub fn step(&mut self, commands: &[(f64, f64)]) {
         let n = self.config.robots;
         let dt = self.config.step_seconds;
         let noise = self.config.noise;
+        let motors = self.config.motors;
         self.robot_grid_valid = false;
         self.ensure_robot_grid();
         for i in 0..n {
@@ -599,6 +629,10 @@ impl World {
             state.was_in_contact = truth.in_contact;
             truth.in_contact = false;
             if truth.status != RobotStatus::Active {
+                state.speed = [0.0; 2];
+                state.start_speed = [0.0; 2];
+                state.target = [0.0; 2];
+                truth.wheel_speeds = [0.0; 2];
                 continue;
             }
             let (l, r) = commands.get(i).copied().unwrap_or((0.0, 0.0));
@@ -616,17 +650,41 @@ impl World {
                 } else {
                     1.0
                 };
-                state.turned[w] = truth.command[w] * MAX_WHEEL_SPEED * dt * motor;
+                let target = truth.command[w] * MAX_WHEEL_SPEED;
+                let v0 = state.speed[w];
+                state.start_speed[w] = v0;
+                state.target[w] = target;
+                state.motor[w] = motor;
+                state.slip[w] = slip;
+                state.turned[w] = motors.distance(v0, target, 0.0, dt) * motor;
                 state.ground[w] = state.turned[w] * slip;
+                state.speed[w] = motors.speed_after(v0, target, dt);
+                truth.wheel_speeds[w] = state.speed[w] / MAX_WHEEL_SPEED;
             }
         }
         let fraction = 1.0 / self.substeps as f64;
+        let h = dt * fraction;
         let mut near = std::mem::take(&mut self.scratch);
-        for _ in 0..self.substeps {
+        for k in 0..self.substeps {
             for i in 0..n {
-                let g = self.robots[i].ground;
-                if g != [0.0, 0.0] {
-                    self.move_robot(i, [g[0] * fraction, g[1] * fraction], &mut near);
+                let state = &self.robots[i];
+                let g = state.ground;
+                if g == [0.0, 0.0] && state.start_speed == [0.0, 0.0] {
+                    continue;
+                }
+                let travel = if motors.model == MotorModel::Ideal {
+                    // Constant speeds: equal shares (bit for bit the world
+                    // before motor dynamics).
+                    [g[0] * fraction, g[1] * fraction]
+                } else {
+                    let (t0, t1) = (k as f64 * h, if k + 1 == self.substeps { dt } else { (k + 1) as f64 * h });
+                    let share = |w: usize| {
+                        motors.distance(state.start_speed[w], state.target[w], t0, t1) * state.motor[w] * state.slip[w]
+                    };
+                    [share(0), share(1)]
+                };
+                if travel != [0.0, 0.0] {
+                    self.move_robot(i, travel, &mut near);
                 }
             }
         }
@@ -735,6 +793,8 @@ impl World {
         state.encoders = Encoders::default();
         state.odometry = Odometry::default();
         state.travel = [0.0; 2];
+        state.speed = [0.0; 2];
+        self.truth.robots[robot].wheel_speeds = [0.0; 2];
         self.robot_grid_valid = false;
         self.invalidate();
     }

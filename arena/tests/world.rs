@@ -3,7 +3,7 @@
 mod common;
 
 use arena::robot::{MAX_WHEEL_SPEED, WHEEL_BASE, wrap_angle};
-use arena::{Environment, GroundTruth, NoiseConfig, World, WorldConfig};
+use arena::{Environment, GroundTruth, MotorConfig, NoiseConfig, World, WorldConfig};
 use common::{pose_robots, quiet_world};
 use protocol::{Pose, SensorReading, WheelCommand};
 
@@ -13,8 +13,14 @@ fn worlds_can_move_between_threads() {
     send_sync::<World>();
 }
 
+/// An open field without noise and with ideal motors: these tests check the
+/// kinematics for constant wheel speeds (the motors are tested in
+/// `motors.rs`).
 fn open_field(robots: usize) -> World {
-    quiet_world(Environment::preset("square:20").unwrap(), robots, 1)
+    let mut config = WorldConfig::new(Environment::preset("square:20").unwrap(), robots);
+    config.noise = NoiseConfig::none();
+    config.motors = MotorConfig::ideal();
+    World::new(config, 1).unwrap()
 }
 
 #[test]
@@ -140,12 +146,17 @@ fn results_do_not_depend_on_sensing_order_or_on_earlier_rounds() {
 /// Drives one robot along a wandering path in open space and returns its
 /// odometry and its true displacement from the start.
 fn wander(noise: NoiseConfig, steps: usize) -> (Pose, Pose) {
-    wander_seeded(noise, steps, 5)
+    wander_with(noise, MotorConfig::ideal(), steps, 5)
 }
 
 fn wander_seeded(noise: NoiseConfig, steps: usize, seed: u64) -> (Pose, Pose) {
+    wander_with(noise, MotorConfig::default(), steps, seed)
+}
+
+fn wander_with(noise: NoiseConfig, motors: MotorConfig, steps: usize, seed: u64) -> (Pose, Pose) {
     let mut config = WorldConfig::new(Environment::preset("square:20").unwrap(), 1);
     config.noise = noise;
+    config.motors = motors;
     let mut world = World::new(config, seed).unwrap();
     pose_robots(&mut world, &[Pose { x: 0.0, y: 0.0, theta: 1.0 }]);
     for k in 0..steps {
@@ -176,6 +187,12 @@ fn odometry_matches_the_truth_without_slip() {
     let (odometry, truth) = wander(NoiseConfig { encoder_quantization: true, ..NoiseConfig::none() }, 1000);
     let (position, _) = error(&odometry, &truth);
     assert!(position > 0.0 && position < 0.01, "{position}");
+    // With motor dynamics the wheels change speed within a step, which the
+    // one arc per step of odometry does not follow exactly (a real robot's
+    // odometry neither): after 32 s it is still within a millimetre.
+    let (odometry, truth) = wander_with(NoiseConfig::none(), MotorConfig::default(), 1000, 5);
+    let (position, heading) = error(&odometry, &truth);
+    assert!(position < 1e-3 && heading < 1e-3, "{odometry:?} vs {truth:?}");
 }
 
 #[test]
@@ -191,6 +208,7 @@ fn odometry_drifts_with_wheel_slip() {
 fn the_wheel_travel_reading_is_what_the_encoders_measured() {
     let mut config = WorldConfig::new(Environment::preset("square:20").unwrap(), 1);
     config.noise = NoiseConfig::none();
+    config.motors = MotorConfig::ideal();
     let mut world = World::new(config, 6).unwrap();
     pose_robots(&mut world, &[Pose::default()]);
     world.step(&[(1.0, -0.5)]);

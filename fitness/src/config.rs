@@ -5,6 +5,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::MetricError;
 use crate::aggregation::Aggregation;
+use crate::obstacle::SpeedSource;
+
+/// Which wheel speeds the obstacle-avoidance metrics (equations 4.2, 4.3,
+/// 6.1, 8.2) score: see [`crate::obstacle`], section "Which speeds".
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Speeds {
+    /// Measured on board by the wheel encoders over each step (the default:
+    /// what a real robot can compute, and what its wheels really did).
+    #[default]
+    Measured,
+    /// Commanded by the controller (the thesis' text leaves the choice
+    /// open; with this choice a controller can score by vibrating in place).
+    Commanded,
+}
 
 /// Settings shared by the metrics. Every field has the thesis' value as its
 /// default, so a configuration file only names what it changes.
@@ -30,6 +45,9 @@ pub struct MetricConfig {
     /// (movement, alignment, compactness); section 9.3.3 uses {0.4, 0.5,
     /// 0.1}.
     pub flocking_2: Aggregation,
+    /// Which wheel speeds `v_l`, `v_r` the obstacle-avoidance metrics score:
+    /// `measured` (default) or `commanded`.
+    pub speeds: Speeds,
 }
 
 impl Default for MetricConfig {
@@ -40,6 +58,7 @@ impl Default for MetricConfig {
             flock_size: 4,
             flocking_1: Aggregation::FLOCKING_1,
             flocking_2: Aggregation::FLOCKING_2,
+            speeds: Speeds::Measured,
         }
     }
 }
@@ -49,6 +68,14 @@ impl MetricConfig {
     /// metres.
     pub fn step_distance(&self) -> f64 {
         self.max_speed * self.control_step
+    }
+
+    /// Where the obstacle-avoidance metrics take their wheel speeds from.
+    pub fn speed_source(&self) -> SpeedSource {
+        match self.speeds {
+            Speeds::Commanded => SpeedSource::Commanded,
+            Speeds::Measured => SpeedSource::Measured { step_distance: self.step_distance() },
+        }
     }
 
     /// `N_rob - 1`: how many flockmates each robot has.

@@ -95,9 +95,9 @@ impl MetricKind {
     pub fn build_local(self, config: &MetricConfig) -> Result<Box<dyn LocalMetric>, MetricError> {
         config.validate()?;
         Ok(match self {
-            MetricKind::ObstacleAvoidance => Box::new(ObstacleAvoidance::floreano_mondada()),
-            MetricKind::ObstacleAvoidanceForward => Box::new(ObstacleAvoidance::forward_only()),
-            MetricKind::TwoFactor => Box::new(ObstacleAvoidance::two_factor()),
+            MetricKind::ObstacleAvoidance => Box::new(ObstacleAvoidance::floreano_mondada(config.speed_source())),
+            MetricKind::ObstacleAvoidanceForward => Box::new(ObstacleAvoidance::forward_only(config.speed_source())),
+            MetricKind::TwoFactor => Box::new(ObstacleAvoidance::two_factor(config.speed_source())),
             MetricKind::FlockingLocal1 => Box::new(FlockingLocal1::new(config)),
             MetricKind::FlockingLocal2 => Box::new(FlockingLocal2::new(config)),
             MetricKind::FlockingGlobal1 | MetricKind::FlockingGlobal2 => {

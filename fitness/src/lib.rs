@@ -28,18 +28,20 @@ use protocol::{Pose, SensorReading};
 use thiserror::Error;
 
 pub use aggregation::Aggregation;
-pub use config::MetricConfig;
+pub use config::{MetricConfig, Speeds};
 pub use flocking::{FlockingGlobal1, FlockingGlobal2, FlockingLocal1, FlockingLocal2};
 pub use inter_robot::InterRobot;
 pub use kind::{MetricKind, Scope};
-pub use obstacle::ObstacleAvoidance;
+pub use obstacle::{ObstacleAvoidance, SpeedSource};
 
 /// A metric one robot computes on board from its own measurements.
 pub trait LocalMetric: Send {
     /// Adds one control step: the reading the controller was given at step k
-    /// and the normalised wheel speeds (in [-1, 1]) it commanded in answer,
-    /// the `v_l,k`, `v_r,k` of equations 4.2, 4.3, 6.1 and 8.2. Out-of-range
-    /// commands are clamped.
+    /// (with the wheel travel its encoders measured over the step before)
+    /// and the normalised wheel speeds (in [-1, 1]) it commanded in answer.
+    /// The obstacle-avoidance metrics take the `v_l,k`, `v_r,k` of equations
+    /// 4.2, 4.3, 6.1 and 8.2 from one or the other ([`SpeedSource`]).
+    /// Out-of-range values are clamped.
     fn observe(&mut self, reading: &SensorReading, command_left: f64, command_right: f64);
 
     /// The metric over the steps observed so far, in [0, 1].

@@ -27,10 +27,25 @@
 //! # Which speeds
 //!
 //! `v_l,k`, `v_r,k` are "the normalized speeds of the left and right wheels
-//! at time step k": this module uses the speeds the controller commanded at
-//! step k (normalised to [-1, 1]), not the encoder measurement, so the metric
-//! scores the controller's decision and a robot pushing against a wall is
-//! not excused by its wheels slipping. They are clamped to [-1, 1].
+//! at time step k" (section 4.1). The text leaves open whether these are the
+//! speeds the controller commanded or the speeds the wheels had, so both are
+//! available ([`SpeedSource`], `speeds` in [`crate::MetricConfig`]):
+//!
+//! * **measured** (the default): the speeds the robot measures on board, as
+//!   a real Khepera III computes its fitness: each wheel's encoder travel
+//!   over the last control step (`SensorReading::wheel_travel`, the step
+//!   that ended when the reading was taken) divided by the farthest a wheel
+//!   can travel in a step (`v_max * dt`, 0.25 m/s x 32 ms). With motor
+//!   dynamics (`arena::motor`) a controller that alternates full forward and
+//!   full backward commands hardly moves its wheels, and scores so.
+//! * **commanded**: the speeds the controller commanded at step k,
+//!   normalised to [-1, 1]. This scores the controller's decision whatever
+//!   the wheels did, and rewards a controller that vibrates in place: kept
+//!   for comparison with results obtained that way.
+//!
+//! Either way the speeds are clamped to [-1, 1]. A robot pushing against a
+//! wall turns its wheels (the encoders count them) but its proximity factor
+//! is near 0.
 
 use protocol::{IR_SENSORS, SensorReading};
 
@@ -41,6 +56,30 @@ use crate::LocalMetric;
 /// collision-avoidance factors (equations 9.3 and 9.5).
 pub fn max_proximity(ir: &[f64; IR_SENSORS]) -> f64 {
     ir.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f64::max).clamp(0.0, 1.0)
+}
+
+/// Where the per-step wheel speeds `v_l,k`, `v_r,k` come from (see the
+/// module documentation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SpeedSource {
+    /// The controller's commands.
+    Commanded,
+    /// The encoders' travel over the last step divided by `step_distance`,
+    /// the farthest a wheel travels in one step at full speed, metres.
+    Measured { step_distance: f64 },
+}
+
+impl SpeedSource {
+    /// The normalised (left, right) speeds of one step, clamped to [-1, 1].
+    pub fn speeds(self, reading: &SensorReading, command_left: f64, command_right: f64) -> (f64, f64) {
+        match self {
+            SpeedSource::Commanded => (clamp_speed(command_left), clamp_speed(command_right)),
+            SpeedSource::Measured { step_distance } => (
+                clamp_speed(reading.wheel_travel[0] / step_distance),
+                clamp_speed(reading.wheel_travel[1] / step_distance),
+            ),
+        }
+    }
 }
 
 /// How the speed factor treats the direction of motion.
@@ -84,6 +123,8 @@ pub struct ObstacleAvoidance {
     /// Whether the `(1 - sqrt(f_t))` turn factor is applied: true for 4.1 and
     /// 6.1, false for 8.1 (which removed it "to avoid penalizing turning").
     pub turn_factor: bool,
+    /// Commanded or measured wheel speeds.
+    pub speeds: SpeedSource,
     steps: u64,
     /// Sum of the per-step products.
     product_sum: f64,
@@ -94,10 +135,11 @@ pub struct ObstacleAvoidance {
 }
 
 impl ObstacleAvoidance {
-    fn with(speed_factor: SpeedFactor, turn_factor: bool) -> Self {
+    fn with(speed_factor: SpeedFactor, turn_factor: bool, speeds: SpeedSource) -> Self {
         Self {
             speed_factor,
             turn_factor,
+            speeds,
             steps: 0,
             product_sum: 0.0,
             speed_sum: 0.0,
@@ -107,18 +149,18 @@ impl ObstacleAvoidance {
     }
 
     /// Equation 4.1 (section 4.1).
-    pub fn floreano_mondada() -> Self {
-        Self::with(SpeedFactor::Absolute, true)
+    pub fn floreano_mondada(speeds: SpeedSource) -> Self {
+        Self::with(SpeedFactor::Absolute, true, speeds)
     }
 
     /// Equation 4.1 with the speed factor of equation 6.1 (section 6.1).
-    pub fn forward_only() -> Self {
-        Self::with(SpeedFactor::ForwardOnly, true)
+    pub fn forward_only(speeds: SpeedSource) -> Self {
+        Self::with(SpeedFactor::ForwardOnly, true, speeds)
     }
 
     /// Equation 8.1: `f = f_v * (1 - f_i)`, speed factor 8.2 (section 8.2).
-    pub fn two_factor() -> Self {
-        Self::with(SpeedFactor::Absolute, false)
+    pub fn two_factor(speeds: SpeedSource) -> Self {
+        Self::with(SpeedFactor::Absolute, false, speeds)
     }
 
     /// Number of steps observed (N_e so far).
@@ -151,7 +193,7 @@ fn clamp_speed(v: f64) -> f64 {
 
 impl LocalMetric for ObstacleAvoidance {
     fn observe(&mut self, reading: &SensorReading, command_left: f64, command_right: f64) {
-        let (left, right) = (clamp_speed(command_left), clamp_speed(command_right));
+        let (left, right) = self.speeds.speeds(reading, command_left, command_right);
         let (f, v, t, i) = self.step_value(left, right, max_proximity(&reading.ir));
         self.steps += 1;
         self.product_sum += f;
@@ -166,7 +208,7 @@ impl LocalMetric for ObstacleAvoidance {
     }
 
     fn reset(&mut self) {
-        *self = Self::with(self.speed_factor, self.turn_factor);
+        *self = Self::with(self.speed_factor, self.turn_factor, self.speeds);
     }
 }
 
@@ -197,6 +239,43 @@ mod tests {
     }
 
     const CLEAR: [f64; IR_SENSORS] = [0.0; IR_SENSORS];
+    const C: SpeedSource = SpeedSource::Commanded;
+    /// Full speed over a 32 ms step at 0.25 m/s.
+    const FULL: f64 = 0.25 * 0.032;
+    const M: SpeedSource = SpeedSource::Measured { step_distance: FULL };
+
+    #[test]
+    fn measured_speeds_come_from_the_encoders_not_the_command() {
+        // The wheels travelled half a full step forward, whatever was
+        // commanded: the speed factor is 0.5.
+        let mut r = reading(CLEAR);
+        r.wheel_travel = [0.5 * FULL, 0.5 * FULL];
+        let mut m = ObstacleAvoidance::floreano_mondada(M);
+        m.observe(&r, -1.0, 1.0);
+        assert_eq!(m.value(), 0.5);
+        // Wheels that did not move score 0, even with full-speed commands:
+        // the vibrate-in-place exploit of commanded speeds.
+        let mut m = ObstacleAvoidance::floreano_mondada(M);
+        let mut c = ObstacleAvoidance::floreano_mondada(C);
+        let still = reading(CLEAR);
+        for k in 0..10 {
+            let v = if k % 2 == 0 { 1.0 } else { -1.0 };
+            m.observe(&still, v, v);
+            c.observe(&still, v, v);
+        }
+        assert_eq!(m.value(), 0.0);
+        assert_eq!(c.value(), 1.0);
+        // A turn in place measured by the encoders: V = 0, T = 1.
+        r.wheel_travel = [-FULL, FULL];
+        let mut m = ObstacleAvoidance::two_factor(M);
+        m.observe(&r, 1.0, 1.0);
+        assert_eq!(m.value(), 0.0);
+        // Travel beyond full speed (motor noise) counts as full speed.
+        r.wheel_travel = [1.05 * FULL, 1.05 * FULL];
+        let mut m = ObstacleAvoidance::forward_only(M);
+        m.observe(&r, 0.0, 0.0);
+        assert_eq!(m.value(), 1.0);
+    }
 
     #[test]
     fn max_proximity_is_most_active_sensor() {
@@ -207,15 +286,15 @@ mod tests {
 
     #[test]
     fn straight_full_speed_in_the_open_scores_one() {
-        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 100, CLEAR, 1.0, 1.0), 1.0);
-        assert_eq!(run(ObstacleAvoidance::forward_only(), 100, CLEAR, 1.0, 1.0), 1.0);
-        assert_eq!(run(ObstacleAvoidance::two_factor(), 100, CLEAR, 1.0, 1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(C), 100, CLEAR, 1.0, 1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::forward_only(C), 100, CLEAR, 1.0, 1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::two_factor(C), 100, CLEAR, 1.0, 1.0), 1.0);
     }
 
     #[test]
     fn spinning_in_place_scores_zero() {
         for m in
-            [ObstacleAvoidance::floreano_mondada(), ObstacleAvoidance::forward_only(), ObstacleAvoidance::two_factor()]
+            [ObstacleAvoidance::floreano_mondada(C), ObstacleAvoidance::forward_only(C), ObstacleAvoidance::two_factor(C)]
         {
             assert_eq!(run(m.clone(), 50, CLEAR, 1.0, -1.0), 0.0);
             assert_eq!(run(m, 50, CLEAR, -0.3, 0.3), 0.0);
@@ -224,12 +303,12 @@ mod tests {
 
     #[test]
     fn backwards_is_free_in_4_1_and_worthless_in_6_1() {
-        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 50, CLEAR, -1.0, -1.0), 1.0);
-        assert_eq!(run(ObstacleAvoidance::two_factor(), 50, CLEAR, -1.0, -1.0), 1.0);
-        assert_eq!(run(ObstacleAvoidance::forward_only(), 50, CLEAR, -1.0, -1.0), 0.0);
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(C), 50, CLEAR, -1.0, -1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::two_factor(C), 50, CLEAR, -1.0, -1.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::forward_only(C), 50, CLEAR, -1.0, -1.0), 0.0);
         // Half forward, half backward: 4.1 gives 1, 6.1 gives 1/2.
-        let mut m41 = ObstacleAvoidance::floreano_mondada();
-        let mut m61 = ObstacleAvoidance::forward_only();
+        let mut m41 = ObstacleAvoidance::floreano_mondada(C);
+        let mut m61 = ObstacleAvoidance::forward_only(C);
         let r = reading(CLEAR);
         for k in 0..40 {
             let v = if k % 2 == 0 { 1.0 } else { -1.0 };
@@ -245,7 +324,7 @@ mod tests {
         let mut touching = CLEAR;
         touching[3] = 1.0;
         for m in
-            [ObstacleAvoidance::floreano_mondada(), ObstacleAvoidance::forward_only(), ObstacleAvoidance::two_factor()]
+            [ObstacleAvoidance::floreano_mondada(C), ObstacleAvoidance::forward_only(C), ObstacleAvoidance::two_factor(C)]
         {
             assert_eq!(run(m, 30, touching, 1.0, 1.0), 0.0);
         }
@@ -254,19 +333,19 @@ mod tests {
     #[test]
     fn partial_values_by_hand() {
         // Half speed straight: V = 0.5, T = 0.
-        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 0.5, 0.5), 0.5);
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(C), 10, CLEAR, 0.5, 0.5), 0.5);
         // One wheel full, the other stopped: V = T = 0.5, f = 0.5 (1 - sqrt 0.5).
-        let f = run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 1.0, 0.0);
+        let f = run(ObstacleAvoidance::floreano_mondada(C), 10, CLEAR, 1.0, 0.0);
         assert!((f - 0.5 * (1.0 - 0.5f64.sqrt())).abs() < 1e-12, "{f}");
         // Eq 8.1 does not penalise the turn: f = V = 0.5.
-        assert_eq!(run(ObstacleAvoidance::two_factor(), 10, CLEAR, 1.0, 0.0), 0.5);
+        assert_eq!(run(ObstacleAvoidance::two_factor(C), 10, CLEAR, 1.0, 0.0), 0.5);
         // Straight at full speed with the nearest obstacle at proximity 0.25.
         let mut near = CLEAR;
         near[8] = 0.25;
         near[0] = 0.1;
-        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, near, 1.0, 1.0), 0.75);
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(C), 10, near, 1.0, 1.0), 0.75);
         // Commands beyond the normalised range count as full speed.
-        assert_eq!(run(ObstacleAvoidance::floreano_mondada(), 10, CLEAR, 3.0, 7.0), 1.0);
+        assert_eq!(run(ObstacleAvoidance::floreano_mondada(C), 10, CLEAR, 3.0, 7.0), 1.0);
     }
 
     #[test]
@@ -274,7 +353,7 @@ mod tests {
         // Half the time full speed in the open (per-step fitness 1), half the
         // time stopped against a wall (0). Per-step product averaged: 1/2.
         // The product of the averaged factors would be 0.5 * 1 * 0.5 = 0.25.
-        let mut m = ObstacleAvoidance::floreano_mondada();
+        let mut m = ObstacleAvoidance::floreano_mondada(C);
         let mut wall = CLEAR;
         wall[4] = 1.0;
         for _ in 0..20 {
@@ -287,7 +366,7 @@ mod tests {
 
     #[test]
     fn reset_forgets_the_trace() {
-        let mut m = ObstacleAvoidance::forward_only();
+        let mut m = ObstacleAvoidance::forward_only(C);
         m.observe(&reading(CLEAR), 1.0, 1.0);
         assert_eq!(m.value(), 1.0);
         m.reset();

@@ -5,7 +5,9 @@
 
 use std::f64::consts::PI;
 
-use fitness::{Aggregation, GlobalMetric, LocalMetric, MetricConfig, MetricKind, ObstacleAvoidance, Scope};
+use fitness::{
+    Aggregation, GlobalMetric, LocalMetric, MetricConfig, MetricKind, ObstacleAvoidance, Scope, SpeedSource,
+};
 use proptest::prelude::*;
 use protocol::{Pose, RabObservation, SensorReading};
 
@@ -24,13 +26,14 @@ fn reading() -> impl Strategy<Value = SensorReading> {
         proptest::array::uniform9(prop_oneof![Just(0.0), Just(1.0), 0.0..=1.0]),
         pose(),
         proptest::collection::vec(rab(), 0..6),
+        proptest::array::uniform2(-0.012..0.012),
     )
-        .prop_map(|(ir, odometry, rab)| SensorReading {
+        .prop_map(|(ir, odometry, rab, wheel_travel)| SensorReading {
             robot: 0,
             round: 0,
             step: 0,
             ir,
-            wheel_travel: [0.0; 2],
+            wheel_travel,
             odometry,
             rab,
         })
@@ -103,18 +106,20 @@ proptest! {
     /// 4.1's turn penalty, so on any trace 6.1 <= 4.1 <= 8.1.
     #[test]
     fn obstacle_variants_are_ordered(trace in local_trace()) {
-        let mut forward = ObstacleAvoidance::forward_only();
-        let mut classic = ObstacleAvoidance::floreano_mondada();
-        let mut two = ObstacleAvoidance::two_factor();
-        for (r, l, rt) in &trace {
-            forward.observe(r, *l, *rt);
-            classic.observe(r, *l, *rt);
-            two.observe(r, *l, *rt);
+        for speeds in [SpeedSource::Commanded, SpeedSource::Measured { step_distance: 0.008 }] {
+            let mut forward = ObstacleAvoidance::forward_only(speeds);
+            let mut classic = ObstacleAvoidance::floreano_mondada(speeds);
+            let mut two = ObstacleAvoidance::two_factor(speeds);
+            for (r, l, rt) in &trace {
+                forward.observe(r, *l, *rt);
+                classic.observe(r, *l, *rt);
+                two.observe(r, *l, *rt);
+            }
+            prop_assert!(forward.value() <= classic.value() + 1e-12);
+            prop_assert!(classic.value() <= two.value() + 1e-12);
+            // And the per-step average never exceeds its speed factor's average.
+            prop_assert!(classic.value() <= classic.factors().speed + 1e-12);
         }
-        prop_assert!(forward.value() <= classic.value() + 1e-12);
-        prop_assert!(classic.value() <= two.value() + 1e-12);
-        // And the per-step average never exceeds its speed factor's average.
-        prop_assert!(classic.value() <= classic.factors().speed + 1e-12);
     }
 
     /// Moving and turning the whole world does not change a global metric:

@@ -1,12 +1,16 @@
 //! The launcher's library: experiments (TOML, presets), the in-process
-//! engine, the a posteriori evaluation and run directories. The `swarm`
+//! engine, the a posteriori evaluation, run directories, fixed controllers
+//! in a world (`simulate`) and what their trajectories show (`behaviour`). The `swarm`
 //! binary is a thin CLI over it; the cross-process tests use it too.
 
+pub mod behaviour;
 pub mod engine;
 pub mod evaluate;
 pub mod experiment;
 pub mod faults;
 pub mod rundir;
+pub mod simulate;
+pub mod statistics;
 
 pub use engine::{RunOutcome, run as run_in_process};
 pub use experiment::{Experiment, PRESETS};

@@ -124,8 +124,9 @@ impl RunDir {
 }
 
 /// Writes trajectories (one row per robot and control step) as CSV:
-/// round, time, robot, true x, y, heading, the 9 normalised IR values and
-/// the wheel speeds.
+/// round, time, robot, true x, y, heading, the 9 normalised IR values, the
+/// commanded wheel speeds (`left`, `right`) and the wheels' actual speeds
+/// after the motor dynamics (`wheel_left`, `wheel_right`), all normalised.
 pub struct TraceWriter<W: Write> {
     writer: csv::Writer<W>,
     rows: u64,
@@ -137,7 +138,7 @@ impl<W: Write> TraceWriter<W> {
         let mut writer = csv::Writer::from_writer(inner);
         let mut header = vec!["round".to_string(), "time".into(), "robot".into(), "x".into(), "y".into(), "heading".into()];
         header.extend((0..protocol::IR_SENSORS).map(|k| format!("ir{k}")));
-        header.extend(["left".to_string(), "right".into()]);
+        header.extend(["left".to_string(), "right".into(), "wheel_left".into(), "wheel_right".into()]);
         writer.write_record(&header)?;
         Ok(Self { writer, rows: 0, error: None })
     }
@@ -157,14 +158,17 @@ impl<W: Write> TraceWriter<W> {
     }
 
     fn row(&mut self, truth: &GroundTruth, reading: &SensorReading, command: &WheelCommand) -> Result<(), csv::Error> {
-        let pose = truth.robots[reading.robot as usize].pose;
-        let mut record = Vec::with_capacity(17);
+        let robot = &truth.robots[reading.robot as usize];
+        let pose = robot.pose;
+        let mut record = Vec::with_capacity(19);
         record.push(truth.round.to_string());
         record.push(format!("{:.3}", truth.time));
         record.push(reading.robot.to_string());
         record.extend([pose.x, pose.y, pose.theta].iter().map(|v| format!("{v:.5}")));
         record.extend(reading.ir.iter().map(|v| format!("{v:.4}")));
-        record.extend([command.left, command.right].iter().map(|v| format!("{v:.4}")));
+        record.extend(
+            [command.left, command.right, robot.wheel_speeds[0], robot.wheel_speeds[1]].iter().map(|v| format!("{v:.4}")),
+        );
         self.writer.write_record(&record)?;
         self.rows += 1;
         Ok(())

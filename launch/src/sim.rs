@@ -15,9 +15,10 @@ use std::time::Instant;
 use agent::controllers::Controller;
 use agent::controllers::fixed::{Braitenberg, Constant};
 use anyhow::{Context, bail};
-use arena::{Environment, NoiseConfig, RobotStatus, World, WorldConfig};
-use launch::engine::Observer;
+use arena::{Environment, MotorConfig, MotorModel, NoiseConfig, World, WorldConfig};
+use launch::behaviour::Tracks;
 use launch::rundir::TraceWriter;
+use launch::simulate;
 
 /// Which fixed controller drives the robots.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,6 +27,28 @@ pub enum ControllerKind {
     Braitenberg,
     /// Constant wheel speeds (--left, --right).
     Constant,
+}
+
+/// The motor model of the wheels (see `arena::motor`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Motors {
+    /// The Khepera III's torque limit (7.6 m/s^2).
+    TorqueLimited,
+    /// A first-order lag with the default time constant (33 ms).
+    FirstOrder,
+    /// Commands take effect at once (the world before motor dynamics).
+    Ideal,
+}
+
+impl Motors {
+    fn config(self) -> MotorConfig {
+        let model = match self {
+            Motors::TorqueLimited => MotorModel::TorqueLimited,
+            Motors::FirstOrder => MotorModel::FirstOrder,
+            Motors::Ideal => MotorModel::Ideal,
+        };
+        MotorConfig { model, ..MotorConfig::default() }
+    }
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -63,6 +86,9 @@ pub struct SimArgs {
     /// Switch every noise source off.
     #[arg(long)]
     pub no_noise: bool,
+    /// How the wheels follow their commands.
+    #[arg(long, value_enum, default_value_t = Motors::TorqueLimited)]
+    pub motors: Motors,
     /// Keep obstacles where round 0 put them (the real-robot setup).
     #[arg(long)]
     pub fixed_layout: bool,
@@ -111,6 +137,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let mut config = WorldConfig::new(environment, robots);
     config.step_seconds = args.step_seconds;
     config.fixed_layout = args.fixed_layout;
+    config.motors = args.motors.config();
     if args.no_noise {
         config.noise = NoiseConfig::none();
     }
@@ -148,30 +175,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
 
     let steps = (args.seconds / world.config().step_seconds).round().max(1.0) as u64;
     let started = Instant::now();
-    let mut commands = vec![(0.0, 0.0); robots];
-    let mut wheel_commands = Vec::with_capacity(robots);
-    for _ in 0..steps {
-        let readings = world.sense_all();
-        wheel_commands.clear();
-        for (i, reading) in readings.iter().enumerate() {
-            let speeds = if world.truth().robots[i].status == RobotStatus::Active {
-                controllers[i].step(reading)
-            } else {
-                Default::default()
-            };
-            commands[i] = (speeds.left, speeds.right);
-            wheel_commands.push(protocol::WheelCommand {
-                robot: reading.robot,
-                round: 0,
-                step: reading.step,
-                left: speeds.left,
-                right: speeds.right,
-            });
-        }
-        if let Some(t) = trace.as_mut() {
-            t.step(world.truth(), &readings, &wheel_commands);
-        }
-        world.step(&commands);
+    let mut tracks = Tracks::default();
+    match trace.as_mut() {
+        Some(t) => simulate::run(&mut world, &mut controllers, steps, &mut [t, &mut tracks]),
+        None => simulate::run(&mut world, &mut controllers, steps, &mut [&mut tracks]),
     }
     let elapsed = started.elapsed().as_secs_f64();
     let rows = match trace {
@@ -191,6 +198,15 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         if elapsed > 0.0 { simulated / elapsed } else { f64::INFINITY }
     );
     println!("collisions: {collisions} (robot-steps in contact: {contact_steps})");
+    let b = tracks.behaviour(world.config().step_seconds);
+    println!(
+        "behaviour:  median step {:.3} m/s, median step angle {:.1} deg, travelling in {:.0} % of 1 s windows, \
+         command sign changes on {:.1} % of steps",
+        b.median_step_length,
+        b.median_step_angle,
+        100.0 * b.travelling,
+        100.0 * b.sign_changes
+    );
     if let Some(path) = &args.trace {
         println!("trace:      {} ({rows} rows)", path.display());
     }

@@ -8,14 +8,13 @@
 //! * [`roles`]: the arena and agent processes started one by one with the
 //!   network options in the test's hands, and a watcher that listens to an
 //!   experiment's keys like the launcher does.
-//! * [`rank`]: the Mann-Whitney U test, for statistical claims about
-//!   learning that do not hang on one lucky number.
+//!
+//! Statistical claims about learning use `launch::statistics`' Mann-Whitney
+//! U test, so that they do not hang on one lucky number.
 
 pub mod process;
-pub mod rank;
 pub mod roles;
 pub mod runs;
 
 pub use process::{Proc, swarm, swarm_exe};
-pub use rank::{MannWhitney, mann_whitney_greater};
 pub use runs::{Mode, RunResult, TempDir, swarm_run};

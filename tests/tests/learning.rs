@@ -9,7 +9,7 @@ use launch::engine::{self, Observer, Quiet, RoundSummary};
 use launch::evaluate::evaluate;
 use launch::rundir::Weights;
 use tests::runs::{Mode, TempDir, experiment, swarm_run};
-use tests::{mann_whitney_greater, rank::MannWhitney};
+use launch::statistics::{MannWhitney, mann_whitney};
 
 /// Router port of this test (each test has its own, so tests run in parallel).
 const PORT: u16 = 17801;
@@ -89,7 +89,7 @@ fn distributed_swarm_learns_obstacle_avoidance() {
     }
     let iteration0 = evaluate(&exp, &first.best.params, EVALUATIONS, 7, &mut Quiet).expect("evaluation");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let MannWhitney { u, p, exact } = mann_whitney_greater(&learnt.samples, &baseline);
+    let MannWhitney { u, p_greater: p, exact, .. } = mann_whitney(&learnt.samples, &baseline);
     eprintln!(
         "learning: final best {:.3} +- {:.3} ({} evaluations), initial swarm {:.3} ({} evaluations), best of \
          iteration 0 {:.3}; Mann-Whitney U = {u}, one-sided p = {p:.2e} ({}); run took {:.1} s",

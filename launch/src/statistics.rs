@@ -1,0 +1,263 @@
+//! Statistics of studies: the Mann-Whitney U test the thesis uses to
+//! compare conditions (e.g. section 11.6, figure 11.7).
+//!
+//! Two-sided and one-sided p values; exact (the permutation distribution
+//! of U) for small samples without ties, otherwise the normal approximation
+//! with tie correction and continuity correction, as scipy's
+//! `mannwhitneyu` computes them (the tests check both against it).
+
+use serde::{Deserialize, Serialize};
+
+/// Largest `n1 * n2` for which the exact distribution is used (when there
+/// are no ties): scipy's automatic choice is exact below 8 per sample; the
+/// exact count is cheap well beyond (40 x 40 runs), and more accurate.
+pub const EXACT_MAX_PRODUCT: usize = 40 * 40;
+
+/// The result of a Mann-Whitney U test of sample `a` against sample `b`.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct MannWhitney {
+    /// U of the first sample: the number of pairs (x from a, y from b) with
+    /// x > y, ties counting one half.
+    pub u: f64,
+    /// P value of the two-sided test (the distributions differ).
+    pub p_two_sided: f64,
+    /// P value of the one-sided test that `a` tends to be larger than `b`.
+    pub p_greater: f64,
+    /// Whether the p values come from the exact distribution.
+    pub exact: bool,
+}
+
+/// Average ranks (1-based) of `values`, ties sharing the mean of their
+/// ranks, and the tie correction term sum(t^3 - t) over tied groups.
+fn ranks(values: &[f64]) -> (Vec<f64>, f64) {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    let mut out = vec![0.0; values.len()];
+    let mut ties = 0.0;
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && values[order[end]] == values[order[start]] {
+            end += 1;
+        }
+        let rank = 0.5 * ((start + 1) + end) as f64;
+        for &i in &order[start..end] {
+            out[i] = rank;
+        }
+        let t = (end - start) as f64;
+        ties += t * t * t - t;
+        start = end;
+    }
+    (out, ties)
+}
+
+/// The number of arrangements of n1 + n2 items giving each U = 0..=n1 n2,
+/// as probabilities.
+fn exact_distribution(n1: usize, n2: usize) -> Vec<f64> {
+    // counts[i][j][u] by the recurrence f(i, j, u) = f(i-1, j, u-j) + f(i, j-1, u),
+    // kept one row of i at a time.
+    let max = n1 * n2;
+    let mut prev: Vec<Vec<f64>> = (0..=n2).map(|_| {
+        let mut v = vec![0.0; max + 1];
+        v[0] = 1.0;
+        v
+    }).collect();
+    for _ in 1..=n1 {
+        let mut row: Vec<Vec<f64>> = vec![vec![0.0; max + 1]; n2 + 1];
+        row[0][0] = 1.0;
+        for j in 1..=n2 {
+            for u in 0..=max {
+                let from_i = if u >= j { prev[j][u - j] } else { 0.0 };
+                row[j][u] = from_i + row[j - 1][u];
+            }
+        }
+        prev = row;
+    }
+    let counts = &prev[n2];
+    let total: f64 = counts.iter().sum();
+    counts.iter().map(|c| c / total).collect()
+}
+
+/// Upper tail of the standard normal distribution.
+pub fn normal_sf(z: f64) -> f64 {
+    0.5 * erfc(z / std::f64::consts::SQRT_2)
+}
+
+/// The complementary error function (Numerical Recipes' Chebyshev fit,
+/// fractional error below 1.2e-7 everywhere).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -z * z - 1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    let r = t * poly.exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+/// The Mann-Whitney U test of `a` against `b`. Empty samples give p = 1.
+pub fn mann_whitney(a: &[f64], b: &[f64]) -> MannWhitney {
+    let (n1, n2) = (a.len(), b.len());
+    if n1 == 0 || n2 == 0 {
+        return MannWhitney { u: 0.0, p_two_sided: 1.0, p_greater: 1.0, exact: true };
+    }
+    let all: Vec<f64> = a.iter().chain(b).copied().collect();
+    let (r, ties) = ranks(&all);
+    let r1: f64 = r[..n1].iter().sum();
+    let u1 = r1 - (n1 * (n1 + 1)) as f64 / 2.0;
+    let product = (n1 * n2) as f64;
+    if ties == 0.0 && n1 * n2 <= EXACT_MAX_PRODUCT {
+        let pmf = exact_distribution(n1, n2);
+        let k = u1.round() as usize;
+        let sf: f64 = pmf[k..].iter().sum();
+        let cdf: f64 = pmf[..=k].iter().sum();
+        return MannWhitney { u: u1, p_two_sided: (2.0 * sf.min(cdf)).min(1.0), p_greater: sf.min(1.0), exact: true };
+    }
+    let n = (n1 + n2) as f64;
+    let mean = product / 2.0;
+    let variance = product / 12.0 * ((n + 1.0) - ties / (n * (n - 1.0)));
+    if variance <= 0.0 {
+        return MannWhitney { u: u1, p_two_sided: 1.0, p_greater: 1.0, exact: false };
+    }
+    let sd = variance.sqrt();
+    let p_greater = normal_sf((u1 - mean - 0.5) / sd);
+    let u = u1.max(product - u1);
+    let p_two_sided = (2.0 * normal_sf((u - mean - 0.5) / sd)).min(1.0);
+    MannWhitney { u: u1, p_two_sided, p_greater, exact: false }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * b.abs().max(1e-12)
+    }
+
+    /// Reference values from scipy 1.x, `scipy.stats.mannwhitneyu(a, b,
+    /// alternative=..., method=...)`: "exact" for the samples without ties,
+    /// "asymptotic" (with its default continuity correction) otherwise.
+    #[test]
+    fn agrees_with_scipy() {
+        let cases: [(Vec<f64>, Vec<f64>, f64, f64, f64, bool); 5] = [
+            (
+                vec![0.81, 0.79, 0.85, 0.9, 0.77],
+                vec![0.5, 0.62, 0.71, 0.55, 0.8],
+                23.0,
+                0.031_746_031_746_031_744,
+                0.015_873_015_873_015_872,
+                true,
+            ),
+            (
+                vec![1.2, 3.4, 2.2, 5.6, 4.1, 3.3, 2.8],
+                vec![2.0, 1.1, 0.4, 1.9, 2.5, 3.0],
+                35.0,
+                0.051_282_051_282_051_28,
+                0.025_641_025_641_025_64,
+                true,
+            ),
+            (
+                [1, 2, 2, 3, 3, 3, 4, 5, 6, 7, 8, 9].map(f64::from).to_vec(),
+                [2, 3, 4, 4, 5, 5, 6, 1, 1, 0, 2, 3, 4].map(f64::from).to_vec(),
+                99.0,
+                0.260_287_815_978_824,
+                0.130_143_907_989_412,
+                false,
+            ),
+            (
+                (0..25).map(|i| 0.1 * i as f64).collect(),
+                (0..22).map(|i| 0.1 * i as f64 + 0.35).collect(),
+                231.0,
+                0.357_088_969_598_585_77,
+                0.826_959_484_626_745_4,
+                true,
+            ),
+            (
+                (0..45).map(|i| 0.1 * i as f64).collect(),
+                (0..40).map(|i| 0.1 * i as f64 + 0.35).collect(),
+                860.0,
+                0.728_006_831_865_699_9,
+                0.639_297_853_652_677,
+                false,
+            ),
+        ];
+        for (a, b, u, two, greater, exact) in cases {
+            let r = mann_whitney(&a, &b);
+            assert_eq!(r.u, u, "{a:?} {b:?}");
+            assert_eq!(r.exact, exact);
+            assert!(close(r.p_two_sided, two, 1e-6), "{r:?} vs {two}");
+            assert!(close(r.p_greater, greater, 1e-6), "{r:?} vs {greater}");
+        }
+    }
+
+    #[test]
+    fn smallest_case_by_hand() {
+        // Six equally likely arrangements of {1,2,3,4} into two pairs; only
+        // a = {3,4} gives U = 4.
+        let r = mann_whitney(&[3.0, 4.0], &[1.0, 2.0]);
+        assert_eq!(r.u, 4.0);
+        assert!(r.exact);
+        assert!((r.p_greater - 1.0 / 6.0).abs() < 1e-12, "{r:?}");
+        assert!((r.p_two_sided - 2.0 / 6.0).abs() < 1e-12, "{r:?}");
+        let r = mann_whitney(&[1.0, 2.0], &[3.0, 4.0]);
+        assert_eq!(r.u, 0.0);
+        assert!((r.p_greater - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn normal_approximation_agrees_with_the_exact_p() {
+        let a: Vec<f64> = (0..20).map(|i| (i as f64 * 0.37).sin() + 0.4).collect();
+        let b: Vec<f64> = (0..20).map(|i| (i as f64 * 0.53 + 1.0).cos()).collect();
+        let exact = mann_whitney(&a, &b);
+        assert!(exact.exact);
+        // One tie between the samples forces the approximation.
+        let mut tied = b.clone();
+        tied[0] = a[0];
+        let approx = mann_whitney(&a, &tied);
+        assert!(!approx.exact);
+        assert!((approx.p_greater - exact.p_greater).abs() < 0.03, "{approx:?} vs {exact:?}");
+    }
+
+    #[test]
+    fn separated_samples_are_significant_and_equal_ones_are_not() {
+        let low: Vec<f64> = (0..20).map(|i| i as f64 / 100.0).collect();
+        let high: Vec<f64> = low.iter().map(|v| v + 0.5).collect();
+        assert!(mann_whitney(&high, &low).p_greater < 1e-6);
+        assert!(mann_whitney(&high, &low).p_two_sided < 2e-6);
+        assert!(mann_whitney(&low, &high).p_greater > 0.99);
+        let same = mann_whitney(&low, &low);
+        assert!(same.p_greater > 0.4 && same.p_greater < 0.6, "{same:?}");
+        assert!(same.p_two_sided > 0.9, "{same:?}");
+    }
+
+    #[test]
+    fn ranks_share_ties() {
+        let (r, t) = ranks(&[3.0, 1.0, 3.0, 2.0]);
+        assert_eq!(r, vec![3.5, 1.0, 3.5, 2.0]);
+        assert_eq!(t, 6.0);
+    }
+
+    #[test]
+    fn normal_tail() {
+        assert!(close(normal_sf(0.0), 0.5, 1e-7));
+        assert!(close(normal_sf(1.959_963_984_540_054), 0.025, 1e-6));
+        assert!(close(normal_sf(-1.0), 0.841_344_746_068_542_9, 1e-6));
+        assert!(close(normal_sf(4.0), 3.167_124_183_311_998e-5, 1e-6));
+    }
+
+    #[test]
+    fn the_exact_distribution_sums_to_one_and_is_symmetric() {
+        let p = exact_distribution(4, 6);
+        assert_eq!(p.len(), 25);
+        assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        for u in 0..=24 {
+            assert!((p[u] - p[24 - u]).abs() < 1e-15);
+        }
+        // One arrangement in C(10, 4) = 210 gives U = 0.
+        assert!((p[0] - 1.0 / 210.0).abs() < 1e-15);
+    }
+}
