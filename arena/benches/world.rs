@@ -1,7 +1,7 @@
 //! Speed of the simulated world: one control step (kinematics and
 //! contacts), the sensor sweep (IR, and range and bearing where it is on),
 //! and the whole control loop (sense, decide, step), for 4, 16 and 64
-//! robots. Target: a control step of 4 robots among 15 obstacles in
+//! robots; and the control step under each motor model. Target: a control step of 4 robots among 15 obstacles in
 //! 2 x 2 m well under 2 microseconds, and cost linear in the robots.
 //!
 //! `cargo bench -p arena`
@@ -9,7 +9,7 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use arena::{CylinderGroup, Environment, World, WorldConfig};
+use arena::{CylinderGroup, Environment, MotorConfig, World, WorldConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 use protocol::SensorReading;
 
@@ -91,6 +91,44 @@ fn control_step(c: &mut Criterion) {
     group.finish();
 }
 
+/// The cost of the motor dynamics: the control step of 4 and 16 robots
+/// with each motor model (ideal is the world before motor dynamics),
+/// under the avoider (whose trajectories differ with the model: slower
+/// reactions mean more contacts) and under constant commands (the same
+/// trajectories after the first steps of a round: the model's own cost).
+fn motor_models(c: &mut Criterion) {
+    let mut group = c.benchmark_group("motor models");
+    for robots in [4, 16] {
+        for (model, motors) in
+            [("ideal", MotorConfig::ideal()), ("torque-limited", MotorConfig::default()), ("first-order", MotorConfig::first_order(0.033))]
+        {
+            let (name, world) = scene(robots);
+            let mut config = world.config().clone();
+            config.motors = motors;
+            let mut world = World::new(config, 1).unwrap();
+            let mut round = 0;
+            let mut commands = vec![(1.0, 1.0); robots];
+            group.bench_function(format!("{name}, {model}, avoider"), |b| {
+                b.iter_custom(|iters| {
+                    rounds(
+                        &mut world,
+                        &mut round,
+                        iters,
+                        &mut commands,
+                        |w, c| *c = w.sense_all().iter().map(avoid).collect(),
+                        |w, c| w.step(black_box(c)),
+                    )
+                })
+            });
+            let mut constant = vec![(1.0, 0.9); robots];
+            group.bench_function(format!("{name}, {model}, constant"), |b| {
+                b.iter_custom(|iters| rounds(&mut world, &mut round, iters, &mut constant, |_, _| {}, |w, c| w.step(black_box(c))))
+            });
+        }
+    }
+    group.finish();
+}
+
 fn sensor_sweep(c: &mut Criterion) {
     let mut group = c.benchmark_group("sensor sweep");
     let scenes = [scene(4), scene(16), scene(64), flock(4), flock(16)];
@@ -143,5 +181,5 @@ fn control_loop(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, control_step, sensor_sweep, control_loop);
+criterion_group!(benches, control_step, motor_models, sensor_sweep, control_loop);
 criterion_main!(benches);

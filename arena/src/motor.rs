@@ -136,46 +136,107 @@ impl MotorConfig {
         }
     }
 
+    /// The model with its constants worked out, for the world's hot loop.
+    pub fn prepare(&self) -> Motors {
+        let accel = self.max_acceleration();
+        Motors { model: self.model, accel, inverse_accel: 1.0 / accel, tau: self.time_constant }
+    }
+
+    /// How a wheel whose speed is `v0` moves over the next instants with the
+    /// command at `target` (both m/s).
+    pub fn ramp(&self, v0: f64, target: f64) -> Ramp {
+        self.prepare().ramp(v0, target)
+    }
+
     /// The wheel speed `t` seconds after it was `v0` with the command at
     /// `target` (both m/s), `t >= 0`.
     pub fn speed_after(&self, v0: f64, target: f64, t: f64) -> f64 {
-        match self.model {
-            MotorModel::Ideal => target,
-            MotorModel::TorqueLimited => {
-                let change = self.max_acceleration() * t;
-                v0 + (target - v0).clamp(-change, change)
-            }
-            MotorModel::FirstOrder => target + (v0 - target) * (-t / self.time_constant).exp(),
-        }
+        self.ramp(v0, target).speed(t)
     }
 
     /// How far the wheel's surface travels between `t0` and `t1` seconds
     /// (`0 <= t0 <= t1`) after its speed was `v0` with the command at
     /// `target`, metres: the integral of [`speed_after`](Self::speed_after).
     pub fn distance(&self, v0: f64, target: f64, t0: f64, t1: f64) -> f64 {
+        let ramp = self.ramp(v0, target);
+        match ramp {
+            Ramp::Constant { target } => target * (t1 - t0),
+            _ => ramp.position(t1) - ramp.position(t0),
+        }
+    }
+}
+
+/// A [`MotorConfig`] ready to use: what a step needs per wheel, with no
+/// division.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motors {
+    model: MotorModel,
+    accel: f64,
+    inverse_accel: f64,
+    tau: f64,
+}
+
+impl Motors {
+    /// How a wheel whose speed is `v0` moves over the next instants with the
+    /// command at `target` (both m/s): what a step needs, computed once.
+    #[inline]
+    pub fn ramp(&self, v0: f64, target: f64) -> Ramp {
+        if v0 == target {
+            return Ramp::Constant { target };
+        }
         match self.model {
-            MotorModel::Ideal => target * (t1 - t0),
-            _ => self.position(v0, target, t1) - self.position(v0, target, t0),
+            MotorModel::Ideal => Ramp::Constant { target },
+            MotorModel::TorqueLimited => {
+                let gap = target - v0;
+                // The time at which the command is reached.
+                Ramp::Linear { v0, target, accel: self.accel.copysign(gap), reach: gap.abs() * self.inverse_accel }
+            }
+            MotorModel::FirstOrder => Ramp::Exponential { target, gap: v0 - target, tau: self.tau },
+        }
+    }
+}
+
+/// A wheel's motion from a given instant under a constant command: its
+/// speed and travel `t` seconds later, in closed form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Ramp {
+    /// At the command at once (ideal motors).
+    Constant { target: f64 },
+    /// At constant acceleration `accel` (signed) until the command is
+    /// reached, `reach` seconds later (torque-limited motors).
+    Linear { v0: f64, target: f64, accel: f64, reach: f64 },
+    /// Exponentially towards the command, `gap` = v0 - target (first-order
+    /// lag of time constant `tau`).
+    Exponential { target: f64, gap: f64, tau: f64 },
+}
+
+impl Ramp {
+    /// The speed after `t` seconds, m/s.
+    #[inline]
+    pub fn speed(&self, t: f64) -> f64 {
+        match *self {
+            Ramp::Constant { target } => target,
+            Ramp::Linear { v0, target, accel, reach } => {
+                if t >= reach {
+                    target
+                } else {
+                    v0 + accel * t
+                }
+            }
+            Ramp::Exponential { target, gap, tau } => target + gap * (-t / tau).exp(),
         }
     }
 
-    /// Travel from 0 to `t`.
-    fn position(&self, v0: f64, target: f64, t: f64) -> f64 {
-        match self.model {
-            MotorModel::Ideal => target * t,
-            MotorModel::TorqueLimited => {
-                let a = self.max_acceleration();
-                let gap = target - v0;
-                // Time at which the command is reached.
-                let reach = gap.abs() / a;
+    /// The travel from 0 to `t` seconds, metres.
+    #[inline]
+    pub fn position(&self, t: f64) -> f64 {
+        match *self {
+            Ramp::Constant { target } => target * t,
+            Ramp::Linear { v0, target, accel, reach } => {
                 let ramp = t.min(reach);
-                let accel = a * gap.signum();
                 v0 * ramp + 0.5 * accel * ramp * ramp + target * (t - ramp)
             }
-            MotorModel::FirstOrder => {
-                let tau = self.time_constant;
-                target * t + (v0 - target) * tau * (1.0 - (-t / tau).exp())
-            }
+            Ramp::Exponential { target, gap, tau } => target * t + gap * tau * (1.0 - (-t / tau).exp()),
         }
     }
 }

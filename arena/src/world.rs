@@ -22,7 +22,7 @@ use crate::contacts::{self, Body};
 use crate::environment::Environment;
 use crate::geometry::{Shape, norm};
 use crate::grid::{RobotGrid, StaticGrid};
-use crate::motor::{MotorConfig, MotorModel};
+use crate::motor::{MotorConfig, MotorModel, Motors};
 use crate::noise::{NoiseConfig, SLIP_TRUNCATION};
 use crate::placement::{self, Cylinder};
 use crate::robot::{
@@ -177,15 +177,9 @@ struct RobotState {
     odometry: Odometry,
     /// Wheel travel measured during the last step.
     travel: [f64; 2],
-    /// Actual surface speed of each wheel, m/s, at the end of the last step
-    /// (the state of the motor dynamics), and at the start of this one.
+    /// Actual surface speed of each wheel, m/s, at the end of the last step:
+    /// the state of the motor dynamics.
     speed: [f64; 2],
-    start_speed: [f64; 2],
-    /// This step's target speeds, m/s, and noise factors: motor noise
-    /// (turned = actual travel x motor) and slip (ground = turned x slip).
-    target: [f64; 2],
-    motor: [f64; 2],
-    slip: [f64; 2],
     /// This step's distance each wheel turns (what the encoders see) and
     /// moves the robot over the ground (what the world sees), metres.
     turned: [f64; 2],
@@ -206,10 +200,6 @@ impl RobotState {
             odometry: Odometry::default(),
             travel: [0.0; 2],
             speed: [0.0; 2],
-            start_speed: [0.0; 2],
-            target: [0.0; 2],
-            motor: [1.0; 2],
-            slip: [1.0; 2],
             turned: [0.0; 2],
             ground: [0.0; 2],
             was_in_contact: false,
@@ -226,6 +216,8 @@ pub struct World {
     config: WorldConfig,
     seed: u64,
     substeps: usize,
+    /// The motor model, prepared.
+    motors: Motors,
     /// Largest push out of contact accepted in one sub-step, metres.
     max_push: f64,
     /// Bounding walls and fixtures (the first four are the walls when
@@ -246,6 +238,9 @@ pub struct World {
     readings: Vec<Option<SensorReading>>,
     rab: Option<Vec<Vec<RabObservation>>>,
     rig: Rig,
+    /// Each robot's ground travel (left, right) in each sub-step of the
+    /// current step, robot-major (motor models with dynamics).
+    substep_travel: Vec<[f64; 2]>,
     /// Reused buffers: candidate robots and shapes of a query.
     scratch: Vec<u32>,
     scratch_shapes: Vec<u32>,
@@ -277,6 +272,7 @@ impl World {
         let robot_cell = ir::reach() + BODY_RADIUS + BODY_OFFSET + 2.0 * (1.0 + MAX_PUSH_FACTOR) * body_motion;
         let mut world = World {
             substeps,
+            motors: config.motors.prepare(),
             max_push,
             fixed,
             kept,
@@ -291,6 +287,7 @@ impl World {
             readings: vec![None; n],
             rab: None,
             rig: Rig::new(),
+            substep_travel: vec![[0.0; 2]; n * substeps],
             scratch: Vec::new(),
             scratch_shapes: Vec::new(),
             config,
@@ -617,12 +614,16 @@ impl World {
         let n = self.config.robots;
         let dt = self.config.step_seconds;
         let noise = self.config.noise;
-        let motors = self.config.motors;
+        let motors = self.motors;
+        let ideal = self.config.motors.model == MotorModel::Ideal;
+        let substeps = self.substeps;
+        let h = dt / substeps as f64;
         self.robot_grid_valid = false;
         self.ensure_robot_grid();
         for i in 0..n {
             let truth = &mut self.truth.robots[i];
             let state = &mut self.robots[i];
+            let travel = &mut self.substep_travel[i * substeps..(i + 1) * substeps];
             truth.command = [0.0; 2];
             state.turned = [0.0; 2];
             state.ground = [0.0; 2];
@@ -630,58 +631,60 @@ impl World {
             truth.in_contact = false;
             if truth.status != RobotStatus::Active {
                 state.speed = [0.0; 2];
-                state.start_speed = [0.0; 2];
-                state.target = [0.0; 2];
                 truth.wheel_speeds = [0.0; 2];
+                travel.fill([0.0; 2]);
                 continue;
             }
             let (l, r) = commands.get(i).copied().unwrap_or((0.0, 0.0));
             truth.command = [clamp_command(l), clamp_command(r)];
             let rng = &mut state.wheel_rng;
+            let (mut motor, mut slip) = ([1.0; 2], [1.0; 2]);
             for w in 0..2 {
-                let motor = if noise.wheel_speed > 0.0 {
-                    1.0 + noise.wheel_speed * (2.0 * rng.random::<f64>() - 1.0)
-                } else {
-                    1.0
-                };
-                let slip = if noise.wheel_slip > 0.0 {
+                if noise.wheel_speed > 0.0 {
+                    motor[w] = 1.0 + noise.wheel_speed * (2.0 * rng.random::<f64>() - 1.0);
+                }
+                if noise.wheel_slip > 0.0 {
                     let z: f64 = rng.sample(StandardNormal);
-                    1.0 + noise.wheel_slip * z.clamp(-SLIP_TRUNCATION, SLIP_TRUNCATION)
-                } else {
-                    1.0
-                };
-                let target = truth.command[w] * MAX_WHEEL_SPEED;
-                let v0 = state.speed[w];
-                state.start_speed[w] = v0;
-                state.target[w] = target;
-                state.motor[w] = motor;
-                state.slip[w] = slip;
-                state.turned[w] = motors.distance(v0, target, 0.0, dt) * motor;
-                state.ground[w] = state.turned[w] * slip;
-                state.speed[w] = motors.speed_after(v0, target, dt);
+                    slip[w] = 1.0 + noise.wheel_slip * z.clamp(-SLIP_TRUNCATION, SLIP_TRUNCATION);
+                }
+            }
+            let target = [truth.command[0] * MAX_WHEEL_SPEED, truth.command[1] * MAX_WHEEL_SPEED];
+            if ideal {
+                // Constant speeds: the world before motor dynamics, bit for
+                // bit (equal shares of the step below).
+                for w in 0..2 {
+                    state.turned[w] = target[w] * dt * motor[w];
+                    state.speed[w] = target[w];
+                }
+            } else {
+                let ramps = [motors.ramp(state.speed[0], target[0]), motors.ramp(state.speed[1], target[1])];
+                let scale = [motor[0] * slip[0], motor[1] * slip[1]];
+                let mut before = [0.0; 2];
+                for k in 0..substeps {
+                    let t = if k + 1 == substeps { dt } else { (k + 1) as f64 * h };
+                    let at = [ramps[0].position(t), ramps[1].position(t)];
+                    travel[k] = [(at[0] - before[0]) * scale[0], (at[1] - before[1]) * scale[1]];
+                    before = at;
+                }
+                for w in 0..2 {
+                    state.turned[w] = before[w] * motor[w];
+                    state.speed[w] = ramps[w].speed(dt);
+                }
+            }
+            for w in 0..2 {
+                state.ground[w] = state.turned[w] * slip[w];
                 truth.wheel_speeds[w] = state.speed[w] / MAX_WHEEL_SPEED;
             }
         }
-        let fraction = 1.0 / self.substeps as f64;
-        let h = dt * fraction;
+        let fraction = 1.0 / substeps as f64;
         let mut near = std::mem::take(&mut self.scratch);
-        for k in 0..self.substeps {
+        for k in 0..substeps {
             for i in 0..n {
-                let state = &self.robots[i];
-                let g = state.ground;
-                if g == [0.0, 0.0] && state.start_speed == [0.0, 0.0] {
-                    continue;
-                }
-                let travel = if motors.model == MotorModel::Ideal {
-                    // Constant speeds: equal shares (bit for bit the world
-                    // before motor dynamics).
+                let travel = if ideal {
+                    let g = self.robots[i].ground;
                     [g[0] * fraction, g[1] * fraction]
                 } else {
-                    let (t0, t1) = (k as f64 * h, if k + 1 == self.substeps { dt } else { (k + 1) as f64 * h });
-                    let share = |w: usize| {
-                        motors.distance(state.start_speed[w], state.target[w], t0, t1) * state.motor[w] * state.slip[w]
-                    };
-                    [share(0), share(1)]
+                    self.substep_travel[i * substeps + k]
                 };
                 if travel != [0.0, 0.0] {
                     self.move_robot(i, travel, &mut near);

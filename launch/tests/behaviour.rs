@@ -1,0 +1,82 @@
+//! Learning works and what it learns is physical: table-5.2-like ann24 runs
+//! (in process) beat their initial swarm, and their best controllers,
+//! replayed as `swarm sim --weights` replays them, travel rather than
+//! vibrate (the exploit the motor dynamics and measured wheel speeds
+//! closed, issue "Wheels that cannot teleport").
+
+use agent::controllers::Controller;
+use arena::{World, WorldConfig};
+use launch::behaviour::{Behaviour, Tracks};
+use launch::engine::Quiet;
+use launch::experiment::Experiment;
+use launch::statistics::mann_whitney;
+use launch::{evaluate, simulate};
+
+const SEEDS: [u64; 6] = [1, 2, 3, 4, 5, 6];
+/// Evaluations of each candidate for its ground truth.
+const TRUTH_EVALUATIONS: u32 = 8;
+
+/// Table 5.2 (ann24, eq 4.1, 1 x 1 m, PSO pbest) with a smaller budget:
+/// 24 particles as in the thesis, 20 iterations instead of 30.
+fn experiment(robots: usize, seed: u64) -> Experiment {
+    let mut exp = Experiment::preset("table-5.2").unwrap();
+    exp.robots = robots;
+    exp.seed = seed;
+    exp.learning.optimizer.pso.iterations = Some(20);
+    exp.validate().unwrap();
+    exp
+}
+
+/// The best candidate's behaviour when every robot of a 1 x 1 m arena runs
+/// it for 60 s (what `swarm sim --arena square-1m --weights best.json`
+/// does).
+fn replay(exp: &Experiment, params: &[f64], seed: u64) -> Behaviour {
+    let config: WorldConfig = exp.arena.world_config(exp.robots).unwrap();
+    let step = config.step_seconds;
+    let mut world = World::new(config, seed).unwrap();
+    let mut controllers: Vec<Box<dyn Controller>> =
+        (0..exp.robots).map(|_| exp.learning.controller.build(params).unwrap()).collect();
+    let mut tracks = Tracks::default();
+    simulate::run(&mut world, &mut controllers, (60.0 / step) as u64, &mut [&mut tracks]);
+    tracks.behaviour(step)
+}
+
+fn learns_a_physical_behaviour(robots: usize) {
+    let (mut initial, mut last) = (Vec::new(), Vec::new());
+    let mut best: Option<(f64, Behaviour)> = None;
+    let mut travellers = 0;
+    for seed in SEEDS {
+        let exp = experiment(robots, seed);
+        let outcome = launch::run_in_process(&exp, &mut Quiet).unwrap();
+        let first = &outcome.history.first().unwrap().best.params;
+        let end = &outcome.history.last().unwrap().best.params;
+        let truth = |params: &[f64], salt| evaluate::evaluate(&exp, params, TRUTH_EVALUATIONS, salt, &mut Quiet).unwrap();
+        initial.push(truth(first, 0).mean());
+        let final_truth = truth(end, 1).mean();
+        last.push(final_truth);
+        let b = replay(&exp, end, seed);
+        eprintln!("{robots} robots, seed {seed}: initial {:.3} final {final_truth:.3}, {b:?}", initial.last().unwrap());
+        if b.travelling > 0.5 && b.sign_changes < 0.1 {
+            travellers += 1;
+        }
+        if best.is_none_or(|(f, _)| final_truth > f) {
+            best = Some((final_truth, b));
+        }
+    }
+    let test = mann_whitney(&last, &initial);
+    assert!(test.p_greater < 0.05, "{robots} robots: final {last:?} does not beat initial {initial:?}: {test:?}");
+    let (fitness, b) = best.unwrap();
+    assert!(b.travelling > 0.5, "the best controller ({fitness:.3}) travels in only {} of 1 s windows", b.travelling);
+    assert!(b.sign_changes < 0.1, "the best controller ({fitness:.3}) flips its commands on {} of steps", b.sign_changes);
+    assert!(travellers + 1 >= SEEDS.len(), "only {travellers} of {} learnt controllers travel", SEEDS.len());
+}
+
+#[test]
+fn one_robot_learns_to_travel() {
+    learns_a_physical_behaviour(1);
+}
+
+#[test]
+fn four_robots_learn_to_travel() {
+    learns_a_physical_behaviour(4);
+}
