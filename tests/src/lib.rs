@@ -1,20 +1,38 @@
-//! Helpers for tests that span crates and processes.
-//!
-//! * [`process`]: the `swarm` executable (built once per test binary with the
-//!   test's own profile) and child processes that can never hang a test:
-//!   every wait has a deadline and a child is killed when its handle drops.
-//! * [`runs`]: experiments written as TOML, `swarm run` in both modes, the
-//!   files a run leaves and how to compare two runs.
-//! * [`roles`]: the arena and agent processes started one by one with the
-//!   network options in the test's hands, and a watcher that listens to an
-//!   experiment's keys like the launcher does.
-//!
-//! Statistical claims about learning use `launch::statistics`' Mann-Whitney
-//! U test, so that they do not hang on one lucky number.
+//! Helpers of the tests that stay outside the packages they test: the crash
+//! safety test (its writer is this package's `crash_writer` binary) and the
+//! architecture's invariants, checked on the sources. The tests that run
+//! `swarm` processes live in the `launch` package, which owns the binary.
 
-pub mod process;
-pub mod roles;
-pub mod runs;
+use std::path::{Path, PathBuf};
 
-pub use process::{Proc, swarm, swarm_exe};
-pub use runs::{Mode, RunResult, TempDir, swarm_run};
+/// A fresh directory under the system's temporary directory. Removed when
+/// dropped, except while panicking: a failed test keeps its logs (the path
+/// is printed).
+pub struct TempDir {
+    path: PathBuf,
+}
+
+impl TempDir {
+    pub fn new(name: &str) -> TempDir {
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let path = std::env::temp_dir().join(format!("swarm-tests-{name}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&path).unwrap_or_else(|e| panic!("cannot create {}: {e}", path.display()));
+        TempDir { path }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept the files of the failed test in {}", self.path.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
+    }
+}
+
