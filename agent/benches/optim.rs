@@ -36,22 +36,12 @@ fn pieces(c: &mut Criterion) {
     let mut rng = rng_for(1, Stream::Evaluation, 0, 0);
     let candidates: Vec<(u32, Stats)> = (0..48)
         .map(|k| {
-            let samples: Vec<f64> = (0..rng.random_range(2..20))
-                .map(|_| rng.random::<f64>())
-                .collect();
+            let samples: Vec<f64> = (0..rng.random_range(2..20)).map(|_| rng.random::<f64>()).collect();
             (k, Stats::from_samples(&samples))
         })
         .collect();
-    c.bench_function("ocba_allocate_4_over_48", |b| {
-        b.iter(|| black_box(allocate(black_box(&candidates), 4)))
-    });
-    let f = NoisyFunction::new(
-        Function::Rosenbrock,
-        24,
-        5.12,
-        Noise::Gaussian { sigma: 0.1 },
-    )
-    .unwrap();
+    c.bench_function("ocba_allocate_4_over_48", |b| b.iter(|| black_box(allocate(black_box(&candidates), 4))));
+    let f = NoisyFunction::new(Function::Rosenbrock, 24, 5.12, Noise::Gaussian { sigma: 0.1 }).unwrap();
     let x: Vec<f64> = (0..24).map(|i| i as f64 * 0.1).collect();
     c.bench_function("noisy_rosenbrock_d24_sample", |b| {
         let mut i = 0;

@@ -42,29 +42,20 @@ pub fn sphere(x: &[f64]) -> f64 {
 /// it the function is unbounded below. We use the standard `(1 - x_i)^2` of De
 /// Jong's suite, which the thesis cites.
 pub fn rosenbrock(x: &[f64]) -> f64 {
-    x.windows(2)
-        .map(|w| (1.0 - w[0]).powi(2) + 100.0 * (w[1] - w[0] * w[0]).powi(2))
-        .sum()
+    x.windows(2).map(|w| (1.0 - w[0]).powi(2) + 100.0 * (w[1] - w[0] * w[0]).powi(2)).sum()
 }
 
 /// Equation 3.3, Rastrigin's function f3: `10 D + sum (x_i^2 - 10 cos(2 pi x_i))`.
 /// Many regularly spaced local minima.
 pub fn rastrigin(x: &[f64]) -> f64 {
-    10.0 * x.len() as f64
-        + x.iter()
-            .map(|v| v * v - 10.0 * (2.0 * PI * v).cos())
-            .sum::<f64>()
+    10.0 * x.len() as f64 + x.iter().map(|v| v * v - 10.0 * (2.0 * PI * v).cos()).sum::<f64>()
 }
 
 /// Equation 3.4, Griewank's function f4:
 /// `1 + sum x_i^2 / 4000 - prod cos(x_i / sqrt(i))`, i from 1.
 pub fn griewank(x: &[f64]) -> f64 {
     let sum: f64 = x.iter().map(|v| v * v).sum::<f64>() / 4000.0;
-    let prod: f64 = x
-        .iter()
-        .enumerate()
-        .map(|(i, v)| (v / ((i + 1) as f64).sqrt()).cos())
-        .product();
+    let prod: f64 = x.iter().enumerate().map(|(i, v)| (v / ((i + 1) as f64).sqrt()).cos()).product();
     1.0 + sum - prod
 }
 
@@ -84,12 +75,7 @@ pub enum Function {
 
 impl Function {
     /// Every function, in the thesis' order f1..f4.
-    pub const ALL: [Function; 4] = [
-        Function::Sphere,
-        Function::Rosenbrock,
-        Function::Rastrigin,
-        Function::Griewank,
-    ];
+    pub const ALL: [Function; 4] = [Function::Sphere, Function::Rosenbrock, Function::Rastrigin, Function::Griewank];
 
     /// The name used on command lines and in configuration files.
     pub fn name(self) -> &'static str {
@@ -135,12 +121,8 @@ impl Function {
         let x = half_width;
         match self {
             Function::Sphere => d * x * x,
-            Function::Rosenbrock => {
-                (d - 1.0).max(0.0) * ((1.0 + x).powi(2) + 100.0 * (x + x * x).powi(2))
-            }
-            Function::Rastrigin | Function::Griewank => {
-                coordinate_ascent_max(self, dim, half_width)
-            }
+            Function::Rosenbrock => (d - 1.0).max(0.0) * ((1.0 + x).powi(2) + 100.0 * (x + x * x).powi(2)),
+            Function::Rastrigin | Function::Griewank => coordinate_ascent_max(self, dim, half_width),
         }
     }
 }
@@ -159,11 +141,7 @@ pub enum BenchFnError {
     #[error("invalid noise '{text}': {reason}")]
     InvalidNoise { text: String, reason: String },
     #[error("dimension {dim} is too small for {function} (at least {min})")]
-    Dimension {
-        function: Function,
-        dim: usize,
-        min: usize,
-    },
+    Dimension { function: Function, dim: usize, min: usize },
     #[error("initial range {0} must be positive and finite")]
     InitialRange(f64),
 }
@@ -187,22 +165,12 @@ impl FromStr for Function {
 /// best value.
 fn coordinate_ascent_max(function: Function, dim: usize, half_width: f64) -> f64 {
     const GRID: usize = 2001;
-    let grid: Vec<f64> = (0..GRID)
-        .map(|k| -half_width + 2.0 * half_width * k as f64 / (GRID - 1) as f64)
-        .collect();
+    let grid: Vec<f64> = (0..GRID).map(|k| -half_width + 2.0 * half_width * k as f64 / (GRID - 1) as f64).collect();
     let step = 2.0 * half_width / (GRID - 1) as f64;
     if function == Function::Rastrigin {
         let g = |v: f64| 10.0 + v * v - 10.0 * (2.0 * PI * v).cos();
-        let best = grid
-            .iter()
-            .copied()
-            .max_by(|a, b| g(*a).total_cmp(&g(*b)))
-            .unwrap_or(0.0);
-        let v = golden_max(
-            g,
-            (best - step).max(-half_width),
-            (best + step).min(half_width),
-        );
+        let best = grid.iter().copied().max_by(|a, b| g(*a).total_cmp(&g(*b))).unwrap_or(0.0);
+        let v = golden_max(g, (best - step).max(-half_width), (best + step).min(half_width));
         return dim as f64 * g(v).max(g(best));
     }
     let ascend = |mut x: Vec<f64>| -> f64 {
@@ -226,11 +194,7 @@ fn coordinate_ascent_max(function: Function, dim: usize, half_width: f64) -> f64
             }
         }
     };
-    let mut starts = vec![
-        vec![0.0; dim],
-        vec![half_width; dim],
-        vec![-half_width; dim],
-    ];
+    let mut starts = vec![vec![0.0; dim], vec![half_width; dim], vec![-half_width; dim]];
     for i in 0..dim {
         let mut x = vec![0.0; dim];
         let mut best = (f64::MIN, 0.0);
@@ -303,10 +267,7 @@ impl FromStr for Noise {
     /// Reads `none`, `gauss:SIGMA` (sigma >= 0) or `bernoulli:P:A` (p in
     /// [0, 1], any finite amplitude).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = |reason: &str| BenchFnError::InvalidNoise {
-            text: s.to_string(),
-            reason: reason.to_string(),
-        };
+        let bad = |reason: &str| BenchFnError::InvalidNoise { text: s.to_string(), reason: reason.to_string() };
         let number = |field: &str, text: &str| -> Result<f64, BenchFnError> {
             match text.trim().parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
@@ -328,10 +289,7 @@ impl FromStr for Noise {
                 if !(0.0..=1.0).contains(&p) {
                     return Err(bad("p must be a probability in [0, 1]"));
                 }
-                Ok(Noise::Bernoulli {
-                    p,
-                    amplitude: number("amplitude", amplitude)?,
-                })
+                Ok(Noise::Bernoulli { p, amplitude: number("amplitude", amplitude)? })
             }
             ["gauss" | "gaussian", ..] => Err(bad("expected gauss:SIGMA")),
             ["bernoulli", ..] => Err(bad("expected bernoulli:P:A")),
@@ -358,51 +316,24 @@ pub struct NoisyFunction {
 
 impl NoisyFunction {
     /// A normalised noisy function (section 10.2).
-    pub fn new(
-        function: Function,
-        dim: usize,
-        initial_range: f64,
-        noise: Noise,
-    ) -> Result<Self, BenchFnError> {
+    pub fn new(function: Function, dim: usize, initial_range: f64, noise: Noise) -> Result<Self, BenchFnError> {
         if dim < function.min_dimension() {
-            return Err(BenchFnError::Dimension {
-                function,
-                dim,
-                min: function.min_dimension(),
-            });
+            return Err(BenchFnError::Dimension { function, dim, min: function.min_dimension() });
         }
         if !(initial_range.is_finite() && initial_range > 0.0) {
             return Err(BenchFnError::InitialRange(initial_range));
         }
         let max = function.max_on_box(dim, initial_range);
-        Ok(Self {
-            function,
-            dim,
-            initial_range,
-            noise,
-            normalize: true,
-            max,
-        })
+        Ok(Self { function, dim, initial_range, noise, normalize: true, max })
     }
 
     /// The raw function with the given noise, not normalised (values are
     /// clipped below at 0 only when noise is added).
     pub fn raw(function: Function, dim: usize, noise: Noise) -> Result<Self, BenchFnError> {
         if dim < function.min_dimension() {
-            return Err(BenchFnError::Dimension {
-                function,
-                dim,
-                min: function.min_dimension(),
-            });
+            return Err(BenchFnError::Dimension { function, dim, min: function.min_dimension() });
         }
-        Ok(Self {
-            function,
-            dim,
-            initial_range: 1.0,
-            noise,
-            normalize: false,
-            max: 1.0,
-        })
+        Ok(Self { function, dim, initial_range: 1.0, noise, normalize: false, max: 1.0 })
     }
 
     /// `max f` used to normalise (1 for raw functions).
@@ -425,10 +356,7 @@ impl NoisyFunction {
         let noisy = match self.noise {
             Noise::None => return clean,
             Noise::Gaussian { sigma } if sigma > 0.0 => {
-                clean
-                    + Normal::new(0.0, sigma)
-                        .expect("sigma is finite and non-negative")
-                        .sample(rng)
+                clean + Normal::new(0.0, sigma).expect("sigma is finite and non-negative").sample(rng)
             }
             Noise::Gaussian { .. } => clean,
             Noise::Bernoulli { p, amplitude } => {
@@ -439,11 +367,7 @@ impl NoisyFunction {
                 }
             }
         };
-        if self.normalize {
-            noisy.clamp(0.0, 1.0)
-        } else {
-            noisy.max(0.0)
-        }
+        if self.normalize { noisy.clamp(0.0, 1.0) } else { noisy.max(0.0) }
     }
 
     /// The maximisation objective the optimisers get: `-sample(x)`.
@@ -504,10 +428,7 @@ mod tests {
             let max = function.max_on_box(24, 5.12);
             for _ in 0..2000 {
                 let xs: Vec<f64> = (0..24).map(|_| rng.random_range(-5.12..=5.12)).collect();
-                assert!(
-                    function.value(&xs) <= max * (1.0 + 1e-9),
-                    "{function} at {xs:?} exceeds {max}"
-                );
+                assert!(function.value(&xs) <= max * (1.0 + 1e-9), "{function} at {xs:?} exceeds {max}");
             }
             // Corners and the origin, where f1, f2 and f4 peak or nearly do.
             for corner in [vec![5.12; 24], vec![-5.12; 24], vec![0.0; 24]] {
@@ -529,12 +450,9 @@ mod tests {
 
     #[test]
     fn gaussian_noise_has_its_sigma() {
-        let f =
-            NoisyFunction::new(Function::Sphere, 4, 5.12, Noise::Gaussian { sigma: 0.05 }).unwrap();
+        let f = NoisyFunction::new(Function::Sphere, 4, 5.12, Noise::Gaussian { sigma: 0.05 }).unwrap();
         let x = [2.0, -2.0, 2.0, -2.0]; // normalised value 16 / 104.8576 ~ 0.153, far from the clip bounds
-        let samples: Vec<f64> = (0..4000)
-            .map(|i| f.sample(&x, &mut rng_for(1, Stream::FunctionNoise, 0, i)))
-            .collect();
+        let samples: Vec<f64> = (0..4000).map(|i| f.sample(&x, &mut rng_for(1, Stream::FunctionNoise, 0, i))).collect();
         let stats = protocol::Stats::from_samples(&samples);
         assert!((stats.mean - f.noise_free(&x)).abs() < 0.005);
         assert!((stats.std_dev() - 0.05).abs() < 0.005);
@@ -542,41 +460,20 @@ mod tests {
 
     #[test]
     fn bernoulli_noise_hits_with_probability_p() {
-        let f = NoisyFunction::new(
-            Function::Sphere,
-            4,
-            5.12,
-            Noise::Bernoulli {
-                p: 0.1,
-                amplitude: 0.5,
-            },
-        )
-        .unwrap();
+        let f = NoisyFunction::new(Function::Sphere, 4, 5.12, Noise::Bernoulli { p: 0.1, amplitude: 0.5 }).unwrap();
         let x = [1.0; 4];
         let clean = f.noise_free(&x);
         let hits = (0..10_000)
-            .filter(|&i| {
-                (f.sample(&x, &mut rng_for(2, Stream::FunctionNoise, 0, i)) - clean - 0.5).abs()
-                    < 1e-12
-            })
+            .filter(|&i| (f.sample(&x, &mut rng_for(2, Stream::FunctionNoise, 0, i)) - clean - 0.5).abs() < 1e-12)
             .count();
         assert!((800..1200).contains(&hits), "{hits}");
-        let n = Noise::Bernoulli {
-            p: 0.01,
-            amplitude: 1.0,
-        };
+        let n = Noise::Bernoulli { p: 0.01, amplitude: 1.0 };
         assert!((n.std_dev() - (0.0099f64).sqrt()).abs() < 1e-12);
     }
 
     #[test]
     fn fitness_is_negated_sample() {
-        let f = NoisyFunction::new(
-            Function::Rosenbrock,
-            3,
-            5.12,
-            Noise::Gaussian { sigma: 0.1 },
-        )
-        .unwrap();
+        let f = NoisyFunction::new(Function::Rosenbrock, 3, 5.12, Noise::Gaussian { sigma: 0.1 }).unwrap();
         let x = [0.5, 0.1, -0.3];
         let a = f.fitness(&x, &mut rng_for(3, Stream::FunctionNoise, 1, 1));
         let b = f.sample(&x, &mut rng_for(3, Stream::FunctionNoise, 1, 1));
@@ -586,25 +483,9 @@ mod tests {
     #[test]
     fn parsing() {
         assert_eq!("none".parse::<Noise>().unwrap(), Noise::None);
-        assert_eq!(
-            "gauss:0.1".parse::<Noise>().unwrap(),
-            Noise::Gaussian { sigma: 0.1 }
-        );
-        assert_eq!(
-            "bernoulli:0.01:-1".parse::<Noise>().unwrap(),
-            Noise::Bernoulli {
-                p: 0.01,
-                amplitude: -1.0
-            }
-        );
-        for n in [
-            Noise::None,
-            Noise::Gaussian { sigma: 0.05 },
-            Noise::Bernoulli {
-                p: 0.01,
-                amplitude: 0.5,
-            },
-        ] {
+        assert_eq!("gauss:0.1".parse::<Noise>().unwrap(), Noise::Gaussian { sigma: 0.1 });
+        assert_eq!("bernoulli:0.01:-1".parse::<Noise>().unwrap(), Noise::Bernoulli { p: 0.01, amplitude: -1.0 });
+        for n in [Noise::None, Noise::Gaussian { sigma: 0.05 }, Noise::Bernoulli { p: 0.01, amplitude: 0.5 }] {
             assert_eq!(n.to_string().parse::<Noise>().unwrap(), n);
         }
         assert_eq!(
@@ -615,27 +496,9 @@ mod tests {
             "gauss:-1".parse::<Noise>().unwrap_err().to_string(),
             "invalid noise 'gauss:-1': sigma must not be negative"
         );
-        assert!(
-            "bernoulli:2:1"
-                .parse::<Noise>()
-                .unwrap_err()
-                .to_string()
-                .contains("p must be a probability")
-        );
-        assert!(
-            "bernoulli:0.1"
-                .parse::<Noise>()
-                .unwrap_err()
-                .to_string()
-                .contains("expected bernoulli:P:A")
-        );
-        assert!(
-            "pink"
-                .parse::<Noise>()
-                .unwrap_err()
-                .to_string()
-                .contains("expected none, gauss:SIGMA")
-        );
+        assert!("bernoulli:2:1".parse::<Noise>().unwrap_err().to_string().contains("p must be a probability"));
+        assert!("bernoulli:0.1".parse::<Noise>().unwrap_err().to_string().contains("expected bernoulli:P:A"));
+        assert!("pink".parse::<Noise>().unwrap_err().to_string().contains("expected none, gauss:SIGMA"));
         assert_eq!("Sphere".parse::<Function>().unwrap(), Function::Sphere);
         assert_eq!(
             "foo".parse::<Function>().unwrap_err().to_string(),

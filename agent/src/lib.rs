@@ -3,9 +3,9 @@
 //! parameters. Sans-IO: no sockets, no clocks, randomness only from seeded
 //! generators passed in.
 
-pub mod controllers;
-pub mod optim;
 pub mod benchfn;
-pub mod session;
+pub mod controllers;
 pub mod node;
+pub mod optim;
+pub mod session;
 pub mod store;

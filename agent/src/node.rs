@@ -130,7 +130,13 @@ async fn wait_for_arena(bus: &Bus, give_up: Duration, who: &str) -> Result<(), N
         match watch.next(left).await? {
             Some(Liveliness::Alive(_)) => return Ok(()),
             Some(Liveliness::Gone(_)) => {}
-            None => return Err(NodeError::GaveUp { robot: who.to_string(), what: "arena", ms: give_up.as_millis() as u64 }),
+            None => {
+                return Err(NodeError::GaveUp {
+                    robot: who.to_string(),
+                    what: "arena",
+                    ms: give_up.as_millis() as u64,
+                });
+            }
         }
     }
 }
@@ -460,10 +466,8 @@ async fn run_agent(
         subs.push(bus.subscribe(keys.report(n)).await?);
         subscribed.insert(n);
     }
-    let watches = vec![
-        bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?,
-        bus.watch(keys.alive_arena()).await?,
-    ];
+    let watches =
+        vec![bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?, bus.watch(keys.alive_arena()).await?];
     let mut inbox = Inbox::new(subs, watches);
     let ready_pub = bus.publisher(keys.ready(robot), Qos::Round).await?;
     let report_pub = bus.publisher(keys.report(robot), Qos::Round).await?;
@@ -622,8 +626,7 @@ async fn run_coordinator(
 
     // Every robot's agent must be there (and subscribed) before the first
     // assignment, or it would miss it.
-    let all =
-        wait_for(&mut inbox, &keys, &mut heard, &patience, "agents", |h| h.alive.len() >= robots).await?;
+    let all = wait_for(&mut inbox, &keys, &mut heard, &patience, "agents", |h| h.alive.len() >= robots).await?;
     if !all {
         let ending = heard.ending.unwrap_or(Ending::RunEnd);
         history_pub.send(&Message::History(coordinator.final_history())).await?;

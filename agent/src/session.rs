@@ -20,7 +20,7 @@
 
 use std::collections::BTreeMap;
 
-use fitness::{LocalMetric, MetricConfig, MetricKind, MetricError, Scope};
+use fitness::{LocalMetric, MetricConfig, MetricError, MetricKind, Scope};
 use protocol::{
     AgentHistory, Assignment, AssignmentEntry, CandidateId, ChangeKind, Evaluation, FillerRecord, NeighbourUpdate,
     Progress, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
@@ -29,8 +29,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::controllers::{Controller, ControllerError, ControllerKind};
 use crate::optim::{
-    Algorithm, Belief, CheckpointError, ConfigError, DeliverError, FaultError, Group, IterationRecord,
-    OptimizerConfig, Request, TellError,
+    Algorithm, Belief, CheckpointError, ConfigError, DeliverError, FaultError, Group, IterationRecord, OptimizerConfig,
+    Request, TellError,
 };
 
 /// Who the robots of a run are learning for.
@@ -179,7 +179,13 @@ impl Stepper {
         if let Some(m) = self.metric.as_mut() {
             m.observe(reading, speeds.left, speeds.right);
         }
-        WheelCommand { robot: self.robot, round: reading.round, step: reading.step, left: speeds.left, right: speeds.right }
+        WheelCommand {
+            robot: self.robot,
+            round: reading.round,
+            step: reading.step,
+            left: speeds.left,
+            right: speeds.right,
+        }
     }
 }
 
@@ -228,11 +234,8 @@ impl AgentSession {
             return Err(SessionError::UnknownRobot { robot, robots });
         }
         let optimizer = config.optimizer();
-        let group = if config.needs_coordinator() {
-            None
-        } else {
-            Some(Group::new(&optimizer, seed, robot as usize, robots)?)
-        };
+        let group =
+            if config.needs_coordinator() { None } else { Some(Group::new(&optimizer, seed, robot as usize, robots)?) };
         let metric = match config.metric.scope() {
             Scope::Local => Some(config.metric.build_local(&config.metric_config)?),
             Scope::Global => None,
@@ -355,12 +358,8 @@ impl AgentSession {
                     if !self.in_swarm && change.at >= group.iterations() {
                         self.late_for_good = true;
                     } else if !self.in_swarm {
-                        let absent: Vec<u32> = start
-                            .retired
-                            .iter()
-                            .filter(|&&r| r != robot)
-                            .flat_map(|&r| self.particles_of(r))
-                            .collect();
+                        let absent: Vec<u32> =
+                            start.retired.iter().filter(|&&r| r != robot).flat_map(|&r| self.particles_of(r)).collect();
                         self.group.as_mut().expect("checked").fast_forward(change.at, &absent).map_err(fault)?;
                     }
                     self.in_swarm = true;
@@ -724,7 +723,8 @@ impl Coordinator {
             Some(b) => (b.id, b.params.clone()),
             None => (CandidateId { particle: u32::MAX, serial: 0 }, vec![0.0; dimension]),
         };
-        let dimension = requests.first().map(|r| r.params.len()).unwrap_or_else(|| best.as_ref().map_or(0, |b| b.params.len()));
+        let dimension =
+            requests.first().map(|r| r.params.len()).unwrap_or_else(|| best.as_ref().map_or(0, |b| b.params.len()));
         let mut entries = Vec::with_capacity(robots.len());
         for (i, &robot) in robots.iter().enumerate() {
             let request = match self.team {
@@ -752,9 +752,12 @@ impl Coordinator {
                     return Ok(());
                 };
                 let fitness = match self.metric_scope {
-                    Scope::Global => end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round: end.round })?,
+                    Scope::Global => {
+                        end.global_fitness.ok_or(SessionError::MissingGlobalFitness { round: end.round })?
+                    }
                     Scope::Local => {
-                        let values: Vec<f64> = by_robot.iter().filter_map(|r| r.evaluation.map(|e| e.fitness)).collect();
+                        let values: Vec<f64> =
+                            by_robot.iter().filter_map(|r| r.evaluation.map(|e| e.fitness)).collect();
                         if values.is_empty() {
                             return Ok(()); // nobody survived to measure it: ask again
                         }

@@ -7,15 +7,15 @@ mod common;
 
 use agent::optim::checkpoint::{FORMAT_VERSION, HEADER_LEN, fnv1a64};
 use agent::optim::{
-    AlgorithmKind, CheckpointError, DeliveryOrder, Executor, Group, IterationRecord,
-    Objective, OptimizerConfig, Stop, build_groups, merge_histories,
+    AlgorithmKind, CheckpointError, DeliveryOrder, Executor, Group, IterationRecord, Objective, OptimizerConfig, Stop,
+    build_groups, merge_histories,
 };
 use std::sync::OnceLock;
 
 use proptest::prelude::*;
 use protocol::{NeighbourUpdate, SimRng};
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 
 const SEED: u64 = 5;
 const ITERATIONS: u32 = 8;
@@ -47,12 +47,7 @@ struct Ended {
 /// order runs a random part of the pending work and mail at every step, so
 /// checkpoints catch particles with some requests answered and updates held
 /// for later phases.
-fn drive(
-    kind: AlgorithmKind,
-    robots: usize,
-    order: DeliveryOrder,
-    crashes: Option<Crashes>,
-) -> Ended {
+fn drive(kind: AlgorithmKind, robots: usize, order: DeliveryOrder, crashes: Option<Crashes>) -> Ended {
     let config = config(kind);
     let mut groups = build_groups(&config, SEED, robots).unwrap();
     let robots = groups.len();
@@ -70,23 +65,16 @@ fn drive(
         assert!(step < 100_000, "{kind}: the run does not end");
         for g in groups.iter_mut() {
             for out in g.outbox() {
-                let mut targets: Vec<usize> =
-                    out.to.iter().map(|&p| Group::owner(p, robots)).collect();
+                let mut targets: Vec<usize> = out.to.iter().map(|&p| Group::owner(p, robots)).collect();
                 targets.sort_unstable();
                 targets.dedup();
                 mail.extend(targets.into_iter().map(|t| (t, out.update.clone())));
             }
         }
-        let mut work: Vec<(usize, agent::optim::Request)> = groups
-            .iter()
-            .enumerate()
-            .flat_map(|(i, g)| g.requests().into_iter().map(move |r| (i, r)))
-            .collect();
+        let mut work: Vec<(usize, agent::optim::Request)> =
+            groups.iter().enumerate().flat_map(|(i, g)| g.requests().into_iter().map(move |r| (i, r))).collect();
         if work.is_empty() && mail.is_empty() {
-            assert!(
-                groups.iter().all(Group::done),
-                "{kind}: stalled at step {step}"
-            );
+            assert!(groups.iter().all(Group::done), "{kind}: stalled at step {step}");
             break;
         }
         let deliver_now = match shuffle.as_mut() {
@@ -108,10 +96,7 @@ fn drive(
         // mail in flight.
         let Some(c) = crashes else { continue };
         if step % c.period == c.period - 1 {
-            saved = groups
-                .iter()
-                .map(|g| Some((g.checkpoint(), Vec::new())))
-                .collect();
+            saved = groups.iter().map(|g| Some((g.checkpoint(), Vec::new()))).collect();
         }
         if step % c.period == (c.period - 1 + c.lost) % c.period && step >= c.period - 1 + c.lost {
             for (g, slot) in groups.iter_mut().zip(&saved) {
@@ -125,17 +110,9 @@ fn drive(
             saved = vec![None; robots];
         }
     }
-    let histories: Vec<&[IterationRecord]> = groups
-        .iter()
-        .zip(&populated)
-        .filter(|(_, p)| **p)
-        .map(|(g, _)| g.history())
-        .collect();
-    Ended {
-        history: merge_histories(&histories),
-        finals: groups.iter().map(Group::checkpoint).collect(),
-        restores,
-    }
+    let histories: Vec<&[IterationRecord]> =
+        groups.iter().zip(&populated).filter(|(_, p)| **p).map(|(g, _)| g.history()).collect();
+    Ended { history: merge_histories(&histories), finals: groups.iter().map(Group::checkpoint).collect(), restores }
 }
 
 /// The records as bits, so that 0.0 and -0.0 (or two NaNs) are not taken
@@ -168,24 +145,13 @@ fn restored_groups_continue_bit_identically() {
                 .stop(Stop::Iterations(ITERATIONS))
                 .run(&mut common::noisy_sphere(5, 0.1), |_| {})
                 .unwrap();
-            assert_eq!(
-                bits(&reference.history),
-                bits(&executor.history),
-                "{kind}, {robots} robots"
-            );
+            assert_eq!(bits(&reference.history), bits(&executor.history), "{kind}, {robots} robots");
             assert_eq!(reference.history.len(), ITERATIONS as usize);
             for order in [DeliveryOrder::Canonical, DeliveryOrder::Shuffled(21)] {
-                for crashes in [
-                    Crashes { period: 3, lost: 0 },
-                    Crashes { period: 4, lost: 2 },
-                ] {
+                for crashes in [Crashes { period: 3, lost: 0 }, Crashes { period: 4, lost: 2 }] {
                     let what = format!("{kind}, {robots} robots, {order:?}, {crashes:?}");
                     let crashed = drive(kind, robots, order, Some(crashes));
-                    assert!(
-                        crashed.restores >= 2,
-                        "{what}: only {} restores",
-                        crashed.restores
-                    );
+                    assert!(crashed.restores >= 2, "{what}: only {} restores", crashed.restores);
                     assert_eq!(bits(&crashed.history), bits(&reference.history), "{what}");
                     // Not only the history: every byte of the final state.
                     assert_eq!(crashed.finals, reference.finals, "{what}");
@@ -259,10 +225,7 @@ fn restore_for_refuses_the_checkpoint_of_another_run() {
     let bytes = Group::new(&c, SEED, 1, 4).unwrap().checkpoint();
     assert!(Group::restore_for(&bytes, &c, SEED, 1, 4).is_ok());
     let err = |r: Result<Group, CheckpointError>| r.unwrap_err().to_string();
-    assert_eq!(
-        err(Group::restore_for(&bytes, &c, SEED, 2, 4)),
-        "checkpoint is of robot 1 of 4, expected robot 2 of 4"
-    );
+    assert_eq!(err(Group::restore_for(&bytes, &c, SEED, 2, 4)), "checkpoint is of robot 1 of 4, expected robot 2 of 4");
     assert_eq!(
         err(Group::restore_for(&bytes, &c, SEED + 1, 1, 4)),
         format!("checkpoint is of seed {SEED}, expected seed {}", SEED + 1)
@@ -289,16 +252,10 @@ fn reseal(mut bytes: Vec<u8>) -> Vec<u8> {
 fn errors_say_what_is_wrong() {
     let good = mid_run(AlgorithmKind::Pbest, 2, 3)[0].checkpoint();
     let err = |b: &[u8]| Group::restore(b).unwrap_err().to_string();
-    assert_eq!(
-        err(&good[..5]),
-        "checkpoint of 5 bytes is shorter than its 22 byte header"
-    );
+    assert_eq!(err(&good[..5]), "checkpoint of 5 bytes is shorter than its 22 byte header");
     let mut b = good.clone();
     b[0] = b'X';
-    assert_eq!(
-        err(&b),
-        "checkpoint starts with [88, 87, 67, 75], not the magic \"SWCK\""
-    );
+    assert_eq!(err(&b), "checkpoint starts with [88, 87, 67, 75], not the magic \"SWCK\"");
     let mut b = good.clone();
     b[4..6].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
     assert_eq!(
@@ -311,37 +268,21 @@ fn errors_say_what_is_wrong() {
     let body = good.len() - HEADER_LEN;
     assert_eq!(
         err(&good[..good.len() - 1]),
-        format!(
-            "checkpoint body is {} bytes, its header says {body} (torn or padded write)",
-            body - 1
-        )
+        format!("checkpoint body is {} bytes, its header says {body} (torn or padded write)", body - 1)
     );
     let mut b = good.clone();
     *b.last_mut().unwrap() ^= 1;
-    assert!(
-        err(&b).starts_with("checkpoint body hash 0x"),
-        "{}",
-        err(&b)
-    );
+    assert!(err(&b).starts_with("checkpoint body hash 0x"), "{}", err(&b));
     assert!(err(&b).ends_with("(corrupted)"), "{}", err(&b));
     let mut b = good.clone();
     b.push(0);
-    assert_eq!(
-        err(&reseal(b)),
-        "checkpoint body has 1 trailing bytes after the group"
-    );
-    assert!(
-        err(&reseal(good[..good.len() - 4].to_vec()))
-            .starts_with("checkpoint body does not decode: ")
-    );
+    assert_eq!(err(&reseal(b)), "checkpoint body has 1 trailing bytes after the group");
+    assert!(err(&reseal(good[..good.len() - 4].to_vec())).starts_with("checkpoint body does not decode: "));
     // A body that decodes but whose state is impossible: the robot index
     // (first field, one varint byte) beyond the number of robots.
     let mut b = good.clone();
     b[HEADER_LEN] = 9;
-    assert_eq!(
-        err(&reseal(b)),
-        "checkpoint holds an inconsistent state: robot 9 of 2 robots"
-    );
+    assert_eq!(err(&reseal(b)), "checkpoint holds an inconsistent state: robot 9 of 2 robots");
 }
 
 /// Checkpoints to damage: mid-run groups of every algorithm.

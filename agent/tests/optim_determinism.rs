@@ -4,21 +4,13 @@
 
 mod common;
 
-use agent::optim::{
-    AlgorithmKind, DeliveryOrder, Executor, OptimizerConfig, Outcome, Stop,
-};
+use agent::optim::{AlgorithmKind, DeliveryOrder, Executor, OptimizerConfig, Outcome, Stop};
 
 fn config(kind: AlgorithmKind, neighbourhood: usize) -> OptimizerConfig {
     common::small_config(kind, 12, neighbourhood, None)
 }
 
-fn run(
-    kind: AlgorithmKind,
-    neighbourhood: usize,
-    seed: u64,
-    groups: usize,
-    order: DeliveryOrder,
-) -> Outcome {
+fn run(kind: AlgorithmKind, neighbourhood: usize, seed: u64, groups: usize, order: DeliveryOrder) -> Outcome {
     let f = common::noisy_sphere(5, 0.1);
     Executor::new(config(kind, neighbourhood), seed)
         .groups(groups)
@@ -66,9 +58,7 @@ fn history_records_evaluations_and_beliefs() {
         let c = config(kind, 3);
         let out = run(kind, 3, 5, 2, DeliveryOrder::Canonical);
         let per_iteration: Vec<u64> = out.history.iter().map(|r| r.evaluations).collect();
-        let expected: Vec<u64> = (1..=15)
-            .map(|n| agent::optim::budget::evaluations(&c, n))
-            .collect();
+        let expected: Vec<u64> = (1..=15).map(|n| agent::optim::budget::evaluations(&c, n)).collect();
         assert_eq!(per_iteration, expected, "{kind}");
         assert_eq!(out.evaluations, *expected.last().unwrap());
         for (t, r) in out.history.iter().enumerate() {

@@ -17,8 +17,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use agent::optim::budget::evaluations;
 use agent::optim::pso::Motion;
 use agent::optim::{
-    Algorithm, AlgorithmKind, Belief, DeliveryOrder, FaultError, Group, IterationRecord, Objective,
-    OptimizerConfig, Request, Ring, build_groups, merge_with_retired,
+    Algorithm, AlgorithmKind, Belief, DeliveryOrder, FaultError, Group, IterationRecord, Objective, OptimizerConfig,
+    Request, Ring, build_groups, merge_with_retired,
 };
 use protocol::{NeighbourUpdate, SimRng};
 use rand::{Rng, SeedableRng};
@@ -40,12 +40,7 @@ const BACK: u32 = 10;
 const STEP_BOUND: usize = 5_000;
 
 /// Every algorithm with a ring to repair.
-const KINDS: [AlgorithmKind; 4] = [
-    AlgorithmKind::Std,
-    AlgorithmKind::Rep,
-    AlgorithmKind::Pbest,
-    AlgorithmKind::OcbaD,
-];
+const KINDS: [AlgorithmKind; 4] = [AlgorithmKind::Std, AlgorithmKind::Rep, AlgorithmKind::Pbest, AlgorithmKind::OcbaD];
 
 fn config(kind: AlgorithmKind, neighbourhood: usize) -> OptimizerConfig {
     common::small_config(kind, POPULATION as usize, neighbourhood, Some(ITERATIONS))
@@ -63,11 +58,7 @@ fn per_particle(config: &OptimizerConfig, iterations: u32) -> u64 {
 fn kill_point(config: &OptimizerConfig) -> u64 {
     let extra = match config.algorithm {
         Algorithm::Rep { .. } | Algorithm::Pbest => 1,
-        Algorithm::OcbaD {
-            initial_samples,
-            delta,
-            ..
-        } => (initial_samples + delta) as u64,
+        Algorithm::OcbaD { initial_samples, delta, .. } => (initial_samples + delta) as u64,
         _ => 0,
     };
     per_particle(config, DEATH) + extra
@@ -162,10 +153,7 @@ fn drive(f: Faults) -> Ended {
     let mut groups = build_groups(&config, SEED, f.robots).unwrap();
     let robots = groups.len();
     // A robot all of whose particles are lost dies with them.
-    let dying: Vec<bool> = groups
-        .iter()
-        .map(|g| g.particles().iter().all(|p| lost_set.contains(p)))
-        .collect();
+    let dying: Vec<bool> = groups.iter().map(|g| g.particles().iter().all(|p| lost_set.contains(p))).collect();
     assert!(f.back.is_none() || (robots == 4 && dying[1]));
     let mut dead = vec![false; robots];
     let kill = kill_point(&config);
@@ -199,8 +187,7 @@ fn drive(f: Faults) -> Ended {
                 continue;
             }
             for out in g.outbox() {
-                let mut targets: Vec<usize> =
-                    out.to.iter().map(|&p| Group::owner(p, robots)).collect();
+                let mut targets: Vec<usize> = out.to.iter().map(|&p| Group::owner(p, robots)).collect();
                 targets.sort_unstable();
                 targets.dedup();
                 mail.extend(targets.into_iter().map(|t| (t, out.update.clone(), false)));
@@ -210,9 +197,7 @@ fn drive(f: Faults) -> Ended {
         // particles have just started iteration CHECKPOINT.
         if f.back == Some(Back::Checkpoint) && checkpoint.is_none() {
             let g = &groups[1];
-            if g.history().len() == CHECKPOINT as usize
-                && g.particles().iter().all(|&p| told_of(&told, p) == hold)
-            {
+            if g.history().len() == CHECKPOINT as usize && g.particles().iter().all(|&p| told_of(&told, p) == hold) {
                 let pbests = g.particles().iter().map(|&p| g.personal_best(p)).collect();
                 checkpoint = Some((g.checkpoint(), pbests));
             }
@@ -224,10 +209,7 @@ fn drive(f: Faults) -> Ended {
         // timing).
         let at_kill_point = lost.iter().all(|&p| {
             told_of(&told, p) == kill
-                && groups[Group::owner(p, robots)]
-                    .requests()
-                    .iter()
-                    .any(|r| r.key.particle == p && r.key.index >= kill)
+                && groups[Group::owner(p, robots)].requests().iter().any(|r| r.key.particle == p && r.key.index >= kill)
         });
         if !retired && at_kill_point {
             if f.half_delivered && countdown.is_none() {
@@ -260,22 +242,11 @@ fn drive(f: Faults) -> Ended {
             && retired
             && !back
         {
-            let frontier = groups
-                .iter()
-                .zip(&dead)
-                .filter(|(_, d)| !**d)
-                .map(|(g, _)| g.frontier())
-                .max()
-                .unwrap();
+            let frontier = groups.iter().zip(&dead).filter(|(_, d)| !**d).map(|(g, _)| g.frontier()).max().unwrap();
             if frontier + 1 >= f.back_at {
-                assert!(
-                    frontier <= f.back_at,
-                    "{f:?}: the swarm is already at {frontier}"
-                );
+                assert!(frontier <= f.back_at, "{f:?}: the swarm is already at {frontier}");
                 let mut g = match how {
-                    Back::Checkpoint => {
-                        Group::restore(&checkpoint.as_ref().expect("written").0).unwrap()
-                    }
+                    Back::Checkpoint => Group::restore(&checkpoint.as_ref().expect("written").0).unwrap(),
                     Back::Fresh => Group::new(&config, SEED, 1, robots).unwrap(),
                 };
                 g.fast_forward(f.back_at, &[]).unwrap();
@@ -297,8 +268,7 @@ fn drive(f: Faults) -> Ended {
             .flat_map(|(i, g)| g.requests().into_iter().map(move |r| (i, r)))
             .filter(|(_, r)| {
                 let p = r.key.particle;
-                !(lost_set.contains(&p)
-                    && ((!back && r.key.index >= kill) || (holding && r.key.index >= hold)))
+                !(lost_set.contains(&p) && ((!back && r.key.index >= kill) || (holding && r.key.index >= hold)))
             })
             .collect();
         if work.is_empty() && mail.is_empty() {
@@ -363,19 +333,12 @@ fn drive(f: Faults) -> Ended {
                 if let Some(step) = g.step(p) {
                     let now = g.neighbours(p).unwrap();
                     if step.0 >= CLOSE && (!back || step.0 < f.back_at) {
-                        assert_eq!(
-                            now,
-                            ring.neighbours_among(p, &survivors),
-                            "{f:?}: particle {p} at {step:?}"
-                        );
+                        assert_eq!(now, ring.neighbours_among(p, &survivors), "{f:?}: particle {p} at {step:?}");
                         assert!(!now.is_empty());
                         ring_checks += 1;
                     } else if step.0 < CLOSE && (!back || step.0 < f.back_at) {
                         let old = ring.neighbours(p);
-                        assert!(
-                            now.iter().all(|q| old.contains(q)),
-                            "{f:?}: particle {p} waits for {now:?}"
-                        );
+                        assert!(now.iter().all(|q| old.contains(q)), "{f:?}: particle {p} waits for {now:?}");
                     }
                 }
                 // The legacy: what a lost neighbour last shared stays.
@@ -384,16 +347,10 @@ fn drive(f: Faults) -> Ended {
                 for b in &legacy {
                     let l = b.id.particle;
                     assert!(lost_set.contains(&l));
-                    assert!(
-                        !b.beats(nbest.as_ref().unwrap()),
-                        "{f:?}: particle {p} lost the legacy of {l}"
-                    );
+                    assert!(!b.beats(nbest.as_ref().unwrap()), "{f:?}: particle {p} lost the legacy of {l}");
                     if let Some(u) = last_from_lost.get(&(p, l)) {
                         let own: Vec<_> = u.entries.iter().filter(|e| e.id.particle == l).collect();
-                        assert!(
-                            own.iter().any(|e| e.id == b.id && e.params == b.params),
-                            "{f:?}: {p}'s legacy of {l}"
-                        );
+                        assert!(own.iter().any(|e| e.id == b.id && e.params == b.params), "{f:?}: {p}'s legacy of {l}");
                         if f.kind != AlgorithmKind::OcbaD {
                             assert_eq!(own.len(), 1);
                             assert_eq!(own[0].stats, b.stats, "{f:?}: {p}'s legacy of {l}");
@@ -414,16 +371,9 @@ fn drive(f: Faults) -> Ended {
                     debug_assert_eq!(*q, p);
                     let nbest = nbest.as_ref().unwrap();
                     if f.kind == AlgorithmKind::OcbaD {
-                        assert!(
-                            legacy
-                                .iter()
-                                .any(|b| b.id == floor.id && b.params == floor.params)
-                        );
+                        assert!(legacy.iter().any(|b| b.id == floor.id && b.params == floor.params));
                     } else {
-                        assert!(
-                            !floor.beats(nbest),
-                            "{f:?}: particle {p}'s neighbourhood best got worse"
-                        );
+                        assert!(!floor.beats(nbest), "{f:?}: particle {p}'s neighbourhood best got worse");
                     }
                 }
             }
@@ -433,18 +383,10 @@ fn drive(f: Faults) -> Ended {
             }
         }
     }
-    let live: Vec<&[IterationRecord]> = groups
-        .iter()
-        .zip(&dead)
-        .filter(|(_, d)| !**d)
-        .map(|(g, _)| g.history())
-        .collect();
-    let retired_histories: Vec<&[IterationRecord]> = groups
-        .iter()
-        .zip(&dead)
-        .filter(|(_, d)| **d)
-        .map(|(g, _)| g.history())
-        .collect();
+    let live: Vec<&[IterationRecord]> =
+        groups.iter().zip(&dead).filter(|(_, d)| !**d).map(|(g, _)| g.history()).collect();
+    let retired_histories: Vec<&[IterationRecord]> =
+        groups.iter().zip(&dead).filter(|(_, d)| **d).map(|(g, _)| g.history()).collect();
     let history = merge_with_retired(&live, &retired_histories);
     let comeback = match (f.back, checkpoint) {
         (Some(Back::Checkpoint), Some((bytes, pbest_then))) => {
@@ -459,13 +401,7 @@ fn drive(f: Faults) -> Ended {
         }
         _ => None,
     };
-    Ended {
-        history,
-        steps,
-        ring_checks,
-        legacy_best,
-        comeback,
-    }
+    Ended { history, steps, ring_checks, legacy_best, comeback }
 }
 
 /// A record as bits: iteration, evaluations, parameters, count, mean, m2,
@@ -497,29 +433,18 @@ fn check_complete(f: &Faults, out: &Ended) {
     assert!(out.steps < STEP_BOUND, "{f:?}");
     for (t, r) in out.history.iter().enumerate() {
         assert_eq!(r.iteration as usize, t);
-        assert!(
-            r.best.stats.count >= 1,
-            "{f:?}: a placeholder won iteration {t}"
-        );
+        assert!(r.best.stats.count >= 1, "{f:?}: a placeholder won iteration {t}");
         assert!(!r.skipped);
     }
     // Evaluations never decrease (the lost particles' count stays).
-    assert!(
-        out.history
-            .windows(2)
-            .all(|w| w[0].evaluations <= w[1].evaluations),
-        "{f:?}"
-    );
+    assert!(out.history.windows(2).all(|w| w[0].evaluations <= w[1].evaluations), "{f:?}");
 }
 
 #[test]
 fn survivors_finish_on_a_closed_ring_with_the_same_history_for_any_split_order_and_timing() {
     for kind in KINDS {
         for neighbourhood in [3, 5] {
-            let base = Faults {
-                neighbourhood,
-                ..Faults::new(kind, 4)
-            };
+            let base = Faults { neighbourhood, ..Faults::new(kind, 4) };
             let reference = drive(base);
             check_complete(&base, &reference);
             assert!(reference.ring_checks > 0, "{base:?}");
@@ -540,12 +465,7 @@ fn survivors_finish_on_a_closed_ring_with_the_same_history_for_any_split_order_a
                     (DeliveryOrder::Shuffled(31), 0),
                     (DeliveryOrder::Shuffled(32), 3),
                 ] {
-                    let f = Faults {
-                        robots,
-                        order,
-                        delay,
-                        ..base
-                    };
+                    let f = Faults { robots, order, delay, ..base };
                     let other = drive(f);
                     assert_eq!(bits(&other.history), bits(&reference.history), "{f:?}");
                 }
@@ -564,19 +484,12 @@ fn a_lost_neighbours_candidate_stays_in_the_neighbourhood_best() {
     for kind in KINDS {
         for neighbourhood in [3, 5] {
             for order in [DeliveryOrder::Canonical, DeliveryOrder::Shuffled(5)] {
-                let f = Faults {
-                    neighbourhood,
-                    order,
-                    ..Faults::new(kind, 4)
-                };
+                let f = Faults { neighbourhood, order, ..Faults::new(kind, 4) };
                 cases += drive(f).legacy_best;
             }
         }
     }
-    assert!(
-        cases >= 4,
-        "only {cases} survivors had a lost neighbour's candidate as their best"
-    );
+    assert!(cases >= 4, "only {cases} survivors had a lost neighbour's candidate as their best");
 }
 
 #[test]
@@ -584,12 +497,7 @@ fn a_half_delivered_last_update_does_not_stall_anybody() {
     for kind in KINDS {
         for neighbourhood in [3, 5] {
             for order in [DeliveryOrder::Canonical, DeliveryOrder::Shuffled(8)] {
-                let f = Faults {
-                    neighbourhood,
-                    order,
-                    half_delivered: true,
-                    ..Faults::new(kind, 4)
-                };
+                let f = Faults { neighbourhood, order, half_delivered: true, ..Faults::new(kind, 4) };
                 check_complete(&f, &drive(f));
             }
         }
@@ -601,12 +509,7 @@ fn a_robot_comes_back_from_an_old_checkpoint_and_keeps_what_it_had() {
     // Back after the ring closed around it, and back before it did.
     for (kind, back_at) in KINDS.into_iter().flat_map(|k| [(k, BACK), (k, CLOSE - 1)]) {
         for neighbourhood in [3, 5] {
-            let base = Faults {
-                neighbourhood,
-                back: Some(Back::Checkpoint),
-                back_at,
-                ..Faults::new(kind, 4)
-            };
+            let base = Faults { neighbourhood, back: Some(Back::Checkpoint), back_at, ..Faults::new(kind, 4) };
             let reference = drive(base);
             check_complete(&base, &reference);
             let c = reference.comeback.as_ref().unwrap();
@@ -614,17 +517,8 @@ fn a_robot_comes_back_from_an_old_checkpoint_and_keeps_what_it_had() {
             // the skipped ones, then real ones again.
             let h = &c.final_history;
             assert_eq!(h.len(), ITERATIONS as usize);
-            assert_eq!(
-                bits(&h[..CHECKPOINT as usize]),
-                bits(&c.checkpoint_history),
-                "{base:?}"
-            );
-            assert!(
-                h[CHECKPOINT as usize..back_at as usize]
-                    .iter()
-                    .all(|r| r.skipped),
-                "{base:?}"
-            );
+            assert_eq!(bits(&h[..CHECKPOINT as usize]), bits(&c.checkpoint_history), "{base:?}");
+            assert!(h[CHECKPOINT as usize..back_at as usize].iter().all(|r| r.skipped), "{base:?}");
             assert!(h[back_at as usize..].iter().all(|r| !r.skipped), "{base:?}");
             // Nothing the particles had measured is lost: the personal bests
             // (with every sample) they come back with are the checkpoint's,
@@ -632,28 +526,12 @@ fn a_robot_comes_back_from_an_old_checkpoint_and_keeps_what_it_had() {
             assert_eq!(c.pbest_then.len(), 3);
             assert!(c.pbest_then.iter().all(Option::is_some), "{base:?}");
             assert_eq!(c.pbest_back, c.pbest_then, "{base:?}");
-            let best = c
-                .pbest_then
-                .iter()
-                .flatten()
-                .reduce(|a, b| if b.beats(a) { b } else { a })
-                .unwrap();
+            let best = c.pbest_then.iter().flatten().reduce(|a, b| if b.beats(a) { b } else { a }).unwrap();
             assert_eq!(&h[CHECKPOINT as usize].best, best, "{base:?}");
-            assert_eq!(
-                h[back_at as usize - 1].evaluations,
-                h[CHECKPOINT as usize - 1].evaluations,
-                "{base:?}"
-            );
+            assert_eq!(h[back_at as usize - 1].evaluations, h[CHECKPOINT as usize - 1].evaluations, "{base:?}");
             // Deterministic too.
-            for (order, delay) in [
-                (DeliveryOrder::Shuffled(41), 0),
-                (DeliveryOrder::Shuffled(42), 2),
-            ] {
-                let f = Faults {
-                    order,
-                    delay,
-                    ..base
-                };
+            for (order, delay) in [(DeliveryOrder::Shuffled(41), 0), (DeliveryOrder::Shuffled(42), 2)] {
+                let f = Faults { order, delay, ..base };
                 let other = drive(f);
                 assert_eq!(bits(&other.history), bits(&reference.history), "{f:?}");
                 let o = other.comeback.unwrap();
@@ -666,11 +544,7 @@ fn a_robot_comes_back_from_an_old_checkpoint_and_keeps_what_it_had() {
 #[test]
 fn a_robot_without_a_checkpoint_comes_back_fresh() {
     for kind in KINDS {
-        let f = Faults {
-            back: Some(Back::Fresh),
-            order: DeliveryOrder::Shuffled(3),
-            ..Faults::new(kind, 4)
-        };
+        let f = Faults { back: Some(Back::Fresh), order: DeliveryOrder::Shuffled(3), ..Faults::new(kind, 4) };
         let out = drive(f);
         // Its placeholder records (no personal best yet) never win.
         check_complete(&f, &out);
@@ -699,13 +573,10 @@ fn the_legacy_steers_the_survivors() {
         }
         for out in mail {
             if !retired || Group::owner(out.to[0], 2) == 0 {
-                groups[Group::owner(out.to[0], 2)]
-                    .deliver(&out.update)
-                    .unwrap();
+                groups[Group::owner(out.to[0], 2)].deliver(&out.update).unwrap();
             }
         }
-        let blocked = groups[1].requests().iter().all(|r| r.key.index >= kill)
-            && !groups[1].requests().is_empty();
+        let blocked = groups[1].requests().iter().all(|r| r.key.index >= kill) && !groups[1].requests().is_empty();
         if !retired && blocked {
             let lost: Vec<u32> = (0..POPULATION).filter(|p| p % 2 == 1).collect();
             groups[0].retire(&lost, ITERATIONS).unwrap();
@@ -724,10 +595,7 @@ fn the_legacy_steers_the_survivors() {
         for (g, r) in work {
             let mut noise = r.noise(SEED);
             let fitness = objective.evaluate(&r.params, &mut noise);
-            seen.insert(
-                (r.key.particle, r.key.index as u32),
-                (r.params.clone(), fitness),
-            );
+            seen.insert((r.key.particle, r.key.index as u32), (r.params.clone(), fitness));
             groups[g].tell(&r, fitness).unwrap();
         }
     }
@@ -748,48 +616,25 @@ fn the_legacy_steers_the_survivors() {
                     pbest = (x(s), seen[&(p, s)].1);
                 }
             }
-            let own = Belief {
-                id: legacy[0].id,
-                params: pbest.0.clone(),
-                stats: protocol::Stats::of(pbest.1),
-            };
-            let best_legacy = legacy
-                .iter()
-                .reduce(|a, b| if b.beats(a) { b } else { a })
-                .unwrap();
-            let nbest = if best_legacy.stats.mean > pbest.1 {
-                &best_legacy.params
-            } else {
-                &pbest.0
-            };
+            let own = Belief { id: legacy[0].id, params: pbest.0.clone(), stats: protocol::Stats::of(pbest.1) };
+            let best_legacy = legacy.iter().reduce(|a, b| if b.beats(a) { b } else { a }).unwrap();
+            let nbest = if best_legacy.stats.mean > pbest.1 { &best_legacy.params } else { &pbest.0 };
             let predict = |nbest: &[f64]| {
                 let (prev, now) = (x(t - 1), x(t));
                 let velocity = now.iter().zip(&prev).map(|(a, b)| a - b).collect();
-                let mut m = Motion {
-                    position: now,
-                    velocity,
-                };
+                let mut m = Motion { position: now, velocity };
                 m.step(pso, SEED, p, t, &pbest.0, nbest);
                 m.position
             };
             let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(u, v)| (u - v).abs() < 1e-9);
-            assert!(
-                close(&predict(nbest), &x(t + 1)),
-                "particle {p}, iteration {t}"
-            );
+            assert!(close(&predict(nbest), &x(t + 1)), "particle {p}, iteration {t}");
             if best_legacy.stats.mean > own.stats.mean {
-                assert!(
-                    !close(&predict(&pbest.0), &x(t + 1)),
-                    "particle {p}, iteration {t}"
-                );
+                assert!(!close(&predict(&pbest.0), &x(t + 1)), "particle {p}, iteration {t}");
                 steered += 1;
             }
         }
     }
-    assert!(
-        steered > 0,
-        "no survivor had a legacy better than its own best"
-    );
+    assert!(steered > 0, "no survivor had a legacy better than its own best");
 }
 
 /// The groups of a 4-robot run at the moment robot 1's particles have all
@@ -834,29 +679,13 @@ fn refused_changes_say_why_and_change_nothing() {
     let mut g = groups[0].clone();
     let before = g.checkpoint();
     let err = g.retire(&lost, DEATH).unwrap_err();
-    assert!(
-        matches!(err, FaultError::TooLate { at: DEATH, .. }),
-        "{err}"
-    );
-    assert!(
-        err.to_string()
-            .contains("must take effect at a later iteration than 3"),
-        "{err}"
-    );
+    assert!(matches!(err, FaultError::TooLate { at: DEATH, .. }), "{err}");
+    assert!(err.to_string().contains("must take effect at a later iteration than 3"), "{err}");
     assert_eq!(g.checkpoint(), before);
-    assert_eq!(
-        g.retire(&[12], CLOSE).unwrap_err().to_string(),
-        "particle 12 does not exist among 12"
-    );
+    assert_eq!(g.retire(&[12], CLOSE).unwrap_err().to_string(), "particle 12 does not exist among 12");
     let all: Vec<u32> = (0..POPULATION).collect();
-    assert!(matches!(
-        g.retire(&all, CLOSE),
-        Err(FaultError::NoSurvivor { .. })
-    ));
-    assert_eq!(
-        g.rejoin(&[1], CLOSE),
-        Err(FaultError::NotRetired { particle: 1 })
-    );
+    assert!(matches!(g.retire(&all, CLOSE), Err(FaultError::NoSurvivor { .. })));
+    assert_eq!(g.rejoin(&[1], CLOSE), Err(FaultError::NotRetired { particle: 1 }));
     assert_eq!(g.checkpoint(), before);
     // The maximum frontier is always accepted.
     g.retire(&lost, frontier).unwrap();
@@ -865,36 +694,19 @@ fn refused_changes_say_why_and_change_nothing() {
     let once = g.checkpoint();
     g.retire(&lost, frontier).unwrap();
     assert_eq!(g.checkpoint(), once);
-    assert_eq!(
-        g.rejoin(&[4], CLOSE),
-        Err(FaultError::OwnParticle { particle: 4 })
-    );
-    assert_eq!(
-        g.rejoin(&lost, ITERATIONS),
-        Err(FaultError::AfterEnd {
-            at: ITERATIONS,
-            iterations: ITERATIONS
-        })
-    );
+    assert_eq!(g.rejoin(&[4], CLOSE), Err(FaultError::OwnParticle { particle: 4 }));
+    assert_eq!(g.rejoin(&lost, ITERATIONS), Err(FaultError::AfterEnd { at: ITERATIONS, iterations: ITERATIONS }));
     // The peers are the live neighbours: 1, 5 and 9 are gone, 2 and 3 (and
     // the new neighbours from CLOSE on) remain.
     assert!(g.peers().iter().all(|p| !lost.contains(p)));
     // A group cannot go back in time, nor come back without all its
     // particles.
     let mut late = groups[1].clone();
-    assert!(matches!(
-        late.fast_forward(0, &[]),
-        Err(FaultError::Backwards { .. })
-    ));
-    let mut single = build_groups(&config(AlgorithmKind::Std, 3), SEED, 1)
-        .unwrap()
-        .remove(0);
+    assert!(matches!(late.fast_forward(0, &[]), Err(FaultError::Backwards { .. })));
+    let mut single = build_groups(&config(AlgorithmKind::Std, 3), SEED, 1).unwrap().remove(0);
     single.retire(&[1], 2).unwrap();
     assert_eq!(single.particles().len(), 11);
-    assert_eq!(
-        single.fast_forward(3, &[]),
-        Err(FaultError::Incomplete { particle: 1 })
-    );
+    assert_eq!(single.fast_forward(3, &[]), Err(FaultError::Incomplete { particle: 1 }));
 }
 
 #[test]
@@ -905,11 +717,7 @@ fn ocbac_is_centralised_and_refuses() {
     assert_eq!(g.retire(&[1], 5), Err(FaultError::Centralised));
     assert_eq!(g.rejoin(&[1], 5), Err(FaultError::Centralised));
     assert_eq!(g.fast_forward(5, &[]), Err(FaultError::Centralised));
-    assert!(
-        FaultError::Centralised
-            .to_string()
-            .contains("no ring to repair")
-    );
+    assert!(FaultError::Centralised.to_string().contains("no ring to repair"));
 }
 
 /// The earliest `at` a group reports for a change is accepted, the one

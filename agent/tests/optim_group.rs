@@ -2,18 +2,12 @@
 //! asks, what it sends to whom, and what it refuses.
 
 use agent::optim::{
-    Algorithm, AlgorithmKind, DeliverError, Group, OptimizerConfig, PsoConfig, TellError,
-    build_groups,
+    Algorithm, AlgorithmKind, DeliverError, Group, OptimizerConfig, PsoConfig, TellError, build_groups,
 };
 use protocol::{CandidateId, CandidateStats, NeighbourUpdate, Stats};
 
 fn config(kind: AlgorithmKind) -> OptimizerConfig {
-    let pso = PsoConfig {
-        dimension: 3,
-        population: 10,
-        iterations: Some(3),
-        ..PsoConfig::table_11_1()
-    };
+    let pso = PsoConfig { dimension: 3, population: 10, iterations: Some(3), ..PsoConfig::table_11_1() };
     OptimizerConfig::new(pso, kind.thesis_default())
 }
 
@@ -21,15 +15,10 @@ fn config(kind: AlgorithmKind) -> OptimizerConfig {
 fn particles_are_dealt_round_robin() {
     let groups = build_groups(&config(AlgorithmKind::Std), 1, 4).unwrap();
     let held: Vec<Vec<u32>> = groups.iter().map(Group::particles).collect();
-    assert_eq!(
-        held,
-        vec![vec![0, 4, 8], vec![1, 5, 9], vec![2, 6], vec![3, 7]]
-    );
+    assert_eq!(held, vec![vec![0, 4, 8], vec![1, 5, 9], vec![2, 6], vec![3, 7]]);
     // More robots than particles: the extra robots hold nothing and are done.
     let groups = build_groups(&config(AlgorithmKind::Std), 1, 12).unwrap();
-    assert!(
-        groups[11].particles().is_empty() && groups[11].done() && groups[11].requests().is_empty()
-    );
+    assert!(groups[11].particles().is_empty() && groups[11].done() && groups[11].requests().is_empty());
     // ocbaC is centralised: one machine with everybody.
     let groups = build_groups(&config(AlgorithmKind::OcbaC), 1, 4).unwrap();
     assert_eq!(groups.len(), 1);
@@ -44,30 +33,9 @@ fn requests_are_canonical_and_updates_go_to_ring_neighbours_elsewhere() {
     let mut g = Group::new(&config(AlgorithmKind::OcbaD), 1, 0, 2).unwrap();
     let requests = g.requests();
     // ocbaD starts with n0 = 2 samples of each own particle's position.
-    let keys: Vec<(u32, u64)> = requests
-        .iter()
-        .map(|r| (r.key.particle, r.key.index))
-        .collect();
-    assert_eq!(
-        keys,
-        vec![
-            (0, 0),
-            (0, 1),
-            (2, 0),
-            (2, 1),
-            (4, 0),
-            (4, 1),
-            (6, 0),
-            (6, 1),
-            (8, 0),
-            (8, 1)
-        ]
-    );
-    assert!(requests.iter().all(|r| r.candidate
-        == CandidateId {
-            particle: r.key.particle,
-            serial: 0
-        }));
+    let keys: Vec<(u32, u64)> = requests.iter().map(|r| (r.key.particle, r.key.index)).collect();
+    assert_eq!(keys, vec![(0, 0), (0, 1), (2, 0), (2, 1), (4, 0), (4, 1), (6, 0), (6, 1), (8, 0), (8, 1)]);
+    assert!(requests.iter().all(|r| r.candidate == CandidateId { particle: r.key.particle, serial: 0 }));
     assert!(requests.iter().all(|r| r.params.len() == 3));
     for r in &requests {
         g.tell(r, -0.5).unwrap();
@@ -95,68 +63,31 @@ fn bad_tells_and_deliveries_are_refused() {
     let r = g.requests()[0].clone();
     assert!(matches!(g.tell(&r, f64::NAN), Err(TellError::NotFinite(_))));
     g.tell(&r, 1.0).unwrap();
-    assert_eq!(
-        g.tell(&r, 1.0),
-        Err(TellError::UnknownRequest {
-            particle: r.key.particle,
-            index: r.key.index
-        })
-    );
+    assert_eq!(g.tell(&r, 1.0), Err(TellError::UnknownRequest { particle: r.key.particle, index: r.key.index }));
     let mut foreign = r.clone();
     foreign.key.particle = 1;
-    assert!(matches!(
-        g.tell(&foreign, 1.0),
-        Err(TellError::UnknownRequest { .. })
-    ));
+    assert!(matches!(g.tell(&foreign, 1.0), Err(TellError::UnknownRequest { .. })));
 
     let entry = |params: Vec<f64>, stats: Stats| CandidateStats {
-        id: CandidateId {
-            particle: 1,
-            serial: 0,
-        },
+        id: CandidateId { particle: 1, serial: 0 },
         contributor: 1,
         params,
         stats,
     };
-    let update = |from: u32, entries| NeighbourUpdate {
-        from,
-        iteration: 0,
-        phase: 0,
-        entries,
-    };
+    let update = |from: u32, entries| NeighbourUpdate { from, iteration: 0, phase: 0, entries };
     assert_eq!(
         g.deliver(&update(1, vec![entry(vec![0.0; 2], Stats::of(0.1))])),
-        Err(DeliverError::WrongDimension {
-            from: 1,
-            expected: 3,
-            found: 2
-        })
+        Err(DeliverError::WrongDimension { from: 1, expected: 3, found: 2 })
     );
-    assert_eq!(
-        g.deliver(&update(10, vec![])),
-        Err(DeliverError::UnknownSender {
-            from: 10,
-            population: 10
-        })
-    );
-    let bad = Stats {
-        count: 2,
-        mean: f64::NAN,
-        m2: 0.0,
-    };
-    assert!(matches!(
-        g.deliver(&update(1, vec![entry(vec![0.0; 3], bad)])),
-        Err(DeliverError::Invalid { .. })
-    ));
+    assert_eq!(g.deliver(&update(10, vec![])), Err(DeliverError::UnknownSender { from: 10, population: 10 }));
+    let bad = Stats { count: 2, mean: f64::NAN, m2: 0.0 };
+    assert!(matches!(g.deliver(&update(1, vec![entry(vec![0.0; 3], bad)])), Err(DeliverError::Invalid { .. })));
     // Particle 1 neighbours 0 and 2, both here: taken once, then a repeat.
     let good = update(1, vec![entry(vec![0.0; 3], Stats::of(-0.2))]);
     assert_eq!(g.deliver(&good), Ok(true));
     assert_eq!(g.deliver(&good), Ok(false));
     // Particle 4's neighbours (3 and 5) are odd: nobody here needs it.
-    let from_even = NeighbourUpdate {
-        from: 4,
-        ..good.clone()
-    };
+    let from_even = NeighbourUpdate { from: 4, ..good.clone() };
     assert_eq!(g.deliver(&from_even), Ok(false));
 
     // A single group has every particle; once its first iteration is over,
@@ -176,11 +107,7 @@ fn a_lone_particle_runs_without_neighbours() {
         let mut c = config(kind);
         c.pso.population = 1;
         if let Algorithm::OcbaC { .. } = c.algorithm {
-            c.algorithm = Algorithm::OcbaC {
-                iteration_budget: 6,
-                initial_samples: 2,
-                delta: 2,
-            };
+            c.algorithm = Algorithm::OcbaC { iteration_budget: 6, initial_samples: 2, delta: 2 };
         }
         let mut g = Group::new(&c, 4, 0, 1).unwrap();
         let mut n = 0;
@@ -188,8 +115,7 @@ fn a_lone_particle_runs_without_neighbours() {
             let rs = g.requests();
             assert!(!rs.is_empty(), "{kind}");
             for r in rs {
-                g.tell(&r, -r.params.iter().map(|v| v * v).sum::<f64>())
-                    .unwrap();
+                g.tell(&r, -r.params.iter().map(|v| v * v).sum::<f64>()).unwrap();
                 n += 1;
             }
             assert!(g.outbox().is_empty());

@@ -21,11 +21,7 @@ fn finals(kind: AlgorithmKind) -> (Vec<f64>, Vec<f64>) {
     (0..SEEDS)
         .map(|seed| {
             let out = run_at_budget(kind, PsoConfig::table_10_2(), &f, seed, BUDGET);
-            assert!(
-                out.evaluations <= BUDGET && out.evaluations > BUDGET - 50,
-                "{kind}: {}",
-                out.evaluations
-            );
+            assert!(out.evaluations <= BUDGET && out.evaluations > BUDGET - 50, "{kind}: {}", out.evaluations);
             let best = &out.last().best;
             let truth = f.noise_free(&best.params);
             // The estimate is a mean fitness, i.e. minus a normalised value.
@@ -48,10 +44,7 @@ fn ocba_beats_std_and_estimates_better_than_pbest() {
             median(&std_values)
         );
         let (u, p) = mann_whitney_less(&errors, &pbest_errors);
-        assert!(
-            p < 0.01,
-            "{kind}'s estimate is not closer to the truth than pbest's: U = {u}, p = {p}"
-        );
+        assert!(p < 0.01, "{kind}'s estimate is not closer to the truth than pbest's: U = {u}, p = {p}");
         assert!(
             median(&errors) * 3.0 < median(&pbest_errors),
             "{kind}: median estimation error {} is not much below pbest's {}",

@@ -8,11 +8,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 fn stats(count: u64, mean: f64, variance: f64) -> Stats {
-    Stats {
-        count,
-        mean,
-        m2: variance * count.saturating_sub(1) as f64,
-    }
+    Stats { count, mean, m2: variance * count.saturating_sub(1) as f64 }
 }
 
 /// Candidate statistics with frequent degenerate values: no or one sample,
@@ -25,11 +21,7 @@ fn candidate() -> impl Strategy<Value = Stats> {
 }
 
 fn keyed(list: &[Stats]) -> Vec<(u32, Stats)> {
-    list.iter()
-        .copied()
-        .enumerate()
-        .map(|(k, s)| (k as u32 * 7 + 3, s))
-        .collect()
+    list.iter().copied().enumerate().map(|(k, s)| (k as u32 * 7 + 3, s)).collect()
 }
 
 proptest! {
@@ -114,9 +106,7 @@ fn ocba_selects_the_best_more_often_than_equal_allocation() {
                     // Equal allocation: level the counts.
                     let mut a = vec![0u64; means.len()];
                     for _ in 0..step {
-                        let k = (0..means.len())
-                            .min_by_key(|&k| (s[k].count + a[k], k))
-                            .unwrap();
+                        let k = (0..means.len()).min_by_key(|&k| (s[k].count + a[k], k)).unwrap();
                         a[k] += 1;
                     }
                     a
@@ -128,16 +118,11 @@ fn ocba_selects_the_best_more_often_than_equal_allocation() {
                 }
                 used += step;
             }
-            let chosen = (0..means.len())
-                .max_by(|&a, &b| s[a].mean.total_cmp(&s[b].mean))
-                .unwrap();
+            let chosen = (0..means.len()).max_by(|&a, &b| s[a].mean.total_cmp(&s[b].mean)).unwrap();
             *hits += (chosen == 0) as u32;
         }
     }
     let [ocba, equal] = correct.map(|c| c as f64 / trials as f64);
     eprintln!("P(correct selection): OCBA {ocba}, equal {equal}");
-    assert!(
-        ocba > equal + 0.05,
-        "P(correct selection): OCBA {ocba}, equal {equal}"
-    );
+    assert!(ocba > equal + 0.05, "P(correct selection): OCBA {ocba}, equal {equal}");
 }

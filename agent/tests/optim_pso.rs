@@ -20,11 +20,7 @@ fn run(function: Function, seed: u64) -> (f64, f64) {
     let last = out.last();
     assert!((-last.best.stats.mean - f.noise_free(&last.best.params)).abs() < 1e-9);
     // The best personal best never gets worse without noise.
-    assert!(
-        out.history
-            .windows(2)
-            .all(|w| w[1].best.stats.mean >= w[0].best.stats.mean)
-    );
+    assert!(out.history.windows(2).all(|w| w[1].best.stats.mean >= w[0].best.stats.mean));
     (first.unwrap(), f.noise_free(&last.best.params))
 }
 

@@ -99,9 +99,11 @@ fn control_step(c: &mut Criterion) {
 fn motor_models(c: &mut Criterion) {
     let mut group = c.benchmark_group("motor models");
     for robots in [4, 16] {
-        for (model, motors) in
-            [("ideal", MotorConfig::ideal()), ("torque-limited", MotorConfig::default()), ("first-order", MotorConfig::first_order(0.033))]
-        {
+        for (model, motors) in [
+            ("ideal", MotorConfig::ideal()),
+            ("torque-limited", MotorConfig::default()),
+            ("first-order", MotorConfig::first_order(0.033)),
+        ] {
             let (name, world) = scene(robots);
             let mut config = world.config().clone();
             config.motors = motors;
@@ -122,7 +124,9 @@ fn motor_models(c: &mut Criterion) {
             });
             let mut constant = vec![(1.0, 0.9); robots];
             group.bench_function(format!("{name}, {model}, constant"), |b| {
-                b.iter_custom(|iters| rounds(&mut world, &mut round, iters, &mut constant, |_, _| {}, |w, c| w.step(black_box(c))))
+                b.iter_custom(|iters| {
+                    rounds(&mut world, &mut round, iters, &mut constant, |_, _| {}, |w, c| w.step(black_box(c)))
+                })
             });
         }
     }

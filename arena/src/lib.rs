@@ -22,11 +22,11 @@
 pub mod contacts;
 pub mod environment;
 pub mod error;
-pub mod membership;
 pub(crate) mod geometry;
 pub(crate) mod grid;
-pub mod node;
+pub mod membership;
 pub mod motor;
+pub mod node;
 pub mod noise;
 pub mod placement;
 pub mod robot;

@@ -143,7 +143,10 @@ impl Membership {
     fn earliest(&self, robot: RobotId, kind: ChangeKind) -> u32 {
         self.ready
             .values()
-            .filter(|r| (!r.joining && self.member(r.robot) && r.robot != robot) || (r.robot == robot && kind == ChangeKind::Rejoin))
+            .filter(|r| {
+                (!r.joining && self.member(r.robot) && r.robot != robot)
+                    || (r.robot == robot && kind == ChangeKind::Rejoin)
+            })
             .map(|r| {
                 if r.robot == robot {
                     return r.frontier;

@@ -92,8 +92,7 @@ impl Default for MotorConfig {
             model: MotorModel::TorqueLimited,
             max_torque: KHEPERA3_MAX_TORQUE,
             mass: KHEPERA3_MASS,
-            time_constant: crate::robot::MAX_WHEEL_SPEED * KHEPERA3_MASS * WHEEL_RADIUS
-                / (2.0 * KHEPERA3_MAX_TORQUE),
+            time_constant: crate::robot::MAX_WHEEL_SPEED * KHEPERA3_MASS * WHEEL_RADIUS / (2.0 * KHEPERA3_MAX_TORQUE),
         }
     }
 }

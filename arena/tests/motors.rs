@@ -37,7 +37,10 @@ fn a_step_command_reaches_full_speed_when_the_model_says() {
     // The torque limit: 0.25 m/s at 7.57 m/s^2 takes 33 ms.
     let predicted = MAX_WHEEL_SPEED / motors.max_acceleration();
     let measured = time_to_reach(motors, 1.0 - 1e-9);
-    assert!((measured - predicted).abs() <= 0.1 * predicted, "reached 0.25 m/s after {measured} s, predicted {predicted} s");
+    assert!(
+        (measured - predicted).abs() <= 0.1 * predicted,
+        "reached 0.25 m/s after {measured} s, predicted {predicted} s"
+    );
     assert!(measured > CONTROL_STEP, "full speed within one control step: {measured} s");
     // The first-order lag: 95 % after 3 time constants.
     let tau = 0.02;

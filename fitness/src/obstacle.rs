@@ -293,9 +293,11 @@ mod tests {
 
     #[test]
     fn spinning_in_place_scores_zero() {
-        for m in
-            [ObstacleAvoidance::floreano_mondada(C), ObstacleAvoidance::forward_only(C), ObstacleAvoidance::two_factor(C)]
-        {
+        for m in [
+            ObstacleAvoidance::floreano_mondada(C),
+            ObstacleAvoidance::forward_only(C),
+            ObstacleAvoidance::two_factor(C),
+        ] {
             assert_eq!(run(m.clone(), 50, CLEAR, 1.0, -1.0), 0.0);
             assert_eq!(run(m, 50, CLEAR, -0.3, 0.3), 0.0);
         }
@@ -323,9 +325,11 @@ mod tests {
     fn always_touching_scores_zero() {
         let mut touching = CLEAR;
         touching[3] = 1.0;
-        for m in
-            [ObstacleAvoidance::floreano_mondada(C), ObstacleAvoidance::forward_only(C), ObstacleAvoidance::two_factor(C)]
-        {
+        for m in [
+            ObstacleAvoidance::floreano_mondada(C),
+            ObstacleAvoidance::forward_only(C),
+            ObstacleAvoidance::two_factor(C),
+        ] {
             assert_eq!(run(m, 30, touching, 1.0, 1.0), 0.0);
         }
     }

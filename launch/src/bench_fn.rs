@@ -13,9 +13,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use agent::benchfn::{Function, Noise, NoisyFunction};
-use agent::optim::{
-    AlgorithmKind, Executor, IterationRecord, OptimizerConfig, Outcome, PsoConfig, Stop,
-};
+use agent::optim::{AlgorithmKind, Executor, IterationRecord, OptimizerConfig, Outcome, PsoConfig, Stop};
 use anyhow::Context;
 
 /// PSO parameters shared by both commands; the defaults are table 10.2's.
@@ -125,13 +123,7 @@ pub fn run(args: &BenchFnArgs) -> anyhow::Result<()> {
 
 /// Runs `swarm bench-fn`, writing to `out`; returns the final noise-free value.
 pub fn run_to(args: &BenchFnArgs, out: &mut impl Write) -> anyhow::Result<f64> {
-    let f = objective(
-        args.function,
-        args.dim,
-        args.noise,
-        args.raw,
-        args.pso.initial_range,
-    )?;
+    let f = objective(args.function, args.dim, args.noise, args.raw, args.pso.initial_range)?;
     let config = args.pso.config(args.dim, args.algorithm);
     let mut csv = csv::Writer::from_writer(&mut *out);
     csv.write_record([
@@ -144,31 +136,24 @@ pub fn run_to(args: &BenchFnArgs, out: &mut impl Write) -> anyhow::Result<f64> {
         "noise_free",
     ])?;
     let mut failure = None;
-    let outcome = run_once(
-        &f,
-        config,
-        args.seed,
-        args.evaluations,
-        args.pso.robots,
-        |r| {
-            if failure.is_some() {
-                return;
-            }
-            let row = [
-                r.iteration.to_string(),
-                r.evaluations.to_string(),
-                r.best.id.particle.to_string(),
-                r.best.id.serial.to_string(),
-                // The belief is a mean fitness, minus the (noisy) value.
-                (-r.best.stats.mean).to_string(),
-                r.best.stats.count.to_string(),
-                f.noise_free(&r.best.params).to_string(),
-            ];
-            if let Err(e) = csv.write_record(&row) {
-                failure = Some(e);
-            }
-        },
-    )?;
+    let outcome = run_once(&f, config, args.seed, args.evaluations, args.pso.robots, |r| {
+        if failure.is_some() {
+            return;
+        }
+        let row = [
+            r.iteration.to_string(),
+            r.evaluations.to_string(),
+            r.best.id.particle.to_string(),
+            r.best.id.serial.to_string(),
+            // The belief is a mean fitness, minus the (noisy) value.
+            (-r.best.stats.mean).to_string(),
+            r.best.stats.count.to_string(),
+            f.noise_free(&r.best.params).to_string(),
+        ];
+        if let Err(e) = csv.write_record(&row) {
+            failure = Some(e);
+        }
+    })?;
     if let Some(e) = failure {
         return Err(e).context("writing the CSV output");
     }
@@ -196,11 +181,7 @@ pub struct BenchTableArgs {
     )]
     pub noises: Vec<Noise>,
     /// Algorithms (columns), comma-separated
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "std,rep,pbest,ocbac,ocbad"
-    )]
+    #[arg(long, value_delimiter = ',', default_value = "std,rep,pbest,ocbac,ocbad")]
     pub algorithms: Vec<AlgorithmKind>,
     /// Dimension D
     #[arg(long, default_value_t = 24)]
@@ -237,11 +218,7 @@ pub fn run_table(args: &BenchTableArgs) -> anyhow::Result<()> {
 
 /// Runs `swarm bench-fn-table`, writing the table to `out` (and progress to
 /// stderr when `progress`).
-pub fn run_table_to(
-    args: &BenchTableArgs,
-    out: &mut impl Write,
-    progress: bool,
-) -> anyhow::Result<()> {
+pub fn run_table_to(args: &BenchTableArgs, out: &mut impl Write, progress: bool) -> anyhow::Result<()> {
     anyhow::ensure!(args.seeds > 0, "seeds {} must be at least 1", args.seeds);
     anyhow::ensure!(
         !args.functions.is_empty() && !args.noises.is_empty() && !args.algorithms.is_empty(),
@@ -251,30 +228,17 @@ pub fn run_table_to(
     for &a in &args.algorithms {
         let c = args.pso.config(args.dim, a);
         c.validate()?;
-        Executor::new(c, 0)
-            .stop(Stop::Evaluations(args.evaluations))
-            .resolved_config()?;
+        Executor::new(c, 0).stop(Stop::Evaluations(args.evaluations)).resolved_config()?;
     }
     for &function in &args.functions {
-        objective(
-            function,
-            args.dim,
-            Noise::None,
-            false,
-            args.pso.initial_range,
-        )?;
+        objective(function, args.dim, Noise::None, false, args.pso.initial_range)?;
     }
     let mut jobs = Vec::new();
     for &function in &args.functions {
         for &noise in &args.noises {
             for &algorithm in &args.algorithms {
                 for s in 0..args.seeds {
-                    jobs.push(Job {
-                        function,
-                        noise,
-                        algorithm,
-                        seed: args.first_seed + s,
-                    });
+                    jobs.push(Job { function, noise, algorithm, seed: args.first_seed + s });
                 }
             }
         }
@@ -293,28 +257,12 @@ pub fn run_table_to(
                         return;
                     }
                     let job = jobs[i];
-                    let result = objective(
-                        job.function,
-                        args.dim,
-                        job.noise,
-                        false,
-                        args.pso.initial_range,
-                    )
-                    .and_then(|f| {
-                        let config = args.pso.config(args.dim, job.algorithm);
-                        let outcome = run_once(
-                            &f,
-                            config,
-                            job.seed,
-                            args.evaluations,
-                            args.pso.robots,
-                            |_| {},
-                        )?;
-                        Ok((
-                            f.noise_free(&outcome.last().best.params),
-                            outcome.evaluations,
-                        ))
-                    });
+                    let result =
+                        objective(job.function, args.dim, job.noise, false, args.pso.initial_range).and_then(|f| {
+                            let config = args.pso.config(args.dim, job.algorithm);
+                            let outcome = run_once(&f, config, job.seed, args.evaluations, args.pso.robots, |_| {})?;
+                            Ok((f.noise_free(&outcome.last().best.params), outcome.evaluations))
+                        });
                     match result {
                         Ok(r) => results.lock().unwrap()[i] = Some(r),
                         Err(e) => {
@@ -364,10 +312,8 @@ pub fn run_table_to(
         for &noise in &args.noises {
             let mut cells = Vec::new();
             for _ in &args.algorithms {
-                let values: Vec<f64> = results[k..k + args.seeds as usize]
-                    .iter()
-                    .map(|r| r.expect("every job ran").0)
-                    .collect();
+                let values: Vec<f64> =
+                    results[k..k + args.seeds as usize].iter().map(|r| r.expect("every job ran").0).collect();
                 k += args.seeds as usize;
                 cells.push(format!("{:.3e}", median(&values)));
             }
@@ -381,11 +327,7 @@ fn median(values: &[f64]) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
 
 #[cfg(test)]
@@ -413,32 +355,19 @@ mod tests {
 
     #[test]
     fn arguments_and_their_errors() {
-        let a = parse("--function rosenbrock --dim 10 --noise bernoulli:0.01:-0.5 --algorithm ocbad --evaluations 500 --seed 3")
-            .unwrap();
+        let a = parse(
+            "--function rosenbrock --dim 10 --noise bernoulli:0.01:-0.5 --algorithm ocbad --evaluations 500 --seed 3",
+        )
+        .unwrap();
         assert_eq!(a.function, Function::Rosenbrock);
-        assert_eq!(
-            a.noise,
-            Noise::Bernoulli {
-                p: 0.01,
-                amplitude: -0.5
-            }
-        );
-        assert_eq!(
-            (a.algorithm, a.evaluations, a.seed, a.dim),
-            (AlgorithmKind::OcbaD, 500, 3, 10)
-        );
+        assert_eq!(a.noise, Noise::Bernoulli { p: 0.01, amplitude: -0.5 });
+        assert_eq!((a.algorithm, a.evaluations, a.seed, a.dim), (AlgorithmKind::OcbaD, 500, 3, 10));
         let e = parse("--function sphere --noise gauss:x").unwrap_err();
-        assert!(
-            e.contains("invalid noise 'gauss:x': sigma must be a number"),
-            "{e}"
-        );
+        assert!(e.contains("invalid noise 'gauss:x': sigma must be a number"), "{e}");
         let e = parse("--function circle").unwrap_err();
         assert!(e.contains("unknown function 'circle'"), "{e}");
         let e = parse("--function sphere --algorithm best").unwrap_err();
-        assert!(
-            e.contains("unknown algorithm 'best' (expected std, rep, pbest, ocbac or ocbad)"),
-            "{e}"
-        );
+        assert!(e.contains("unknown algorithm 'best' (expected std, rep, pbest, ocbac or ocbad)"), "{e}");
         let t = Table::try_parse_from(["t"]).unwrap().args;
         assert_eq!(t.functions, vec![Function::Sphere, Function::Rosenbrock]);
         assert_eq!(t.noises.len(), 8);
@@ -447,11 +376,7 @@ mod tests {
 
     #[test]
     fn bad_values_get_clear_errors() {
-        let run = |line: &str| {
-            run_to(&parse(line).unwrap(), &mut Vec::new())
-                .unwrap_err()
-                .to_string()
-        };
+        let run = |line: &str| run_to(&parse(line).unwrap(), &mut Vec::new()).unwrap_err().to_string();
         assert_eq!(
             run("--function sphere --algorithm ocbac --evaluations 100"),
             "an evaluation budget of 100 does not cover one iteration (240 evaluations)"
@@ -460,10 +385,7 @@ mod tests {
             run("--function sphere --neighbourhood 4"),
             "neighbourhood size 4 must be odd, or cover the whole population of 24"
         );
-        assert_eq!(
-            run("--function rosenbrock --dim 1"),
-            "dimension 1 is too small for rosenbrock (at least 2)"
-        );
+        assert_eq!(run("--function rosenbrock --dim 1"), "dimension 1 is too small for rosenbrock (at least 2)");
     }
 
     #[test]
@@ -473,10 +395,7 @@ mod tests {
         let value = run_to(&args, &mut out).unwrap();
         let text = String::from_utf8(out).unwrap();
         let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(
-            lines[0],
-            "iteration,evaluations,best_particle,best_serial,estimate,samples,noise_free"
-        );
+        assert_eq!(lines[0], "iteration,evaluations,best_particle,best_serial,estimate,samples,noise_free");
         // pbest: 8 x (2 N_i - 1) <= 480 -> 30 iterations.
         assert_eq!(lines.len(), 1 + 30 + 1);
         let last: Vec<&str> = lines[30].split(',').collect();
@@ -486,17 +405,7 @@ mod tests {
         assert_eq!(lines[31], format!("# final noise-free value: {value}"));
         // The group split changes nothing.
         let mut again = Vec::new();
-        run_to(
-            &BenchFnArgs {
-                pso: PsoArgs {
-                    robots: 1,
-                    ..args.pso.clone()
-                },
-                ..args
-            },
-            &mut again,
-        )
-        .unwrap();
+        run_to(&BenchFnArgs { pso: PsoArgs { robots: 1, ..args.pso.clone() }, ..args }, &mut again).unwrap();
         assert_eq!(String::from_utf8(again).unwrap(), text);
     }
 
@@ -528,14 +437,7 @@ mod tests {
         assert_eq!(c.pso.population, 12);
         assert_eq!(c.pso.neighbourhood_size, 5);
         assert_eq!(c.pso.inertia, 0.8);
-        assert_eq!(
-            c.algorithm,
-            agent::optim::Algorithm::OcbaD {
-                iteration_budget: 8,
-                initial_samples: 2,
-                delta: 1
-            }
-        );
+        assert_eq!(c.algorithm, agent::optim::Algorithm::OcbaD { iteration_budget: 8, initial_samples: 2, delta: 1 });
         assert_eq!(c.iterations(), 50);
         let d: OptimizerConfig = serde_json::from_str("{}").unwrap();
         assert_eq!(d, OptimizerConfig::default());

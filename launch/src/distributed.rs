@@ -328,7 +328,8 @@ impl System {
     /// Memory of every process, for the report.
     pub fn memory(&self) -> BTreeMap<String, u64> {
         let mut memory = BTreeMap::new();
-        for p in self.killed.iter().chain(self.arena.iter()).chain(self.agents.values()).chain(self.coordinator.iter()) {
+        for p in self.killed.iter().chain(self.arena.iter()).chain(self.agents.values()).chain(self.coordinator.iter())
+        {
             let kb = memory.entry(p.name.clone()).or_insert(0);
             *kb = p.max_rss_kb.max(*kb);
         }
@@ -373,7 +374,8 @@ impl Timing {
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let (exp, plan, run, mut progress) = start_run(args)?;
-    let (outcome, extra) = run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
+    let (outcome, extra) =
+        run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
 
@@ -407,7 +409,8 @@ pub fn run_experiment_with_faults(
 /// The history a robot's checkpoint holds (`None`: no checkpoint).
 fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::Result<Option<AgentHistory>> {
     let path = agent::store::checkpoint_path(dir, robot);
-    let Some(bytes) = agent::store::read_checkpoint(&path).with_context(|| format!("cannot read {}", path.display()))?
+    let Some(bytes) =
+        agent::store::read_checkpoint(&path).with_context(|| format!("cannot read {}", path.display()))?
     else {
         return Ok(None);
     };
@@ -568,7 +571,10 @@ async fn drive(
             if since.elapsed() > Duration::from_secs(2) {
                 let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
                 system.wait_all(Duration::from_secs(5)).await;
-                bail!("the arena exited before the launcher saw the end of the run; see the logs in {}", system.logs.display());
+                bail!(
+                    "the arena exited before the launcher saw the end of the run; see the logs in {}",
+                    system.logs.display()
+                );
             }
         }
         while let Some(m) = round_end_sub.try_recv()? {
@@ -668,7 +674,10 @@ async fn drive(
         .iter()
         .flat_map(|h| {
             h.fillers.iter().map(move |f| {
-                (h.robot, agent::session::FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness })
+                (
+                    h.robot,
+                    agent::session::FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness },
+                )
             })
         })
         .collect();

@@ -149,8 +149,7 @@ impl Swarm {
                 if self.dead.is_empty() && out.is_empty() {
                     return merge_histories(&live);
                 }
-                let dead: Vec<&[IterationRecord]> =
-                    self.dead.values().map(|d| d.0.as_slice()).chain(out).collect();
+                let dead: Vec<&[IterationRecord]> = self.dead.values().map(|d| d.0.as_slice()).chain(out).collect();
                 merge_with_retired(&live, &dead)
             }
         }
@@ -337,7 +336,11 @@ pub fn run(exp: &Experiment, observer: &mut dyn Observer) -> Result<RunOutcome, 
 /// simulated seconds later; a killed arena abandons its round (nothing of
 /// it counts) and a new one, knowing nothing, resumes the run from the
 /// agents' Ready messages.
-pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Observer) -> Result<RunOutcome, EngineError> {
+pub fn run_with_faults(
+    exp: &Experiment,
+    plan: &FaultPlan,
+    observer: &mut dyn Observer,
+) -> Result<RunOutcome, EngineError> {
     let mut arena = Some(arena_session(exp, exp.seed)?);
     let mut swarm = Swarm::new(exp)?;
     let mut membership = Membership::new();
@@ -382,7 +385,14 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
                     FaultKind::Restarted { checkpoint_iterations: None }
                 }
             };
-            events.push(FaultEvent { target, what, iteration: swarm.history().len() as u32, round, seconds, unix_ms: 0 });
+            events.push(FaultEvent {
+                target,
+                what,
+                iteration: swarm.history().len() as u32,
+                round,
+                seconds,
+                unix_ms: 0,
+            });
         }
         let Some(live_arena) = arena.as_mut() else {
             // No arena: time passes, nothing is evaluated.
@@ -417,7 +427,14 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
                         if let Some(after) = k.restart_after {
                             restarts.push((seconds + round_seconds / 2.0 + after, k.target));
                         }
-                        events.push(FaultEvent { target: k.target, what: FaultKind::Killed, iteration, round, seconds, unix_ms: 0 });
+                        events.push(FaultEvent {
+                            target: k.target,
+                            what: FaultKind::Killed,
+                            iteration,
+                            round,
+                            seconds,
+                            unix_ms: 0,
+                        });
                         Some(Strike::Arena)
                     }
                 }
@@ -453,11 +470,7 @@ pub fn run_with_faults(exp: &Experiment, plan: &FaultPlan, observer: &mut dyn Ob
             }
         }
     }
-    let fillers = swarm
-        .agents
-        .values()
-        .flat_map(|a| a.fillers().iter().map(move |f| (a.robot(), f.clone())))
-        .collect();
+    let fillers = swarm.agents.values().flat_map(|a| a.fillers().iter().map(move |f| (a.robot(), f.clone()))).collect();
     Ok(RunOutcome {
         history: swarm.history(),
         rounds: round,

@@ -58,7 +58,10 @@ pub fn evaluate(
             .collect::<Result<Vec<_>, _>>()
             .map_err(agent::session::SessionError::from)?;
         let mut metrics: Vec<Box<dyn LocalMetric>> = if local {
-            robots.iter().map(|_| exp.learning.metric.build_local(&exp.learning.metric_config)).collect::<Result<_, _>>()?
+            robots
+                .iter()
+                .map(|_| exp.learning.metric.build_local(&exp.learning.metric_config))
+                .collect::<Result<_, _>>()?
         } else {
             Vec::new()
         };
@@ -127,7 +130,8 @@ pub fn ground_truth_every(
     let mut out = Vec::with_capacity(total);
     for (i, r) in picked.into_iter().enumerate() {
         progress(i, total);
-        let truth = evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::engine::Quiet)?;
+        let truth =
+            evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::engine::Quiet)?;
         out.push(IterationTruth {
             iteration: r.iteration,
             estimate: r.best.stats.mean,

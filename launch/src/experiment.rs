@@ -129,8 +129,8 @@ pub const PRESETS: &[Preset] = &[
 impl Experiment {
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self, ExperimentError> {
-        let exp: Experiment =
-            toml::from_str(text).map_err(|e| ExperimentError::Parse { origin: origin.to_string(), reason: e.to_string() })?;
+        let exp: Experiment = toml::from_str(text)
+            .map_err(|e| ExperimentError::Parse { origin: origin.to_string(), reason: e.to_string() })?;
         exp.validate()?;
         Ok(exp)
     }

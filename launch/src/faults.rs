@@ -66,7 +66,9 @@ pub enum FaultError {
     TooMany { count: usize, robots: usize },
     #[error("--restart-after {seconds} is not a duration in seconds (finite, not negative)")]
     BadDelay { seconds: f64 },
-    #[error("an agent cannot be killed under a coordinator's centralised algorithm without a follower to spare: {robots} robot(s)")]
+    #[error(
+        "an agent cannot be killed under a coordinator's centralised algorithm without a follower to spare: {robots} robot(s)"
+    )]
     NoSpare { robots: usize },
 }
 
@@ -129,7 +131,12 @@ impl FaultPlan {
             for _ in 0..count {
                 let robot = pool.remove(rng.random_range(0..pool.len()));
                 let iteration = rng.random_range(1..=last);
-                kills.push(Kill { target: Target::Robot(robot), iteration, restart_after: options.restart_after, hang: false });
+                kills.push(Kill {
+                    target: Target::Robot(robot),
+                    iteration,
+                    restart_after: options.restart_after,
+                    hang: false,
+                });
             }
         }
         if options.chaos {

@@ -13,9 +13,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use launch::engine::{self, Observer, RoundSummary, RunOutcome};
-use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
 use launch::evaluate::{self, IterationTruth};
 use launch::experiment::Experiment;
+use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
 use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
 use serde::Serialize;
 
@@ -239,9 +239,8 @@ pub fn losses(faults: &[FaultEvent]) -> Vec<Loss> {
         if !matches!(f.what, FaultKind::Killed | FaultKind::Hung) {
             continue;
         }
-        let back = faults[i + 1..]
-            .iter()
-            .find(|g| g.target == f.target && matches!(g.what, FaultKind::Restarted { .. }));
+        let back =
+            faults[i + 1..].iter().find(|g| g.target == f.target && matches!(g.what, FaultKind::Restarted { .. }));
         out.push(Loss {
             target: f.target.to_string(),
             killed_at_iteration: f.iteration,
@@ -280,7 +279,8 @@ pub fn finish_run(
     let mut final_best = None;
     if let Some(last) = outcome.history.last() {
         progress.bar().set_message(format!("evaluating the final best {} times", exp.evaluation.final_evaluations));
-        let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
+        let file =
+            std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
         let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
         let truth = evaluate::evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, u64::MAX, &mut trace)?;
         trace.finish().context("cannot write trajectories.csv")?;
@@ -339,10 +339,15 @@ pub fn finish_run(
         let what = match &f.what {
             FaultKind::Killed => "killed".to_string(),
             FaultKind::Hung => "hung (SIGSTOP)".to_string(),
-            FaultKind::Restarted { checkpoint_iterations: Some(n) } => format!("restarted from its checkpoint ({n} iterations)"),
+            FaultKind::Restarted { checkpoint_iterations: Some(n) } => {
+                format!("restarted from its checkpoint ({n} iterations)")
+            }
             FaultKind::Restarted { checkpoint_iterations: None } => "restarted".to_string(),
         };
-        println!("fault:        {} {what} at iteration {}, round {}, {:.1} s", f.target, f.iteration, f.round, f.seconds);
+        println!(
+            "fault:        {} {what} at iteration {}, round {}, {:.1} s",
+            f.target, f.iteration, f.round, f.seconds
+        );
     }
     println!("run:          {} ({mode}, seed {}, {} robots)", exp.name, exp.seed, exp.robots);
     println!(

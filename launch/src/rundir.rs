@@ -136,7 +136,8 @@ pub struct TraceWriter<W: Write> {
 impl<W: Write> TraceWriter<W> {
     pub fn new(inner: W) -> Result<Self, csv::Error> {
         let mut writer = csv::Writer::from_writer(inner);
-        let mut header = vec!["round".to_string(), "time".into(), "robot".into(), "x".into(), "y".into(), "heading".into()];
+        let mut header =
+            vec!["round".to_string(), "time".into(), "robot".into(), "x".into(), "y".into(), "heading".into()];
         header.extend((0..protocol::IR_SENSORS).map(|k| format!("ir{k}")));
         header.extend(["left".to_string(), "right".into(), "wheel_left".into(), "wheel_right".into()]);
         writer.write_record(&header)?;
@@ -167,7 +168,9 @@ impl<W: Write> TraceWriter<W> {
         record.extend([pose.x, pose.y, pose.theta].iter().map(|v| format!("{v:.5}")));
         record.extend(reading.ir.iter().map(|v| format!("{v:.4}")));
         record.extend(
-            [command.left, command.right, robot.wheel_speeds[0], robot.wheel_speeds[1]].iter().map(|v| format!("{v:.4}")),
+            [command.left, command.right, robot.wheel_speeds[0], robot.wheel_speeds[1]]
+                .iter()
+                .map(|v| format!("{v:.4}")),
         );
         self.writer.write_record(&record)?;
         self.rows += 1;
@@ -204,8 +207,11 @@ mod tests {
         run.write("a.txt", b"first").unwrap();
         run.write("a.txt", b"second").unwrap();
         assert_eq!(fs::read_to_string(dir.join("a.txt")).unwrap(), "second");
-        let leftovers: Vec<_> =
-            fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
+        let leftovers: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+            .collect();
         assert!(leftovers.is_empty());
         run.write_json("summary.json", &1).unwrap();
         assert!(RunDir::create(&dir).unwrap_err().to_string().contains("already holds a run"));
@@ -217,7 +223,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("swarm-weights-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
         let path = dir.join("best.json");
-        let w = Weights { controller: ControllerKind::Ann24, params: vec![0.5; 24], estimated_fitness: None, samples: None };
+        let w = Weights {
+            controller: ControllerKind::Ann24,
+            params: vec![0.5; 24],
+            estimated_fitness: None,
+            samples: None,
+        };
         fs::write(&path, serde_json::to_string(&w).unwrap()).unwrap();
         assert_eq!(Weights::load(&path).unwrap(), w);
         let bad = Weights { params: vec![0.5; 23], ..w };

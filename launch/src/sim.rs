@@ -166,8 +166,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
 
     let mut trace = match &args.trace {
         Some(path) => {
-            let file =
-                std::fs::File::create(path).with_context(|| format!("cannot create trace file '{}'", path.display()))?;
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("cannot create trace file '{}'", path.display()))?;
             Some(TraceWriter::new(std::io::BufWriter::new(file))?)
         }
         None => None,

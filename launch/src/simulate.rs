@@ -11,7 +11,12 @@ use crate::engine::Observer;
 /// `controllers[i]` (robots that are not active stand still and their
 /// controllers are not asked). Every observer sees every step, before it is
 /// applied.
-pub fn run(world: &mut World, controllers: &mut [Box<dyn Controller>], steps: u64, observers: &mut [&mut dyn Observer]) {
+pub fn run(
+    world: &mut World,
+    controllers: &mut [Box<dyn Controller>],
+    steps: u64,
+    observers: &mut [&mut dyn Observer],
+) {
     let robots = world.robot_count();
     assert_eq!(controllers.len(), robots, "one controller per robot");
     let watched = observers.iter().any(|o| o.wants_steps());

@@ -57,11 +57,13 @@ fn exact_distribution(n1: usize, n2: usize) -> Vec<f64> {
     // counts[i][j][u] by the recurrence f(i, j, u) = f(i-1, j, u-j) + f(i, j-1, u),
     // kept one row of i at a time.
     let max = n1 * n2;
-    let mut prev: Vec<Vec<f64>> = (0..=n2).map(|_| {
-        let mut v = vec![0.0; max + 1];
-        v[0] = 1.0;
-        v
-    }).collect();
+    let mut prev: Vec<Vec<f64>> = (0..=n2)
+        .map(|_| {
+            let mut v = vec![0.0; max + 1];
+            v[0] = 1.0;
+            v
+        })
+        .collect();
     for _ in 1..=n1 {
         let mut row: Vec<Vec<f64>> = vec![vec![0.0; max + 1]; n2 + 1];
         row[0][0] = 1.0;

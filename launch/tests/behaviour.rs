@@ -50,7 +50,8 @@ fn learns_a_physical_behaviour(robots: usize) {
         let outcome = launch::run_in_process(&exp, &mut Quiet).unwrap();
         let first = &outcome.history.first().unwrap().best.params;
         let end = &outcome.history.last().unwrap().best.params;
-        let truth = |params: &[f64], salt| evaluate::evaluate(&exp, params, TRUTH_EVALUATIONS, salt, &mut Quiet).unwrap();
+        let truth =
+            |params: &[f64], salt| evaluate::evaluate(&exp, params, TRUTH_EVALUATIONS, salt, &mut Quiet).unwrap();
         initial.push(truth(first, 0).mean());
         let final_truth = truth(end, 1).mean();
         last.push(final_truth);
@@ -67,7 +68,11 @@ fn learns_a_physical_behaviour(robots: usize) {
     assert!(test.p_greater < 0.05, "{robots} robots: final {last:?} does not beat initial {initial:?}: {test:?}");
     let (fitness, b) = best.unwrap();
     assert!(b.travelling > 0.5, "the best controller ({fitness:.3}) travels in only {} of 1 s windows", b.travelling);
-    assert!(b.sign_changes < 0.1, "the best controller ({fitness:.3}) flips its commands on {} of steps", b.sign_changes);
+    assert!(
+        b.sign_changes < 0.1,
+        "the best controller ({fitness:.3}) flips its commands on {} of steps",
+        b.sign_changes
+    );
     assert!(travellers + 1 >= SEEDS.len(), "only {travellers} of {} learnt controllers travel", SEEDS.len());
 }
 

@@ -99,7 +99,12 @@ fn a_killed_agent_restarts_from_its_checkpoint_and_loses_no_completed_iteration(
     // run's last iteration, it went on learning to the end.
     let arena = std::fs::read_to_string(run.dir.join("logs/arena.log")).expect("arena log");
     let rejoin = arena.lines().find(|l| l.contains("kind=Rejoin")).unwrap_or_else(|| panic!("no rejoin:\n{arena}"));
-    let at: u32 = rejoin.split("at=").nth(1).and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next()).and_then(|t| t.parse().ok()).expect("at");
+    let at: u32 = rejoin
+        .split("at=")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|t| t.parse().ok())
+        .expect("at");
     if at < 14 {
         assert_eq!(history.len(), 14, "back at iteration {at}, it finished the run");
         assert!(history[at as usize..].iter().all(|r| !r.skipped));
@@ -193,7 +198,11 @@ async fn a_late_agent_joins_a_running_experiment() {
         e.learning.optimizer.pso.iterations = Some(30);
     });
     let endpoint = loopback(17906);
-    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone(), "--join-timeout-ms".into(), "1500".into()]);
+    let mut roles = Roles::start_arena(
+        &exp,
+        dir.path(),
+        &["--listen".into(), endpoint.clone(), "--join-timeout-ms".into(), "1500".into()],
+    );
     let watcher = Watcher::connect(&endpoint, &exp.name).await;
     roles.start_learners_of(&exp, dir.path(), &endpoint, &[], &[], 3);
     let deadline = tokio::time::Instant::now() + Duration::from_secs(120);

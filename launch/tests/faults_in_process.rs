@@ -11,7 +11,10 @@ use support::runs::experiment;
 
 fn plan(kills: &[(Target, u32, Option<f64>)]) -> FaultPlan {
     FaultPlan {
-        kills: kills.iter().map(|&(target, iteration, restart_after)| Kill { target, iteration, restart_after, hang: false }).collect(),
+        kills: kills
+            .iter()
+            .map(|&(target, iteration, restart_after)| Kill { target, iteration, restart_after, hang: false })
+            .collect(),
     }
 }
 

@@ -10,8 +10,8 @@ use agent::optim::{Group, IterationRecord};
 use launch::engine::{self, Observer, Quiet, RoundSummary};
 use launch::evaluate::evaluate;
 use launch::rundir::Weights;
-use support::runs::{Mode, TempDir, experiment, swarm_run};
 use launch::statistics::{MannWhitney, mann_whitney};
+use support::runs::{Mode, TempDir, experiment, swarm_run};
 
 /// Router port of this test (each test has its own, so tests run in parallel).
 const PORT: u16 = 17801;

@@ -15,8 +15,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use protocol::{KeySpace, Message, RejectCounter};
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 
 pub use zenoh;
@@ -227,11 +227,11 @@ impl Bus {
 
     /// Subscribes to a key expression (wildcards allowed).
     pub async fn subscribe(&self, key_expr: String) -> Result<Sub, NetError> {
-        let subscriber = self
-            .session
-            .declare_subscriber(key_expr.clone())
-            .await
-            .map_err(|e| NetError::Declare { what: "subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+        let subscriber = self.session.declare_subscriber(key_expr.clone()).await.map_err(|e| NetError::Declare {
+            what: "subscriber",
+            key: key_expr.clone(),
+            reason: e.to_string(),
+        })?;
         Ok(Sub { key_expr, subscriber, rejects: self.rejects.clone() })
     }
 
@@ -264,23 +264,20 @@ impl Bus {
 
     /// Declares a liveliness token; the process is seen alive while it is held.
     pub async fn token(&self, key: String) -> Result<zenoh::liveliness::LivelinessToken, NetError> {
-        self.session
-            .liveliness()
-            .declare_token(key.clone())
-            .await
-            .map_err(|e| NetError::Declare { what: "liveliness token", key, reason: e.to_string() })
+        self.session.liveliness().declare_token(key.clone()).await.map_err(|e| NetError::Declare {
+            what: "liveliness token",
+            key,
+            reason: e.to_string(),
+        })
     }
 
     /// Watches liveliness tokens matching `key_expr`, including those that
     /// already exist.
     pub async fn watch(&self, key_expr: String) -> Result<LiveWatch, NetError> {
-        let subscriber = self
-            .session
-            .liveliness()
-            .declare_subscriber(key_expr.clone())
-            .history(true)
-            .await
-            .map_err(|e| NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+        let subscriber =
+            self.session.liveliness().declare_subscriber(key_expr.clone()).history(true).await.map_err(|e| {
+                NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), reason: e.to_string() }
+            })?;
         Ok(LiveWatch { key_expr, subscriber })
     }
 
@@ -424,7 +421,7 @@ fn to_change(sample: &zenoh::sample::Sample) -> Liveliness {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::{WheelCommand};
+    use protocol::WheelCommand;
 
     fn args_for(mode: Mode, port: u16) -> ZenohArgs {
         let ep = format!("tcp/127.0.0.1:{port}");
@@ -487,7 +484,8 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn client_without_router_fails_within_its_timeout() {
         let keys = KeySpace::new("net-test-2").unwrap();
-        let args = ZenohArgs { connect: vec!["tcp/127.0.0.1:17502".into()], connect_timeout_ms: 300, ..Default::default() };
+        let args =
+            ZenohArgs { connect: vec!["tcp/127.0.0.1:17502".into()], connect_timeout_ms: 300, ..Default::default() };
         let t0 = std::time::Instant::now();
         let r = Bus::open(&args, Mode::Client, keys).await;
         assert!(r.is_err());

@@ -127,8 +127,9 @@ mod tests {
     }
 
     fn rab() -> impl Strategy<Value = RabObservation> {
-        (any::<u16>(), 0.0f64..3.3, angle(), prop::option::of(angle()))
-            .prop_map(|(robot, range, bearing, relative_heading)| RabObservation { robot, range, bearing, relative_heading })
+        (any::<u16>(), 0.0f64..3.3, angle(), prop::option::of(angle())).prop_map(
+            |(robot, range, bearing, relative_heading)| RabObservation { robot, range, bearing, relative_heading },
+        )
     }
 
     fn reading() -> impl Strategy<Value = SensorReading> {
@@ -197,51 +198,99 @@ mod tests {
                         .collect();
                     Message::RoundStart(RoundStart { round, robots, steps, step_seconds, changes, retired })
                 }),
-            (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite()))
-                .prop_map(|(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })),
-            (any::<u16>(), any::<u64>(), any::<bool>(), any::<u32>(), any::<bool>(), prop::collection::vec((any::<u16>(), any::<u32>()), 0..3)).prop_map(
-                |(robot, round, done, frontier, joining, ps)| Message::Ready(Ready {
+            (any::<u64>(), prop::collection::vec(any::<u16>(), 0..10), prop::option::of(finite())).prop_map(
+                |(round, robots, global_fitness)| Message::RoundEnd(RoundEnd { round, robots, global_fitness })
+            ),
+            (
+                any::<u16>(),
+                any::<u64>(),
+                any::<bool>(),
+                any::<u32>(),
+                any::<bool>(),
+                prop::collection::vec((any::<u16>(), any::<u32>()), 0..3)
+            )
+                .prop_map(|(robot, round, done, frontier, joining, ps)| Message::Ready(Ready {
                     robot,
                     round,
                     done,
                     frontier,
                     joining,
-                    proposals: ps.into_iter().map(|(robot, at)| RingChange { robot, kind: ChangeKind::Retire, at }).collect(),
-                })
-            ),
-            (any::<u16>(), any::<u64>(), prop::option::of((any::<u32>(), any::<u32>(), finite())), prop::collection::vec(neighbour(), 0..3), any::<bool>())
+                    proposals: ps
+                        .into_iter()
+                        .map(|(robot, at)| RingChange { robot, kind: ChangeKind::Retire, at })
+                        .collect(),
+                })),
+            (
+                any::<u16>(),
+                any::<u64>(),
+                prop::option::of((any::<u32>(), any::<u32>(), finite())),
+                prop::collection::vec(neighbour(), 0..3),
+                any::<bool>()
+            )
                 .prop_map(|(robot, round, ev, updates, done)| Message::Report(RoundReport {
                     robot,
                     round,
-                    evaluation: ev.map(|(particle, serial, fitness)| Evaluation { candidate: CandidateId { particle, serial }, fitness }),
+                    evaluation: ev.map(|(particle, serial, fitness)| Evaluation {
+                        candidate: CandidateId { particle, serial },
+                        fitness
+                    }),
                     updates,
                     done,
                 })),
-            (any::<u64>(), prop::collection::vec((any::<u16>(), any::<u32>(), any::<u32>(), prop::collection::vec(finite(), 1..30)), 0..5))
+            (
+                any::<u64>(),
+                prop::collection::vec(
+                    (any::<u16>(), any::<u32>(), any::<u32>(), prop::collection::vec(finite(), 1..30)),
+                    0..5
+                )
+            )
                 .prop_map(|(round, es)| Message::Assignment(Assignment {
                     round,
                     done: round % 2 == 0,
-                    entries: es.into_iter().map(|(robot, particle, serial, params)| AssignmentEntry { robot, candidate: CandidateId { particle, serial }, params }).collect(),
+                    entries: es
+                        .into_iter()
+                        .map(|(robot, particle, serial, params)| AssignmentEntry {
+                            robot,
+                            candidate: CandidateId { particle, serial },
+                            params
+                        })
+                        .collect(),
                 })),
-            (any::<u16>(), any::<u64>(), any::<u32>(), any::<u64>(), finite(), any::<u64>()).prop_map(|(robot, round, iteration, evaluations, best_estimate, best_samples)| {
-                Message::Progress(Progress { robot, round, iteration, evaluations, best_estimate, best_samples })
-            }),
+            (any::<u16>(), any::<u64>(), any::<u32>(), any::<u64>(), finite(), any::<u64>()).prop_map(
+                |(robot, round, iteration, evaluations, best_estimate, best_samples)| {
+                    Message::Progress(Progress { robot, round, iteration, evaluations, best_estimate, best_samples })
+                }
+            ),
             Just(Message::Control(Control::Stop)),
             (any::<u64>(), any::<bool>()).prop_map(|(rounds, completed)| Message::RunEnd(RunEnd { rounds, completed })),
-            (any::<u16>(), any::<bool>(), prop::collection::vec((any::<u32>(), any::<u64>(), prop::collection::vec(finite(), 1..10), stats()), 0..4))
+            (
+                any::<u16>(),
+                any::<bool>(),
+                prop::collection::vec(
+                    (any::<u32>(), any::<u64>(), prop::collection::vec(finite(), 1..10), stats()),
+                    0..4
+                )
+            )
                 .prop_map(|(robot, coordinator, es)| Message::History(AgentHistory {
                     robot,
                     coordinator,
                     owns_particles: !coordinator,
                     retired: robot % 2 == 1,
                     evaluations: es.len() as u64,
-                    entries: es.into_iter().map(|(iteration, evaluations, params, stats)| HistoryEntry {
-                        iteration,
-                        evaluations,
-                        best: BestCandidate { id: CandidateId { particle: 1, serial: iteration }, params, stats },
-                        skipped: iteration % 3 == 0,
-                    }).collect(),
-                    fillers: vec![FillerRecord { round: 3, candidate: CandidateId { particle: 0, serial: 1 }, fitness: 0.5 }],
+                    entries: es
+                        .into_iter()
+                        .map(|(iteration, evaluations, params, stats)| HistoryEntry {
+                            iteration,
+                            evaluations,
+                            best: BestCandidate { id: CandidateId { particle: 1, serial: iteration }, params, stats },
+                            skipped: iteration % 3 == 0,
+                        })
+                        .collect(),
+                    fillers: vec![FillerRecord {
+                        round: 3,
+                        candidate: CandidateId { particle: 0, serial: 1 },
+                        fitness: 0.5
+                    }],
                 })),
         ]
     }
@@ -267,7 +316,10 @@ mod tests {
 
     #[test]
     fn rejects_out_of_range_and_empty() {
-        assert!(matches!(decode(&encode(&sample_command(1.5))), Err(DecodeError::Invalid(InvalidMessage::OutOfRange { .. }))));
+        assert!(matches!(
+            decode(&encode(&sample_command(1.5))),
+            Err(DecodeError::Invalid(InvalidMessage::OutOfRange { .. }))
+        ));
         let empty = Message::Neighbour(NeighbourUpdate {
             from: 0,
             iteration: 0,

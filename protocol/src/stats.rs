@@ -67,11 +67,7 @@ impl Stats {
         let n = self.count + other.count;
         let (na, nb, nf) = (self.count as f64, other.count as f64, n as f64);
         let delta = other.mean - self.mean;
-        Stats {
-            count: n,
-            mean: self.mean + delta * (nb / nf),
-            m2: self.m2 + other.m2 + delta * delta * (na * nb / nf),
-        }
+        Stats { count: n, mean: self.mean + delta * (nb / nf), m2: self.m2 + other.m2 + delta * delta * (na * nb / nf) }
     }
 
     /// Unbiased sample variance `m2 / (n - 1)` (the sigma^2 of equation 11.5).

@@ -15,7 +15,8 @@ fn the_document_states_the_version_frames_carry() {
     let marker = "(currently **";
     let at = doc.find(marker).expect("docs/protocol.md states the current protocol version");
     let rest = &doc[at + marker.len()..];
-    let stated: u16 = rest[..rest.find("**").expect("the version is in bold")].parse().expect("the version is a number");
+    let stated: u16 =
+        rest[..rest.find("**").expect("the version is in bold")].parse().expect("the version is a number");
     assert_eq!(stated, PROTOCOL_VERSION, "docs/protocol.md says version {stated}, frames carry {PROTOCOL_VERSION}");
     // Bytes 0-1 of a frame: the version, little endian.
     let frame = codec::encode(&Message::Control(Control::Stop));

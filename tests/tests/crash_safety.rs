@@ -38,9 +38,7 @@ use std::time::{Duration, Instant};
 
 use agent::optim::{CheckpointError, Group};
 use agent::store::read_checkpoint;
-use crash_writer::{
-    BEST, BULK, CONTROLLER, MAX_GENERATIONS, ROBOT, SUMMARY, checkpoint_file, generation_seed,
-};
+use crash_writer::{BEST, BULK, CONTROLLER, MAX_GENERATIONS, ROBOT, SUMMARY, checkpoint_file, generation_seed};
 use launch::rundir::Weights;
 use protocol::{Stream, rng_for};
 use rand::Rng;
@@ -101,10 +99,7 @@ impl Writer {
     /// Panics if the writer has exited by itself (it never should).
     fn assert_running(&mut self, what: &str) {
         if let Some(status) = self.child.try_wait().expect("try_wait on the writer") {
-            panic!(
-                "{what}: crash_writer exited by itself ({status}): {}",
-                self.output()
-            );
+            panic!("{what}: crash_writer exited by itself ({status}): {}", self.output());
         }
     }
 
@@ -122,18 +117,13 @@ impl Writer {
     /// SIGKILL, then the exit status, waited for with a deadline.
     fn kill(&mut self, what: &str) -> ExitStatus {
         self.assert_running(what);
-        self.child
-            .kill()
-            .unwrap_or_else(|e| panic!("{what}: cannot kill crash_writer: {e}"));
+        self.child.kill().unwrap_or_else(|e| panic!("{what}: cannot kill crash_writer: {e}"));
         let deadline = Instant::now() + WAIT;
         loop {
             if let Some(status) = self.child.try_wait().expect("try_wait on the writer") {
                 return status;
             }
-            assert!(
-                Instant::now() < deadline,
-                "{what}: crash_writer still running {WAIT:?} after SIGKILL"
-            );
+            assert!(Instant::now() < deadline, "{what}: crash_writer still running {WAIT:?} after SIGKILL");
             std::thread::sleep(Duration::from_millis(1));
         }
     }
@@ -161,25 +151,18 @@ struct Seen {
 /// writer `pid`; anything else fails the test.
 fn list(dir: &Path, targets: &[String], pid: u32, what: &str) -> Seen {
     let mut seen = Seen::default();
-    for entry in
-        std::fs::read_dir(dir).unwrap_or_else(|e| panic!("cannot list {}: {e}", dir.display()))
-    {
+    for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("cannot list {}: {e}", dir.display())) {
         let entry = entry.expect("directory entry");
         let name = entry.file_name().to_string_lossy().into_owned();
         if targets.contains(&name) {
             seen.targets.push(name);
             continue;
         }
-        assert!(
-            name.starts_with('.') && name.contains(".tmp-"),
-            "{what}: unexpected file '{name}' in the directory"
-        );
+        assert!(name.starts_with('.') && name.contains(".tmp-"), "{what}: unexpected file '{name}' in the directory");
         let target = targets
             .iter()
             .find(|t| name == format!(".{t}.tmp-{pid}"))
-            .unwrap_or_else(|| {
-                panic!("{what}: temporary file '{name}' is of no target of writer {pid}")
-            });
+            .unwrap_or_else(|| panic!("{what}: temporary file '{name}' is of no target of writer {pid}"));
         let bytes = std::fs::read(entry.path()).expect("temporary file reads");
         seen.temps.insert(target.clone(), bytes);
     }
@@ -191,8 +174,7 @@ fn list(dir: &Path, targets: &[String], pid: u32, what: &str) -> Seen {
 /// writer's) and at most `newest`.
 fn check_checkpoint(bytes: &[u8], oldest: u64, newest: u64, what: &str) -> u64 {
     let config = crash_writer::config();
-    let group = Group::restore(bytes)
-        .unwrap_or_else(|e| panic!("{what}: the checkpoint does not restore: {e}"));
+    let group = Group::restore(bytes).unwrap_or_else(|e| panic!("{what}: the checkpoint does not restore: {e}"));
     assert_eq!((group.robot(), group.robots()), (ROBOT, 1), "{what}");
     for generation in 0..MAX_GENERATIONS {
         for writer in (oldest..=newest).rev() {
@@ -215,41 +197,18 @@ fn check_checkpoint(bytes: &[u8], oldest: u64, newest: u64, what: &str) -> u64 {
 fn check_summary(text: &str, oldest: u64, newest: u64, what: &str) -> u64 {
     let v: serde_json::Value =
         serde_json::from_str(text).unwrap_or_else(|e| panic!("{what}: {SUMMARY} is not JSON: {e}"));
-    let field = |name: &str| {
-        v.get(name)
-            .unwrap_or_else(|| panic!("{what}: {SUMMARY} has no '{name}'"))
-    };
-    let seed = field("seed")
-        .as_u64()
-        .unwrap_or_else(|| panic!("{what}: {SUMMARY} seed is not a number"));
-    let writer = seed
-        .checked_sub(BASE_SEED)
-        .map_or(u64::MAX, |d| d / MAX_GENERATIONS);
-    assert!(
-        writer <= newest && writer_seed(writer) == seed,
-        "{what}: {SUMMARY} seed {seed} is no writer's"
-    );
+    let field = |name: &str| v.get(name).unwrap_or_else(|| panic!("{what}: {SUMMARY} has no '{name}'"));
+    let seed = field("seed").as_u64().unwrap_or_else(|| panic!("{what}: {SUMMARY} seed is not a number"));
+    let writer = seed.checked_sub(BASE_SEED).map_or(u64::MAX, |d| d / MAX_GENERATIONS);
+    assert!(writer <= newest && writer_seed(writer) == seed, "{what}: {SUMMARY} seed {seed} is no writer's");
     assert!(
         (oldest..=newest).contains(&writer),
         "{what}: {SUMMARY} is of writer {writer}, expected one of {oldest}..={newest}"
     );
-    let history = field("history")
-        .as_array()
-        .unwrap_or_else(|| panic!("{what}: {SUMMARY} history"));
-    assert_eq!(
-        field("iterations").as_u64(),
-        Some(history.len() as u64),
-        "{what}: {SUMMARY} iterations"
-    );
-    assert_eq!(
-        field("bulk").as_array().map(Vec::len),
-        Some(BULK),
-        "{what}: {SUMMARY} bulk"
-    );
-    assert!(
-        field("step").as_u64().is_some_and(|s| s >= 1),
-        "{what}: {SUMMARY} step"
-    );
+    let history = field("history").as_array().unwrap_or_else(|| panic!("{what}: {SUMMARY} history"));
+    assert_eq!(field("iterations").as_u64(), Some(history.len() as u64), "{what}: {SUMMARY} iterations");
+    assert_eq!(field("bulk").as_array().map(Vec::len), Some(BULK), "{what}: {SUMMARY} bulk");
+    assert!(field("step").as_u64().is_some_and(|s| s >= 1), "{what}: {SUMMARY} step");
     writer
 }
 
@@ -273,10 +232,7 @@ fn sigkill_while_writing_never_leaves_a_file_that_fails_to_load() {
     let ckpt_name = ckpt.file_name().unwrap().to_string_lossy().into_owned();
     let targets = vec![ckpt_name.clone(), SUMMARY.to_string(), BEST.to_string()];
     for t in &targets {
-        assert!(
-            !t.starts_with('.') && !t.contains(".tmp-"),
-            "target '{t}' looks like a temporary file"
-        );
+        assert!(!t.starts_with('.') && !t.contains(".tmp-"), "target '{t}' looks like a temporary file");
     }
     let mut sleeps = rng_for(BASE_SEED, Stream::Faults, 0, 0);
     // Which targets were seen once (they must never disappear) and the
@@ -294,16 +250,9 @@ fn sigkill_while_writing_never_leaves_a_file_that_fails_to_load() {
         }
         std::thread::sleep(Duration::from_millis(sleeps.random_range(0..=MAX_SLEEP_MS)));
         let status = writer.kill(&what);
-        assert_eq!(
-            status.signal(),
-            Some(SIGKILL),
-            "{what}: crash_writer ended with {status}"
-        );
+        assert_eq!(status.signal(), Some(SIGKILL), "{what}: crash_writer ended with {status}");
         let printed = writer.output();
-        assert!(
-            printed.is_empty(),
-            "{what}: crash_writer printed {printed:?}"
-        );
+        assert!(printed.is_empty(), "{what}: crash_writer printed {printed:?}");
 
         let seen = list(dir, &targets, writer.pid(), &what);
         for (t, _) in ever.iter() {
@@ -337,23 +286,16 @@ fn sigkill_while_writing_never_leaves_a_file_that_fails_to_load() {
             if !temp_loads(target, bytes, &ckpt_name) {
                 torn_temps += 1;
             }
-            std::fs::remove_file(dir.join(format!(".{target}.tmp-{}", writer.pid())))
-                .expect("temporary file removes");
+            std::fs::remove_file(dir.join(format!(".{target}.tmp-{}", writer.pid()))).expect("temporary file removes");
         }
     }
     for t in &targets {
-        assert!(
-            ever.contains_key(t),
-            "no writer ever completed {t}: the writers were killed too early"
-        );
+        assert!(ever.contains_key(t), "no writer ever completed {t}: the writers were killed too early");
     }
     println!(
         "{KILLS} kills in {:.1} s: {mid_write} left a temporary file (by target: {temps_by_target:?}; {torn_temps} \
          of them torn), {before_first_write} landed before the writer's first checkpoint",
         started.elapsed().as_secs_f64()
     );
-    assert!(
-        mid_write >= 1,
-        "no kill of {KILLS} landed inside a write: the test did not exercise the window"
-    );
+    assert!(mid_write >= 1, "no kill of {KILLS} landed inside a write: the test did not exercise the window");
 }

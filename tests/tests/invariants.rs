@@ -6,10 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ is in the workspace")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ is in the workspace").to_path_buf()
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -36,11 +33,7 @@ fn core_sources() -> Vec<PathBuf> {
         // node.rs: the process shells; store.rs: the agent's files.
         name != "node.rs" && name != "main.rs" && name != "store.rs"
     });
-    assert!(
-        files.len() > 20,
-        "found only {} core files: is the layout what this test expects?",
-        files.len()
-    );
+    assert!(files.len() > 20, "found only {} core files: is the layout what this test expects?", files.len());
     files
 }
 
@@ -48,10 +41,7 @@ fn core_sources() -> Vec<PathBuf> {
 /// prose may name what the code must not use.
 fn code(path: &Path) -> String {
     let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
-    text.lines()
-        .filter(|l| !l.trim_start().starts_with("//"))
-        .collect::<Vec<_>>()
-        .join("\n")
+    text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n")
 }
 
 #[test]
@@ -76,10 +66,7 @@ fn cores_are_sans_io() {
         let text = code(&file);
         for word in forbidden {
             if text.contains(word) {
-                offences.push(format!(
-                    "{} uses {word}",
-                    file.strip_prefix(workspace()).unwrap_or(&file).display()
-                ));
+                offences.push(format!("{} uses {word}", file.strip_prefix(workspace()).unwrap_or(&file).display()));
             }
         }
     }
@@ -104,10 +91,7 @@ fn only_the_codec_makes_bytes() {
         .filter(|f| code(f).contains("bincode::"))
         .map(|f| f.display().to_string())
         .collect();
-    assert!(
-        offences.is_empty(),
-        "bincode outside the codec (and the checkpoint format): {offences:?}"
-    );
+    assert!(offences.is_empty(), "bincode outside the codec (and the checkpoint format): {offences:?}");
 }
 
 #[test]
@@ -117,11 +101,8 @@ fn only_net_talks_to_zenoh() {
     for krate in ["protocol", "fitness", "arena", "agent", "launch"] {
         rust_files(&root.join(krate).join("src"), &mut files);
     }
-    let offences: Vec<String> = files
-        .iter()
-        .filter(|f| code(f).contains("zenoh::"))
-        .map(|f| f.display().to_string())
-        .collect();
+    let offences: Vec<String> =
+        files.iter().filter(|f| code(f).contains("zenoh::")).map(|f| f.display().to_string()).collect();
     assert!(offences.is_empty(), "zenoh used outside the net crate: {offences:?}");
 }
 
@@ -141,11 +122,7 @@ fn arena_and_agent_do_not_depend_on_each_other() {
             rust_files(&root.join(krate).join("src"), &mut f);
             f
         } {
-            assert!(
-                !code(&file).contains(&format!("{other}::")),
-                "{} uses {other}::",
-                file.display()
-            );
+            assert!(!code(&file).contains(&format!("{other}::")), "{} uses {other}::", file.display());
         }
     }
 }

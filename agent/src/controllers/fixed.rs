@@ -82,7 +82,15 @@ mod tests {
     use protocol::Pose;
 
     fn reading(ir: [f64; 9]) -> SensorReading {
-        SensorReading { robot: 0, round: 0, step: 0, ir, wheel_travel: [0.0; 2], odometry: Pose::default(), rab: vec![] }
+        SensorReading {
+            robot: 0,
+            round: 0,
+            step: 0,
+            ir,
+            wheel_travel: [0.0; 2],
+            odometry: Pose::default(),
+            rab: vec![],
+        }
     }
 
     #[test]

@@ -13,27 +13,14 @@ use super::config::{Algorithm, OptimizerConfig};
 
 /// Equation 5.1: total evaluation time on one robot,
 /// `t_tot = t_e N_p N_i (N_re + 1)`, seconds.
-pub fn total_evaluation_time(
-    t_e: f64,
-    population: usize,
-    iterations: u32,
-    re_evaluations: u32,
-) -> f64 {
+pub fn total_evaluation_time(t_e: f64, population: usize, iterations: u32, re_evaluations: u32) -> f64 {
     t_e * population as f64 * iterations as f64 * (re_evaluations as f64 + 1.0)
 }
 
 /// Equation 5.2: wall-clock time with the evaluations spread over N_rob
 /// robots, `t_wc = t_e ceil(N_p / N_rob) N_i (N_re + 1)`, seconds.
-pub fn wall_clock_time(
-    t_e: f64,
-    population: usize,
-    robots: usize,
-    iterations: u32,
-    re_evaluations: u32,
-) -> f64 {
-    t_e * population.div_ceil(robots.max(1)) as f64
-        * iterations as f64
-        * (re_evaluations as f64 + 1.0)
+pub fn wall_clock_time(t_e: f64, population: usize, robots: usize, iterations: u32, re_evaluations: u32) -> f64 {
+    t_e * population.div_ceil(robots.max(1)) as f64 * iterations as f64 * (re_evaluations as f64 + 1.0)
 }
 
 /// Equation 5.3: the suggested population size `N_p = max(D, N_rob)`.
@@ -44,15 +31,8 @@ pub fn population_size(dimension: usize, robots: usize) -> usize {
 /// Equation 5.4: the iterations that fit in a wall-clock budget,
 /// `N_i = t_wc / (t_e ceil(N_p / N_rob) (N_re + 1))`, rounded down to whole
 /// iterations.
-pub fn iterations_for_wall_clock(
-    t_wc: f64,
-    t_e: f64,
-    population: usize,
-    robots: usize,
-    re_evaluations: u32,
-) -> u32 {
-    let per_iteration =
-        t_e * population.div_ceil(robots.max(1)) as f64 * (re_evaluations as f64 + 1.0);
+pub fn iterations_for_wall_clock(t_wc: f64, t_e: f64, population: usize, robots: usize, re_evaluations: u32) -> u32 {
+    let per_iteration = t_e * population.div_ceil(robots.max(1)) as f64 * (re_evaluations as f64 + 1.0);
     if per_iteration.is_nan() || per_iteration <= 0.0 || t_wc.is_nan() || t_wc < 0.0 {
         return 0;
     }
@@ -69,26 +49,16 @@ fn per_particle(algorithm: &Algorithm, iterations: u32) -> Option<u64> {
         Algorithm::Std => Some(n),
         Algorithm::Rep { evaluations } => Some(evaluations as u64 * n),
         Algorithm::Pbest => Some((2 * n).saturating_sub(1)),
-        Algorithm::OcbaD {
-            iteration_budget, ..
-        } => Some(iteration_budget as u64 * n),
+        Algorithm::OcbaD { iteration_budget, .. } => Some(iteration_budget as u64 * n),
         Algorithm::OcbaC { .. } => None,
     }
 }
 
 /// Exact number of evaluations of a run of `iterations` iterations.
 pub fn evaluations(config: &OptimizerConfig, iterations: u32) -> u64 {
-    match (
-        per_particle(&config.algorithm, iterations),
-        config.algorithm,
-    ) {
+    match (per_particle(&config.algorithm, iterations), config.algorithm) {
         (Some(per), _) => per * config.pso.population as u64,
-        (
-            None,
-            Algorithm::OcbaC {
-                iteration_budget, ..
-            },
-        ) => iteration_budget as u64 * iterations as u64,
+        (None, Algorithm::OcbaC { iteration_budget, .. }) => iteration_budget as u64 * iterations as u64,
         (None, _) => unreachable!("only ocbaC is centralised"),
     }
 }
@@ -105,11 +75,7 @@ pub fn iterations_for_evaluations(config: &OptimizerConfig, budget: u64) -> Opti
     let (mut lo, mut hi) = (1u32, u32::MAX);
     while lo < hi {
         let mid = lo + (hi - lo).div_ceil(2);
-        if evaluations(config, mid) <= budget {
-            lo = mid
-        } else {
-            hi = mid - 1
-        }
+        if evaluations(config, mid) <= budget { lo = mid } else { hi = mid - 1 }
     }
     Some(lo)
 }
@@ -144,19 +110,9 @@ impl TimeBudget {
         let iterations = config.iterations();
         let robots = robots.max(1) as u64;
         let evaluations = evaluations(config, iterations);
-        let sequential = match (
-            per_particle(&config.algorithm, iterations),
-            config.algorithm,
-        ) {
+        let sequential = match (per_particle(&config.algorithm, iterations), config.algorithm) {
             (Some(per), _) => per * (config.pso.population as u64).div_ceil(robots),
-            (
-                None,
-                Algorithm::OcbaC {
-                    iteration_budget,
-                    initial_samples,
-                    delta,
-                },
-            ) => {
+            (None, Algorithm::OcbaC { iteration_budget, initial_samples, delta }) => {
                 let initial = initial_samples as u64 * config.pso.population as u64;
                 let mut rest = (iteration_budget as u64).saturating_sub(initial);
                 let mut slots = initial.div_ceil(robots);
@@ -230,31 +186,18 @@ mod tests {
         let its: Vec<Option<u32>> = AlgorithmKind::ALL
             .iter()
             .map(|k| {
-                iterations_for_evaluations(
-                    &OptimizerConfig::new(PsoConfig::table_10_2(), k.thesis_default()),
-                    96_000,
-                )
+                iterations_for_evaluations(&OptimizerConfig::new(PsoConfig::table_10_2(), k.thesis_default()), 96_000)
             })
             .collect();
-        assert_eq!(
-            its,
-            vec![Some(4000), Some(400), Some(2000), Some(400), Some(400)]
-        );
-        let c = OptimizerConfig::new(
-            PsoConfig::table_10_2(),
-            AlgorithmKind::OcbaC.thesis_default(),
-        );
+        assert_eq!(its, vec![Some(4000), Some(400), Some(2000), Some(400), Some(400)]);
+        let c = OptimizerConfig::new(PsoConfig::table_10_2(), AlgorithmKind::OcbaC.thesis_default());
         assert_eq!(iterations_for_evaluations(&c, 239), None);
     }
 
     #[test]
     fn wall_clock_of_every_algorithm_with_4_robots() {
         let t = |k: AlgorithmKind| {
-            TimeBudget::of(
-                &OptimizerConfig::new(PsoConfig::table_11_1(), k.thesis_default()),
-                4,
-                30.0,
-            )
+            TimeBudget::of(&OptimizerConfig::new(PsoConfig::table_11_1(), k.thesis_default()), 4, 30.0)
         };
         // 6 particles per robot: std 500 x 6, rep 50 x 10 x 6, pbest 499 x 6,
         // ocbaD 50 x 10 x 6; ocbaC 50 x (48 / 4 + 48 steps of 4 / 4).

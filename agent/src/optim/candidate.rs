@@ -26,28 +26,18 @@ pub struct Candidate {
 
 impl Candidate {
     pub fn new(id: CandidateId, params: Vec<f64>) -> Self {
-        Self {
-            id,
-            params,
-            contributions: BTreeMap::new(),
-        }
+        Self { id, params, contributions: BTreeMap::new() }
     }
 
     /// Folds one sample taken by `contributor` into its contribution
     /// (equations 11.4 and 11.5).
     pub fn push(&mut self, contributor: u32, sample: f64) {
-        self.contributions
-            .entry(contributor)
-            .or_default()
-            .push(sample);
+        self.contributions.entry(contributor).or_default().push(sample);
     }
 
     /// The samples `contributor` took, as known here.
     pub fn contribution(&self, contributor: u32) -> Stats {
-        self.contributions
-            .get(&contributor)
-            .copied()
-            .unwrap_or_default()
+        self.contributions.get(&contributor).copied().unwrap_or_default()
     }
 
     /// Takes a contribution received from elsewhere: kept if it has more
@@ -68,33 +58,23 @@ impl Candidate {
     /// All samples of the candidate: the contributions merged in contributor
     /// order.
     pub fn total(&self) -> Stats {
-        self.contributions
-            .values()
-            .fold(Stats::EMPTY, |acc, s| acc.merge(s))
+        self.contributions.values().fold(Stats::EMPTY, |acc, s| acc.merge(s))
     }
 
     /// One wire entry per non-empty contribution, in contributor order.
     pub fn entries(&self) -> impl Iterator<Item = CandidateStats> + '_ {
-        self.contributions
-            .iter()
-            .filter(|(_, s)| s.count > 0)
-            .map(|(&contributor, &stats)| CandidateStats {
-                id: self.id,
-                contributor,
-                params: self.params.clone(),
-                stats,
-            })
-    }
-
-    /// The wire entry of one contributor, if it has samples.
-    pub fn entry(&self, contributor: u32) -> Option<CandidateStats> {
-        let stats = self.contribution(contributor);
-        (stats.count > 0).then(|| CandidateStats {
+        self.contributions.iter().filter(|(_, s)| s.count > 0).map(|(&contributor, &stats)| CandidateStats {
             id: self.id,
             contributor,
             params: self.params.clone(),
             stats,
         })
+    }
+
+    /// The wire entry of one contributor, if it has samples.
+    pub fn entry(&self, contributor: u32) -> Option<CandidateStats> {
+        let stats = self.contribution(contributor);
+        (stats.count > 0).then(|| CandidateStats { id: self.id, contributor, params: self.params.clone(), stats })
     }
 
     /// Checks a restored candidate: `dimension` finite parameters and valid
@@ -110,11 +90,7 @@ impl Candidate {
 
     /// The candidate with its total statistics.
     pub fn belief(&self) -> Belief {
-        Belief {
-            id: self.id,
-            params: self.params.clone(),
-            stats: self.total(),
-        }
+        Belief { id: self.id, params: self.params.clone(), stats: self.total() }
     }
 }
 
@@ -124,10 +100,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn id() -> CandidateId {
-        CandidateId {
-            particle: 3,
-            serial: 7,
-        }
+        CandidateId { particle: 3, serial: 7 }
     }
 
     proptest! {

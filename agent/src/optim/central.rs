@@ -56,16 +56,9 @@ impl Central {
         let members = (0..n as u32)
             .map(|p| {
                 let motion = Motion::initial(&settings.pso, settings.seed, p);
-                let position = CandidateId {
-                    particle: p,
-                    serial: 0,
-                };
+                let position = CandidateId { particle: p, serial: 0 };
                 candidates.insert(position, Candidate::new(position, motion.position.clone()));
-                Member {
-                    motion,
-                    position,
-                    pbest: None,
-                }
+                Member { motion, position, pbest: None }
             })
             .collect();
         let mut c = Self {
@@ -88,11 +81,7 @@ impl Central {
     /// B_i, n_0 and Delta.
     fn params(settings: &Settings) -> (u32, u32, u32) {
         match settings.algorithm {
-            Algorithm::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => (iteration_budget, initial_samples, delta),
+            Algorithm::OcbaC { iteration_budget, initial_samples, delta } => (iteration_budget, initial_samples, delta),
             _ => unreachable!("the central machine runs ocbaC only"),
         }
     }
@@ -107,46 +96,29 @@ impl Central {
         let n = settings.pso.population;
         let dimension = settings.pso.dimension;
         let (budget, initial, _) = Self::params(settings);
-        checkpoint::ensure(self.ring == *ring, || {
-            format!("ocbaC ring {:?}, expected {ring:?}", self.ring)
-        })?;
-        checkpoint::ensure(
-            self.members.len() == n && self.next_index.len() == n,
-            || {
-                format!(
-                    "ocbaC holds {} members and {} request counters for {n} particles",
-                    self.members.len(),
-                    self.next_index.len()
-                )
-            },
-        )?;
-        checkpoint::ensure(self.iteration < settings.iterations, || {
+        checkpoint::ensure(self.ring == *ring, || format!("ocbaC ring {:?}, expected {ring:?}", self.ring))?;
+        checkpoint::ensure(self.members.len() == n && self.next_index.len() == n, || {
             format!(
-                "ocbaC is at iteration {} of {}",
-                self.iteration, settings.iterations
+                "ocbaC holds {} members and {} request counters for {n} particles",
+                self.members.len(),
+                self.next_index.len()
             )
+        })?;
+        checkpoint::ensure(self.iteration < settings.iterations, || {
+            format!("ocbaC is at iteration {} of {}", self.iteration, settings.iterations)
         })?;
         checkpoint::ensure(self.remaining <= budget - initial * n as u32, || {
-            format!(
-                "ocbaC has {} samples left of an iteration budget of {budget}",
-                self.remaining
-            )
+            format!("ocbaC has {} samples left of an iteration budget of {budget}", self.remaining)
         })?;
         for (id, c) in &self.candidates {
             checkpoint::ensure(c.id == *id && (id.particle as usize) < n, || {
                 format!("ocbaC holds candidate {:?} under {id:?}", c.id)
             })?;
-            c.check(dimension)
-                .map_err(|e| e.context("ocbaC".to_string()))?;
+            c.check(dimension).map_err(|e| e.context("ocbaC".to_string()))?;
         }
         for (p, m) in self.members.iter().enumerate() {
-            m.motion
-                .check(dimension)
-                .map_err(|e| e.context(format!("ocbaC particle {p}")))?;
-            let position = CandidateId {
-                particle: p as u32,
-                serial: self.iteration,
-            };
+            m.motion.check(dimension).map_err(|e| e.context(format!("ocbaC particle {p}")))?;
+            let position = CandidateId { particle: p as u32, serial: self.iteration };
             let pbest_ok = match m.pbest {
                 Some(pbest) => pbest.particle == p as u32 && self.candidates.contains_key(&pbest),
                 None => self.iteration == 0 && !self.done,
@@ -154,10 +126,7 @@ impl Central {
             // (Once done, only the personal bests are kept.)
             let held = self.done || self.candidates.contains_key(&position);
             checkpoint::ensure(m.position == position && held && pbest_ok, || {
-                format!(
-                    "ocbaC particle {p} has a bad position {:?} or personal best {:?}",
-                    m.position, m.pbest
-                )
+                format!("ocbaC particle {p} has a bad position {:?} or personal best {:?}", m.position, m.pbest)
             })?;
         }
         let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
@@ -175,33 +144,19 @@ impl Central {
         })?;
         for (key, (candidate, value)) in &self.pending {
             checkpoint::ensure(
-                self.next_index
-                    .get(key.particle as usize)
-                    .is_some_and(|&next| key.index < next)
+                self.next_index.get(key.particle as usize).is_some_and(|&next| key.index < next)
                     && self.candidates.contains_key(candidate)
                     && value.is_none_or(f64::is_finite),
-                || {
-                    format!(
-                        "ocbaC has a bad request {}/{} for {candidate:?}",
-                        key.particle, key.index
-                    )
-                },
+                || format!("ocbaC has a bad request {}/{} for {candidate:?}", key.particle, key.index),
             )?;
         }
         let finished = self.iteration as usize + usize::from(self.done);
         checkpoint::ensure(
             self.history.len() == finished
                 && self.history.iter().enumerate().all(|(t, r)| {
-                    r.iteration as usize == t
-                        && r.best.params.len() == dimension
-                        && r.best.stats.validate().is_ok()
+                    r.iteration as usize == t && r.best.params.len() == dimension && r.best.stats.validate().is_ok()
                 }),
-            || {
-                format!(
-                    "ocbaC has finished {finished} iterations but records {}",
-                    self.history.len()
-                )
-            },
+            || format!("ocbaC has finished {finished} iterations but records {}", self.history.len()),
         )
     }
 
@@ -210,35 +165,21 @@ impl Central {
     }
 
     pub fn requests(&self) -> impl Iterator<Item = Request> + '_ {
-        self.pending
-            .iter()
-            .filter(|(_, (_, v))| v.is_none())
-            .map(|(&key, &(candidate, _))| Request {
-                key,
-                candidate,
-                params: self.candidates[&candidate].params.clone(),
-            })
+        self.pending.iter().filter(|(_, (_, v))| v.is_none()).map(|(&key, &(candidate, _))| Request {
+            key,
+            candidate,
+            params: self.candidates[&candidate].params.clone(),
+        })
     }
 
-    pub fn tell(
-        &mut self,
-        settings: &Settings,
-        key: EvalKey,
-        fitness: f64,
-    ) -> Result<(), TellError> {
+    pub fn tell(&mut self, settings: &Settings, key: EvalKey, fitness: f64) -> Result<(), TellError> {
         if !fitness.is_finite() {
             return Err(TellError::NotFinite(fitness));
         }
-        let unknown = TellError::UnknownRequest {
-            particle: key.particle,
-            index: key.index,
-        };
+        let unknown = TellError::UnknownRequest { particle: key.particle, index: key.index };
         let slot = self.pending.get_mut(&key).ok_or(unknown)?;
         if slot.1.is_some() {
-            return Err(TellError::AlreadyAnswered {
-                particle: key.particle,
-                index: key.index,
-            });
+            return Err(TellError::AlreadyAnswered { particle: key.particle, index: key.index });
         }
         slot.1 = Some(fitness);
         self.unanswered -= 1;
@@ -251,10 +192,7 @@ impl Central {
     fn ask(&mut self, candidate: CandidateId, times: u64) {
         let owner = candidate.particle as usize;
         for _ in 0..times {
-            let key = EvalKey {
-                particle: candidate.particle,
-                index: self.next_index[owner],
-            };
+            let key = EvalKey { particle: candidate.particle, index: self.next_index[owner] };
             self.next_index[owner] += 1;
             self.unanswered += 1;
             self.pending.insert(key, (candidate, None));
@@ -281,11 +219,7 @@ impl Central {
             let (_, _, delta) = Self::params(settings);
             let step = delta.min(self.remaining);
             self.remaining -= step;
-            let list: Vec<(CandidateId, Stats)> = self
-                .candidates
-                .iter()
-                .map(|(&id, c)| (id, c.total()))
-                .collect();
+            let list: Vec<(CandidateId, Stats)> = self.candidates.iter().map(|(&id, c)| (id, c.total())).collect();
             let allocation = ocba::allocate(&list, step as u64);
             for ((id, _), n) in list.iter().zip(allocation) {
                 self.ask(*id, n);
@@ -301,23 +235,15 @@ impl Central {
         for m in &mut self.members {
             let replace = match m.pbest {
                 None => true,
-                Some(pbest) => {
-                    self.candidates[&m.position].total().mean > self.candidates[&pbest].total().mean
-                }
+                Some(pbest) => self.candidates[&m.position].total().mean > self.candidates[&pbest].total().mean,
             };
             if replace {
                 m.pbest = Some(m.position);
             }
         }
-        let beliefs: Vec<Belief> = self
-            .members
-            .iter()
-            .map(|m| self.candidates[&m.pbest.expect("just set")].belief())
-            .collect();
-        let best = beliefs
-            .iter()
-            .skip(1)
-            .fold(&beliefs[0], |a, b| if b.beats(a) { b } else { a });
+        let beliefs: Vec<Belief> =
+            self.members.iter().map(|m| self.candidates[&m.pbest.expect("just set")].belief()).collect();
+        let best = beliefs.iter().skip(1).fold(&beliefs[0], |a, b| if b.beats(a) { b } else { a });
         self.history.push(IterationRecord {
             iteration: self.iteration,
             evaluations: self.evaluations,
@@ -339,22 +265,9 @@ impl Central {
                 .reduce(|a, b| if b.beats(a) { b } else { a })
                 .expect("a neighbourhood contains its particle");
             let m = &mut self.members[p];
-            m.motion.step(
-                &settings.pso,
-                settings.seed,
-                p as u32,
-                self.iteration,
-                &beliefs[p].params,
-                &nbest.params,
-            );
-            m.position = CandidateId {
-                particle: p as u32,
-                serial: m.position.serial + 1,
-            };
-            self.candidates.insert(
-                m.position,
-                Candidate::new(m.position, m.motion.position.clone()),
-            );
+            m.motion.step(&settings.pso, settings.seed, p as u32, self.iteration, &beliefs[p].params, &nbest.params);
+            m.position = CandidateId { particle: p as u32, serial: m.position.serial + 1 };
+            self.candidates.insert(m.position, Candidate::new(m.position, m.motion.position.clone()));
         }
         self.iteration += 1;
         self.begin_iteration(settings);

@@ -74,15 +74,11 @@ pub enum CheckpointError {
     TooShort { len: usize },
     #[error("checkpoint starts with {found:?}, not the magic \"SWCK\"")]
     BadMagic { found: [u8; 4] },
-    #[error(
-        "checkpoint format version {found} is not supported (this build reads version {supported})"
-    )]
+    #[error("checkpoint format version {found} is not supported (this build reads version {supported})")]
     UnsupportedVersion { found: u16, supported: u16 },
     #[error("checkpoint body is {actual} bytes, its header says {declared} (torn or padded write)")]
     Length { declared: u64, actual: u64 },
-    #[error(
-        "checkpoint body hash {computed:#018x} does not match the stored {stored:#018x} (corrupted)"
-    )]
+    #[error("checkpoint body hash {computed:#018x} does not match the stored {stored:#018x} (corrupted)")]
     Checksum { stored: u64, computed: u64 },
     #[error("checkpoint body does not decode: {0}")]
     Decode(String),
@@ -90,15 +86,8 @@ pub enum CheckpointError {
     TrailingBytes { extra: usize },
     #[error("checkpoint holds an inconsistent state: {0}")]
     Inconsistent(String),
-    #[error(
-        "checkpoint is of robot {found_robot} of {found_robots}, expected robot {robot} of {robots}"
-    )]
-    WrongRobot {
-        found_robot: usize,
-        found_robots: usize,
-        robot: usize,
-        robots: usize,
-    },
+    #[error("checkpoint is of robot {found_robot} of {found_robots}, expected robot {robot} of {robots}")]
+    WrongRobot { found_robot: usize, found_robots: usize, robot: usize, robots: usize },
     #[error("checkpoint is of seed {found}, expected seed {expected}")]
     WrongSeed { found: u64, expected: u64 },
     #[error("checkpoint was written with another optimiser configuration")]
@@ -109,9 +98,7 @@ pub enum CheckpointError {
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
     const PRIME: u64 = 0x0000_0100_0000_01b3;
-    bytes
-        .iter()
-        .fold(OFFSET, |h, &b| (h ^ b as u64).wrapping_mul(PRIME))
+    bytes.iter().fold(OFFSET, |h, &b| (h ^ b as u64).wrapping_mul(PRIME))
 }
 
 impl Group {
@@ -143,34 +130,23 @@ impl Group {
         }
         let version = u16::from_le_bytes(header[4..6].try_into().expect("2 bytes"));
         if version != FORMAT_VERSION {
-            return Err(CheckpointError::UnsupportedVersion {
-                found: version,
-                supported: FORMAT_VERSION,
-            });
+            return Err(CheckpointError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
         }
         let declared = u64::from_le_bytes(header[6..14].try_into().expect("8 bytes"));
         if declared != body.len() as u64 {
-            return Err(CheckpointError::Length {
-                declared,
-                actual: body.len() as u64,
-            });
+            return Err(CheckpointError::Length { declared, actual: body.len() as u64 });
         }
         let stored = u64::from_le_bytes(header[14..22].try_into().expect("8 bytes"));
         let computed = fnv1a64(body);
         if stored != computed {
             return Err(CheckpointError::Checksum { stored, computed });
         }
-        let (group, used): (Group, usize) =
-            bincode::serde::decode_from_slice(body, bincode::config::standard())
-                .map_err(|e| CheckpointError::Decode(e.to_string()))?;
+        let (group, used): (Group, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
+            .map_err(|e| CheckpointError::Decode(e.to_string()))?;
         if used != body.len() {
-            return Err(CheckpointError::TrailingBytes {
-                extra: body.len() - used,
-            });
+            return Err(CheckpointError::TrailingBytes { extra: body.len() - used });
         }
-        group
-            .check()
-            .map_err(|e| CheckpointError::Inconsistent(e.0))?;
+        group.check().map_err(|e| CheckpointError::Inconsistent(e.0))?;
         Ok(group)
     }
 
@@ -196,10 +172,7 @@ impl Group {
         let expected = Settings::of(config, seed);
         let found = group.settings();
         if found.seed != seed {
-            return Err(CheckpointError::WrongSeed {
-                found: found.seed,
-                expected: seed,
-            });
+            return Err(CheckpointError::WrongSeed { found: found.seed, expected: seed });
         }
         if *found != expected {
             return Err(CheckpointError::WrongConfig);
@@ -226,11 +199,7 @@ impl Inconsistent {
 
 /// `Ok` when `ok`, otherwise the inconsistency `what` describes.
 pub(crate) fn ensure(ok: bool, what: impl FnOnce() -> String) -> Result<(), Inconsistent> {
-    if ok {
-        Ok(())
-    } else {
-        Err(Inconsistent(what()))
-    }
+    if ok { Ok(()) } else { Err(Inconsistent(what())) }
 }
 
 /// Serde for [`Algorithm`] in a checkpoint. The configuration's own serde
@@ -243,48 +212,23 @@ pub(crate) mod algorithm_by_variant {
     #[derive(Serialize, Deserialize)]
     enum Variant {
         Std,
-        Rep {
-            evaluations: u32,
-        },
+        Rep { evaluations: u32 },
         Pbest,
-        OcbaC {
-            iteration_budget: u32,
-            initial_samples: u32,
-            delta: u32,
-        },
-        OcbaD {
-            iteration_budget: u32,
-            initial_samples: u32,
-            delta: u32,
-        },
+        OcbaC { iteration_budget: u32, initial_samples: u32, delta: u32 },
+        OcbaD { iteration_budget: u32, initial_samples: u32, delta: u32 },
     }
 
-    pub fn serialize<S: Serializer>(
-        algorithm: &Algorithm,
-        serializer: S,
-    ) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer>(algorithm: &Algorithm, serializer: S) -> Result<S::Ok, S::Error> {
         let variant = match *algorithm {
             Algorithm::Std => Variant::Std,
             Algorithm::Rep { evaluations } => Variant::Rep { evaluations },
             Algorithm::Pbest => Variant::Pbest,
-            Algorithm::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => Variant::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            },
-            Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => Variant::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            },
+            Algorithm::OcbaC { iteration_budget, initial_samples, delta } => {
+                Variant::OcbaC { iteration_budget, initial_samples, delta }
+            }
+            Algorithm::OcbaD { iteration_budget, initial_samples, delta } => {
+                Variant::OcbaD { iteration_budget, initial_samples, delta }
+            }
         };
         variant.serialize(serializer)
     }
@@ -294,24 +238,12 @@ pub(crate) mod algorithm_by_variant {
             Variant::Std => Algorithm::Std,
             Variant::Rep { evaluations } => Algorithm::Rep { evaluations },
             Variant::Pbest => Algorithm::Pbest,
-            Variant::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => Algorithm::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            },
-            Variant::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            },
+            Variant::OcbaC { iteration_budget, initial_samples, delta } => {
+                Algorithm::OcbaC { iteration_budget, initial_samples, delta }
+            }
+            Variant::OcbaD { iteration_budget, initial_samples, delta } => {
+                Algorithm::OcbaD { iteration_budget, initial_samples, delta }
+            }
         })
     }
 }
@@ -328,26 +260,16 @@ pub(crate) mod updates_by_value {
         use super::*;
 
         pub fn serialize<S: Serializer>(inbox: &Inbox, serializer: S) -> Result<S::Ok, S::Error> {
-            let plain: BTreeMap<&(u32, u32), BTreeMap<&u32, &NeighbourUpdate>> = inbox
-                .iter()
-                .map(|(k, by)| (k, by.iter().map(|(from, u)| (from, u.as_ref())).collect()))
-                .collect();
+            let plain: BTreeMap<&(u32, u32), BTreeMap<&u32, &NeighbourUpdate>> =
+                inbox.iter().map(|(k, by)| (k, by.iter().map(|(from, u)| (from, u.as_ref())).collect())).collect();
             plain.serialize(serializer)
         }
 
         pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Inbox, D::Error> {
-            let plain =
-                BTreeMap::<(u32, u32), BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
+            let plain = BTreeMap::<(u32, u32), BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
             Ok(plain
                 .into_iter()
-                .map(|(k, by)| {
-                    (
-                        k,
-                        by.into_iter()
-                            .map(|(from, u)| (from, Arc::new(u)))
-                            .collect(),
-                    )
-                })
+                .map(|(k, by)| (k, by.into_iter().map(|(from, u)| (from, Arc::new(u))).collect()))
                 .collect())
         }
     }
@@ -387,25 +309,15 @@ mod tests {
     #[test]
     fn the_header_describes_the_body() {
         let config = OptimizerConfig::new(
-            PsoConfig {
-                dimension: 2,
-                population: 4,
-                ..PsoConfig::default()
-            },
+            PsoConfig { dimension: 2, population: 4, ..PsoConfig::default() },
             AlgorithmKind::Pbest.thesis_default(),
         );
         let bytes = Group::new(&config, 3, 0, 2).unwrap().checkpoint();
         let body = &bytes[HEADER_LEN..];
         assert_eq!(&bytes[0..4], b"SWCK");
         assert_eq!(u16::from_le_bytes([bytes[4], bytes[5]]), FORMAT_VERSION);
-        assert_eq!(
-            u64::from_le_bytes(bytes[6..14].try_into().unwrap()),
-            body.len() as u64
-        );
-        assert_eq!(
-            u64::from_le_bytes(bytes[14..22].try_into().unwrap()),
-            fnv1a64(body)
-        );
+        assert_eq!(u64::from_le_bytes(bytes[6..14].try_into().unwrap()), body.len() as u64);
+        assert_eq!(u64::from_le_bytes(bytes[14..22].try_into().unwrap()), fnv1a64(body));
     }
 
     /// Pins the encoding of one small group of every algorithm. If this
@@ -425,11 +337,7 @@ mod tests {
             .iter()
             .map(|&(kind, _)| {
                 let algorithm = match kind {
-                    AlgorithmKind::OcbaC => Algorithm::OcbaC {
-                        iteration_budget: 8,
-                        initial_samples: 1,
-                        delta: 2,
-                    },
+                    AlgorithmKind::OcbaC => Algorithm::OcbaC { iteration_budget: 8, initial_samples: 1, delta: 2 },
                     k => k.thesis_default(),
                 };
                 let pso = PsoConfig {
@@ -443,10 +351,7 @@ mod tests {
                 (kind, fnv1a64(&group.checkpoint()))
             })
             .collect();
-        assert_eq!(
-            FORMAT_VERSION, 2,
-            "update the fingerprints with the version"
-        );
+        assert_eq!(FORMAT_VERSION, 2, "update the fingerprints with the version");
         assert_eq!(found, expected, "format version {FORMAT_VERSION}");
     }
 }

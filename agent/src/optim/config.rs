@@ -77,55 +77,32 @@ impl PsoConfig {
     /// Table 5.1, benchmark functions column: 100 particles, 500 iterations,
     /// w_I = 0.6, X_init = 5.12 (noise-free PSO std).
     pub fn table_5_1_benchmark() -> Self {
-        Self {
-            population: 100,
-            iterations: Some(500),
-            inertia: 0.6,
-            initial_range: 5.12,
-            ..Self::table_11_1()
-        }
+        Self { population: 100, iterations: Some(500), inertia: 0.6, initial_range: 5.12, ..Self::table_11_1() }
     }
 
     /// Table 5.1, obstacle avoidance column (full-time adaptation baseline,
     /// used with PSO pbest: N_re = 1, t_e = 150 s).
     pub fn table_5_1_obstacle() -> Self {
-        Self {
-            population: 100,
-            iterations: Some(50),
-            ..Self::table_11_1()
-        }
+        Self { population: 100, iterations: Some(50), ..Self::table_11_1() }
     }
 
     /// Table 5.2, limited-time adaptation (PSO pbest, t_e = 20 s); the
     /// parameters it does not list keep their table 5.1 values.
     pub fn table_5_2() -> Self {
-        Self {
-            population: 24,
-            iterations: Some(30),
-            ..Self::table_5_1_obstacle()
-        }
+        Self { population: 24, iterations: Some(30), ..Self::table_5_1_obstacle() }
     }
 
     /// Table 10.2, noisy benchmark functions: 24 particles, X_init = 5.12,
     /// w_I = 0.8, 4000 iterations of PSO std (2000 of PSO pbest: scale with
     /// [`crate::optim::budget::iterations_for_evaluations`]).
     pub fn table_10_2() -> Self {
-        Self {
-            iterations: Some(4000),
-            initial_range: 5.12,
-            ..Self::table_11_1()
-        }
+        Self { iterations: Some(4000), initial_range: 5.12, ..Self::table_11_1() }
     }
 }
 
 /// The five algorithms with their own parameters (tables 11.2 and 11.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
-#[serde(
-    tag = "kind",
-    rename_all = "kebab-case",
-    rename_all_fields = "kebab-case",
-    deny_unknown_fields
-)]
+#[serde(tag = "kind", rename_all = "kebab-case", rename_all_fields = "kebab-case", deny_unknown_fields)]
 pub enum Algorithm {
     /// PSO std (figure 3.5): every new position evaluated once, no
     /// re-evaluation.
@@ -237,13 +214,8 @@ pub enum AlgorithmKind {
 }
 
 impl AlgorithmKind {
-    pub const ALL: [AlgorithmKind; 5] = [
-        AlgorithmKind::Std,
-        AlgorithmKind::Rep,
-        AlgorithmKind::Pbest,
-        AlgorithmKind::OcbaC,
-        AlgorithmKind::OcbaD,
-    ];
+    pub const ALL: [AlgorithmKind; 5] =
+        [AlgorithmKind::Std, AlgorithmKind::Rep, AlgorithmKind::Pbest, AlgorithmKind::OcbaC, AlgorithmKind::OcbaD];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -259,9 +231,7 @@ impl AlgorithmKind {
     pub fn thesis_default(self) -> Algorithm {
         match self {
             AlgorithmKind::Std => Algorithm::Std,
-            AlgorithmKind::Rep => Algorithm::Rep {
-                evaluations: default_rep_evaluations(),
-            },
+            AlgorithmKind::Rep => Algorithm::Rep { evaluations: default_rep_evaluations() },
             AlgorithmKind::Pbest => Algorithm::Pbest,
             AlgorithmKind::OcbaC => Algorithm::OcbaC {
                 iteration_budget: default_ocbac_budget(),
@@ -310,9 +280,7 @@ impl OptimizerConfig {
 
     /// N_i: the configured value, or the thesis' for the algorithm.
     pub fn iterations(&self) -> u32 {
-        self.pso
-            .iterations
-            .unwrap_or_else(|| self.algorithm.thesis_iterations())
+        self.pso.iterations.unwrap_or_else(|| self.algorithm.thesis_iterations())
     }
 
     /// Checks every field; the error names the field and its value.
@@ -328,15 +296,10 @@ impl OptimizerConfig {
             return Err(ConfigError::Iterations(0));
         }
         if !p.inertia.is_finite() {
-            return Err(ConfigError::NotFinite {
-                field: "inertia",
-                value: p.inertia,
-            });
+            return Err(ConfigError::NotFinite { field: "inertia", value: p.inertia });
         }
-        for (field, value) in [
-            ("personal weight", p.personal_weight),
-            ("neighbourhood weight", p.neighbourhood_weight),
-        ] {
+        for (field, value) in [("personal weight", p.personal_weight), ("neighbourhood weight", p.neighbourhood_weight)]
+        {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(ConfigError::Weight { field, value });
             }
@@ -352,39 +315,21 @@ impl OptimizerConfig {
                     return Err(ConfigError::RepEvaluations(evaluations));
                 }
             }
-            Algorithm::OcbaC {
-                iteration_budget,
-                initial_samples,
-                delta,
-            }
-            | Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => {
+            Algorithm::OcbaC { iteration_budget, initial_samples, delta }
+            | Algorithm::OcbaD { iteration_budget, initial_samples, delta } => {
                 let kind = self.algorithm.kind();
                 if initial_samples == 0 {
-                    return Err(ConfigError::InitialSamples {
-                        algorithm: kind,
-                        value: initial_samples,
-                    });
+                    return Err(ConfigError::InitialSamples { algorithm: kind, value: initial_samples });
                 }
                 if delta == 0 {
-                    return Err(ConfigError::Delta {
-                        algorithm: kind,
-                        value: delta,
-                    });
+                    return Err(ConfigError::Delta { algorithm: kind, value: delta });
                 }
                 let needed = match kind {
                     AlgorithmKind::OcbaC => initial_samples as u64 * p.population as u64,
                     _ => initial_samples as u64,
                 };
                 if (iteration_budget as u64) < needed {
-                    return Err(ConfigError::IterationBudget {
-                        algorithm: kind,
-                        budget: iteration_budget,
-                        needed,
-                    });
+                    return Err(ConfigError::IterationBudget { algorithm: kind, budget: iteration_budget, needed });
                 }
             }
         }
@@ -425,23 +370,11 @@ pub enum ConfigError {
     #[error("evaluations of new candidates {0} must be at least 1")]
     RepEvaluations(u32),
     #[error("{algorithm} initial samples {value} must be at least 1")]
-    InitialSamples {
-        algorithm: AlgorithmKind,
-        value: u32,
-    },
+    InitialSamples { algorithm: AlgorithmKind, value: u32 },
     #[error("{algorithm} delta {value} must be at least 1")]
-    Delta {
-        algorithm: AlgorithmKind,
-        value: u32,
-    },
-    #[error(
-        "{algorithm} iteration budget {budget} is less than the {needed} initial samples it must take"
-    )]
-    IterationBudget {
-        algorithm: AlgorithmKind,
-        budget: u32,
-        needed: u64,
-    },
+    Delta { algorithm: AlgorithmKind, value: u32 },
+    #[error("{algorithm} iteration budget {budget} is less than the {needed} initial samples it must take")]
+    IterationBudget { algorithm: AlgorithmKind, budget: u32, needed: u64 },
     #[error("unknown algorithm '{0}' (expected std, rep, pbest, ocbac or ocbad)")]
     UnknownAlgorithm(String),
     #[error("number of robots {0} must be at least 1")]
@@ -470,36 +403,23 @@ mod tests {
                 PsoConfig::table_5_2(),
                 PsoConfig::table_10_2(),
             ] {
-                OptimizerConfig::new(pso, kind.thesis_default())
-                    .validate()
-                    .unwrap();
+                OptimizerConfig::new(pso, kind.thesis_default()).validate().unwrap();
             }
         }
         let c = OptimizerConfig::default();
         assert_eq!(c.algorithm.kind(), AlgorithmKind::OcbaD);
         assert_eq!(c.iterations(), 50);
         assert_eq!(
-            (
-                c.pso.population,
-                c.pso.neighbourhood_size,
-                c.pso.initial_range,
-                c.pso.inertia
-            ),
+            (c.pso.population, c.pso.neighbourhood_size, c.pso.initial_range, c.pso.inertia),
             (24, 3, 20.0, 0.8)
         );
-        assert_eq!(
-            AlgorithmKind::ALL.map(|k| k.thesis_default().thesis_iterations()),
-            [500, 50, 250, 50, 50]
-        );
+        assert_eq!(AlgorithmKind::ALL.map(|k| k.thesis_default().thesis_iterations()), [500, 50, 250, 50, 50]);
     }
 
     #[test]
     fn errors_name_field_and_value() {
         let msg = |r: Result<(), ConfigError>| r.unwrap_err().to_string();
-        assert_eq!(
-            msg(with(|c| c.pso.neighbourhood_size = 2)),
-            "neighbourhood size 2 must be odd and at least 3"
-        );
+        assert_eq!(msg(with(|c| c.pso.neighbourhood_size = 2)), "neighbourhood size 2 must be odd and at least 3");
         assert_eq!(
             msg(with(|c| c.pso.neighbourhood_size = 4)),
             "neighbourhood size 4 must be odd, or cover the whole population of 24"
@@ -507,65 +427,32 @@ mod tests {
         // 24 is the whole swarm (chapter 12), and so is anything larger.
         with(|c| c.pso.neighbourhood_size = 24).unwrap();
         with(|c| c.pso.neighbourhood_size = 30).unwrap();
-        assert_eq!(
-            msg(with(|c| c.pso.population = 0)),
-            "population size 0 must be between 1 and 2^32 - 1"
-        );
-        assert_eq!(
-            msg(with(|c| c.pso.dimension = 0)),
-            "dimension 0 must be at least 1"
-        );
-        assert_eq!(
-            msg(with(|c| c.pso.iterations = Some(0))),
-            "iterations 0 must be at least 1"
-        );
-        assert_eq!(
-            msg(with(|c| c.pso.inertia = f64::NAN)),
-            "inertia NaN must be a finite number"
-        );
-        assert_eq!(
-            msg(with(|c| c.pso.personal_weight = -1.0)),
-            "personal weight -1 must be finite and not negative"
-        );
-        assert_eq!(
-            msg(with(|c| c.pso.initial_range = 0.0)),
-            "initial range 0 must be positive and finite"
-        );
+        assert_eq!(msg(with(|c| c.pso.population = 0)), "population size 0 must be between 1 and 2^32 - 1");
+        assert_eq!(msg(with(|c| c.pso.dimension = 0)), "dimension 0 must be at least 1");
+        assert_eq!(msg(with(|c| c.pso.iterations = Some(0))), "iterations 0 must be at least 1");
+        assert_eq!(msg(with(|c| c.pso.inertia = f64::NAN)), "inertia NaN must be a finite number");
+        assert_eq!(msg(with(|c| c.pso.personal_weight = -1.0)), "personal weight -1 must be finite and not negative");
+        assert_eq!(msg(with(|c| c.pso.initial_range = 0.0)), "initial range 0 must be positive and finite");
         assert_eq!(
             msg(with(|c| c.algorithm = Algorithm::Rep { evaluations: 0 })),
             "evaluations of new candidates 0 must be at least 1"
         );
         assert_eq!(
-            msg(with(|c| c.algorithm = Algorithm::OcbaC {
-                iteration_budget: 40,
-                initial_samples: 2,
-                delta: 4
-            })),
+            msg(with(|c| c.algorithm = Algorithm::OcbaC { iteration_budget: 40, initial_samples: 2, delta: 4 })),
             "ocbac iteration budget 40 is less than the 48 initial samples it must take"
         );
         assert_eq!(
-            msg(with(|c| c.algorithm = Algorithm::OcbaD {
-                iteration_budget: 10,
-                initial_samples: 2,
-                delta: 0
-            })),
+            msg(with(|c| c.algorithm = Algorithm::OcbaD { iteration_budget: 10, initial_samples: 2, delta: 0 })),
             "ocbad delta 0 must be at least 1"
         );
         assert_eq!(
-            msg(with(|c| c.algorithm = Algorithm::OcbaD {
-                iteration_budget: 10,
-                initial_samples: 0,
-                delta: 1
-            })),
+            msg(with(|c| c.algorithm = Algorithm::OcbaD { iteration_budget: 10, initial_samples: 0, delta: 1 })),
             "ocbad initial samples 0 must be at least 1"
         );
         assert_eq!(
             "foo".parse::<AlgorithmKind>().unwrap_err().to_string(),
             "unknown algorithm 'foo' (expected std, rep, pbest, ocbac or ocbad)"
         );
-        assert_eq!(
-            "OcbaD".parse::<AlgorithmKind>().unwrap(),
-            AlgorithmKind::OcbaD
-        );
+        assert_eq!("OcbaD".parse::<AlgorithmKind>().unwrap(), AlgorithmKind::OcbaD);
     }
 }

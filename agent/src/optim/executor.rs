@@ -38,9 +38,7 @@ pub enum DeliveryOrder {
 pub enum RunError {
     #[error(transparent)]
     Config(#[from] ConfigError),
-    #[error(
-        "an evaluation budget of {budget} does not cover one iteration ({per_iteration} evaluations)"
-    )]
+    #[error("an evaluation budget of {budget} does not cover one iteration ({per_iteration} evaluations)")]
     Budget { budget: u64, per_iteration: u64 },
     #[error("the optimiser stalled: nothing to evaluate, no message in flight, not done")]
     Stalled,
@@ -65,9 +63,7 @@ pub struct Outcome {
 impl Outcome {
     /// The final record.
     pub fn last(&self) -> &IterationRecord {
-        self.history
-            .last()
-            .expect("a run has at least one iteration")
+        self.history.last().expect("a run has at least one iteration")
     }
 }
 
@@ -94,13 +90,7 @@ pub struct Executor {
 impl Executor {
     /// One group, canonical order, the configuration's iterations.
     pub fn new(config: OptimizerConfig, seed: u64) -> Self {
-        Self {
-            config,
-            seed,
-            groups: 1,
-            order: DeliveryOrder::Canonical,
-            stop: None,
-        }
+        Self { config, seed, groups: 1, order: DeliveryOrder::Canonical, stop: None }
     }
 
     /// Splits the particles over `groups` groups as over that many robots
@@ -127,10 +117,8 @@ impl Executor {
             None => {}
             Some(Stop::Iterations(n)) => config.pso.iterations = Some(n),
             Some(Stop::Evaluations(budget)) => {
-                let n = iterations_for_evaluations(&config, budget).ok_or(RunError::Budget {
-                    budget,
-                    per_iteration: evaluations(&config, 1),
-                })?;
+                let n = iterations_for_evaluations(&config, budget)
+                    .ok_or(RunError::Budget { budget, per_iteration: evaluations(&config, 1) })?;
                 config.pso.iterations = Some(n);
             }
         }
@@ -161,8 +149,7 @@ impl Executor {
         loop {
             for g in groups.iter_mut() {
                 for out in g.outbox() {
-                    let mut targets: Vec<usize> =
-                        out.to.iter().map(|&p| Group::owner(p, robots)).collect();
+                    let mut targets: Vec<usize> = out.to.iter().map(|&p| Group::owner(p, robots)).collect();
                     targets.sort_unstable();
                     targets.dedup();
                     for t in targets {
@@ -170,11 +157,8 @@ impl Executor {
                     }
                 }
             }
-            let mut work: Vec<(usize, super::Request)> = groups
-                .iter()
-                .enumerate()
-                .flat_map(|(i, g)| g.requests().into_iter().map(move |r| (i, r)))
-                .collect();
+            let mut work: Vec<(usize, super::Request)> =
+                groups.iter().enumerate().flat_map(|(i, g)| g.requests().into_iter().map(move |r| (i, r))).collect();
             if work.is_empty() && mail.is_empty() {
                 if groups.iter().all(Group::done) {
                     break;
@@ -202,21 +186,13 @@ impl Executor {
                     mail.push((g, update, true));
                 }
             }
-            let histories: Vec<&[IterationRecord]> = groups
-                .iter()
-                .zip(&populated)
-                .filter(|(_, p)| **p)
-                .map(|(g, _)| g.history())
-                .collect();
+            let histories: Vec<&[IterationRecord]> =
+                groups.iter().zip(&populated).filter(|(_, p)| **p).map(|(g, _)| g.history()).collect();
             let known = history.len();
             extend_merged(&mut history, &histories);
             history[known..].iter().for_each(&mut observer);
         }
-        Ok(Outcome {
-            history,
-            evaluations: performed,
-            config,
-        })
+        Ok(Outcome { history, evaluations: performed, config })
     }
 }
 

@@ -29,14 +29,8 @@ pub struct Outgoing {
 pub enum DeliverError {
     #[error("update from particle {from}, which does not exist among {population}")]
     UnknownSender { from: u32, population: u32 },
-    #[error(
-        "update from particle {from} has a candidate of {found} parameters, expected {expected}"
-    )]
-    WrongDimension {
-        from: u32,
-        expected: usize,
-        found: usize,
-    },
+    #[error("update from particle {from} has a candidate of {found} parameters, expected {expected}")]
+    WrongDimension { from: u32, expected: usize, found: usize },
     #[error("update from particle {from} is malformed: {error}")]
     Invalid { from: u32, error: InvalidMessage },
 }
@@ -44,9 +38,7 @@ pub enum DeliverError {
 /// Why a ring change was refused (the group is left as it was).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum FaultError {
-    #[error(
-        "ocbaC is centralised: a lost robot only loses the evaluations it was running, there is no ring to repair"
-    )]
+    #[error("ocbaC is centralised: a lost robot only loses the evaluations it was running, there is no ring to repair")]
     Centralised,
     #[error("particle {particle} does not exist among {population}")]
     UnknownParticle { particle: u32, population: u32 },
@@ -54,28 +46,16 @@ pub enum FaultError {
     NoSurvivor { lost: Vec<u32> },
     #[error("particle {particle} is not retired, it cannot rejoin")]
     NotRetired { particle: u32 },
-    #[error(
-        "particle {particle} belongs to this group: restore the group and fast-forward it instead"
-    )]
+    #[error("particle {particle} belongs to this group: restore the group and fast-forward it instead")]
     OwnParticle { particle: u32 },
-    #[error(
-        "particle {particle} of this group was retired: only a group with all its particles can fast-forward"
-    )]
+    #[error("particle {particle} of this group was retired: only a group with all its particles can fast-forward")]
     Incomplete { particle: u32 },
     #[error(
         "particle {particle} is in iteration {iteration}: a ring change involving it must take effect at a later iteration than {at}"
     )]
-    TooLate {
-        particle: u32,
-        iteration: u32,
-        at: u32,
-    },
+    TooLate { particle: u32, iteration: u32, at: u32 },
     #[error("particle {particle} is in iteration {iteration}, it cannot go back to {at}")]
-    Backwards {
-        particle: u32,
-        iteration: u32,
-        at: u32,
-    },
+    Backwards { particle: u32, iteration: u32, at: u32 },
     #[error("iteration {at} is not before the end of the run ({iterations} iterations)")]
     AfterEnd { at: u32, iterations: u32 },
 }
@@ -219,32 +199,17 @@ pub struct Group {
 
 /// Every group of a run: one per robot for the distributed algorithms, a
 /// single one for ocbaC.
-pub fn build_groups(
-    config: &OptimizerConfig,
-    seed: u64,
-    robots: usize,
-) -> Result<Vec<Group>, ConfigError> {
-    let robots = if matches!(config.algorithm, Algorithm::OcbaC { .. }) {
-        1.min(robots)
-    } else {
-        robots
-    };
+pub fn build_groups(config: &OptimizerConfig, seed: u64, robots: usize) -> Result<Vec<Group>, ConfigError> {
+    let robots = if matches!(config.algorithm, Algorithm::OcbaC { .. }) { 1.min(robots) } else { robots };
     if robots == 0 {
         return Err(ConfigError::Robots(0));
     }
-    (0..robots)
-        .map(|r| Group::new(config, seed, r, robots))
-        .collect()
+    (0..robots).map(|r| Group::new(config, seed, r, robots)).collect()
 }
 
 impl Group {
     /// The group of robot `robot` out of `robots`.
-    pub fn new(
-        config: &OptimizerConfig,
-        seed: u64,
-        robot: usize,
-        robots: usize,
-    ) -> Result<Self, ConfigError> {
+    pub fn new(config: &OptimizerConfig, seed: u64, robot: usize, robots: usize) -> Result<Self, ConfigError> {
         config.validate()?;
         if robots == 0 {
             return Err(ConfigError::Robots(robots));
@@ -255,9 +220,7 @@ impl Group {
         let ring = Ring::new(config.pso.population, config.pso.neighbourhood_size)?;
         let settings = Settings::of(config, seed);
         let kind = match config.algorithm {
-            Algorithm::OcbaC { .. } if robot == 0 => {
-                Kind::Central(Box::new(Central::new(&settings, ring)))
-            }
+            Algorithm::OcbaC { .. } if robot == 0 => Kind::Central(Box::new(Central::new(&settings, ring))),
             Algorithm::OcbaC { .. } => Kind::Empty,
             _ => {
                 let particles: Vec<Particle> = Self::indexes(robot, robots, ring.population())
@@ -266,13 +229,7 @@ impl Group {
                 if particles.is_empty() {
                     Kind::Empty
                 } else {
-                    Kind::Particles {
-                        ring,
-                        particles,
-                        outbox: Vec::new(),
-                        absent: BTreeSet::new(),
-                        frozen: Vec::new(),
-                    }
+                    Kind::Particles { ring, particles, outbox: Vec::new(), absent: BTreeSet::new(), frozen: Vec::new() }
                 }
             }
         };
@@ -313,9 +270,7 @@ impl Group {
 
     /// The particles robot `robot` of `robots` owns: `p mod robots == robot`.
     fn indexes(robot: usize, robots: usize, population: u32) -> impl Iterator<Item = u32> {
-        (robot as u64..population as u64)
-            .step_by(robots)
-            .map(|p| p as u32)
+        (robot as u64..population as u64).step_by(robots).map(|p| p as u32)
     }
 
     /// Checks the invariants the methods rely on, for a state that was not
@@ -325,28 +280,19 @@ impl Group {
     pub(crate) fn check(&self) -> Result<(), Inconsistent> {
         let s = &self.settings;
         let config = OptimizerConfig::new(s.pso.clone(), s.algorithm);
-        config
-            .validate()
-            .map_err(|e| Inconsistent::new(format!("its configuration is invalid: {e}")))?;
+        config.validate().map_err(|e| Inconsistent::new(format!("its configuration is invalid: {e}")))?;
         checkpoint::ensure(config.iterations() == s.iterations, || {
-            format!(
-                "{} iterations, the configuration says {}",
-                s.iterations,
-                config.iterations()
-            )
+            format!("{} iterations, the configuration says {}", s.iterations, config.iterations())
         })?;
         checkpoint::ensure(self.robots >= 1 && self.robot < self.robots, || {
             format!("robot {} of {} robots", self.robot, self.robots)
         })?;
-        checkpoint::ensure(
-            self.population as usize == s.pso.population && self.dimension == s.pso.dimension,
-            || {
-                format!(
-                    "{} particles of {} parameters, the configuration says {} of {}",
-                    self.population, self.dimension, s.pso.population, s.pso.dimension
-                )
-            },
-        )?;
+        checkpoint::ensure(self.population as usize == s.pso.population && self.dimension == s.pso.dimension, || {
+            format!(
+                "{} particles of {} parameters, the configuration says {} of {}",
+                self.population, self.dimension, s.pso.population, s.pso.dimension
+            )
+        })?;
         let ring = Ring::new(s.pso.population, s.pso.neighbourhood_size)
             .map_err(|e| Inconsistent::new(format!("its ring is invalid: {e}")))?;
         let expected: Vec<u32> = match s.algorithm {
@@ -354,30 +300,13 @@ impl Group {
             _ => Self::indexes(self.robot, self.robots, self.population).collect(),
         };
         match &self.kind {
-            Kind::Particles {
-                ring: held,
-                particles,
-                outbox,
-                absent,
-                frozen,
-            } => {
+            Kind::Particles { ring: held, particles, outbox, absent, frozen } => {
                 let indexes: Vec<u32> = particles.iter().map(Particle::index).collect();
-                let live: Vec<u32> = expected
-                    .iter()
-                    .copied()
-                    .filter(|p| !absent.contains(p))
-                    .collect();
-                let retired: Vec<u32> = expected
-                    .iter()
-                    .copied()
-                    .filter(|p| absent.contains(p))
-                    .collect();
+                let live: Vec<u32> = expected.iter().copied().filter(|p| !absent.contains(p)).collect();
+                let retired: Vec<u32> = expected.iter().copied().filter(|p| absent.contains(p)).collect();
                 let frozen_ids: Vec<u32> = frozen.iter().map(|f| f.particle).collect();
                 checkpoint::ensure(
-                    !expected.is_empty()
-                        && indexes == live
-                        && frozen_ids == retired
-                        && *held == ring,
+                    !expected.is_empty() && indexes == live && frozen_ids == retired && *held == ring,
                     || {
                         format!(
                             "robot {} of {} holds particles {indexes:?} and retired {frozen_ids:?}, expected {expected:?}",
@@ -386,8 +315,7 @@ impl Group {
                     },
                 )?;
                 checkpoint::ensure(
-                    absent.iter().all(|&p| p < self.population)
-                        && absent.len() < self.population as usize,
+                    absent.iter().all(|&p| p < self.population) && absent.len() < self.population as usize,
                     || format!("retired particles {absent:?} of {}", self.population),
                 )?;
                 for p in particles {
@@ -401,51 +329,28 @@ impl Group {
                         indexes.contains(&out.update.from)
                             && !out.to.is_empty()
                             && out.to.windows(2).all(|w| w[0] < w[1])
-                            && out
-                                .to
-                                .iter()
-                                .all(|&to| to < self.population && to != out.update.from)
+                            && out.to.iter().all(|&to| to < self.population && to != out.update.from)
                             && out.update.validate().is_ok()
-                            && out
-                                .update
-                                .entries
-                                .iter()
-                                .all(|e| e.params.len() == self.dimension),
+                            && out.update.entries.iter().all(|e| e.params.len() == self.dimension),
                         || format!("a bad outgoing update from particle {}", out.update.from),
                     )?;
                 }
             }
             Kind::Central(c) => {
-                checkpoint::ensure(
-                    matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0,
-                    || {
-                        format!(
-                            "robot {} holds the central machine of {}",
-                            self.robot,
-                            s.algorithm.kind()
-                        )
-                    },
-                )?;
+                checkpoint::ensure(matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0, || {
+                    format!("robot {} holds the central machine of {}", self.robot, s.algorithm.kind())
+                })?;
                 c.check(s, &ring)?;
                 checkpoint::ensure(self.history == c.history(), || {
-                    format!(
-                        "the group records {} iterations, its machine {}",
-                        self.history.len(),
-                        c.history().len()
-                    )
+                    format!("the group records {} iterations, its machine {}", self.history.len(), c.history().len())
                 })?;
             }
             Kind::Empty => {
                 let central = matches!(s.algorithm, Algorithm::OcbaC { .. }) && self.robot == 0;
                 checkpoint::ensure(expected.is_empty() && !central, || {
-                    format!(
-                        "robot {} holds no particles, expected {expected:?}",
-                        self.robot
-                    )
+                    format!("robot {} holds no particles, expected {expected:?}", self.robot)
                 })?;
-                checkpoint::ensure(self.history.is_empty(), || {
-                    "a group without particles has a history".to_string()
-                })?;
+                checkpoint::ensure(self.history.is_empty(), || "a group without particles has a history".to_string())?;
             }
         }
         checkpoint::ensure(
@@ -481,9 +386,7 @@ impl Group {
     /// The evaluations that can run now, in canonical order (by key).
     pub fn requests(&self) -> Vec<Request> {
         match &self.kind {
-            Kind::Particles { particles, .. } => {
-                particles.iter().flat_map(|p| p.requests()).collect()
-            }
+            Kind::Particles { particles, .. } => particles.iter().flat_map(|p| p.requests()).collect(),
             Kind::Central(c) => c.requests().collect(),
             Kind::Empty => Vec::new(),
         }
@@ -492,10 +395,7 @@ impl Group {
     /// The fitness of one request.
     pub fn tell(&mut self, request: &Request, fitness: f64) -> Result<(), TellError> {
         let key = request.key;
-        let unknown = TellError::UnknownRequest {
-            particle: key.particle,
-            index: key.index,
-        };
+        let unknown = TellError::UnknownRequest { particle: key.particle, index: key.index };
         match &mut self.kind {
             Kind::Particles { particles, .. } => {
                 if Self::owner(key.particle, self.robots) != self.robot {
@@ -527,20 +427,10 @@ impl Group {
     /// repeated), which is normal on a broadcast medium.
     pub fn deliver(&mut self, update: &NeighbourUpdate) -> Result<bool, DeliverError> {
         if update.from >= self.population {
-            return Err(DeliverError::UnknownSender {
-                from: update.from,
-                population: self.population,
-            });
+            return Err(DeliverError::UnknownSender { from: update.from, population: self.population });
         }
-        update.validate().map_err(|error| DeliverError::Invalid {
-            from: update.from,
-            error,
-        })?;
-        if let Some(e) = update
-            .entries
-            .iter()
-            .find(|e| e.params.len() != self.dimension)
-        {
+        update.validate().map_err(|error| DeliverError::Invalid { from: update.from, error })?;
+        if let Some(e) = update.entries.iter().find(|e| e.params.len() != self.dimension) {
             return Err(DeliverError::WrongDimension {
                 from: update.from,
                 expected: self.dimension,
@@ -551,11 +441,8 @@ impl Group {
             return Ok(false);
         };
         let shared = Arc::new(update.clone());
-        let touched: Vec<usize> = particles
-            .iter_mut()
-            .enumerate()
-            .filter_map(|(i, p)| p.receive(&shared).then_some(i))
-            .collect();
+        let touched: Vec<usize> =
+            particles.iter_mut().enumerate().filter_map(|(i, p)| p.receive(&shared).then_some(i)).collect();
         let accepted = !touched.is_empty();
         self.settle(touched);
         Ok(accepted)
@@ -595,12 +482,7 @@ impl Group {
     /// Then extends the group's history.
     fn settle(&mut self, mut touched: Vec<usize>) {
         match &mut self.kind {
-            Kind::Particles {
-                particles,
-                outbox,
-                frozen,
-                ..
-            } => {
+            Kind::Particles { particles, outbox, frozen, .. } => {
                 while let Some(slot) = touched.pop() {
                     particles[slot].advance(&self.settings);
                     for sent in particles[slot].take_sent() {
@@ -617,10 +499,7 @@ impl Group {
                             }
                         }
                         if !remote.is_empty() {
-                            outbox.push(Outgoing {
-                                to: remote,
-                                update: sent.update.as_ref().clone(),
-                            });
+                            outbox.push(Outgoing { to: remote, update: sent.update.as_ref().clone() });
                         }
                     }
                 }
@@ -630,10 +509,8 @@ impl Group {
                 // particles' frozen records included (`merge_with_retired`).
                 while !particles.is_empty() && particles.iter().all(|p| p.next_record().is_some()) {
                     let t = self.history.len() as u32;
-                    let mut records: Vec<IterationRecord> = particles
-                        .iter_mut()
-                        .map(|p| p.take_record().expect("checked"))
-                        .collect();
+                    let mut records: Vec<IterationRecord> =
+                        particles.iter_mut().map(|p| p.take_record().expect("checked")).collect();
                     records.extend(frozen.iter_mut().filter_map(|f| f.record_for(t)));
                     self.history.push(merge_records(t, &records));
                 }
@@ -654,11 +531,9 @@ impl Group {
     /// which has no ring, its current iteration.)
     pub fn frontier(&self) -> u32 {
         match &self.kind {
-            Kind::Particles { particles, .. } => particles
-                .iter()
-                .map(|p| p.frontier(&self.settings))
-                .max()
-                .unwrap_or(0),
+            Kind::Particles { particles, .. } => {
+                particles.iter().map(|p| p.frontier(&self.settings)).max().unwrap_or(0)
+            }
             Kind::Central(_) => self.history.len() as u32,
             Kind::Empty => 0,
         }
@@ -675,9 +550,7 @@ impl Group {
     /// The step (iteration, phase) particle `particle` of this group is in;
     /// `None` once it is done, or if it is not here.
     pub fn step(&self, particle: u32) -> Option<Step> {
-        self.particle(particle)
-            .filter(|p| !p.done())
-            .map(Particle::step)
+        self.particle(particle).filter(|p| !p.done()).map(Particle::step)
     }
 
     /// The neighbours particle `particle` of this group waits for in its
@@ -715,16 +588,12 @@ impl Group {
     /// The legacy candidates particle `particle` keeps of its lost
     /// neighbours (the legacy rule, see [`Group`]).
     pub fn legacy(&self, particle: u32) -> Vec<Belief> {
-        self.particle(particle)
-            .map(|p| p.legacy().collect())
-            .unwrap_or_default()
+        self.particle(particle).map(|p| p.legacy().collect()).unwrap_or_default()
     }
 
     fn particle(&self, particle: u32) -> Option<&Particle> {
         match &self.kind {
-            Kind::Particles { particles, .. } => {
-                slot_of(particles, particle).map(|s| &particles[s])
-            }
+            Kind::Particles { particles, .. } => slot_of(particles, particle).map(|s| &particles[s]),
             _ => None,
         }
     }
@@ -749,10 +618,7 @@ impl Group {
 
     fn known(&self, particles: &[u32]) -> Result<(), FaultError> {
         match particles.iter().find(|&&p| p >= self.population) {
-            Some(&particle) => Err(FaultError::UnknownParticle {
-                particle,
-                population: self.population,
-            }),
+            Some(&particle) => Err(FaultError::UnknownParticle { particle, population: self.population }),
             None => Ok(()),
         }
     }
@@ -829,30 +695,17 @@ impl Group {
         let population = self.population;
         let iterations = self.settings.iterations;
         let (robot, robots) = (self.robot, self.robots);
-        let Kind::Particles {
-            ring,
-            particles,
-            absent,
-            frozen,
-            ..
-        } = &mut self.kind
-        else {
+        let Kind::Particles { ring, particles, absent, frozen, .. } = &mut self.kind else {
             unreachable!("ring_change checked the kind");
         };
         let before: BTreeSet<u32> = (0..population).filter(|p| !absent.contains(p)).collect();
-        let newly: BTreeSet<u32> = lost
-            .iter()
-            .copied()
-            .filter(|p| before.contains(p))
-            .collect();
+        let newly: BTreeSet<u32> = lost.iter().copied().filter(|p| before.contains(p)).collect();
         if newly.is_empty() {
             return Ok(());
         }
         let after: BTreeSet<u32> = before.difference(&newly).copied().collect();
         if after.is_empty() {
-            return Err(FaultError::NoSurvivor {
-                lost: newly.into_iter().collect(),
-            });
+            return Err(FaultError::NoSurvivor { lost: newly.into_iter().collect() });
         }
         let plans = plan(ring, particles, &before, &after, &newly);
         if at < iterations {
@@ -860,11 +713,7 @@ impl Group {
                 if (!gains.is_empty() || !drops.is_empty())
                     && let Some(iteration) = p.too_late(&self.settings, at, &[])
                 {
-                    return Err(FaultError::TooLate {
-                        particle: p.index(),
-                        iteration,
-                        at,
-                    });
+                    return Err(FaultError::TooLate { particle: p.index(), iteration, at });
                 }
             }
         }
@@ -900,13 +749,7 @@ impl Group {
         }
         let population = self.population;
         let (robot, robots) = (self.robot, self.robots);
-        let Kind::Particles {
-            ring,
-            particles: own,
-            absent,
-            ..
-        } = &mut self.kind
-        else {
+        let Kind::Particles { ring, particles: own, absent, .. } = &mut self.kind else {
             unreachable!("ring_change checked the kind");
         };
         if let Some(&particle) = particles.iter().find(|&&p| Self::owner(p, robots) == robot) {
@@ -923,11 +766,7 @@ impl Group {
             if (!gains.is_empty() || !drops.is_empty())
                 && let Some(iteration) = p.too_late(&self.settings, at, gains)
             {
-                return Err(FaultError::TooLate {
-                    particle: p.index(),
-                    iteration,
-                    at,
-                });
+                return Err(FaultError::TooLate { particle: p.index(), iteration, at });
             }
         }
         for p in particles {
@@ -957,20 +796,11 @@ impl Group {
         let population = self.population;
         let iterations = self.settings.iterations;
         let (robot, robots) = (self.robot, self.robots);
-        let Kind::Particles {
-            ring,
-            particles,
-            outbox,
-            absent: held,
-            frozen,
-        } = &mut self.kind
-        else {
+        let Kind::Particles { ring, particles, outbox, absent: held, frozen } = &mut self.kind else {
             unreachable!("ring_change checked the kind");
         };
         if let Some(f) = frozen.first() {
-            return Err(FaultError::Incomplete {
-                particle: f.particle,
-            });
+            return Err(FaultError::Incomplete { particle: f.particle });
         }
         if let Some(&particle) = absent.iter().find(|&&p| Self::owner(p, robots) == robot) {
             return Err(FaultError::OwnParticle { particle });
@@ -1018,11 +848,7 @@ fn plan(
             let old = ring.neighbours_among(p.index(), before);
             let new = ring.neighbours_among(p.index(), after);
             let gains = new.iter().copied().filter(|n| !old.contains(n)).collect();
-            let drops = old
-                .iter()
-                .copied()
-                .filter(|n| !new.contains(n) && !lost.contains(n))
-                .collect();
+            let drops = old.iter().copied().filter(|n| !new.contains(n) && !lost.contains(n)).collect();
             (gains, drops)
         })
         .collect()

@@ -146,9 +146,7 @@ pub fn better(a: &Stats, a_id: CandidateId, b: &Stats, b_id: CandidateId) -> boo
     match a.mean.total_cmp(&b.mean) {
         std::cmp::Ordering::Greater => true,
         std::cmp::Ordering::Less => false,
-        std::cmp::Ordering::Equal => {
-            (a.count, std::cmp::Reverse(a_id)) > (b.count, std::cmp::Reverse(b_id))
-        }
+        std::cmp::Ordering::Equal => (a.count, std::cmp::Reverse(a_id)) > (b.count, std::cmp::Reverse(b_id)),
     }
 }
 
@@ -191,11 +189,7 @@ impl IterationRecord {
         IterationRecord {
             iteration: e.iteration,
             evaluations: e.evaluations,
-            best: Belief {
-                id: e.best.id,
-                params: e.best.params.clone(),
-                stats: e.best.stats,
-            },
+            best: Belief { id: e.best.id, params: e.best.params.clone(), stats: e.best.stats },
             skipped: e.skipped,
         }
     }
@@ -203,11 +197,7 @@ impl IterationRecord {
     /// This record standing for iteration `iteration` of particles that took
     /// no part in it (retired): same belief and evaluations, `skipped`.
     pub fn frozen_at(&self, iteration: u32) -> Self {
-        IterationRecord {
-            iteration,
-            skipped: true,
-            ..self.clone()
-        }
+        IterationRecord { iteration, skipped: true, ..self.clone() }
     }
 }
 
@@ -227,10 +217,7 @@ pub fn merge_histories(histories: &[&[IterationRecord]]) -> Vec<IterationRecord>
 /// the evaluations its particles spent and the best they found still count.
 /// A group retires its own particles by the same rule, so the swarm's
 /// history does not depend on which robot held the lost particles.
-pub fn merge_with_retired(
-    live: &[&[IterationRecord]],
-    retired: &[&[IterationRecord]],
-) -> Vec<IterationRecord> {
+pub fn merge_with_retired(live: &[&[IterationRecord]], retired: &[&[IterationRecord]]) -> Vec<IterationRecord> {
     let len = live.iter().map(|h| h.len()).min().unwrap_or(0);
     (0..len)
         .map(|t| {
@@ -255,12 +242,7 @@ pub(crate) fn merge_records(iteration: u32, records: &[IterationRecord]) -> Iter
             best = r;
         }
     }
-    IterationRecord {
-        iteration,
-        evaluations,
-        best: best.best.clone(),
-        skipped: records.iter().all(|r| r.skipped),
-    }
+    IterationRecord { iteration, evaluations, best: best.best.clone(), skipped: records.iter().all(|r| r.skipped) }
 }
 
 /// Appends to `merged` the records of [`merge_histories`] it does not have yet.

@@ -66,12 +66,7 @@ pub fn allocate<K: Ord>(candidates: &[(K, Stats)], budget: u64) -> Vec<u64> {
     }
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| candidates[a].0.cmp(&candidates[b].0));
-    debug_assert!(
-        order
-            .windows(2)
-            .all(|w| candidates[w[0]].0 != candidates[w[1]].0),
-        "keys must be distinct"
-    );
+    debug_assert!(order.windows(2).all(|w| candidates[w[0]].0 != candidates[w[1]].0), "keys must be distinct");
 
     // Rule 1.
     let mut left = budget;
@@ -87,11 +82,7 @@ pub fn allocate<K: Ord>(candidates: &[(K, Stats)], budget: u64) -> Vec<u64> {
     if left == 0 {
         return out;
     }
-    let sampled: Vec<usize> = order
-        .iter()
-        .copied()
-        .filter(|&i| candidates[i].1.count > 0)
-        .collect();
+    let sampled: Vec<usize> = order.iter().copied().filter(|&i| candidates[i].1.count > 0).collect();
     if sampled.is_empty() {
         // Everybody has just received its first sample: level the rest.
         let counts: Vec<u64> = order.iter().map(|&i| out[i]).collect();
@@ -114,10 +105,7 @@ pub fn allocate<K: Ord>(candidates: &[(K, Stats)], budget: u64) -> Vec<u64> {
         }
         return out;
     };
-    for (k, extra) in integer_allocation(&counts, &ratio, best, left)
-        .into_iter()
-        .enumerate()
-    {
+    for (k, extra) in integer_allocation(&counts, &ratio, best, left).into_iter().enumerate() {
         out[sampled[k]] += extra;
     }
     out
@@ -127,9 +115,7 @@ pub fn allocate<K: Ord>(candidates: &[(K, Stats)], budget: u64) -> Vec<u64> {
 /// 1), in the order given, with the edge-case rules of the module; 0 for
 /// candidates without samples, and equal ratios when all means are equal.
 pub fn ratios<K: Ord>(candidates: &[(K, Stats)]) -> Vec<f64> {
-    let mut order: Vec<usize> = (0..candidates.len())
-        .filter(|&i| candidates[i].1.count > 0)
-        .collect();
+    let mut order: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].1.count > 0).collect();
     order.sort_by(|&a, &b| candidates[a].0.cmp(&candidates[b].0));
     let stats: Vec<Stats> = order.iter().map(|&i| candidates[i].1).collect();
     let mut out = vec![0.0; candidates.len()];
@@ -161,21 +147,11 @@ fn ratios_in_order(stats: &[Stats]) -> Option<(usize, Vec<f64>)> {
         return None;
     }
     // Rules 5 and 6: the variances used.
-    let known_max = stats
-        .iter()
-        .filter(|s| s.count >= 2)
-        .map(|s| s.variance())
-        .fold(0.0, f64::max);
+    let known_max = stats.iter().filter(|s| s.count >= 2).map(|s| s.variance()).fold(0.0, f64::max);
     let variance: Vec<f64> = if known_max > 0.0 {
         stats
             .iter()
-            .map(|s| {
-                if s.count >= 2 {
-                    s.variance().max(VARIANCE_FLOOR * known_max)
-                } else {
-                    known_max
-                }
-            })
+            .map(|s| if s.count >= 2 { s.variance().max(VARIANCE_FLOOR * known_max) } else { known_max })
             .collect()
     } else {
         vec![1.0; stats.len()]
@@ -189,10 +165,8 @@ fn ratios_in_order(stats: &[Stats]) -> Option<(usize, Vec<f64>)> {
     }
     // Equation 11.3: ln N_b = ln sigma_b + 1/2 ln sum_{i != b} N_i^2 / sigma_i^2,
     // the sum by log-sum-exp.
-    let terms: Vec<f64> = (0..stats.len())
-        .filter(|&i| i != best)
-        .map(|i| 2.0 * log_ratio[i] - variance[i].ln())
-        .collect();
+    let terms: Vec<f64> =
+        (0..stats.len()).filter(|&i| i != best).map(|i| 2.0 * log_ratio[i] - variance[i].ln()).collect();
     let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let log_sum = top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln();
     log_ratio[best] = 0.5 * variance[best].ln() + 0.5 * log_sum;
@@ -208,20 +182,13 @@ fn integer_allocation(counts: &[u64], ratio: &[f64], best: usize, budget: u64) -
     let mut in_pool = vec![true; counts.len()];
     let mut pool_budget = total;
     loop {
-        let pool_ratio: f64 = (0..counts.len())
-            .filter(|&i| in_pool[i])
-            .map(|i| ratio[i])
-            .sum();
+        let pool_ratio: f64 = (0..counts.len()).filter(|&i| in_pool[i]).map(|i| ratio[i]).sum();
         let mut changed = false;
         for i in 0..counts.len() {
             if !in_pool[i] {
                 continue;
             }
-            let share = if pool_ratio > 0.0 {
-                (pool_budget as f64 * ratio[i] / pool_ratio).floor() as u64
-            } else {
-                0
-            };
+            let share = if pool_ratio > 0.0 { (pool_budget as f64 * ratio[i] / pool_ratio).floor() as u64 } else { 0 };
             target[i] = share;
             if share < counts[i] {
                 target[i] = counts[i];
@@ -232,11 +199,7 @@ fn integer_allocation(counts: &[u64], ratio: &[f64], best: usize, budget: u64) -
         if !changed {
             break;
         }
-        pool_budget = total
-            - (0..counts.len())
-                .filter(|&i| !in_pool[i])
-                .map(|i| target[i])
-                .sum::<u64>();
+        pool_budget = total - (0..counts.len()).filter(|&i| !in_pool[i]).map(|i| target[i]).sum::<u64>();
     }
     let assigned: u64 = target.iter().sum();
     target[best] += total.saturating_sub(assigned);
@@ -264,11 +227,7 @@ mod tests {
     use super::*;
 
     fn st(count: u64, mean: f64, variance: f64) -> Stats {
-        Stats {
-            count,
-            mean,
-            m2: variance * (count.saturating_sub(1)) as f64,
-        }
+        Stats { count, mean, m2: variance * (count.saturating_sub(1)) as f64 }
     }
 
     fn keyed(stats: &[Stats]) -> Vec<(usize, Stats)> {
@@ -278,12 +237,7 @@ mod tests {
     #[test]
     fn equations_11_2_and_11_3() {
         // b = 0; others at delta 0.1, 0.2, 0.1 with sigma 0.1, 0.1, 0.2.
-        let c = keyed(&[
-            st(5, 1.0, 0.04),
-            st(5, 0.9, 0.01),
-            st(5, 0.8, 0.01),
-            st(5, 0.9, 0.04),
-        ]);
+        let c = keyed(&[st(5, 1.0, 0.04), st(5, 0.9, 0.01), st(5, 0.8, 0.01), st(5, 0.9, 0.04)]);
         let r = ratios(&c);
         let n = |sigma: f64, delta: f64| (sigma / delta).powi(2);
         let (n1, n2, n3) = (n(0.1, 0.1), n(0.1, 0.2), n(0.2, 0.1));
@@ -301,12 +255,7 @@ mod tests {
         // Candidates 1 and 2 already have 5: they keep them and leave; T = 29
         // over a sum of 8.5: (15, -, -, 13); the remainder 1 goes to the best:
         // (16, 5, 5, 13), i.e. new samples (11, 0, 0, 8).
-        let c = keyed(&[
-            st(5, 1.0, 0.04),
-            st(5, 0.9, 0.01),
-            st(5, 0.8, 0.01),
-            st(5, 0.9, 0.04),
-        ]);
+        let c = keyed(&[st(5, 1.0, 0.04), st(5, 0.9, 0.01), st(5, 0.8, 0.01), st(5, 0.9, 0.04)]);
         assert_eq!(allocate(&c, 19), vec![11, 0, 0, 8]);
     }
 
@@ -330,12 +279,7 @@ mod tests {
 
     #[test]
     fn rule_4_ties_for_the_best_share_the_budget() {
-        let c = keyed(&[
-            st(4, 0.2, 0.01),
-            st(4, 0.9, 0.01),
-            st(4, 0.9, 0.01),
-            st(4, 0.5, 0.01),
-        ]);
+        let c = keyed(&[st(4, 0.2, 0.01), st(4, 0.9, 0.01), st(4, 0.9, 0.01), st(4, 0.5, 0.01)]);
         let a = allocate(&c, 20);
         assert_eq!(a.iter().sum::<u64>(), 20);
         assert_eq!(a[0] + a[3], 0, "{a:?}");
@@ -371,17 +315,10 @@ mod tests {
     #[test]
     fn rule_2_and_trivial_cases() {
         assert_eq!(allocate(&keyed(&[st(2, 0.3, 0.1)]), 5), vec![5]);
-        assert_eq!(
-            allocate(&keyed(&[st(2, 0.3, 0.1), st(2, 0.1, 0.1)]), 0),
-            vec![0, 0]
-        );
+        assert_eq!(allocate(&keyed(&[st(2, 0.3, 0.1), st(2, 0.1, 0.1)]), 0), vec![0, 0]);
         assert!(allocate::<u8>(&[], 5).is_empty());
         // Extreme scales do not overflow.
-        let c = keyed(&[
-            st(2, 1e-300, 1e300),
-            st(2, 0.0, 1e-300),
-            st(2, -1e-300, 1e300),
-        ]);
+        let c = keyed(&[st(2, 1e-300, 1e300), st(2, 0.0, 1e-300), st(2, -1e-300, 1e300)]);
         assert_eq!(allocate(&c, 9).iter().sum::<u64>(), 9);
     }
 }

@@ -75,34 +75,23 @@ pub(crate) struct Settings {
 impl Settings {
     /// The settings of a run of `config` with `seed` (N_i resolved).
     pub fn of(config: &OptimizerConfig, seed: u64) -> Self {
-        Self {
-            pso: config.pso.clone(),
-            algorithm: config.algorithm,
-            iterations: config.iterations(),
-            seed,
-        }
+        Self { pso: config.pso.clone(), algorithm: config.algorithm, iterations: config.iterations(), seed }
     }
 
     /// Phases per iteration: one, or for ocbaD the n_0 phase and one per
     /// Delta samples of the rest of the iteration's budget.
     pub fn phases(&self) -> u32 {
         match self.algorithm {
-            Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                delta,
-            } => 1 + (iteration_budget - initial_samples).div_ceil(delta),
+            Algorithm::OcbaD { iteration_budget, initial_samples, delta } => {
+                1 + (iteration_budget - initial_samples).div_ceil(delta)
+            }
             _ => 1,
         }
     }
 
     /// The step after `step`.
     pub fn next(&self, (iteration, phase): Step) -> Step {
-        if phase + 1 < self.phases() {
-            (iteration, phase + 1)
-        } else {
-            (iteration.saturating_add(1), 0)
-        }
+        if phase + 1 < self.phases() { (iteration, phase + 1) } else { (iteration.saturating_add(1), 0) }
     }
 
     /// The first step after the run.
@@ -146,30 +135,16 @@ pub(crate) struct Link {
 impl Link {
     /// A link of the ring the run starts with: it counts at every step.
     fn original() -> Self {
-        Self {
-            initially: true,
-            edges: Vec::new(),
-            until: None,
-            last: None,
-        }
+        Self { initially: true, edges: Vec::new(), until: None, last: None }
     }
 
     /// A link that counts from `at` on.
     fn starting(at: Step) -> Self {
-        Self {
-            initially: false,
-            edges: vec![(at, true)],
-            until: None,
-            last: None,
-        }
+        Self { initially: false, edges: vec![(at, true)], until: None, last: None }
     }
 
     fn member(&self, k: Step) -> bool {
-        self.edges
-            .iter()
-            .rev()
-            .find(|(s, _)| *s <= k)
-            .map_or(self.initially, |e| e.1)
+        self.edges.iter().rev().find(|(s, _)| *s <= k).map_or(self.initially, |e| e.1)
     }
 
     /// Whether the neighbour counts at step `k`.
@@ -182,10 +157,7 @@ impl Link {
         if self.counts(from) {
             return Some(from);
         }
-        self.edges
-            .iter()
-            .find(|&&(s, c)| s > from && c && self.until.is_none_or(|u| s < u))
-            .map(|e| e.0)
+        self.edges.iter().find(|&&(s, c)| s > from && c && self.until.is_none_or(|u| s < u)).map(|e| e.0)
     }
 
     /// Whether a counting stretch begins at step `k` (a new or returning
@@ -285,14 +257,8 @@ impl Frozen {
 
     pub(crate) fn check(&self, recorded: usize) -> Result<(), Inconsistent> {
         checkpoint::ensure(
-            self.pending
-                .iter()
-                .enumerate()
-                .all(|(k, r)| r.iteration as usize == recorded + k)
-                && self
-                    .last
-                    .as_ref()
-                    .is_none_or(|r| (r.iteration as usize) < recorded),
+            self.pending.iter().enumerate().all(|(k, r)| r.iteration as usize == recorded + k)
+                && self.last.as_ref().is_none_or(|r| (r.iteration as usize) < recorded),
             || format!("retired particle {} has bad records", self.particle),
         )
     }
@@ -303,14 +269,8 @@ impl Frozen {
 /// statistics the update carries.
 fn shared_best(update: &NeighbourUpdate) -> Option<Candidate> {
     let mut own: BTreeMap<CandidateId, Candidate> = BTreeMap::new();
-    for e in update
-        .entries
-        .iter()
-        .filter(|e| e.id.particle == update.from)
-    {
-        own.entry(e.id)
-            .or_insert_with(|| Candidate::new(e.id, e.params.clone()))
-            .absorb(e.contributor, e.stats);
+    for e in update.entries.iter().filter(|e| e.id.particle == update.from) {
+        own.entry(e.id).or_insert_with(|| Candidate::new(e.id, e.params.clone())).absorb(e.contributor, e.stats);
     }
     own.into_values().reduce(|a, b| {
         let (ta, tb) = (a.total(), b.total());
@@ -326,18 +286,12 @@ impl Particle {
 
     pub fn new(index: u32, neighbours: Vec<u32>, settings: &Settings) -> Self {
         let motion = Motion::initial(&settings.pso, settings.seed, index);
-        let position = CandidateId {
-            particle: index,
-            serial: 0,
-        };
+        let position = CandidateId { particle: index, serial: 0 };
         let mut table = BTreeMap::new();
         table.insert(position, Candidate::new(position, motion.position.clone()));
         let mut p = Self {
             index,
-            links: neighbours
-                .into_iter()
-                .map(|n| (n, Link::original()))
-                .collect(),
+            links: neighbours.into_iter().map(|n| (n, Link::original())).collect(),
             legacy: BTreeMap::new(),
             motion,
             position,
@@ -381,11 +335,7 @@ impl Particle {
         if self.done() {
             return settings.iterations;
         }
-        let lost = self
-            .links
-            .values()
-            .filter_map(|l| l.until)
-            .map(|(t, phase)| t + u32::from(phase > 0));
+        let lost = self.links.values().filter_map(|l| l.until).map(|(t, phase)| t + u32::from(phase > 0));
         lost.fold(self.iteration + 1, u32::max)
     }
 
@@ -395,11 +345,7 @@ impl Particle {
             return Vec::new();
         }
         let now = self.step();
-        self.links
-            .iter()
-            .filter(|(_, l)| l.counts(now))
-            .map(|(&n, _)| n)
-            .collect()
+        self.links.iter().filter(|(_, l)| l.counts(now)).map(|(&n, _)| n).collect()
     }
 
     /// The live neighbours it needs updates from, now or at a later step.
@@ -425,12 +371,7 @@ impl Particle {
     /// its own personal best, the candidates its neighbours last shared and
     /// the legacy of the lost ones.
     pub fn neighbourhood_best(&self) -> Option<Belief> {
-        let shared = self
-            .links
-            .values()
-            .filter_map(|l| l.last.as_deref())
-            .filter_map(shared_best)
-            .map(|c| c.belief());
+        let shared = self.links.values().filter_map(|l| l.last.as_deref()).filter_map(shared_best).map(|c| c.belief());
         self.personal_best()
             .into_iter()
             .chain(shared)
@@ -452,80 +393,48 @@ impl Particle {
                 n < population
                     && n != who
                     && l.edges.windows(2).all(|w| w[0].0 < w[1].0)
-                    && l.edges
-                        .iter()
-                        .all(|e| e.0 <= end && e.0.1 < settings.phases())
+                    && l.edges.iter().all(|e| e.0 <= end && e.0.1 < settings.phases())
                     && l.until.is_none_or(|u| u <= end && u.1 < settings.phases())
                     && l.last.as_ref().is_none_or(|u| {
-                        u.from == n
-                            && u.validate().is_ok()
-                            && u.entries.iter().all(|e| e.params.len() == dimension)
+                        u.from == n && u.validate().is_ok() && u.entries.iter().all(|e| e.params.len() == dimension)
                     }),
                 || format!("particle {who} has a bad link to {n}"),
             )?;
         }
         for (&n, c) in &self.legacy {
             checkpoint::ensure(n < population && n != who && c.id.particle == n, || {
-                format!(
-                    "particle {who} holds a bad legacy candidate {:?} of {n}",
-                    c.id
-                )
+                format!("particle {who} holds a bad legacy candidate {:?} of {n}", c.id)
             })?;
-            c.check(dimension)
-                .map_err(|e| e.context(format!("particle {who}")))?;
+            c.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
         }
-        self.motion
-            .check(dimension)
-            .map_err(|e| e.context(format!("particle {who}")))?;
+        self.motion.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
         checkpoint::ensure(self.iteration < settings.iterations, || {
-            format!(
-                "particle {who} is at iteration {} of {}",
-                self.iteration, settings.iterations
-            )
+            format!("particle {who} is at iteration {} of {}", self.iteration, settings.iterations)
         })?;
-        let position = CandidateId {
-            particle: who,
-            serial: self.iteration,
-        };
+        let position = CandidateId { particle: who, serial: self.iteration };
         checkpoint::ensure(self.position == position, || {
-            format!(
-                "particle {who} at iteration {} has position {:?}",
-                self.iteration, self.position
-            )
+            format!("particle {who} at iteration {} has position {:?}", self.iteration, self.position)
         })?;
         for (id, c) in &self.table {
             checkpoint::ensure(c.id == *id && c.id.particle < population, || {
                 format!("particle {who} holds candidate {:?} under {:?}", c.id, id)
             })?;
-            c.check(dimension)
-                .map_err(|e| e.context(format!("particle {who}")))?;
+            c.check(dimension).map_err(|e| e.context(format!("particle {who}")))?;
         }
         // (Once done, only the personal best is kept.)
-        checkpoint::ensure(
-            self.done() || self.table.contains_key(&self.position),
-            || {
-                format!(
-                    "particle {who} does not hold its position {:?}",
-                    self.position
-                )
-            },
-        )?;
+        checkpoint::ensure(self.done() || self.table.contains_key(&self.position), || {
+            format!("particle {who} does not hold its position {:?}", self.position)
+        })?;
         let finished = self.iteration + u32::from(self.done());
         checkpoint::ensure(self.skipped <= finished, || {
-            format!(
-                "particle {who} skipped {} of {finished} iterations",
-                self.skipped
-            )
+            format!("particle {who} skipped {} of {finished} iterations", self.skipped)
         })?;
         let needs_pbest = finished > self.skipped || (self.stage == Stage::Waiting && !ocbad);
         match self.pbest {
-            Some(pbest) => checkpoint::ensure(
-                pbest.particle == who && self.table.contains_key(&pbest),
-                || format!("particle {who} does not hold its personal best {pbest:?}"),
-            )?,
-            None => checkpoint::ensure(!needs_pbest, || {
-                format!("particle {who} has no personal best")
+            Some(pbest) => checkpoint::ensure(pbest.particle == who && self.table.contains_key(&pbest), || {
+                format!("particle {who} does not hold its personal best {pbest:?}")
             })?,
+            None => checkpoint::ensure(!needs_pbest, || format!("particle {who} has no personal best"))?,
         }
         let open = self.pending.values().filter(|(_, v)| v.is_none()).count();
         let consistent = match self.stage {
@@ -542,28 +451,18 @@ impl Particle {
         })?;
         for (&index, (candidate, value)) in &self.pending {
             checkpoint::ensure(
-                index < self.next_index
-                    && self.table.contains_key(candidate)
-                    && value.is_none_or(f64::is_finite),
+                index < self.next_index && self.table.contains_key(candidate) && value.is_none_or(f64::is_finite),
                 || format!("particle {who} has a bad request {index} for {candidate:?}"),
             )?;
         }
         let phases_ok = match settings.algorithm {
-            Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                ..
-            } => {
-                self.remaining <= iteration_budget - initial_samples
-                    && self.phase < settings.phases()
+            Algorithm::OcbaD { iteration_budget, initial_samples, .. } => {
+                self.remaining <= iteration_budget - initial_samples && self.phase < settings.phases()
             }
             _ => self.phase == 0 && self.remaining == 0,
         };
         checkpoint::ensure(phases_ok, || {
-            format!(
-                "particle {who} is in phase {} with {} samples left",
-                self.phase, self.remaining
-            )
+            format!("particle {who} is in phase {} with {} samples left", self.phase, self.remaining)
         })?;
         let now = self.step();
         for (&k, by_sender) in &self.inbox {
@@ -574,9 +473,7 @@ impl Particle {
                         && u.from == from
                         && (u.iteration, u.phase) == k
                         && link.is_some_and(|l| {
-                            l.counts(k)
-                                && (k.0 <= self.iteration.saturating_add(1)
-                                    || l.next_counting(now) == Some(k))
+                            l.counts(k) && (k.0 <= self.iteration.saturating_add(1) || l.next_counting(now) == Some(k))
                         })
                         && u.validate().is_ok()
                         && u.entries.iter().all(|e| e.params.len() == dimension),
@@ -589,20 +486,11 @@ impl Particle {
                 )?;
             }
         }
-        checkpoint::ensure(self.sent.is_empty(), || {
-            format!("particle {who} has updates its group has not taken")
-        })?;
+        checkpoint::ensure(self.sent.is_empty(), || format!("particle {who} has updates its group has not taken"))?;
         checkpoint::ensure(
             recorded + self.records.len() == finished as usize
-                && self
-                    .records
-                    .iter()
-                    .enumerate()
-                    .all(|(k, r)| r.iteration as usize == recorded + k)
-                && self
-                    .last_record
-                    .as_ref()
-                    .map_or(recorded == 0, |r| r.iteration as usize + 1 == recorded),
+                && self.records.iter().enumerate().all(|(k, r)| r.iteration as usize == recorded + k)
+                && self.last_record.as_ref().map_or(recorded == 0, |r| r.iteration as usize + 1 == recorded),
             || {
                 format!(
                     "particle {who} has finished {finished} iterations, but {recorded} + {} are recorded",
@@ -629,44 +517,25 @@ impl Particle {
 
     /// What stays of the particle in its group's history once it is retired.
     pub fn into_frozen(self) -> Frozen {
-        Frozen {
-            particle: self.index,
-            pending: self.records,
-            last: self.last_record,
-        }
+        Frozen { particle: self.index, pending: self.records, last: self.last_record }
     }
 
     /// Unanswered requests of the current phase, by index.
     pub fn requests(&self) -> impl Iterator<Item = Request> + '_ {
-        self.pending
-            .iter()
-            .filter(|(_, (_, v))| v.is_none())
-            .map(|(&index, &(candidate, _))| Request {
-                key: EvalKey {
-                    particle: self.index,
-                    index,
-                },
-                candidate,
-                params: self.table[&candidate].params.clone(),
-            })
+        self.pending.iter().filter(|(_, (_, v))| v.is_none()).map(|(&index, &(candidate, _))| Request {
+            key: EvalKey { particle: self.index, index },
+            candidate,
+            params: self.table[&candidate].params.clone(),
+        })
     }
 
     pub fn tell(&mut self, settings: &Settings, index: u64, fitness: f64) -> Result<(), TellError> {
         if !fitness.is_finite() {
             return Err(TellError::NotFinite(fitness));
         }
-        let slot = self
-            .pending
-            .get_mut(&index)
-            .ok_or(TellError::UnknownRequest {
-                particle: self.index,
-                index,
-            })?;
+        let slot = self.pending.get_mut(&index).ok_or(TellError::UnknownRequest { particle: self.index, index })?;
         if slot.1.is_some() {
-            return Err(TellError::AlreadyAnswered {
-                particle: self.index,
-                index,
-            });
+            return Err(TellError::AlreadyAnswered { particle: self.index, index });
         }
         slot.1 = Some(fitness);
         self.unanswered -= 1;
@@ -721,24 +590,14 @@ impl Particle {
             return false;
         }
         let key = self.step();
-        let required: Vec<u32> = self
-            .links
-            .iter()
-            .filter(|(_, l)| l.counts(key))
-            .map(|(&n, _)| n)
-            .collect();
+        let required: Vec<u32> = self.links.iter().filter(|(_, l)| l.counts(key)).map(|(&n, _)| n).collect();
         let held = self.inbox.get(&key);
-        if !required
-            .iter()
-            .all(|n| held.is_some_and(|h| h.contains_key(n)))
-        {
+        if !required.iter().all(|n| held.is_some_and(|h| h.contains_key(n))) {
             return false;
         }
         let mut by_sender = self.inbox.remove(&key).unwrap_or_default();
-        let updates: Vec<Arc<NeighbourUpdate>> = required
-            .iter()
-            .map(|n| by_sender.remove(n).expect("checked above"))
-            .collect();
+        let updates: Vec<Arc<NeighbourUpdate>> =
+            required.iter().map(|n| by_sender.remove(n).expect("checked above")).collect();
         for u in &updates {
             self.links.get_mut(&u.from).expect("a counting link").last = Some(Arc::clone(u));
         }
@@ -749,12 +608,8 @@ impl Particle {
                 // neighbour shared (its own candidate), or a lost neighbour's
                 // legacy.
                 let own = &self.table[&self.pbest.expect("set after the first phase")];
-                let (mut best_stats, mut best_id, mut best_params) =
-                    (own.total(), own.id, &own.params);
-                for e in updates
-                    .iter()
-                    .flat_map(|u| u.entries.iter().filter(move |e| e.id.particle == u.from))
-                {
+                let (mut best_stats, mut best_id, mut best_params) = (own.total(), own.id, &own.params);
+                for e in updates.iter().flat_map(|u| u.entries.iter().filter(move |e| e.id.particle == u.from)) {
                     if better(&e.stats, e.id, &best_stats, best_id) {
                         (best_stats, best_id, best_params) = (e.stats, e.id, &e.params);
                     }
@@ -779,9 +634,7 @@ impl Particle {
             // neighbours announce as their own.
             for u in updates {
                 for e in u.entries.iter().filter(|e| e.id.particle == u.from) {
-                    self.table
-                        .entry(e.id)
-                        .or_insert_with(|| Candidate::new(e.id, e.params.clone()));
+                    self.table.entry(e.id).or_insert_with(|| Candidate::new(e.id, e.params.clone()));
                 }
             }
         }
@@ -835,12 +688,8 @@ impl Particle {
             return;
         }
         let now = self.step();
-        let ended: Vec<u32> = self
-            .links
-            .iter()
-            .filter(|(_, l)| l.next_counting(now).is_none())
-            .map(|(&n, _)| n)
-            .collect();
+        let ended: Vec<u32> =
+            self.links.iter().filter(|(_, l)| l.next_counting(now).is_none()).map(|(&n, _)| n).collect();
         for n in ended {
             let link = self.links.remove(&n).expect("listed");
             if link.is_lost()
@@ -865,11 +714,7 @@ impl Particle {
         if self.iteration >= at {
             return Some(self.iteration);
         }
-        rejoining
-            .iter()
-            .filter_map(|n| self.links.get(n)?.until)
-            .any(|u| u > (at, 0))
-            .then_some(self.iteration)
+        rejoining.iter().filter_map(|n| self.links.get(n)?.until).any(|u| u > (at, 0)).then_some(self.iteration)
     }
 
     /// Applies a ring change (checked with [`too_late`](Self::too_late)):
@@ -887,12 +732,7 @@ impl Particle {
         if self.done() {
             return;
         }
-        let lost_here: Vec<u32> = self
-            .links
-            .keys()
-            .copied()
-            .filter(|n| lost.contains(n))
-            .collect();
+        let lost_here: Vec<u32> = self.links.keys().copied().filter(|n| lost.contains(n)).collect();
         for l in lost_here {
             let until = self.lost_until(settings, l);
             let link = self.links.get_mut(&l).expect("listed");
@@ -958,10 +798,7 @@ impl Particle {
     pub fn fast_forward(&mut self, settings: &Settings, at: u32, neighbours: &[u32]) {
         for (_, (candidate, value)) in std::mem::take(&mut self.pending) {
             if let Some(v) = value {
-                self.table
-                    .get_mut(&candidate)
-                    .expect("asked candidates are in the table")
-                    .push(self.index, v);
+                self.table.get_mut(&candidate).expect("asked candidates are in the table").push(self.index, v);
                 self.evaluations += 1;
             }
         }
@@ -969,15 +806,9 @@ impl Particle {
         let own = self.index;
         self.table.retain(|id, _| id.particle == own);
         if self.position.serial != at {
-            let mut c = self
-                .table
-                .remove(&self.position)
-                .expect("an unfinished particle holds its position");
+            let mut c = self.table.remove(&self.position).expect("an unfinished particle holds its position");
             let old = c.id;
-            c.id = CandidateId {
-                particle: own,
-                serial: at,
-            };
+            c.id = CandidateId { particle: own, serial: at };
             self.position = c.id;
             // The position may also be the personal best: one candidate,
             // one new name.
@@ -1001,10 +832,7 @@ impl Particle {
         }
         self.skipped += at - self.iteration;
         self.iteration = at;
-        self.links = neighbours
-            .iter()
-            .map(|&n| (n, Link::starting((at, 0))))
-            .collect();
+        self.links = neighbours.iter().map(|&n| (n, Link::starting((at, 0)))).collect();
         self.inbox.clear();
         self.sent.clear();
         self.begin_iteration(settings);
@@ -1030,11 +858,7 @@ impl Particle {
                     self.ask(pbest, 1);
                 }
             }
-            Algorithm::OcbaD {
-                iteration_budget,
-                initial_samples,
-                ..
-            } => {
+            Algorithm::OcbaD { iteration_budget, initial_samples, .. } => {
                 self.ask(self.position, initial_samples);
                 self.remaining = iteration_budget - initial_samples;
             }
@@ -1046,10 +870,7 @@ impl Particle {
     fn finish_phase(&mut self, settings: &Settings) {
         for (_, (candidate, value)) in std::mem::take(&mut self.pending) {
             let value = value.expect("all answered");
-            self.table
-                .get_mut(&candidate)
-                .expect("asked candidates are in the table")
-                .push(self.index, value);
+            self.table.get_mut(&candidate).expect("asked candidates are in the table").push(self.index, value);
             self.evaluations += 1;
         }
         let mut entries = Vec::new();
@@ -1060,12 +881,7 @@ impl Particle {
                 }
                 if self.phase > 0 {
                     let own = self.index;
-                    entries.extend(
-                        self.table
-                            .values()
-                            .filter(|c| c.id.particle != own)
-                            .filter_map(|c| c.entry(own)),
-                    );
+                    entries.extend(self.table.values().filter(|c| c.id.particle != own).filter_map(|c| c.entry(own)));
                 }
             }
             _ => {
@@ -1078,23 +894,10 @@ impl Particle {
                 entries.extend(self.table[&pbest].entry(self.index));
             }
         }
-        let update = NeighbourUpdate {
-            from: self.index,
-            iteration: self.iteration,
-            phase: self.phase,
-            entries,
-        };
+        let update = NeighbourUpdate { from: self.index, iteration: self.iteration, phase: self.phase, entries };
         let now = self.step();
-        let to = self
-            .links
-            .iter()
-            .filter(|(_, l)| !l.is_lost() && l.counts(now))
-            .map(|(&n, _)| n)
-            .collect();
-        self.sent.push(Sent {
-            update: Arc::new(update),
-            to,
-        });
+        let to = self.links.iter().filter(|(_, l)| !l.is_lost() && l.counts(now)).map(|(&n, _)| n).collect();
+        self.sent.push(Sent { update: Arc::new(update), to });
         self.stage = Stage::Waiting;
     }
 
@@ -1103,9 +906,7 @@ impl Particle {
     fn update_pbest(&mut self) {
         let replace = match self.pbest {
             None => true,
-            Some(pbest) => {
-                self.table[&self.position].total().mean > self.table[&pbest].total().mean
-            }
+            Some(pbest) => self.table[&self.position].total().mean > self.table[&pbest].total().mean,
         };
         if replace && let Some(old) = self.pbest.replace(self.position) {
             self.table.remove(&old);
@@ -1129,22 +930,9 @@ impl Particle {
             return;
         }
         let pbest_params = self.table[&pbest].params.clone();
-        self.motion.step(
-            &settings.pso,
-            settings.seed,
-            self.index,
-            self.iteration,
-            &pbest_params,
-            nbest,
-        );
-        self.position = CandidateId {
-            particle: self.index,
-            serial: self.position.serial + 1,
-        };
-        self.table.insert(
-            self.position,
-            Candidate::new(self.position, self.motion.position.clone()),
-        );
+        self.motion.step(&settings.pso, settings.seed, self.index, self.iteration, &pbest_params, nbest);
+        self.position = CandidateId { particle: self.index, serial: self.position.serial + 1 };
+        self.table.insert(self.position, Candidate::new(self.position, self.motion.position.clone()));
         self.iteration += 1;
         self.begin_iteration(settings);
     }

@@ -29,12 +29,8 @@ impl Motion {
     pub fn initial(pso: &PsoConfig, seed: u64, particle: u32) -> Self {
         let mut rng = particle_rng(seed, particle, 0);
         let x = pso.initial_range;
-        let position = (0..pso.dimension)
-            .map(|_| rng.random_range(-x..=x))
-            .collect();
-        let velocity = (0..pso.dimension)
-            .map(|_| rng.random_range(-x..=x))
-            .collect();
+        let position = (0..pso.dimension).map(|_| rng.random_range(-x..=x)).collect();
+        let velocity = (0..pso.dimension).map(|_| rng.random_range(-x..=x)).collect();
         Self { position, velocity }
     }
 
@@ -43,11 +39,7 @@ impl Motion {
         checkpoint::ensure(
             self.position.len() == dimension
                 && self.velocity.len() == dimension
-                && self
-                    .position
-                    .iter()
-                    .chain(&self.velocity)
-                    .all(|v| v.is_finite()),
+                && self.position.iter().chain(&self.velocity).all(|v| v.is_finite()),
             || {
                 format!(
                     "motion of {} / {} components, expected {dimension} finite ones",
@@ -68,15 +60,7 @@ impl Motion {
     /// writes `x*_{i'}` in both terms, a typo: the text says the first term
     /// pulls towards the personal best and the second towards the
     /// neighbourhood's best.)
-    pub fn step(
-        &mut self,
-        pso: &PsoConfig,
-        seed: u64,
-        particle: u32,
-        iteration: u32,
-        pbest: &[f64],
-        nbest: &[f64],
-    ) {
+    pub fn step(&mut self, pso: &PsoConfig, seed: u64, particle: u32, iteration: u32, pbest: &[f64], nbest: &[f64]) {
         let mut rng = particle_rng(seed, particle, iteration + 1);
         let limit = pso.initial_range;
         for j in 0..self.position.len() {
@@ -103,12 +87,7 @@ mod tests {
         assert_eq!(a, Motion::initial(&pso, 1, 3));
         assert_ne!(a, Motion::initial(&pso, 1, 4));
         assert_eq!(a.position.len(), 24);
-        assert!(
-            a.position
-                .iter()
-                .chain(&a.velocity)
-                .all(|v| v.abs() <= 5.12)
-        );
+        assert!(a.position.iter().chain(&a.velocity).all(|v| v.abs() <= 5.12));
     }
 
     #[test]
@@ -121,10 +100,7 @@ mod tests {
             initial_range: 3.0,
             ..PsoConfig::default()
         };
-        let mut m = Motion {
-            position: vec![0.0, 1.0],
-            velocity: vec![1.0, -1.0],
-        };
+        let mut m = Motion { position: vec![0.0, 1.0], velocity: vec![1.0, -1.0] };
         let pbest = [1.0, 1.0];
         let nbest = [10.0, -10.0];
         m.step(&pso, 5, 2, 7, &pbest, &nbest);
@@ -136,25 +112,15 @@ mod tests {
         assert_eq!(m.velocity, vec![v0, v1]);
         assert_eq!(m.position, vec![v0, 1.0 + v1]);
         // A particle sitting on both bests only keeps its inertia.
-        let mut still = Motion {
-            position: vec![2.0, 2.0],
-            velocity: vec![0.2, -0.2],
-        };
+        let mut still = Motion { position: vec![2.0, 2.0], velocity: vec![0.2, -0.2] };
         still.step(&pso, 5, 2, 7, &[2.0, 2.0], &[2.0, 2.0]);
         assert_eq!(still.velocity, vec![0.1, -0.1]);
     }
 
     #[test]
     fn velocity_is_clamped_positions_are_not() {
-        let pso = PsoConfig {
-            dimension: 1,
-            initial_range: 1.0,
-            ..PsoConfig::default()
-        };
-        let mut m = Motion {
-            position: vec![0.0],
-            velocity: vec![1.0],
-        };
+        let pso = PsoConfig { dimension: 1, initial_range: 1.0, ..PsoConfig::default() };
+        let mut m = Motion { position: vec![0.0], velocity: vec![1.0] };
         for t in 0..50 {
             m.step(&pso, 1, 0, t, &[100.0], &[100.0]);
             assert!(m.velocity[0].abs() <= 1.0);

@@ -44,10 +44,7 @@ impl Ring {
             return Err(ConfigError::Population(population));
         }
         check_neighbourhood(size, population)?;
-        Ok(Self {
-            population: population as u32,
-            size: size.min(population) as u32,
-        })
+        Ok(Self { population: population as u32, size: size.min(population) as u32 })
     }
 
     pub fn population(&self) -> u32 {
@@ -69,9 +66,7 @@ impl Ring {
             (0..n).filter(|&q| q != particle).collect()
         } else {
             let radius = (self.size - 1) / 2;
-            (1..=radius)
-                .flat_map(|k| [(particle + k) % n, (particle + n - k % n) % n])
-                .collect()
+            (1..=radius).flat_map(|k| [(particle + k) % n, (particle + n - k % n) % n]).collect()
         };
         out.sort_unstable();
         out.dedup();
@@ -114,9 +109,7 @@ impl Ring {
             list.iter().copied().filter(|&q| q != particle).collect()
         } else {
             let radius = (self.size as usize - 1) / 2;
-            (1..=radius)
-                .flat_map(|k| [list[(i + k) % s], list[(i + s - k % s) % s]])
-                .collect()
+            (1..=radius).flat_map(|k| [list[(i + k) % s], list[(i + s - k % s) % s]]).collect()
         };
         out.sort_unstable();
         out.dedup();
@@ -155,10 +148,7 @@ mod tests {
                 assert_eq!(r.neighbours(p).len(), count, "size {size} particle {p}");
             }
         }
-        assert_eq!(
-            Ring::new(24, 7).unwrap().neighbours(1),
-            vec![0, 2, 3, 4, 22, 23]
-        );
+        assert_eq!(Ring::new(24, 7).unwrap().neighbours(1), vec![0, 2, 3, 4, 22, 23]);
         assert!(Ring::new(24, 24).unwrap().is_global());
         assert!(Ring::new(24, 4).is_err());
         assert!(Ring::new(24, 1).is_err());

@@ -79,12 +79,7 @@ pub fn mann_whitney_less(a: &[f64], b: &[f64]) -> (f64, f64) {
         }
     }
     let total: f64 = ways[m][n].iter().sum();
-    let at_least: f64 = ways[m][n]
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| *k as f64 >= u - 1e-9)
-        .map(|(_, w)| w)
-        .sum();
+    let at_least: f64 = ways[m][n].iter().enumerate().filter(|(k, _)| *k as f64 >= u - 1e-9).map(|(_, w)| w).sum();
     (u, at_least / total)
 }
 
@@ -93,11 +88,7 @@ pub fn median(values: &[f64]) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
 
 /// The normalised sphere of section 10.2 with Gaussian noise.
@@ -106,18 +97,9 @@ pub fn noisy_sphere(dim: usize, sigma: f64) -> NoisyFunction {
 }
 
 /// Runs one algorithm with table 10.2's parameters at an evaluation budget.
-pub fn run_at_budget(
-    kind: AlgorithmKind,
-    pso: PsoConfig,
-    f: &NoisyFunction,
-    seed: u64,
-    budget: u64,
-) -> Outcome {
+pub fn run_at_budget(kind: AlgorithmKind, pso: PsoConfig, f: &NoisyFunction, seed: u64, budget: u64) -> Outcome {
     let config = OptimizerConfig::new(pso, kind.thesis_default());
-    Executor::new(config, seed)
-        .stop(Stop::Evaluations(budget))
-        .run(&mut f.clone(), |_| {})
-        .unwrap()
+    Executor::new(config, seed).stop(Stop::Evaluations(budget)).run(&mut f.clone(), |_| {}).unwrap()
 }
 
 #[test]

@@ -116,13 +116,8 @@ fn main() -> ExitCode {
 fn run(dir: &Path, seed: u64) -> Result<std::convert::Infallible, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let config = config();
-    let objective = NoisyFunction::new(
-        Function::Sphere,
-        config.pso.dimension,
-        5.12,
-        Noise::Gaussian { sigma: 0.1 },
-    )
-    .map_err(|e| e.to_string())?;
+    let objective = NoisyFunction::new(Function::Sphere, config.pso.dimension, 5.12, Noise::Gaussian { sigma: 0.1 })
+        .map_err(|e| e.to_string())?;
     let ckpt = checkpoint_file(dir);
     let mut step: u64 = 0;
     for generation in 0..MAX_GENERATIONS {
@@ -131,35 +126,26 @@ fn run(dir: &Path, seed: u64) -> Result<std::convert::Infallible, String> {
         loop {
             // One robot: every update is for this group's own particles.
             for out in group.outbox() {
-                group
-                    .deliver(&out.update)
-                    .map_err(|e| format!("generation {generation}: {e}"))?;
+                group.deliver(&out.update).map_err(|e| format!("generation {generation}: {e}"))?;
             }
             let requests = group.requests();
             if requests.is_empty() {
                 if group.done() {
                     break;
                 }
-                return Err(format!(
-                    "generation {generation} stalled at step {step}: no request, not done"
-                ));
+                return Err(format!("generation {generation} stalled at step {step}: no request, not done"));
             }
             for r in requests.iter().take(EVALUATIONS_PER_STEP) {
                 let mut noise = r.noise(gen_seed);
                 let fitness = objective.fitness(&r.params, &mut noise);
-                group
-                    .tell(r, fitness)
-                    .map_err(|e| format!("generation {generation}: {e}"))?;
+                group.tell(r, fitness).map_err(|e| format!("generation {generation}: {e}"))?;
             }
             step += 1;
-            write_atomic(&ckpt, &group.checkpoint())
-                .map_err(|e| format!("cannot write {}: {e}", ckpt.display()))?;
+            write_atomic(&ckpt, &group.checkpoint()).map_err(|e| format!("cannot write {}: {e}", ckpt.display()))?;
             write_results(dir, seed, generation, gen_seed, step, &group)?;
         }
     }
-    Err(format!(
-        "ran {MAX_GENERATIONS} generations without being killed"
-    ))
+    Err(format!("ran {MAX_GENERATIONS} generations without being killed"))
 }
 
 /// `summary.json` and (once the group has a best) `best.json`.
@@ -195,8 +181,7 @@ fn write_results(
             estimated_fitness: Some(b.stats.mean),
             samples: Some(b.stats.count),
         };
-        let weights =
-            serde_json::to_value(&weights).map_err(|e| format!("cannot encode {BEST}: {e}"))?;
+        let weights = serde_json::to_value(&weights).map_err(|e| format!("cannot encode {BEST}: {e}"))?;
         write_json(&dir.join(BEST), &weights)?;
     }
     Ok(())
@@ -204,8 +189,7 @@ fn write_results(
 
 /// Pretty JSON with a final newline, as `RunDir::write_json` writes it.
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), String> {
-    let mut text = serde_json::to_string_pretty(value)
-        .map_err(|e| format!("cannot encode {}: {e}", path.display()))?;
+    let mut text = serde_json::to_string_pretty(value).map_err(|e| format!("cannot encode {}: {e}", path.display()))?;
     text.push('\n');
     write_atomic(path, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
