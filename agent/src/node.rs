@@ -167,10 +167,10 @@ impl Inbox {
             let tx = inbox.tx.clone();
             inbox.tasks.push(tokio::spawn(async move {
                 while let Ok(change) = watch.next(Duration::from_secs(3600)).await {
-                    if let Some(change) = change {
-                        if tx.send(Event::Live(change)).is_err() {
-                            return;
-                        }
+                    if let Some(change) = change
+                        && tx.send(Event::Live(change)).is_err()
+                    {
+                        return;
                     }
                 }
             }));
@@ -182,10 +182,10 @@ impl Inbox {
         let tx = self.tx.clone();
         self.tasks.push(tokio::spawn(async move {
             while let Ok(m) = sub.recv(Duration::from_secs(3600)).await {
-                if let Some(m) = m {
-                    if tx.send(Event::Message(m.message)).is_err() {
-                        return;
-                    }
+                if let Some(m) = m
+                    && tx.send(Event::Message(m.message)).is_err()
+                {
+                    return;
                 }
             }
         }));
@@ -486,7 +486,7 @@ async fn run_agent(
             break ending;
         }
         if session.is_follower() {
-            if !assigned.as_ref().is_some_and(|a| a.round >= round) {
+            if assigned.as_ref().is_none_or(|a| a.round < round) {
                 let got = wait_for(&mut inbox, &keys, &mut heard, &patience, "assignment", |h| {
                     h.assignments.range(round..).next().is_some()
                 })

@@ -77,7 +77,7 @@ pub enum NodeError {
     Net(#[from] net::NetError),
     #[error(transparent)]
     Arena(#[from] crate::ArenaError),
-    #[error("{0}")]
+    #[error(transparent)]
     Metric(#[from] fitness::MetricError),
     #[error("every agent is gone, and none came back within {ms} ms")]
     AllGone { ms: u64 },
@@ -345,11 +345,10 @@ impl Node {
                         let Some(m) = m? else {
                             break;
                         };
-                        if let Message::Command(c) = m.message {
-                            if c.round == round && c.step == step && missing.remove(&c.robot) {
+                        if let Message::Command(c) = m.message
+                            && c.round == round && c.step == step && missing.remove(&c.robot) {
                                 commands.push(c);
                             }
-                        }
                     }
                     // A killed agent's token goes within milliseconds: do not
                     // wait for its command until the deadline.

@@ -660,10 +660,10 @@ impl World {
                 let ramps = [motors.ramp(state.speed[0], target[0]), motors.ramp(state.speed[1], target[1])];
                 let scale = [motor[0] * slip[0], motor[1] * slip[1]];
                 let mut before = [0.0; 2];
-                for k in 0..substeps {
+                for (k, sub) in travel.iter_mut().enumerate() {
                     let t = if k + 1 == substeps { dt } else { (k + 1) as f64 * h };
                     let at = [ramps[0].position(t), ramps[1].position(t)];
-                    travel[k] = [(at[0] - before[0]) * scale[0], (at[1] - before[1]) * scale[1]];
+                    *sub = [(at[0] - before[0]) * scale[0], (at[1] - before[1]) * scale[1]];
                     before = at;
                 }
                 for w in 0..2 {
@@ -671,10 +671,8 @@ impl World {
                     state.speed[w] = ramps[w].speed(dt);
                 }
             }
-            for w in 0..2 {
-                state.ground[w] = state.turned[w] * slip[w];
-                truth.wheel_speeds[w] = state.speed[w] / MAX_WHEEL_SPEED;
-            }
+            state.ground = [state.turned[0] * slip[0], state.turned[1] * slip[1]];
+            truth.wheel_speeds = [state.speed[0] / MAX_WHEEL_SPEED, state.speed[1] / MAX_WHEEL_SPEED];
         }
         let fraction = 1.0 / substeps as f64;
         let mut near = std::mem::take(&mut self.scratch);

@@ -4,7 +4,7 @@ mod common;
 
 use arena::robot::{MAX_WHEEL_SPEED, WHEEL_BASE, wrap_angle};
 use arena::{Environment, GroundTruth, MotorConfig, NoiseConfig, World, WorldConfig};
-use common::{pose_robots, quiet_world};
+use common::pose_robots;
 use protocol::{Pose, SensorReading, WheelCommand};
 
 #[test]

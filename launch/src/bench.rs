@@ -452,10 +452,10 @@ async fn pong(bus: &Bus, idle: Duration) -> anyhow::Result<u64> {
     let _readings = {
         let (commands, answered) = (commands.clone(), answered.clone());
         bus.subscribe_with(keys.reading(0), move |m| {
-            if let Message::Reading(r) = m.message {
-                if commands.send_now(&Message::Command(command_for(&r))).is_ok() {
-                    answered.fetch_add(1, Ordering::Relaxed);
-                }
+            if let Message::Reading(r) = m.message
+                && commands.send_now(&Message::Command(command_for(&r))).is_ok()
+            {
+                answered.fetch_add(1, Ordering::Relaxed);
             }
         })
         .await?

@@ -296,10 +296,10 @@ impl System {
     /// The first process that exited with a failure, if any.
     pub fn failed(&mut self) -> Option<String> {
         for p in self.all_mut() {
-            if let Ok(Some(status)) = p.child.try_wait() {
-                if !status.success() {
-                    return Some(format!("{} exited with {status}", p.name));
-                }
+            if let Ok(Some(status)) = p.child.try_wait()
+                && !status.success()
+            {
+                return Some(format!("{} exited with {status}", p.name));
             }
         }
         None
@@ -605,10 +605,10 @@ async fn drive(
             last_sample = Instant::now();
         }
         // Wait for the run's end (20 ms at most), so its time is exact.
-        if let Some(m) = run_end_sub.recv(Duration::from_millis(20)).await? {
-            if let Message::RunEnd(e) = m.message {
-                break (e, origin.elapsed().as_secs_f64());
-            }
+        if let Some(m) = run_end_sub.recv(Duration::from_millis(20)).await?
+            && let Message::RunEnd(e) = m.message
+        {
+            break (e, origin.elapsed().as_secs_f64());
         }
     };
     // Hung agents say nothing more: they go now.
@@ -620,10 +620,10 @@ async fn drive(
     let expected = system.agents.len() + usize::from(system.coordinator.is_some());
     let deadline = Instant::now() + Duration::from_secs(20);
     while histories.len() < expected && Instant::now() < deadline {
-        if let Some(m) = history_sub.recv(Duration::from_millis(100)).await? {
-            if let Message::History(h) = m.message {
-                histories.insert((h.coordinator, h.robot), h);
-            }
+        if let Some(m) = history_sub.recv(Duration::from_millis(100)).await?
+            && let Message::History(h) = m.message
+        {
+            histories.insert((h.coordinator, h.robot), h);
         }
     }
     system.sample_memory();
@@ -658,10 +658,10 @@ async fn drive(
     let mut dead = Vec::new();
     if !exp.learning.needs_coordinator() {
         for r in 0..exp.robots as RobotId {
-            if !histories.contains_key(&(false, r)) {
-                if let Some(h) = checkpoint_history(exp, &system.checkpoints, r)? {
-                    dead.push(h);
-                }
+            if !histories.contains_key(&(false, r))
+                && let Some(h) = checkpoint_history(exp, &system.checkpoints, r)?
+            {
+                dead.push(h);
             }
         }
     }

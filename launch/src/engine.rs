@@ -31,7 +31,7 @@ pub enum EngineError {
     Arena(#[from] ArenaError),
     #[error(transparent)]
     Session(#[from] SessionError),
-    #[error("{0}")]
+    #[error(transparent)]
     Metric(#[from] fitness::MetricError),
     #[error("the run did not finish within {rounds} rounds")]
     TooManyRounds { rounds: u64 },
@@ -167,27 +167,27 @@ impl Swarm {
     fn checkpoint(&mut self) {
         for (&r, a) in &self.agents {
             let held = self.checkpoints.get(&r).map_or(0, |c| c.0);
-            if a.history().len() > held || !self.checkpoints.contains_key(&r) {
-                if let Some(bytes) = a.checkpoint() {
-                    self.checkpoints.insert(r, (a.history().len(), bytes));
-                }
+            if (a.history().len() > held || !self.checkpoints.contains_key(&r))
+                && let Some(bytes) = a.checkpoint()
+            {
+                self.checkpoints.insert(r, (a.history().len(), bytes));
             }
         }
     }
 
     /// Robot `robot`'s agent dies: what it had not checkpointed is lost.
     fn kill(&mut self, robot: RobotId) -> Result<(), EngineError> {
-        if let Some(a) = self.agents.remove(&robot) {
-            if a.owns_particles() {
-                let kept = match self.checkpoints.get(&robot) {
-                    Some((_, bytes)) => {
-                        let s = AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?;
-                        (s.history().to_vec(), s.evaluations())
-                    }
-                    None => (Vec::new(), 0),
-                };
-                self.dead.insert(robot, kept);
-            }
+        if let Some(a) = self.agents.remove(&robot)
+            && a.owns_particles()
+        {
+            let kept = match self.checkpoints.get(&robot) {
+                Some((_, bytes)) => {
+                    let s = AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?;
+                    (s.history().to_vec(), s.evaluations())
+                }
+                None => (Vec::new(), 0),
+            };
+            self.dead.insert(robot, kept);
         }
         Ok(())
     }

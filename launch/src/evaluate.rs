@@ -121,10 +121,10 @@ pub fn ground_truth_every(
 ) -> Result<Vec<IterationTruth>, EngineError> {
     let every = every.max(1) as usize;
     let mut picked: Vec<&IterationRecord> = history.iter().skip(every - 1).step_by(every).collect();
-    if let Some(last) = history.last() {
-        if picked.last().map(|r| r.iteration) != Some(last.iteration) {
-            picked.push(last);
-        }
+    if let Some(last) = history.last()
+        && picked.last().map(|r| r.iteration) != Some(last.iteration)
+    {
+        picked.push(last);
     }
     let total = picked.len();
     let mut out = Vec::with_capacity(total);

@@ -98,10 +98,10 @@ impl FaultPlan {
     /// The plan the options describe for a run of `robots` robots and
     /// `iterations` iterations seeded `seed`.
     pub fn build(options: &FaultOptions, seed: u64, robots: usize, iterations: u32) -> Result<FaultPlan, FaultError> {
-        if let Some(s) = options.restart_after {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(FaultError::BadDelay { seconds: s });
-            }
+        if let Some(s) = options.restart_after
+            && !(s.is_finite() && s >= 0.0)
+        {
+            return Err(FaultError::BadDelay { seconds: s });
         }
         let mut kills = Vec::new();
         for text in &options.kills {

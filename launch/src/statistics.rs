@@ -145,7 +145,9 @@ mod tests {
     /// "asymptotic" (with its default continuity correction) otherwise.
     #[test]
     fn agrees_with_scipy() {
-        let cases: [(Vec<f64>, Vec<f64>, f64, f64, f64, bool); 5] = [
+        // (a, b, U, two-sided p, one-sided p, exact)
+        type Case = (Vec<f64>, Vec<f64>, f64, f64, f64, bool);
+        let cases: [Case; 5] = [
             (
                 vec![0.81, 0.79, 0.85, 0.9, 0.77],
                 vec![0.5, 0.62, 0.71, 0.55, 0.8],

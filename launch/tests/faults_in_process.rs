@@ -22,7 +22,7 @@ fn short(name: &str, algorithm: &Algorithm, iterations: u32) -> launch::Experime
     experiment("quick", name, |e| {
         e.arena.evaluation_seconds = 2.0;
         e.learning.optimizer.pso.iterations = Some(iterations);
-        e.learning.optimizer.algorithm = algorithm.clone();
+        e.learning.optimizer.algorithm = *algorithm;
     })
 }
 

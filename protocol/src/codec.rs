@@ -119,7 +119,7 @@ mod tests {
     }
 
     fn angle() -> impl Strategy<Value = f64> {
-        -3.14f64..3.14
+        -std::f64::consts::PI..std::f64::consts::PI
     }
 
     fn pose() -> impl Strategy<Value = Pose> {
