@@ -466,8 +466,7 @@ async fn run_agent(
         subs.push(bus.subscribe(keys.report(n)).await?);
         subscribed.insert(n);
     }
-    let watches =
-        vec![bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?, bus.watch(keys.alive_arena()).await?];
+    let watches = vec![bus.watch(keys.all_alive_robots()).await?, bus.watch(keys.alive_arena()).await?];
     let mut inbox = Inbox::new(subs, watches);
     let ready_pub = bus.publisher(keys.ready(robot), Qos::Round).await?;
     let report_pub = bus.publisher(keys.report(robot), Qos::Round).await?;
@@ -616,7 +615,7 @@ async fn run_coordinator(
         bus.subscribe(keys.control()).await?,
         bus.subscribe(keys.all_reports()).await?,
     ];
-    let watches = vec![bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?];
+    let watches = vec![bus.watch(keys.all_alive_robots()).await?];
     let mut inbox = Inbox::new(subs, watches);
     let assign_pub: Pub = bus.publisher(keys.assign(), Qos::Round).await?;
     let history_pub = bus.publisher(keys.coordinator_history(), Qos::Round).await?;

@@ -145,7 +145,7 @@ impl Node {
             commands: bus.subscribe(keys.all_commands()).await?,
             assignments: bus.subscribe(keys.assign()).await?,
             control: bus.subscribe(keys.control()).await?,
-            live: bus.watch(format!("{}/alive/robot/*", keys.prefix())).await?,
+            live: bus.watch(keys.all_alive_robots()).await?,
             round_start: bus.publisher(keys.round_start(), Qos::Round).await?,
             round_end: bus.publisher(keys.round_end(), Qos::Round).await?,
             run_end: bus.publisher(keys.run_end(), Qos::Round).await?,

@@ -468,7 +468,7 @@ async fn drive(
     let zenoh = ZenohArgs { connect: vec![system.endpoint.clone()], connect_timeout_ms: 20_000, ..Default::default() };
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await.context("the launcher cannot reach the arena")?;
     let progress_sub = bus.subscribe(keys.all_progress()).await?;
-    let history_sub = bus.subscribe(format!("{}/history/**", keys.prefix())).await?;
+    let history_sub = bus.subscribe(keys.all_history()).await?;
     let round_end_sub = bus.subscribe(keys.round_end()).await?;
     let run_end_sub = bus.subscribe(keys.run_end()).await?;
     let control = bus.publisher(keys.control(), Qos::Round).await?;

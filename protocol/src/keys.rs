@@ -143,6 +143,12 @@ impl KeySpace {
         format!("{}/alive/robot/{robot}", self.prefix)
     }
 
+    /// Every robot's agent liveliness token (the arena and the agents watch
+    /// them).
+    pub fn all_alive_robots(&self) -> String {
+        format!("{}/alive/robot/*", self.prefix)
+    }
+
     pub fn alive_coordinator(&self) -> String {
         format!("{}/alive/coordinator", self.prefix)
     }
@@ -188,6 +194,28 @@ mod tests {
         assert_eq!(k.robot_of(&k.alive_arena()), None);
         let other = KeySpace::new("exp2").unwrap();
         assert_eq!(k.robot_of(&other.reading(3)), None);
+    }
+
+    /// Each one-chunk wildcard (`*`) stands for exactly the keys it is
+    /// meant to match: a chunk for the chunk.
+    #[test]
+    fn wildcards_match_their_keys() {
+        let k = KeySpace::new("exp").unwrap();
+        let matches = |pattern: &str, key: &str| {
+            let (p, q): (Vec<&str>, Vec<&str>) = (pattern.split('/').collect(), key.split('/').collect());
+            p.len() == q.len() && p.iter().zip(&q).all(|(a, b)| *a == "*" || a == b)
+        };
+        for r in [0, 3, 15] {
+            assert!(matches(&k.all_alive_robots(), &k.alive_robot(r)));
+            assert!(matches(&k.all_history(), &k.history(r)));
+            assert!(matches(&k.all_commands(), &k.command(r)));
+            assert!(matches(&k.all_ready(), &k.ready(r)));
+            assert!(matches(&k.all_reports(), &k.report(r)));
+            assert!(matches(&k.all_progress(), &k.progress(r)));
+            assert!(!matches(&k.all_alive_robots(), &k.alive_arena()));
+        }
+        assert!(matches(&k.all_history(), &k.coordinator_history()));
+        assert!(!matches(&k.all_alive_robots(), &k.alive_coordinator()));
     }
 
     #[test]
