@@ -1,7 +1,9 @@
 //! The learning core of a robot: controllers that map sensor readings to
-//! wheel speeds, and (in later modules) the optimisers that learn their
-//! parameters. Sans-IO: no sockets, no clocks, randomness only from seeded
-//! generators passed in.
+//! wheel speeds, the optimisers that learn their parameters, the benchmark
+//! functions and the agent's side of a learning run (`session`). These are
+//! sans-IO: no sockets, no clocks, randomness only from seeded generators
+//! passed in. The exceptions are `node` (the agent process, over Zenoh) and
+//! `store` (the agent's files: atomic writes and checkpoints).
 
 pub mod benchfn;
 pub mod controllers;

@@ -27,7 +27,9 @@ pub struct RunArgs {
     /// An experiment TOML file.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Override the number of robots.
+    /// Override the number of robots. It also sets the flocking metrics'
+    /// flock size (`metric-config.flock_size`, N_rob of section 9.1.1) to
+    /// the same number, since the flock is the robots in the arena.
     #[arg(long)]
     pub robots: Option<usize>,
     /// Override the seed.
