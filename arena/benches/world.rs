@@ -69,24 +69,26 @@ fn rounds(
     total
 }
 
+/// `iters` control steps of `world` under the avoider (sensing and deciding
+/// untimed), in rounds of 1000 from `round` on.
+fn avoider_steps(world: &mut World, round: &mut u64, iters: u64) -> Duration {
+    let mut commands = vec![(1.0, 1.0); world.robot_count()];
+    rounds(
+        world,
+        round,
+        iters,
+        &mut commands,
+        |w, c| *c = w.sense_all().iter().map(avoid).collect(),
+        |w, c| w.step(black_box(c)),
+    )
+}
+
 fn control_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("control step");
     for robots in [4, 16, 64] {
         let (name, mut world) = scene(robots);
         let mut round = 0;
-        let mut commands = vec![(1.0, 1.0); robots];
-        group.bench_function(name, |b| {
-            b.iter_custom(|iters| {
-                rounds(
-                    &mut world,
-                    &mut round,
-                    iters,
-                    &mut commands,
-                    |w, c| *c = w.sense_all().iter().map(avoid).collect(),
-                    |w, c| w.step(black_box(c)),
-                )
-            })
-        });
+        group.bench_function(name, |b| b.iter_custom(|iters| avoider_steps(&mut world, &mut round, iters)));
     }
     group.finish();
 }
@@ -109,18 +111,8 @@ fn motor_models(c: &mut Criterion) {
             config.motors = motors;
             let mut world = World::new(config, 1).unwrap();
             let mut round = 0;
-            let mut commands = vec![(1.0, 1.0); robots];
             group.bench_function(format!("{name}, {model}, avoider"), |b| {
-                b.iter_custom(|iters| {
-                    rounds(
-                        &mut world,
-                        &mut round,
-                        iters,
-                        &mut commands,
-                        |w, c| *c = w.sense_all().iter().map(avoid).collect(),
-                        |w, c| w.step(black_box(c)),
-                    )
-                })
+                b.iter_custom(|iters| avoider_steps(&mut world, &mut round, iters))
             });
             let mut constant = vec![(1.0, 0.9); robots];
             group.bench_function(format!("{name}, {model}, constant"), |b| {
