@@ -78,20 +78,8 @@ impl Controller for Braitenberg {
 
 #[cfg(test)]
 mod tests {
+    use super::super::braitenberg::tests::reading;
     use super::*;
-    use protocol::Pose;
-
-    fn reading(ir: [f64; 9]) -> SensorReading {
-        SensorReading {
-            robot: 0,
-            round: 0,
-            step: 0,
-            ir,
-            wheel_travel: [0.0; 2],
-            odometry: Pose::default(),
-            rab: vec![],
-        }
-    }
 
     #[test]
     fn braitenberg_goes_straight_in_the_open_and_turns_away() {
