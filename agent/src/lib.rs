@@ -7,6 +7,7 @@
 
 pub mod benchfn;
 pub mod controllers;
+pub mod machine;
 pub mod node;
 pub mod optim;
 pub mod session;

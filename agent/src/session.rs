@@ -2,13 +2,14 @@
 //! agent does in each evaluation round ([`AgentSession`]), and the
 //! coordinator of the centralised algorithms ([`Coordinator`]).
 //!
-//! The agent process and the in-process engine drive these same machines,
-//! one message at a time, in the order of the round protocol
-//! (`docs/protocol.md`):
+//! The agent's state machine (`crate::machine`) drives them, one message
+//! at a time, in the order of the round protocol (`docs/protocol.md`):
 //!
 //! 1. [`AgentSession::prepare`] chooses what the robot runs in the round
-//!    (for a follower of a coordinator, after [`AgentSession::assign`]);
-//! 2. [`AgentSession::start`] on the arena's `RoundStart`;
+//!    (for a follower of a coordinator, after [`AgentSession::assign`]) and
+//!    builds its `Ready`;
+//! 2. [`AgentSession::apply_ring_changes`] and, taking part,
+//!    [`AgentSession::begin_round`] on the arena's `RoundStart`;
 //! 3. [`AgentSession::command`] for every `SensorReading`;
 //! 4. [`AgentSession::finish`] on the arena's `RoundEnd`, which gives the
 //!    agent's `RoundReport`;
@@ -152,12 +153,9 @@ impl Job {
 }
 
 /// What answers a robot's readings during a round: its controller and its
-/// local metric (which sees every reading and command). Part of an
-/// [`AgentSession`], which can lend it out for the round.
-pub struct Stepper {
+/// local metric (which sees every reading and command).
+struct Stepper {
     robot: RobotId,
-    /// The round it answers (`None` between rounds).
-    round: Option<u64>,
     controller: Option<Box<dyn Controller>>,
     metric: Option<Box<dyn LocalMetric>>,
     /// Nothing to run (no candidate yet): the wheels stay still.
@@ -165,13 +163,8 @@ pub struct Stepper {
 }
 
 impl Stepper {
-    /// The round whose readings it answers.
-    pub fn round(&self) -> Option<u64> {
-        self.round
-    }
-
     /// The wheel command answering one reading.
-    pub fn command(&mut self, reading: &SensorReading) -> WheelCommand {
+    fn command(&mut self, reading: &SensorReading) -> WheelCommand {
         let speeds = match self.controller.as_mut() {
             Some(c) if !self.idle => c.step(reading),
             _ => Default::default(),
@@ -211,7 +204,7 @@ pub struct AgentSession {
     assignment: Option<(u64, AssignmentEntry)>,
     prepared: Option<(u64, Job)>,
     /// The controller and local metric of the round in progress: what
-    /// answers readings (it can be lent out, see [`take_stepper`](Self::take_stepper)).
+    /// answers readings.
     stepper: Stepper,
     evaluations: u64,
     fillers: Vec<FillerEvaluation>,
@@ -248,7 +241,7 @@ impl AgentSession {
             neighbours: Vec::new(),
             assignment: None,
             prepared: None,
-            stepper: Stepper { robot, round: None, controller: None, metric, idle: false },
+            stepper: Stepper { robot, controller: None, metric, idle: false },
             evaluations: 0,
             fillers: Vec::new(),
             rounds: 0,
@@ -325,7 +318,7 @@ impl AgentSession {
     }
 
     /// Whether this robot's particles are in the ring (see
-    /// [`apply`](Self::apply)).
+    /// [`apply_ring_changes`](Self::apply_ring_changes)).
     pub fn in_swarm(&self) -> bool {
         self.in_swarm
     }
@@ -342,7 +335,7 @@ impl AgentSession {
     /// come back; this robot's own retirement takes it out of the swarm, and
     /// its own return fast-forwards its particles to the agreed iteration.
     /// Returns whether this agent's set of neighbour robots changed.
-    pub fn apply(&mut self, start: &RoundStart) -> Result<bool, SessionError> {
+    pub fn apply_ring_changes(&mut self, start: &RoundStart) -> Result<bool, SessionError> {
         let before = self.neighbours.clone();
         let robot = self.robot;
         let fault = |source| SessionError::Fault { robot, source };
@@ -423,23 +416,6 @@ impl AgentSession {
     /// it counts; what was prepared runs again when a round starts.
     pub fn abort(&mut self) {
         self.stepper.controller = None;
-        self.stepper.round = None;
-    }
-
-    /// Lends out what answers the readings of the round just started, so
-    /// that a shell can answer them where they arrive (in the network's
-    /// receive callback) while this session waits for the round's end. Give
-    /// it back with [`put_back`](Self::put_back) before
-    /// [`finish`](Self::finish); meanwhile [`command`](Self::command)
-    /// answers with the wheels stopped.
-    pub fn take_stepper(&mut self) -> Stepper {
-        let empty = Stepper { robot: self.robot, round: None, controller: None, metric: None, idle: true };
-        std::mem::replace(&mut self.stepper, empty)
-    }
-
-    /// Takes back what [`take_stepper`](Self::take_stepper) lent.
-    pub fn put_back(&mut self, stepper: Stepper) {
-        self.stepper = stepper;
     }
 
     pub fn robot(&self) -> RobotId {
@@ -472,8 +448,10 @@ impl AgentSession {
         }
     }
 
-    /// Chooses what the robot runs in `round`.
-    pub fn prepare(&mut self, round: u64) -> Result<Ready, SessionError> {
+    /// Chooses what the robot runs in `round`, and says so in a `Ready`
+    /// built whole: `alive` (the robots whose agents it knows are alive)
+    /// gives the ring changes it proposes (see [`proposals`](Self::proposals)).
+    pub fn prepare(&mut self, round: u64, alive: &std::collections::BTreeSet<RobotId>) -> Result<Ready, SessionError> {
         let job = match &self.group {
             None => match self.assignment.take() {
                 Some((r, entry)) if r == round => Job::Assigned(entry),
@@ -498,12 +476,13 @@ impl AgentSession {
             done: self.done(),
             frontier: self.frontier(),
             joining: !self.in_swarm,
-            proposals: Vec::new(),
+            proposals: self.proposals(alive),
         })
     }
 
-    /// The arena started a round: build the controller for the prepared job.
-    pub fn start(&mut self, start: &RoundStart) -> Result<(), SessionError> {
+    /// The arena started a round this robot takes part in: builds the
+    /// controller for the prepared job, resets the local metric.
+    pub fn begin_round(&mut self, start: &RoundStart) -> Result<(), SessionError> {
         let expected = self.prepared.as_ref().map(|(r, _)| *r);
         let Some((_, job)) = self.prepared.as_ref().filter(|(r, _)| *r == start.round) else {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: start.round });
@@ -517,7 +496,6 @@ impl AgentSession {
         controller.reset();
         self.stepper.controller = Some(controller);
         self.stepper.idle = idle;
-        self.stepper.round = Some(start.round);
         if let Some(m) = self.stepper.metric.as_mut() {
             m.reset();
         }
@@ -536,7 +514,6 @@ impl AgentSession {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: end.round });
         };
         self.stepper.controller = None;
-        self.stepper.round = None;
         self.rounds += 1;
         if !end.robots.contains(&self.robot) {
             // The arena stopped this robot during the round (a missed command

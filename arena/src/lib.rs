@@ -24,6 +24,7 @@ pub mod environment;
 pub mod error;
 pub(crate) mod geometry;
 pub(crate) mod grid;
+pub mod machine;
 pub mod membership;
 pub mod motor;
 pub mod node;

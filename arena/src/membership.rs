@@ -1,7 +1,7 @@
 //! Who takes part in each round, and the ring changes the arena announces
 //! when robots are lost or come back (issue 5's fault tolerance). Sans-IO:
-//! the arena process feeds it liveliness changes and `Ready` messages, the
-//! in-process engine its fault schedule; both get the same decisions.
+//! the arena's state machine (`crate::machine`) feeds it liveliness changes
+//! and `Ready` messages, whoever drives that machine.
 //!
 //! # Rules
 //! * A robot whose agent is **gone** (liveliness token deleted) is *lost*;
@@ -34,7 +34,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use protocol::{ChangeKind, Ready, RingChange, RobotId, RoundStart};
+use protocol::{ChangeKind, Ready, RingChange, RobotId};
 
 /// What the arena knows of the agents, between and across rounds.
 #[derive(Clone, Debug, Default)]
@@ -63,14 +63,6 @@ pub struct Plan {
     pub retired: Vec<RobotId>,
     /// Every participant is done: end the run instead of starting the round.
     pub done: bool,
-}
-
-impl Plan {
-    /// Writes the changes into the round's start message.
-    pub fn stamp(&self, start: &mut RoundStart) {
-        start.changes = self.changes.clone();
-        start.retired = self.retired.clone();
-    }
 }
 
 impl Membership {

@@ -1,8 +1,8 @@
 //! The sans-IO core of the arena's side of a learning run: evaluation rounds
 //! over a [`World`].
 //!
-//! The arena process and the in-process engine both drive an
-//! [`ArenaSession`] in the order of the round protocol (`docs/protocol.md`):
+//! The arena's state machine (`crate::machine`) drives an [`ArenaSession`]
+//! in the order of the round protocol (`docs/protocol.md`):
 //! [`start_round`](ArenaSession::start_round) with the robots taking part,
 //! then for each step [`readings`](ArenaSession::readings) and
 //! [`apply`](ArenaSession::apply) with the robots' commands, then
@@ -10,7 +10,7 @@
 //! controller; it only turns commands into motion and motion into readings.
 
 use fitness::GlobalMetric;
-use protocol::{RobotId, RoundEnd, RoundStart, SensorReading, WheelCommand};
+use protocol::{RobotId, RoundEnd, SensorReading, WheelCommand};
 use serde::{Deserialize, Serialize};
 
 use crate::robot::CONTROL_STEP;
@@ -213,7 +213,7 @@ impl ArenaSession {
 
     /// Starts round `round` with `robots` (other robots of the world are
     /// treated as lost: motionless or removed). Resets the world.
-    pub fn start_round(&mut self, round: u64, robots: &[RobotId]) -> Result<RoundStart, ArenaError> {
+    pub fn start_round(&mut self, round: u64, robots: &[RobotId]) -> Result<(), ArenaError> {
         let mut participants: Vec<RobotId> =
             robots.iter().copied().filter(|&r| (r as usize) < self.world.robot_count()).collect();
         participants.sort_unstable();
@@ -232,14 +232,7 @@ impl ArenaSession {
         self.participants = participants;
         self.round = Some(round);
         self.readings.clear();
-        Ok(RoundStart {
-            round,
-            robots: self.participants.clone(),
-            steps: self.steps,
-            step_seconds: self.config.step_seconds,
-            changes: Vec::new(),
-            retired: Vec::new(),
-        })
+        Ok(())
     }
 
     /// Control steps done in the current round.
@@ -309,8 +302,8 @@ mod tests {
         config.evaluation_seconds = 1.0;
         let mut s = ArenaSession::new(&config, 4, 7, None).unwrap();
         assert_eq!(s.steps(), 31);
-        let start = s.start_round(0, &[2, 0, 1]).unwrap();
-        assert_eq!(start.robots, vec![0, 1, 2]);
+        s.start_round(0, &[2, 0, 1]).unwrap();
+        assert_eq!(s.participants(), [0, 1, 2]);
         assert_eq!(s.truth().robots[3].status, RobotStatus::Still);
         let mut n = 0;
         while !s.round_over() {

@@ -14,11 +14,10 @@ use std::process::Stdio;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use agent::session::swarm_history_with_dead;
 use anyhow::{Context, bail};
-use launch::engine::RunOutcome;
 use launch::experiment::Experiment;
-use launch::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target, unix_ms};
+use launch::faults::{Clock, FaultPlan, FaultSchedule, Target, When, unix_ms};
+use launch::outcome::{RunOutcome, assemble, simulated_seconds};
 use net::{Bus, Mode, Qos, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Message, RobotId};
 use serde::Serialize;
@@ -406,7 +405,7 @@ pub fn run_experiment_with_faults(
     runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms))
 }
 
-/// The history a robot's checkpoint holds (`None`: no checkpoint).
+/// The history a robot's checkpoint file holds (`None`: no checkpoint).
 fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::Result<Option<AgentHistory>> {
     let path = agent::store::checkpoint_path(dir, robot);
     let Some(bytes) =
@@ -414,9 +413,9 @@ fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::R
     else {
         return Ok(None);
     };
-    let session = agent::session::AgentSession::resume(robot, exp.robots, exp.seed, &exp.learning, &bytes)
+    let history = launch::outcome::checkpoint_history(exp, robot, &bytes)
         .with_context(|| format!("checkpoint {}", path.display()))?;
-    Ok(Some(session.final_history()))
+    Ok(Some(history))
 }
 
 /// Records when each round's message on `sub` arrives (seconds after
@@ -484,54 +483,30 @@ async fn drive(
     let mut stop_sent = false;
     let mut arena_gone_at: Option<Instant> = None;
     let mut last_sample = Instant::now();
-    let mut kills: std::collections::VecDeque<Kill> = plan.kills.iter().copied().collect();
-    let mut restarts: Vec<(Instant, Target)> = Vec::new();
-    let mut faults: Vec<FaultEvent> = Vec::new();
+    let mut schedule = FaultSchedule::new(plan, Clock::Wall);
     let (run_end, run_end_at) = loop {
         // The fault schedule: kills when the swarm reaches their iteration,
         // restarts when their delay is over.
         let live_iteration = swarm_iteration(&agent_progress, &system);
-        while kills.front().is_some_and(|k| k.iteration <= live_iteration) {
-            let k = kills.pop_front().expect("checked");
-            let alive = match k.target {
-                Target::Arena => system.arena.is_some(),
-                Target::Robot(r) => system.agents.contains_key(&r) && !system.hung.contains(&r),
-            };
-            if !alive {
-                continue;
+        let when =
+            |iteration| When { seconds: origin.elapsed().as_secs_f64(), iteration, round: rounds, unix_ms: unix_ms() };
+        while let Some(k) = schedule.next_kill(live_iteration, |t| match t {
+            Target::Arena => system.arena.is_some(),
+            Target::Robot(r) => system.agents.contains_key(&r) && !system.hung.contains(&r),
+        }) {
+            match (k.hang, k.target) {
+                (true, Target::Robot(r)) => {
+                    system.hang(r)?;
+                    progress.bar().println(format!("fault: hung {} at iteration {live_iteration}", k.target));
+                }
+                _ => {
+                    system.kill(k.target).await?;
+                    progress.bar().println(format!("fault: killed {} at iteration {live_iteration}", k.target));
+                }
             }
-            if let (true, Target::Robot(r)) = (k.hang, k.target) {
-                system.hang(r)?;
-                progress.bar().println(format!("fault: hung {} at iteration {live_iteration}", k.target));
-                let seconds = origin.elapsed().as_secs_f64();
-                faults.push(FaultEvent {
-                    target: k.target,
-                    what: FaultKind::Hung,
-                    iteration: live_iteration,
-                    round: rounds,
-                    seconds,
-                    unix_ms: unix_ms(),
-                });
-                continue;
-            }
-            system.kill(k.target).await?;
-            let seconds = origin.elapsed().as_secs_f64();
-            progress.bar().println(format!("fault: killed {} at iteration {live_iteration}", k.target));
-            faults.push(FaultEvent {
-                target: k.target,
-                what: FaultKind::Killed,
-                iteration: live_iteration,
-                round: rounds,
-                seconds,
-                unix_ms: unix_ms(),
-            });
-            if let Some(after) = k.restart_after {
-                restarts.push((Instant::now() + Duration::from_secs_f64(after), k.target));
-            }
+            schedule.struck(&k, when(live_iteration));
         }
-        restarts.sort_by_key(|r| r.0);
-        while restarts.first().is_some_and(|(at, _)| *at <= Instant::now()) {
-            let (_, target) = restarts.remove(0);
+        for target in schedule.due_restarts(origin.elapsed().as_secs_f64()) {
             let checkpoint_iterations = match target {
                 Target::Arena => {
                     system.start_arena_process()?;
@@ -544,16 +519,8 @@ async fn drive(
                     held
                 }
             };
-            let seconds = origin.elapsed().as_secs_f64();
             progress.bar().println(format!("fault: restarted {target}"));
-            faults.push(FaultEvent {
-                target,
-                what: FaultKind::Restarted { checkpoint_iterations },
-                iteration: live_iteration,
-                round: rounds,
-                seconds,
-                unix_ms: unix_ms(),
-            });
+            schedule.restarted(target, checkpoint_iterations, when(live_iteration));
         }
         if let Some(failure) = system.failed() {
             let _ = control.send(&Message::Control(protocol::Control::Stop)).await;
@@ -666,29 +633,8 @@ async fn drive(
         }
     }
     let histories: Vec<AgentHistory> = histories.into_values().collect();
-    let history = swarm_history_with_dead(&histories, &dead);
-    // As in process: the live learners' evaluations, and the dead agents' up
-    // to their last checkpoint.
-    let evaluations = histories.iter().chain(&dead).filter(|h| !h.coordinator).map(|h| h.evaluations).sum();
-    let fillers = histories
-        .iter()
-        .flat_map(|h| {
-            h.fillers.iter().map(move |f| {
-                (
-                    h.robot,
-                    agent::session::FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness },
-                )
-            })
-        })
-        .collect();
-    let outcome = RunOutcome {
-        history,
-        rounds: run_end.rounds,
-        evaluations,
-        fillers,
-        simulated_seconds: run_end.rounds as f64 * steps * exp.arena.step_seconds,
-        faults,
-    };
+    let seconds = simulated_seconds(exp, run_end.rounds);
+    let outcome = assemble(&histories, &dead, run_end.rounds, seconds, schedule.into_events());
     if progress.stopped() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");
     }

@@ -1,28 +1,38 @@
-//! The in-process engine: a whole learning run in one process, with the same
-//! sans-IO cores as the distributed run and no network.
+//! The in-process engine: a whole learning run in one process, over the
+//! same state machines as the distributed run (`arena::machine`,
+//! `agent::machine`) and no network.
 //!
-//! It plays the round protocol of `docs/protocol.md` with function calls
-//! instead of messages, in the canonical order the distributed shells
-//! reproduce: assignments (if a coordinator holds the swarm), `Ready` from
-//! every agent, `RoundStart`, the steps (readings in robot order, commands in
-//! robot order), `RoundEnd`, every agent's `RoundReport`, then each agent
-//! receives its neighbours' reports by ascending robot id. For a given seed
-//! the distributed lockstep run must produce the same history; that is the
-//! test that the protocol loses, duplicates and reorders nothing.
+//! It is a driver and nothing else: a loop that moves each machine's
+//! messages to the machines that would receive them over Zenoh (the same
+//! subscriptions), one at a time, first in first out, so the order is
+//! deterministic. The machines' clock is virtual: it stands still while
+//! messages are in flight and jumps to the earliest deadline when none are
+//! (a deadline in process means the protocol waits on purpose, such as a
+//! resuming arena letting Readies arrive). For a given seed the distributed
+//! lockstep run produces the same history; that is the test that the
+//! protocol loses, duplicates and reorders nothing.
+//!
+//! Faults (`launch::faults`) strike at the halfway step of the first round
+//! the swarm reaches their iteration: a killed agent's machine is dropped
+//! (what it had not checkpointed is lost), a killed arena's round is
+//! abandoned; restarts come at the first round boundary their delay, in
+//! simulated seconds, has passed.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::time::Duration;
 
-use agent::optim::{IterationRecord, merge_histories, merge_with_retired};
-use agent::session::{AgentSession, Coordinator, FillerEvaluation, SessionError};
-use arena::membership::Membership;
+use agent::machine::{self as learner, AgentFailure, AgentMachine, AgentOptions, CoordinatorMachine};
+use agent::session::{AgentSession, Coordinator, SessionError};
+use arena::machine::{self as am, ArenaFailure, ArenaMachine, ArenaOptions, NoWatch, StepWatch};
 use arena::session::ArenaSession;
 use arena::{ArenaError, GroundTruth};
 use fitness::Scope;
-use protocol::{RobotId, RoundEnd, RoundReport, SensorReading, WheelCommand};
-use serde::{Deserialize, Serialize};
+use protocol::{AgentHistory, Message, RobotId, RoundEnd, RoundReport, SensorReading, WheelCommand};
 
 use crate::experiment::Experiment;
-use crate::faults::{FaultEvent, FaultKind, FaultPlan, Kill, Target};
+use crate::faults::{Clock, FaultPlan, FaultSchedule, Target, When};
+pub use crate::outcome::RunOutcome;
+use crate::outcome::{assemble, checkpoint_history, learnt, simulated_seconds};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -33,8 +43,16 @@ pub enum EngineError {
     Session(#[from] SessionError),
     #[error(transparent)]
     Metric(#[from] fitness::MetricError),
+    #[error("the arena failed")]
+    ArenaFailed(#[source] ArenaFailure),
+    #[error("robot {robot}'s agent failed")]
+    AgentFailed { robot: RobotId, source: AgentFailure },
+    #[error("the coordinator failed")]
+    CoordinatorFailed(#[source] AgentFailure),
     #[error("the run did not finish within {rounds} rounds")]
     TooManyRounds { rounds: u64 },
+    #[error("the run stalled at round {round}: no message in flight and no deadline")]
+    Stalled { round: u64 },
     #[error("the run was stopped at round {round}")]
     Stopped { round: u64 },
 }
@@ -45,7 +63,7 @@ pub struct RoundSummary<'a> {
     pub end: &'a RoundEnd,
     pub reports: &'a [RoundReport],
     /// The swarm's history so far.
-    pub history: &'a [IterationRecord],
+    pub history: &'a [agent::optim::IterationRecord],
     /// Evaluations run for the optimiser so far.
     pub evaluations: u64,
     /// Simulated seconds so far.
@@ -73,137 +91,11 @@ pub trait Observer {
 pub struct Quiet;
 impl Observer for Quiet {}
 
-/// The outcome of a learning run.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-pub struct RunOutcome {
-    /// Per iteration: evaluations so far and the swarm's believed best.
-    pub history: Vec<IterationRecord>,
-    /// Evaluation rounds played.
-    pub rounds: u64,
-    /// Evaluations run for the optimiser.
-    pub evaluations: u64,
-    /// Re-evaluations of their best by robots that had nothing to evaluate.
-    pub fillers: Vec<(RobotId, FillerEvaluation)>,
-    /// Simulated seconds.
-    pub simulated_seconds: f64,
-    /// The kills and restarts of the run, in order (none without faults).
-    #[serde(default)]
-    pub faults: Vec<FaultEvent>,
-}
-
-/// Every agent of a run, and the coordinator if the experiment has one.
-pub struct Swarm {
-    /// The live agents, by robot.
-    pub agents: BTreeMap<RobotId, AgentSession>,
-    pub coordinator: Option<Coordinator>,
-    /// Each robot's last checkpoint, with the iterations it holds: what a
-    /// restarted agent resumes from, and what a dead one contributes to the
-    /// swarm's history.
-    checkpoints: BTreeMap<RobotId, (usize, Vec<u8>)>,
-    /// Histories of dead agents' particles, and the evaluations they hold
-    /// (from their checkpoints).
-    dead: BTreeMap<RobotId, (Vec<IterationRecord>, u64)>,
-    robots: usize,
-    seed: u64,
-    learning: agent::session::LearningConfig,
-}
-
-impl Swarm {
-    pub fn new(exp: &Experiment) -> Result<Self, EngineError> {
-        let agents = (0..exp.robots)
-            .map(|r| Ok((r as RobotId, AgentSession::new(r as RobotId, exp.robots, exp.seed, &exp.learning)?)))
-            .collect::<Result<BTreeMap<_, _>, SessionError>>()?;
-        let coordinator =
-            if exp.learning.needs_coordinator() { Some(Coordinator::new(exp.seed, &exp.learning)?) } else { None };
-        Ok(Self {
-            agents,
-            coordinator,
-            checkpoints: BTreeMap::new(),
-            dead: BTreeMap::new(),
-            robots: exp.robots,
-            seed: exp.seed,
-            learning: exp.learning.clone(),
-        })
-    }
-
-    /// The run is over: every live learner (and the coordinator) is done.
-    pub fn done(&self) -> bool {
-        match &self.coordinator {
-            Some(c) => c.done(),
-            None => self.agents.values().all(AgentSession::done),
-        }
-    }
-
-    /// The swarm's history: the coordinator's, or the merge of the agents'
-    /// (a dead agent's particles count with the history of its checkpoint,
-    /// frozen: `merge_with_retired`).
-    pub fn history(&self) -> Vec<IterationRecord> {
-        match &self.coordinator {
-            Some(c) => c.history().to_vec(),
-            None => {
-                let owners = || self.agents.values().filter(|a| a.owns_particles());
-                let live: Vec<&[IterationRecord]> =
-                    owners().filter(|a| !a.out_of_ring()).map(AgentSession::history).collect();
-                let out: Vec<&[IterationRecord]> =
-                    owners().filter(|a| a.out_of_ring()).map(AgentSession::history).collect();
-                if self.dead.is_empty() && out.is_empty() {
-                    return merge_histories(&live);
-                }
-                let dead: Vec<&[IterationRecord]> = self.dead.values().map(|d| d.0.as_slice()).chain(out).collect();
-                merge_with_retired(&live, &dead)
-            }
-        }
-    }
-
-    /// Evaluations whose results the swarm kept: the live agents', and the
-    /// dead ones' up to their last checkpoint (what a dead agent ran after
-    /// it is lost with it).
-    pub fn evaluations(&self) -> u64 {
-        self.agents.values().map(AgentSession::evaluations).sum::<u64>() + self.dead.values().map(|d| d.1).sum::<u64>()
-    }
-
-    /// Keeps every live agent's checkpoint up to date (after each of its
-    /// iterations, as the agent process writes it).
-    fn checkpoint(&mut self) {
-        for (&r, a) in &self.agents {
-            let held = self.checkpoints.get(&r).map_or(0, |c| c.0);
-            if (a.history().len() > held || !self.checkpoints.contains_key(&r))
-                && let Some(bytes) = a.checkpoint()
-            {
-                self.checkpoints.insert(r, (a.history().len(), bytes));
-            }
-        }
-    }
-
-    /// Robot `robot`'s agent dies: what it had not checkpointed is lost.
-    fn kill(&mut self, robot: RobotId) -> Result<(), EngineError> {
-        if let Some(a) = self.agents.remove(&robot)
-            && a.owns_particles()
-        {
-            let kept = match self.checkpoints.get(&robot) {
-                Some((_, bytes)) => {
-                    let s = AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?;
-                    (s.history().to_vec(), s.evaluations())
-                }
-                None => (Vec::new(), 0),
-            };
-            self.dead.insert(robot, kept);
-        }
-        Ok(())
-    }
-
-    /// Robot `robot`'s agent starts again, from its checkpoint if it has
-    /// one; returns the iterations the checkpoint held.
-    fn restart(&mut self, robot: RobotId) -> Result<Option<u32>, EngineError> {
-        self.dead.remove(&robot);
-        let (session, held) = match self.checkpoints.get(&robot) {
-            Some((n, bytes)) => {
-                (AgentSession::resume(robot, self.robots, self.seed, &self.learning, bytes)?, Some(*n as u32))
-            }
-            None => (AgentSession::new(robot, self.robots, self.seed, &self.learning)?, None),
-        };
-        self.agents.insert(robot, session);
-        Ok(held)
+/// The arena's view of an observer that watches steps.
+struct Steps<'a>(&'a mut dyn Observer);
+impl StepWatch for Steps<'_> {
+    fn step(&mut self, truth: &GroundTruth, readings: &[SensorReading], commands: &[WheelCommand]) {
+        self.0.step(truth, readings, commands);
     }
 }
 
@@ -216,269 +108,21 @@ pub fn arena_session(exp: &Experiment, seed: u64) -> Result<ArenaSession, Engine
     Ok(ArenaSession::new(&exp.arena, exp.robots, seed, global)?)
 }
 
-/// A kill that strikes in the middle of a round's steps.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Strike {
-    Robot(RobotId),
-    Arena,
-}
-
-/// How a round went.
-pub enum Played {
-    /// It ended normally (lost robots did not count).
-    Ended(RoundEnd, Vec<RoundReport>),
-    /// The arena died in the middle: nothing of it counts.
-    Abandoned,
-    /// Every participant was done: the run is over.
-    RunOver,
-}
-
-/// Plays one round: the Ready barrier (through `membership`, which also
-/// decides ring changes), the steps, and the reports; `strike` kills a
-/// robot's agent or the arena at the round's halfway step.
-pub fn play_round(
-    arena: &mut ArenaSession,
-    membership: &mut Membership,
-    swarm: &mut Swarm,
-    round: u64,
-    strike: Option<Strike>,
-    observer: &mut dyn Observer,
-) -> Result<Played, EngineError> {
-    let live: Vec<RobotId> = swarm.agents.keys().copied().collect();
-    if let Some(c) = swarm.coordinator.as_mut() {
-        let assignment = c.assign(round, &live);
-        for a in swarm.agents.values_mut() {
-            a.assign(&assignment);
-        }
-    }
-    let alive: std::collections::BTreeSet<RobotId> = swarm.agents.keys().copied().collect();
-    for a in swarm.agents.values_mut() {
-        let mut ready = a.prepare(round)?;
-        ready.proposals = a.proposals(&alive);
-        membership.ready(ready);
-    }
-    let complete = membership.complete();
-    let plan = membership.plan(round, complete);
-    if plan.done {
-        return Ok(Played::RunOver);
-    }
-    let mut start = arena.start_round(round, &plan.participants)?;
-    plan.stamp(&mut start);
-    for a in swarm.agents.values_mut() {
-        a.apply(&start)?;
-    }
-    for r in &start.robots {
-        swarm.agents.get_mut(r).expect("participants are live").start(&start)?;
-    }
-    let mut commands = Vec::with_capacity(start.robots.len());
-    let watch = observer.wants_steps();
-    let halfway = arena.steps() / 2;
-    let mut strike = strike;
-    while !arena.round_over() {
-        if arena.step() == halfway {
-            match strike.take() {
-                Some(Strike::Robot(r)) => {
-                    arena.drop_robot(r);
-                    membership.gone(r);
-                    swarm.kill(r)?;
-                }
-                Some(Strike::Arena) => {
-                    for a in swarm.agents.values_mut() {
-                        a.abort();
-                    }
-                    return Ok(Played::Abandoned);
-                }
-                None => {}
-            }
-        }
-        commands.clear();
-        for reading in arena.readings() {
-            let a = swarm.agents.get_mut(&reading.robot).expect("participants are live");
-            commands.push(a.command(reading));
-        }
-        if watch {
-            let (truth, readings) = arena.view();
-            observer.step(truth, readings, &commands);
-        }
-        arena.apply(&commands);
-    }
-    let end = arena.end_round();
-    let mut reports = Vec::with_capacity(start.robots.len());
-    for r in &start.robots {
-        if let Some(a) = swarm.agents.get_mut(r) {
-            reports.push(a.finish(&end)?);
-        }
-    }
-    if let Some(c) = swarm.coordinator.as_mut() {
-        c.finish(&end, &reports)?;
-    }
-    for a in swarm.agents.values_mut() {
-        let wanted: Vec<RobotId> = a.neighbour_robots().to_vec();
-        for r in &reports {
-            if wanted.binary_search(&r.robot).is_ok() {
-                a.receive(r)?;
-            }
-        }
-    }
-    swarm.checkpoint();
-    Ok(Played::Ended(end, reports))
-}
-
 /// Runs a whole learning experiment in this process.
 pub fn run(exp: &Experiment, observer: &mut dyn Observer) -> Result<RunOutcome, EngineError> {
     run_with_faults(exp, &FaultPlan::default(), observer)
 }
 
-/// Runs a whole learning experiment in this process, carrying out `plan`:
-/// a killed agent's session is dropped at the round's halfway step (what it
-/// had not checkpointed is lost) and, if the plan says so, started again
-/// from its checkpoint at the first round boundary `restart_after`
-/// simulated seconds later; a killed arena abandons its round (nothing of
-/// it counts) and a new one, knowing nothing, resumes the run from the
-/// agents' Ready messages.
+/// Runs a whole learning experiment in this process, carrying out `plan`
+/// (see the module doc).
 pub fn run_with_faults(
     exp: &Experiment,
     plan: &FaultPlan,
     observer: &mut dyn Observer,
 ) -> Result<RunOutcome, EngineError> {
-    let mut arena = Some(arena_session(exp, exp.seed)?);
-    let mut swarm = Swarm::new(exp)?;
-    let mut membership = Membership::new();
-    for &r in swarm.agents.keys() {
-        membership.appeared(r);
-    }
-    let round_seconds = exp.arena.steps_per_round() as f64 * exp.arena.step_seconds;
-    // Simulated time after `played` rounds, computed as the distributed
-    // launcher computes it (same floating-point result).
-    let simulated = |played: u64| played as f64 * exp.arena.steps_per_round() as f64 * exp.arena.step_seconds;
-    let limit = round_limit(exp) + 2 * plan.kills.len() as u64;
-    let mut kills: std::collections::VecDeque<Kill> = plan.kills.iter().copied().collect();
-    let mut restarts: Vec<(f64, Target)> = Vec::new();
-    let mut events = Vec::new();
-    let mut round = 0;
-    let mut played = 0u64;
-    let mut seconds = 0.0;
-    loop {
-        if played >= limit {
-            return Err(EngineError::TooManyRounds { rounds: limit });
-        }
-        // Restarts due at this round boundary.
-        restarts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        while restarts.first().is_some_and(|(at, _)| *at <= seconds) {
-            let (_, target) = restarts.remove(0);
-            let what = match target {
-                Target::Robot(r) => {
-                    let held = swarm.restart(r)?;
-                    membership.appeared(r);
-                    FaultKind::Restarted { checkpoint_iterations: held }
-                }
-                Target::Arena => {
-                    // A new arena knows nothing but who is there.
-                    arena = Some(arena_session(exp, exp.seed)?);
-                    membership = Membership::new();
-                    for &r in swarm.agents.keys() {
-                        membership.appeared(r);
-                    }
-                    for r in 0..exp.robots as RobotId {
-                        membership.missing(r);
-                    }
-                    FaultKind::Restarted { checkpoint_iterations: None }
-                }
-            };
-            events.push(FaultEvent {
-                target,
-                what,
-                iteration: swarm.history().len() as u32,
-                round,
-                seconds,
-                unix_ms: 0,
-            });
-        }
-        let Some(live_arena) = arena.as_mut() else {
-            // No arena: time passes, nothing is evaluated.
-            played += 1;
-            seconds = simulated(played);
-            continue;
-        };
-        if swarm.agents.is_empty() {
-            if restarts.is_empty() {
-                break; // nobody left and nobody coming back
-            }
-            played += 1;
-            seconds = simulated(played);
-            continue;
-        }
-        // A kill strikes in the first round the swarm reaches its iteration.
-        let iteration = swarm.history().len() as u32;
-        let strike = match kills.front() {
-            Some(k) if k.iteration <= iteration => {
-                let k = kills.pop_front().expect("checked");
-                match k.target {
-                    Target::Robot(r) if !swarm.agents.contains_key(&r) => None, // already dead
-                    Target::Robot(r) => {
-                        if let Some(after) = k.restart_after {
-                            restarts.push((seconds + round_seconds + after, k.target));
-                        }
-                        let what = if k.hang { FaultKind::Hung } else { FaultKind::Killed };
-                        events.push(FaultEvent { target: k.target, what, iteration, round, seconds, unix_ms: 0 });
-                        Some(Strike::Robot(r))
-                    }
-                    Target::Arena => {
-                        if let Some(after) = k.restart_after {
-                            restarts.push((seconds + round_seconds / 2.0 + after, k.target));
-                        }
-                        events.push(FaultEvent {
-                            target: k.target,
-                            what: FaultKind::Killed,
-                            iteration,
-                            round,
-                            seconds,
-                            unix_ms: 0,
-                        });
-                        Some(Strike::Arena)
-                    }
-                }
-            }
-            _ => None,
-        };
-        let outcome = play_round(live_arena, &mut membership, &mut swarm, round, strike, observer)?;
-        if matches!(outcome, Played::RunOver) {
-            break;
-        }
-        played += 1;
-        seconds = simulated(played);
-        match outcome {
-            Played::RunOver => unreachable!("left the loop"),
-            Played::Abandoned => {
-                arena = None;
-                continue; // the same round is played again
-            }
-            Played::Ended(end, reports) => {
-                round += 1;
-                let history = swarm.history();
-                let summary = RoundSummary {
-                    round: end.round,
-                    end: &end,
-                    reports: &reports,
-                    history: &history,
-                    evaluations: swarm.evaluations(),
-                    simulated_seconds: seconds,
-                };
-                if !observer.round(&summary) {
-                    return Err(EngineError::Stopped { round: end.round });
-                }
-            }
-        }
-    }
-    let fillers = swarm.agents.values().flat_map(|a| a.fillers().iter().map(move |f| (a.robot(), f.clone()))).collect();
-    Ok(RunOutcome {
-        history: swarm.history(),
-        rounds: round,
-        evaluations: swarm.evaluations(),
-        fillers,
-        simulated_seconds: seconds,
-        faults: events,
-    })
+    let mut engine = Engine::new(exp, plan)?;
+    engine.run(observer)?;
+    engine.outcome()
 }
 
 /// A generous bound on the rounds a run may take (four times the
@@ -487,4 +131,489 @@ pub fn run_with_faults(
 pub fn round_limit(exp: &Experiment) -> u64 {
     let b = exp.budget();
     4 * b.evaluations.max(b.sequential_evaluations) + 100
+}
+
+/// A kill due in the round being played, at its halfway step.
+struct Strike {
+    round: u64,
+    kill: crate::faults::Kill,
+}
+
+/// The round that ended and waits for its summary (which comes once its
+/// reports have been learnt from: at the next round's start, or the end).
+struct Ended {
+    end: RoundEnd,
+    reports: Vec<RoundReport>,
+}
+
+/// The machines of a run and the messages between them.
+struct Engine<'e> {
+    exp: &'e Experiment,
+    /// The machines' clock (see the module doc).
+    now: Duration,
+    arena: Option<ArenaMachine>,
+    agents: BTreeMap<RobotId, AgentMachine>,
+    coordinator: Option<CoordinatorMachine>,
+    /// The robots whose reports each agent subscribed to.
+    listening: BTreeMap<RobotId, BTreeSet<RobotId>>,
+    /// Messages in flight, oldest first.
+    queue: VecDeque<Message>,
+    /// Each robot's last checkpoint: what a restarted agent resumes from,
+    /// and what a dead one contributes to the swarm's history.
+    checkpoints: BTreeMap<RobotId, Vec<u8>>,
+    /// The histories the learners handed over at the end.
+    histories: BTreeMap<(bool, RobotId), AgentHistory>,
+    schedule: FaultSchedule,
+    strike: Option<Strike>,
+    /// Rounds whose time has passed (ended, abandoned, or without an arena).
+    played: u64,
+    /// Rounds the arena ended.
+    rounds: u64,
+    limit: u64,
+    ended: Option<Ended>,
+    /// The reports of the round in progress, as they were sent.
+    reports: Vec<RoundReport>,
+}
+
+impl<'e> Engine<'e> {
+    fn new(exp: &'e Experiment, plan: &FaultPlan) -> Result<Self, EngineError> {
+        let mut engine = Self {
+            exp,
+            now: Duration::ZERO,
+            arena: None,
+            agents: BTreeMap::new(),
+            coordinator: None,
+            listening: BTreeMap::new(),
+            queue: VecDeque::new(),
+            checkpoints: BTreeMap::new(),
+            histories: BTreeMap::new(),
+            schedule: FaultSchedule::new(plan, Clock::Simulated),
+            strike: None,
+            played: 0,
+            rounds: 0,
+            limit: round_limit(exp) + 2 * plan.kills.len() as u64,
+            ended: None,
+            reports: Vec::new(),
+        };
+        if exp.learning.needs_coordinator() {
+            let machine = CoordinatorMachine::new(Coordinator::new(exp.seed, &exp.learning)?, exp.robots, options());
+            engine.coordinator = Some(machine);
+        }
+        for r in 0..exp.robots as RobotId {
+            let session = AgentSession::new(r, exp.robots, exp.seed, &exp.learning)?;
+            engine.agents.insert(r, AgentMachine::new(session, options()));
+        }
+        Ok(engine)
+    }
+
+    fn seconds(&self) -> f64 {
+        simulated_seconds(self.exp, self.played)
+    }
+
+    fn run(&mut self, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        // Every process up: the learners subscribe and say they are there,
+        // then the arena appears.
+        let robots: Vec<RobotId> = self.agents.keys().copied().collect();
+        for &r in &robots {
+            self.agents.get_mut(&r).expect("just made").start(self.now);
+            self.collect_agent(r)?;
+        }
+        if let Some(c) = self.coordinator.as_mut() {
+            c.start(self.now);
+        }
+        self.collect_coordinator()?;
+        for &r in &robots {
+            self.deliver_learners(learner::Input::RobotUp(r))?;
+        }
+        self.start_arena()?;
+        loop {
+            while let Some(message) = self.queue.pop_front() {
+                self.route(message, observer)?;
+            }
+            if self.arena.as_ref().is_some_and(ArenaMachine::is_over) {
+                break;
+            }
+            if self.arena.is_none() || self.agents.is_empty() {
+                if self.agents.is_empty() && !self.schedule.restarts_pending() {
+                    break; // nobody left and nobody coming back
+                }
+                // Time passes with nobody to play: rounds go by until a restart.
+                self.played += 1;
+                self.check_limit()?;
+                self.restarts()?;
+                continue;
+            }
+            self.wait_for_deadline(observer)?;
+        }
+        self.summarise(observer)
+    }
+
+    /// Nothing is in flight: the clock jumps to the earliest deadline and
+    /// the machines due see it.
+    fn wait_for_deadline(&mut self, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        let deadlines = self
+            .arena
+            .iter()
+            .filter_map(ArenaMachine::deadline)
+            .chain(self.agents.values().filter_map(|a| a.deadline()))
+            .chain(self.coordinator.iter().filter_map(|c| c.deadline()));
+        let Some(next) = deadlines.min() else {
+            return Err(EngineError::Stalled { round: self.rounds });
+        };
+        self.now = self.now.max(next);
+        let now = self.now;
+        if let Some(a) = self.arena.as_mut().filter(|a| a.deadline().is_some_and(|d| d <= now)) {
+            if observer.wants_steps() {
+                a.handle_timeout_watched(now, &mut Steps(observer));
+            } else {
+                a.handle_timeout(now);
+            }
+            self.collect_arena()?;
+        }
+        let due: Vec<RobotId> =
+            self.agents.iter().filter(|(_, a)| a.deadline().is_some_and(|d| d <= now)).map(|(&r, _)| r).collect();
+        for r in due {
+            self.agents.get_mut(&r).expect("listed").handle_timeout(now);
+            self.collect_agent(r)?;
+        }
+        if let Some(c) = self.coordinator.as_mut().filter(|c| c.deadline().is_some_and(|d| d <= now)) {
+            c.handle_timeout(now);
+            self.collect_coordinator()?;
+        }
+        Ok(())
+    }
+
+    /// Delivers one message to the machines subscribed to its key.
+    fn route(&mut self, message: Message, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        let now = self.now;
+        match message {
+            Message::Reading(reading) => {
+                if self
+                    .strike
+                    .as_ref()
+                    .is_some_and(|s| s.round == reading.round && reading.step >= self.exp.arena.steps_per_round() / 2)
+                {
+                    self.strike_now(reading.step)?;
+                    if self.arena.is_none() {
+                        return Ok(()); // it died with the arena
+                    }
+                }
+                let robot = reading.robot;
+                if let Some(a) = self.agents.get_mut(&robot) {
+                    if let Some(command) = a.answer_reading(now, reading) {
+                        self.queue.push_back(Message::Command(command));
+                    }
+                    self.collect_agent(robot)?;
+                }
+            }
+            Message::Command(_) | Message::Ready(_) => self.deliver_arena(am::Input::Message(message), observer)?,
+            Message::RoundStart(start) => {
+                self.summarise(observer)?;
+                self.plan_strike(start.round);
+                self.deliver_agents(&Message::RoundStart(start))?;
+            }
+            Message::RoundEnd(end) => {
+                self.rounds = self.rounds.max(end.round + 1);
+                self.played += 1;
+                self.check_limit()?;
+                self.ended = Some(Ended { end: end.clone(), reports: Vec::new() });
+                let message = Message::RoundEnd(end);
+                self.deliver_agents(&message)?;
+                self.deliver_coordinator(message)?;
+                self.restarts()?;
+            }
+            Message::RunEnd(_) => {
+                self.summarise(observer)?;
+                self.deliver_agents(&message)?;
+                self.deliver_coordinator(message)?;
+            }
+            Message::Report(report) => {
+                self.reports.push(report.clone());
+                let message = Message::Report(report);
+                let from = match &message {
+                    Message::Report(r) => r.robot,
+                    _ => unreachable!(),
+                };
+                let listeners: Vec<RobotId> =
+                    self.listening.iter().filter(|(_, l)| l.contains(&from)).map(|(&r, _)| r).collect();
+                for r in listeners {
+                    if let Some(a) = self.agents.get_mut(&r) {
+                        a.handle(now, learner::Input::Message(message.clone()));
+                        self.collect_agent(r)?;
+                    }
+                }
+                self.deliver_coordinator(message)?;
+            }
+            Message::Assignment(_) => {
+                self.deliver_arena(am::Input::Message(message.clone()), observer)?;
+                self.deliver_agents(&message)?;
+            }
+            Message::History(h) => {
+                self.histories.insert((h.coordinator, h.robot), h);
+            }
+            Message::Progress(_) | Message::Neighbour(_) | Message::Control(_) => {}
+        }
+        Ok(())
+    }
+
+    fn check_limit(&self) -> Result<(), EngineError> {
+        if self.played >= self.limit { Err(EngineError::TooManyRounds { rounds: self.limit }) } else { Ok(()) }
+    }
+
+    /// The summary of the round that ended, once its reports were learnt
+    /// from (called at the next round's start and at the end).
+    fn summarise(&mut self, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        let Some(mut ended) = self.ended.take() else {
+            return Ok(());
+        };
+        let round = ended.end.round;
+        ended.reports = std::mem::take(&mut self.reports).into_iter().filter(|r| r.round == round).collect();
+        let so_far = self.learnt()?;
+        let summary = RoundSummary {
+            round,
+            end: &ended.end,
+            reports: &ended.reports,
+            history: &so_far.history,
+            evaluations: so_far.evaluations,
+            simulated_seconds: self.seconds(),
+        };
+        if observer.round(&summary) { Ok(()) } else { Err(EngineError::Stopped { round }) }
+    }
+
+    /// The swarm's learning so far, from the live learners' state and the
+    /// dead agents' checkpoints.
+    fn learnt(&self) -> Result<crate::outcome::Learnt, EngineError> {
+        let mut histories: Vec<AgentHistory> = self.agents.values().map(|a| a.session().final_history()).collect();
+        if let Some(c) = &self.coordinator {
+            histories.push(c.coordinator().final_history());
+        }
+        let dead = self.dead(&histories)?;
+        Ok(learnt(&histories, &dead))
+    }
+
+    /// The checkpoint histories of the robots not among `histories`.
+    fn dead(&self, histories: &[AgentHistory]) -> Result<Vec<AgentHistory>, EngineError> {
+        if self.exp.learning.needs_coordinator() {
+            return Ok(Vec::new());
+        }
+        let mut dead = Vec::new();
+        for (&r, bytes) in &self.checkpoints {
+            if !histories.iter().any(|h| !h.coordinator && h.robot == r) {
+                dead.push(checkpoint_history(self.exp, r, bytes)?);
+            }
+        }
+        Ok(dead)
+    }
+
+    fn outcome(self) -> Result<RunOutcome, EngineError> {
+        let histories: Vec<AgentHistory> = self.histories.values().cloned().collect();
+        let dead = self.dead(&histories)?;
+        let rounds = self.arena.as_ref().map_or(self.rounds, |a| a.round().max(self.rounds));
+        let seconds = self.seconds();
+        Ok(assemble(&histories, &dead, rounds, seconds, self.schedule.into_events()))
+    }
+
+    /// Decides whether a kill strikes in round `round`.
+    fn plan_strike(&mut self, round: u64) {
+        if !self.schedule.kills_pending() {
+            return;
+        }
+        let iteration = self.learnt().map_or(0, |l| l.history.len() as u32);
+        let agents: BTreeSet<RobotId> = self.agents.keys().copied().collect();
+        let arena = self.arena.is_some();
+        let kill = self.schedule.next_kill(iteration, |t| match t {
+            Target::Robot(r) => agents.contains(&r),
+            Target::Arena => arena,
+        });
+        self.strike = kill.map(|kill| Strike { round, kill });
+    }
+
+    /// The strike of this round, at step `step`.
+    fn strike_now(&mut self, step: u32) -> Result<(), EngineError> {
+        let Some(Strike { round, kill }) = self.strike.take() else {
+            return Ok(());
+        };
+        let iteration = self.learnt()?.history.len() as u32;
+        let seconds = self.seconds() + step as f64 * self.exp.arena.step_seconds;
+        self.schedule.struck(&kill, When { seconds, iteration, round, unix_ms: 0 });
+        match kill.target {
+            Target::Robot(r) => {
+                // Gone with what it had not checkpointed.
+                self.agents.remove(&r);
+                self.listening.remove(&r);
+                self.deliver_arena(am::Input::AgentGone(r), &mut Quiet)?;
+                self.deliver_learners(learner::Input::RobotGone(r))?;
+            }
+            Target::Arena => {
+                // Its messages in flight die with it; nothing of the round counts.
+                self.arena = None;
+                self.queue.retain(|m| !matches!(m, Message::Reading(_)));
+                self.played += 1;
+                self.deliver_learners(learner::Input::ArenaGone)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Starts what is due to restart at this round boundary.
+    fn restarts(&mut self) -> Result<(), EngineError> {
+        for target in self.schedule.due_restarts(self.seconds()) {
+            let iteration = self.learnt()?.history.len() as u32;
+            let when = When { seconds: self.seconds(), iteration, round: self.rounds, unix_ms: 0 };
+            match target {
+                Target::Arena => {
+                    self.start_arena()?;
+                    self.schedule.restarted(target, None, when);
+                }
+                Target::Robot(r) => {
+                    let (session, held) = match self.checkpoints.get(&r) {
+                        Some(bytes) => {
+                            let s = AgentSession::resume(r, self.exp.robots, self.exp.seed, &self.exp.learning, bytes)?;
+                            let held = s.history().len() as u32;
+                            (s, Some(held))
+                        }
+                        None => (AgentSession::new(r, self.exp.robots, self.exp.seed, &self.exp.learning)?, None),
+                    };
+                    let mut machine = AgentMachine::new(session, options());
+                    machine.start(self.now);
+                    self.agents.insert(r, machine);
+                    self.collect_agent(r)?;
+                    // It sees who is there; everybody sees it.
+                    let others: Vec<RobotId> = self.agents.keys().copied().filter(|&o| o != r).collect();
+                    for o in others {
+                        self.deliver_agent(r, learner::Input::RobotUp(o))?;
+                    }
+                    if self.arena.is_some() {
+                        self.deliver_agent(r, learner::Input::ArenaUp)?;
+                    }
+                    self.deliver_learners(learner::Input::RobotUp(r))?;
+                    self.deliver_arena(am::Input::AgentUp(r), &mut Quiet)?;
+                    self.schedule.restarted(target, held, when);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A new arena, knowing nothing but who is there.
+    fn start_arena(&mut self) -> Result<(), EngineError> {
+        let options = ArenaOptions {
+            coordinator: self.exp.learning.needs_coordinator(),
+            pacing: self.exp.arena.pacing,
+            ..ArenaOptions::default()
+        };
+        let mut arena = ArenaMachine::new(arena_session(self.exp, self.exp.seed)?, self.exp.robots, options);
+        arena.start(self.now);
+        self.arena = Some(arena);
+        self.collect_arena()?;
+        let live: Vec<RobotId> = self.agents.keys().copied().collect();
+        for r in live {
+            self.deliver_arena(am::Input::AgentUp(r), &mut Quiet)?;
+        }
+        self.deliver_learners(learner::Input::ArenaUp)
+    }
+
+    fn deliver_arena(&mut self, input: am::Input, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        let now = self.now;
+        let Some(a) = self.arena.as_mut() else {
+            return Ok(());
+        };
+        if observer.wants_steps() {
+            a.handle_watched(now, input, &mut Steps(observer));
+        } else {
+            a.handle_watched(now, input, &mut NoWatch);
+        }
+        self.collect_arena()
+    }
+
+    fn deliver_agent(&mut self, robot: RobotId, input: learner::Input) -> Result<(), EngineError> {
+        if let Some(a) = self.agents.get_mut(&robot) {
+            a.handle(self.now, input);
+            self.collect_agent(robot)?;
+        }
+        Ok(())
+    }
+
+    fn deliver_agents(&mut self, message: &Message) -> Result<(), EngineError> {
+        let robots: Vec<RobotId> = self.agents.keys().copied().collect();
+        for r in robots {
+            self.deliver_agent(r, learner::Input::Message(message.clone()))?;
+        }
+        Ok(())
+    }
+
+    fn deliver_coordinator(&mut self, message: Message) -> Result<(), EngineError> {
+        if let Some(c) = self.coordinator.as_mut() {
+            c.handle(self.now, learner::Input::Message(message));
+            self.collect_coordinator()?;
+        }
+        Ok(())
+    }
+
+    /// A liveliness change every learner sees.
+    fn deliver_learners(&mut self, input: learner::Input) -> Result<(), EngineError> {
+        let robots: Vec<RobotId> = self.agents.keys().copied().collect();
+        for r in robots {
+            self.deliver_agent(r, input.clone())?;
+        }
+        if let Some(c) = self.coordinator.as_mut() {
+            c.handle(self.now, input);
+            self.collect_coordinator()?;
+        }
+        Ok(())
+    }
+
+    fn collect_arena(&mut self) -> Result<(), EngineError> {
+        let Some(a) = self.arena.as_mut() else {
+            return Ok(());
+        };
+        while let Some(action) = a.poll() {
+            match action {
+                am::Action::Send(m) => self.queue.push_back(m),
+                am::Action::Finished(Ok(_)) => {}
+                am::Action::Finished(Err(e)) => return Err(EngineError::ArenaFailed(e)),
+            }
+        }
+        Ok(())
+    }
+
+    fn collect_agent(&mut self, robot: RobotId) -> Result<(), EngineError> {
+        let Some(a) = self.agents.get_mut(&robot) else {
+            return Ok(());
+        };
+        while let Some(action) = a.poll() {
+            match action {
+                learner::Action::Send(m) => self.queue.push_back(m),
+                learner::Action::Listen(n) => {
+                    self.listening.entry(robot).or_default().insert(n);
+                }
+                learner::Action::Checkpoint(bytes) => {
+                    self.checkpoints.insert(robot, bytes);
+                }
+                learner::Action::Finished(Ok(_)) => {}
+                learner::Action::Finished(Err(source)) => return Err(EngineError::AgentFailed { robot, source }),
+            }
+        }
+        Ok(())
+    }
+
+    fn collect_coordinator(&mut self) -> Result<(), EngineError> {
+        let Some(c) = self.coordinator.as_mut() else {
+            return Ok(());
+        };
+        while let Some(action) = c.poll() {
+            match action {
+                learner::Action::Send(m) => self.queue.push_back(m),
+                learner::Action::Finished(Err(e)) => return Err(EngineError::CoordinatorFailed(e)),
+                learner::Action::Listen(_) | learner::Action::Checkpoint(_) | learner::Action::Finished(Ok(_)) => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The learners' patience in process: the process defaults (deadlines only
+/// matter when the protocol waits on purpose).
+fn options() -> AgentOptions {
+    AgentOptions::default()
 }

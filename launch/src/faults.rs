@@ -8,7 +8,8 @@
 //! (distributed: from the agents' progress; in-process: at the round's
 //! halfway step, so the robot dies mid-evaluation). A restart delay counts
 //! wall-clock seconds in a distributed run and simulated seconds in
-//! process (where wall-clock time means nothing).
+//! process (where wall-clock time means nothing): [`Clock`] says which.
+//! [`FaultSchedule`] carries a plan out, for both.
 
 use protocol::{RobotId, Stream, rng_for};
 use rand::Rng;
@@ -186,6 +187,19 @@ fn parse_kill(text: &str, robots: usize) -> Result<(Target, u32), FaultError> {
     Ok((target, iteration))
 }
 
+/// Which clock a fault's time is on.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Clock {
+    /// Wall-clock seconds after the launcher started the processes (a
+    /// distributed run).
+    #[default]
+    Wall,
+    /// Simulated seconds of the run (in process, where wall-clock time
+    /// means nothing).
+    Simulated,
+}
+
 /// What happened to a process during a run, for the report.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct FaultEvent {
@@ -195,13 +209,111 @@ pub struct FaultEvent {
     pub iteration: u32,
     /// The round in progress (distributed: the last round end seen + 1).
     pub round: u64,
-    /// Seconds after the run started (wall clock distributed, simulated in
-    /// process).
+    /// When it happened, in seconds after the run started, on `clock`.
     pub seconds: f64,
+    /// The clock `seconds` and the plan's restart delays count on.
+    #[serde(default)]
+    pub clock: Clock,
     /// Wall-clock time, ms since the Unix epoch (distributed runs; 0 in
     /// process): to line the event up with the roles' logs.
     #[serde(default)]
     pub unix_ms: u64,
+}
+
+/// A fault plan being carried out: which kill is due, which restart is
+/// due, and the events that happened. Both `swarm run` modes drive it (the
+/// distributed launcher with the wall clock and real signals, the
+/// in-process engine with simulated time and its sessions); the rules of
+/// when a kill strikes and when its target comes back are here once.
+#[derive(Clone, Debug)]
+pub struct FaultSchedule {
+    kills: std::collections::VecDeque<Kill>,
+    /// Restarts due, at seconds on `clock`.
+    restarts: Vec<(f64, Target)>,
+    events: Vec<FaultEvent>,
+    clock: Clock,
+}
+
+/// Where a run is when a fault happens (for its event).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct When {
+    /// Seconds on the schedule's clock.
+    pub seconds: f64,
+    pub iteration: u32,
+    pub round: u64,
+    pub unix_ms: u64,
+}
+
+impl FaultSchedule {
+    pub fn new(plan: &FaultPlan, clock: Clock) -> Self {
+        Self { kills: plan.kills.iter().copied().collect(), restarts: Vec::new(), events: Vec::new(), clock }
+    }
+
+    /// The next kill due once the swarm reached `iteration`, skipping those
+    /// whose target is already dead (`alive` says which are not).
+    pub fn next_kill(&mut self, iteration: u32, alive: impl Fn(Target) -> bool) -> Option<Kill> {
+        while self.kills.front().is_some_and(|k| k.iteration <= iteration) {
+            let k = self.kills.pop_front().expect("checked");
+            if alive(k.target) {
+                return Some(k);
+            }
+        }
+        None
+    }
+
+    /// `kill` was carried out (killed, or hung): records it, and schedules
+    /// the restart it asks for.
+    pub fn struck(&mut self, kill: &Kill, when: When) {
+        let what = if kill.hang { FaultKind::Hung } else { FaultKind::Killed };
+        self.record(kill.target, what, when);
+        if let (false, Some(after)) = (kill.hang, kill.restart_after) {
+            self.restarts.push((when.seconds + after, kill.target));
+        }
+    }
+
+    /// The restarts due at `seconds`, earliest first.
+    pub fn due_restarts(&mut self, seconds: f64) -> Vec<Target> {
+        self.restarts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let due = self.restarts.iter().take_while(|(at, _)| *at <= seconds).count();
+        self.restarts.drain(..due).map(|(_, t)| t).collect()
+    }
+
+    /// `target` was started again; an agent from a checkpoint holding
+    /// `checkpoint_iterations` iterations (`None`: it started fresh).
+    pub fn restarted(&mut self, target: Target, checkpoint_iterations: Option<u32>, when: When) {
+        self.record(target, FaultKind::Restarted { checkpoint_iterations }, when);
+    }
+
+    /// Whether a restart is still to come.
+    pub fn restarts_pending(&self) -> bool {
+        !self.restarts.is_empty()
+    }
+
+    /// Whether any kill is still to come.
+    pub fn kills_pending(&self) -> bool {
+        !self.kills.is_empty()
+    }
+
+    fn record(&mut self, target: Target, what: FaultKind, when: When) {
+        self.events.push(FaultEvent {
+            target,
+            what,
+            iteration: when.iteration,
+            round: when.round,
+            seconds: when.seconds,
+            clock: self.clock,
+            unix_ms: when.unix_ms,
+        });
+    }
+
+    /// What happened, in order.
+    pub fn events(&self) -> &[FaultEvent] {
+        &self.events
+    }
+
+    pub fn into_events(self) -> Vec<FaultEvent> {
+        self.events
+    }
 }
 
 /// Now, ms since the Unix epoch.

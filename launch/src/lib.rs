@@ -8,6 +8,7 @@ pub mod engine;
 pub mod evaluate;
 pub mod experiment;
 pub mod faults;
+pub mod outcome;
 pub mod rundir;
 pub mod simulate;
 pub mod statistics;

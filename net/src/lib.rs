@@ -262,6 +262,39 @@ impl Bus {
         Ok(CallbackSub { _subscriber: subscriber })
     }
 
+    /// Subscribes to a key expression, delivering every valid message into
+    /// `events` from zenoh's receive thread (no forwarding task): the one
+    /// queue a shell's state machine is fed from. Dropping the returned
+    /// handle undeclares the subscription.
+    pub async fn subscribe_into(&self, key_expr: String, events: &Events) -> Result<CallbackSub, NetError> {
+        let tx = events.sender();
+        self.subscribe_with(key_expr, move |received| {
+            let _ = tx.send(Event::Message(received));
+        })
+        .await
+    }
+
+    /// Watches liveliness tokens matching `key_expr` (those that exist
+    /// already too), delivering each change into `events`.
+    pub async fn watch_into(&self, key_expr: String, events: &Events) -> Result<LiveCallback, NetError> {
+        let tx = events.sender();
+        let subscriber = self
+            .session
+            .liveliness()
+            .declare_subscriber(key_expr.clone())
+            .history(true)
+            .callback(move |sample| {
+                let _ = tx.send(Event::Live(to_change(&sample)));
+            })
+            .await
+            .map_err(|e| NetError::Declare {
+                what: "liveliness subscriber",
+                key: key_expr.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(LiveCallback { _subscriber: subscriber })
+    }
+
     /// Declares a liveliness token; the process is seen alive while it is held.
     pub async fn token(&self, key: String) -> Result<zenoh::liveliness::LivelinessToken, NetError> {
         self.session.liveliness().declare_token(key.clone()).await.map_err(|e| NetError::Declare {
@@ -325,6 +358,56 @@ impl Pub {
 /// undeclares it.
 pub struct CallbackSub {
     _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// A liveliness watch whose changes go into an [`Events`] queue; dropping
+/// it undeclares it.
+pub struct LiveCallback {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// What reaches a shell: a message with its key, or a liveliness change.
+#[derive(Debug, Clone)]
+pub enum Event {
+    Message(Received),
+    Live(Liveliness),
+}
+
+/// The one queue a shell reads its [`Event`]s from, filled by
+/// [`Bus::subscribe_into`] and [`Bus::watch_into`] from zenoh's receive
+/// thread. Unbounded: the protocol bounds what is in flight (one reading
+/// per robot per step, one round message per learner per round).
+pub struct Events {
+    tx: tokio::sync::mpsc::UnboundedSender<Event>,
+    rx: tokio::sync::mpsc::UnboundedReceiver<Event>,
+}
+
+impl Default for Events {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Events {
+    pub fn new() -> Events {
+        let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+        Events { tx, rx }
+    }
+
+    /// A sender for other producers (a shell's own callbacks).
+    pub fn sender(&self) -> tokio::sync::mpsc::UnboundedSender<Event> {
+        self.tx.clone()
+    }
+
+    /// The next event, or `None` when `deadline` passes first.
+    pub async fn next_before(&mut self, deadline: tokio::time::Instant) -> Option<Event> {
+        tokio::time::timeout_at(deadline, self.rx.recv()).await.ok().flatten()
+    }
+
+    /// An event already queued, without waiting.
+    pub fn try_next(&mut self) -> Option<Event> {
+        self.rx.try_recv().ok()
+    }
 }
 
 /// A typed subscriber; bad frames are counted, logged and skipped.
@@ -418,6 +501,27 @@ fn to_change(sample: &zenoh::sample::Sample) -> Liveliness {
     }
 }
 
+/// Resolves on SIGINT or SIGTERM (never, if no handler can be installed).
+pub async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+            (Ok(mut int), Ok(mut term)) => {
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            _ => std::future::pending::<()>().await,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -492,3 +596,4 @@ mod tests {
         assert!(t0.elapsed() < Duration::from_secs(5));
     }
 }
+
