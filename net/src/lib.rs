@@ -596,4 +596,3 @@ mod tests {
         assert!(t0.elapsed() < Duration::from_secs(5));
     }
 }
-
