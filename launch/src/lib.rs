@@ -12,6 +12,7 @@ pub mod outcome;
 pub mod rundir;
 pub mod simulate;
 pub mod statistics;
+pub mod system;
 
 pub use engine::{RunOutcome, run as run_in_process};
 pub use experiment::{Experiment, PRESETS};

@@ -3,6 +3,7 @@
 
 mod support;
 
+use launch::system::Role;
 use std::time::{Duration, Instant};
 
 use agent::optim::AlgorithmKind;
@@ -181,8 +182,8 @@ async fn agent_without_its_arena_gives_up_in_time() {
     let router = Bus::open(&router_args, Mode::Router, KeySpace::new("test-router").unwrap()).await.expect("router");
 
     let exit = tokio::task::spawn_blocking(move || {
-        let mut cmd = swarm(["agent", "--robot", "0", "--give-up-ms", &GIVE_UP_MS.to_string(), "--connect", &endpoint]);
-        cmd.arg("--config").arg(&config);
+        let mut cmd = swarm(Role::Agent(0).args(&config));
+        cmd.args(["--give-up-ms", &GIVE_UP_MS.to_string(), "--connect", &endpoint]);
         let mut agent = Proc::spawn("agent 0", cmd, &dir.path().join("agent.log"));
         let exit = agent.wait(Duration::from_secs(15));
         drop(dir);
@@ -206,8 +207,8 @@ fn agent_without_any_router_gives_up_in_time() {
     let exp = short("test-no-router", 1, 2, AlgorithmKind::Pbest);
     let config = write_experiment(dir.path(), &exp);
     let endpoint = loopback(17823);
-    let mut cmd = swarm(["agent", "--robot", "0", "--give-up-ms", &GIVE_UP_MS.to_string(), "--connect", &endpoint]);
-    cmd.arg("--config").arg(&config);
+    let mut cmd = swarm(Role::Agent(0).args(&config));
+    cmd.args(["--give-up-ms", &GIVE_UP_MS.to_string(), "--connect", &endpoint]);
     let mut agent = Proc::spawn("agent 0", cmd, &dir.path().join("agent.log"));
     let exit = agent.wait(Duration::from_secs(20));
     assert!(!exit.status.success(), "the agent succeeded without an arena:\n{}", exit.log);
@@ -227,8 +228,8 @@ fn arena_without_agents_times_out_joining() {
     let dir = TempDir::new("arena-alone");
     let exp = short("test-arena-alone", 1, 2, AlgorithmKind::Pbest);
     let config = write_experiment(dir.path(), &exp);
-    let mut cmd = swarm(["arena", "--join-timeout-ms", &JOIN_MS.to_string(), "--listen", &loopback(17824)]);
-    cmd.arg("--config").arg(&config);
+    let mut cmd = swarm(Role::Arena.args(&config));
+    cmd.args(["--join-timeout-ms", &JOIN_MS.to_string(), "--listen", &loopback(17824)]);
     let started = Instant::now();
     let mut arena = Proc::spawn("arena", cmd, &dir.path().join("arena.log"));
     let exit = arena.wait(Duration::from_secs(15));

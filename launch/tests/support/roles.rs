@@ -1,5 +1,6 @@
 //! The roles of a distributed run started one by one (what `swarm run` does,
-//! but with the network options in the test's hands), and a watcher that
+//! with the library's [`Role`] arguments, but with the network options in
+//! the test's hands), and a watcher that
 //! listens to an experiment's keys like the launcher does.
 
 use std::path::{Path, PathBuf};
@@ -7,6 +8,7 @@ use std::time::Duration;
 
 use agent::optim::IterationRecord;
 use launch::Experiment;
+use launch::system::Role;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Message, RobotId, RoundReport, RunEnd};
 use tokio::time::Instant;
@@ -48,8 +50,8 @@ impl Roles {
     /// [`start_learners`](Self::start_learners).
     pub fn start_arena(exp: &Experiment, dir: &Path, arena_args: &[String]) -> Roles {
         let config = write_experiment(dir, exp);
-        let mut cmd = swarm(["arena", "--config"]);
-        cmd.arg(&config).args(arena_args);
+        let mut cmd = swarm(Role::Arena.args(&config));
+        cmd.args(arena_args);
         if !arena_args.iter().any(|a| a == "--join-timeout-ms") {
             cmd.args(["--join-timeout-ms", "60000"]);
         }
@@ -63,8 +65,8 @@ impl Roles {
     /// Starts robot `robot`'s agent alone (a late one), connecting to
     /// `connect`, with `args` added.
     pub fn start_agent(&mut self, exp: &Experiment, dir: &Path, connect: &str, robot: RobotId, args: &[&str]) {
-        let mut cmd = swarm(["agent", "--config"]);
-        cmd.arg(&self.config).args(["--robot", &robot.to_string()]).args(["--connect", connect]).args(args);
+        let mut cmd = swarm(Role::Agent(robot).args(&self.config));
+        cmd.args(["--connect", connect]).args(args);
         let log = dir.join(format!("{}-agent-{robot}.log", exp.name));
         self.learners.push(Proc::spawn(format!("{} agent-{robot}", exp.name), cmd, &log));
     }
@@ -85,14 +87,14 @@ impl Roles {
         env: &[(&str, &str)],
         robots: usize,
     ) {
-        let mut roles: Vec<(String, Vec<String>)> =
-            (0..robots).map(|r| (format!("agent-{r}"), vec!["--robot".to_string(), r.to_string()])).collect();
+        let mut roles: Vec<(String, Role)> =
+            (0..robots as RobotId).map(|r| (format!("agent-{r}"), Role::Agent(r))).collect();
         if exp.learning.needs_coordinator() {
-            roles.push(("coordinator".into(), vec!["--coordinator".into()]));
+            roles.push(("coordinator".into(), Role::Coordinator));
         }
         for (name, role) in roles {
-            let mut cmd = swarm(["agent", "--config"]);
-            cmd.arg(&self.config).args(&role).args(["--connect", connect]).args(args);
+            let mut cmd = swarm(role.args(&self.config));
+            cmd.args(["--connect", connect]).args(args);
             for (k, v) in env {
                 cmd.env(k, v);
             }
