@@ -307,7 +307,7 @@ impl AgentMachine {
             return;
         }
         if let Input::Message(Message::Reading(reading)) = input {
-            if let Some(command) = self.answer_reading(now, reading) {
+            if let Some(command) = self.answer_reading(now, &reading) {
                 self.actions.push_back(Action::Send(Message::Command(command)));
             }
             return;
@@ -337,13 +337,13 @@ impl AgentMachine {
     /// action queue, for a driver that answers where readings arrive);
     /// holds one that overtook its round's start; drops one of an abandoned
     /// round.
-    pub fn answer_reading(&mut self, now: Duration, reading: SensorReading) -> Option<WheelCommand> {
+    pub fn answer_reading(&mut self, now: Duration, reading: &SensorReading) -> Option<WheelCommand> {
         if self.phase == Phase::Over {
             return None;
         }
         self.mail.last_input = now;
         if self.phase == Phase::Playing && reading.round == self.round {
-            return Some(self.session.command(&reading));
+            return Some(self.session.command(reading));
         }
         // Held until its round starts here; dropped if it is from an
         // abandoned round, or from an arena that went away (a new arena
@@ -354,7 +354,7 @@ impl AgentMachine {
             _ => false,
         };
         if !stale {
-            self.early.push(reading);
+            self.early.push(reading.clone());
         }
         None
     }

@@ -171,7 +171,7 @@ async fn serve_agent(
         let command_pub = command_pub.clone();
         bus.subscribe_with(keys.reading(robot), move |received| {
             if let Message::Reading(reading) = received.message {
-                let command = machine.lock().expect("machine lock").answer_reading(origin.elapsed(), reading);
+                let command = machine.lock().expect("machine lock").answer_reading(origin.elapsed(), &reading);
                 if let Some(command) = command
                     && let Err(e) = command_pub.send_now(&Message::Command(command))
                 {

@@ -23,8 +23,8 @@ use std::collections::BTreeMap;
 
 use fitness::{LocalMetric, MetricConfig, MetricError, MetricKind, Scope};
 use protocol::{
-    AgentHistory, Assignment, AssignmentEntry, CandidateId, ChangeKind, Evaluation, FillerRecord, NeighbourUpdate,
-    Progress, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
+    AgentHistory, Assignment, AssignmentEntry, CandidateId, ChangeKind, Evaluation, FillerRecord, Learner,
+    NeighbourUpdate, Progress, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
 };
 use serde::{Deserialize, Serialize};
 
@@ -134,7 +134,7 @@ pub enum Job {
     /// An evaluation its own optimiser asked for.
     Request(Request),
     /// What the coordinator assigned.
-    Assigned(AssignmentEntry),
+    Assigned { candidate: CandidateId, params: Vec<f64> },
     /// Nothing to evaluate (its particles wait for neighbours, or are done):
     /// the robot re-evaluates its best candidate rather than idle, so the
     /// others still share the arena with a moving robot. `candidate` is
@@ -146,7 +146,7 @@ impl Job {
     fn params(&self) -> &[f64] {
         match self {
             Job::Request(r) => &r.params,
-            Job::Assigned(a) => &a.params,
+            Job::Assigned { params, .. } => params,
             Job::Filler { params, .. } => params,
         }
     }
@@ -454,7 +454,13 @@ impl AgentSession {
     pub fn prepare(&mut self, round: u64, alive: &std::collections::BTreeSet<RobotId>) -> Result<Ready, SessionError> {
         let job = match &self.group {
             None => match self.assignment.take() {
-                Some((r, entry)) if r == round => Job::Assigned(entry),
+                // Nothing to run yet: the robot stands still.
+                Some((r, AssignmentEntry { candidate: None, params, .. })) if r == round => {
+                    Job::Filler { candidate: None, params }
+                }
+                Some((r, AssignmentEntry { candidate: Some(candidate), params, .. })) if r == round => {
+                    Job::Assigned { candidate, params }
+                }
                 _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
             },
             Some(group) => match group.requests().into_iter().next().filter(|_| !self.late_for_good) {
@@ -533,9 +539,9 @@ impl AgentSession {
                 self.evaluations += 1;
                 Some(Evaluation { candidate: request.candidate, fitness })
             }
-            Job::Assigned(entry) => {
+            Job::Assigned { candidate, .. } => {
                 self.evaluations += 1;
-                Some(Evaluation { candidate: entry.candidate, fitness })
+                Some(Evaluation { candidate: *candidate, fitness })
             }
             Job::Filler { candidate: Some(candidate), .. } => {
                 self.fillers.push(FillerEvaluation { round, candidate: *candidate, fitness });
@@ -615,8 +621,7 @@ impl AgentSession {
     /// This agent's history, as it hands it over at the end of a run.
     pub fn final_history(&self) -> AgentHistory {
         AgentHistory {
-            robot: self.robot,
-            coordinator: false,
+            learner: Learner::Robot(self.robot),
             owns_particles: self.owns_particles(),
             retired: self.out_of_ring(),
             evaluations: self.evaluations,
@@ -634,11 +639,11 @@ impl AgentSession {
 /// coordinator's if there is one, else the merge of the agents' that own
 /// particles (the same rule as the in-process engine).
 pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
-    if let Some(c) = histories.iter().find(|h| h.coordinator) {
+    if let Some(c) = histories.iter().find(|h| h.is_coordinator()) {
         return c.entries.iter().map(IterationRecord::from_entry).collect();
     }
     let mut owned: Vec<&AgentHistory> = histories.iter().filter(|h| h.owns_particles).collect();
-    owned.sort_by_key(|h| h.robot);
+    owned.sort_by_key(|h| h.robot());
     let records: Vec<Vec<IterationRecord>> =
         owned.iter().map(|h| h.entries.iter().map(IterationRecord::from_entry).collect()).collect();
     let slices: Vec<&[IterationRecord]> = records.iter().map(Vec::as_slice).collect();
@@ -650,7 +655,7 @@ pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
 /// of `merge_with_retired`, as the in-process engine applies it); so are
 /// the histories of agents whose particles ended out of the ring.
 pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
-    if histories.iter().any(|h| h.coordinator) || (dead.is_empty() && !histories.iter().any(|h| h.retired)) {
+    if histories.iter().any(|h| h.is_coordinator()) || (dead.is_empty() && !histories.iter().any(|h| h.retired)) {
         return swarm_history(histories);
     }
     let (out, live): (Vec<AgentHistory>, Vec<AgentHistory>) = histories.iter().cloned().partition(|h| h.retired);
@@ -660,9 +665,9 @@ pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]
         hs.iter().map(|h| h.entries.iter().map(IterationRecord::from_entry).collect()).collect()
     };
     let mut live: Vec<&AgentHistory> = histories.iter().filter(|h| h.owns_particles).collect();
-    live.sort_by_key(|h| h.robot);
+    live.sort_by_key(|h| h.robot());
     let mut gone: Vec<&AgentHistory> = dead.iter().filter(|h| h.owns_particles).collect();
-    gone.sort_by_key(|h| h.robot);
+    gone.sort_by_key(|h| h.robot());
     let (live, gone) = (records(&live), records(&gone));
     let live: Vec<&[IterationRecord]> = live.iter().map(Vec::as_slice).collect();
     let gone: Vec<&[IterationRecord]> = gone.iter().map(Vec::as_slice).collect();
@@ -697,8 +702,8 @@ impl Coordinator {
         self.round = Some(round);
         let best = self.group.history().last().map(|r| r.best.clone());
         let filler = |best: &Option<Belief>, dimension: usize| match best {
-            Some(b) => (b.id, b.params.clone()),
-            None => (CandidateId { particle: u32::MAX, serial: 0 }, vec![0.0; dimension]),
+            Some(b) => (Some(b.id), b.params.clone()),
+            None => (None, vec![0.0; dimension]),
         };
         let dimension =
             requests.first().map(|r| r.params.len()).unwrap_or_else(|| best.as_ref().map_or(0, |b| b.params.len()));
@@ -709,7 +714,7 @@ impl Coordinator {
                 Team::Heterogeneous => requests.get(i),
             };
             let (candidate, params) = match request {
-                Some(r) => (r.candidate, r.params.clone()),
+                Some(r) => (Some(r.candidate), r.params.clone()),
                 None => filler(&best, dimension),
             };
             self.given.insert(robot, request.cloned());
@@ -769,8 +774,7 @@ impl Coordinator {
     /// The coordinator's history, as it hands it over at the end of a run.
     pub fn final_history(&self) -> AgentHistory {
         AgentHistory {
-            robot: RobotId::MAX,
-            coordinator: true,
+            learner: Learner::Coordinator,
             owns_particles: true,
             retired: false,
             evaluations: self.history().last().map_or(0, |r| r.evaluations),

@@ -88,7 +88,7 @@ fn reading(robot: RobotId, round: u64, step: u32) -> SensorReading {
 fn play(m: &mut AgentMachine, robot: RobotId, round: u64) -> Vec<Action> {
     m.handle(MS, start(round));
     for step in 0..2 {
-        assert!(m.answer_reading(MS, reading(robot, round, step)).is_some(), "a participant answers");
+        assert!(m.answer_reading(MS, &reading(robot, round, step)).is_some(), "a participant answers");
     }
     let _ = actions(m);
     m.handle(2 * MS, end(round, &[0, 1]));
@@ -112,8 +112,8 @@ fn an_agent_says_ready_once_the_arena_is_up_and_listens_to_its_neighbours_first(
 fn readings_that_overtake_their_round_start_are_answered_in_step_order_when_it_starts() {
     let mut m = agent(0);
     let _ = up(&mut m);
-    assert_eq!(m.answer_reading(MS, reading(0, 0, 1)), None, "held: the round has not started here");
-    assert_eq!(m.answer_reading(MS, reading(0, 0, 0)), None);
+    assert_eq!(m.answer_reading(MS, &reading(0, 0, 1)), None, "held: the round has not started here");
+    assert_eq!(m.answer_reading(MS, &reading(0, 0, 0)), None);
     m.handle(2 * MS, start(0));
     let commands = commands_in(&actions(&mut m));
     assert_eq!(commands.iter().map(|c| (c.round, c.step)).collect::<Vec<_>>(), vec![(0, 0), (0, 1)]);
@@ -166,7 +166,7 @@ fn reordered_and_duplicated_reports_leave_the_same_learner() {
         let _ = actions(&mut a);
         twin.handle(MS, start(round));
         for step in 0..2 {
-            assert!(twin.answer_reading(MS, reading(0, round, step)).is_some());
+            assert!(twin.answer_reading(MS, &reading(0, round, step)).is_some());
         }
         twin.handle(MS, Input::Message(Message::Report(report_b.clone())));
         let _ = actions(&mut twin);
@@ -188,19 +188,19 @@ fn an_arena_lost_mid_round_abandons_the_round_and_the_agent_says_ready_again_to_
     let mut m = agent(0);
     let _ = up(&mut m);
     m.handle(MS, start(0));
-    assert!(m.answer_reading(MS, reading(0, 0, 0)).is_some());
+    assert!(m.answer_reading(MS, &reading(0, 0, 0)).is_some());
     m.handle(2 * MS, Input::ArenaGone);
     let after = actions(&mut m);
     assert!(report_in(&after).is_none() && ready_in(&after).is_none(), "nothing of the round counts");
     // A reading of the dead arena still in flight is dropped.
-    assert_eq!(m.answer_reading(3 * MS, reading(0, 0, 1)), None);
+    assert_eq!(m.answer_reading(3 * MS, &reading(0, 0, 1)), None);
     m.handle(4 * MS, Input::ArenaUp);
     let ready = ready_in(&actions(&mut m)).expect("Ready again");
     assert_eq!(ready.round, 0, "the same round again");
     m.handle(5 * MS, start(0));
     let commands = commands_in(&actions(&mut m));
     assert!(commands.is_empty(), "the stale reading was not kept: {commands:?}");
-    assert_eq!(m.answer_reading(6 * MS, reading(0, 0, 0)).map(|c| c.step), Some(0));
+    assert_eq!(m.answer_reading(6 * MS, &reading(0, 0, 0)).map(|c| c.step), Some(0));
 }
 
 #[test]
@@ -226,7 +226,7 @@ fn the_run_end_makes_every_learner_hand_over_its_history() {
     let _ = up(&mut m);
     m.handle(MS, Input::Message(Message::RunEnd(RunEnd { rounds: 0, completed: true })));
     let out = actions(&mut m);
-    assert!(sent(&out).iter().any(|m| matches!(m, Message::History(h) if h.robot == 1 && !h.coordinator)));
+    assert!(sent(&out).iter().any(|m| matches!(m, Message::History(h) if h.learner == protocol::Learner::Robot(1))));
     assert!(matches!(out.last(), Some(Action::Finished(Ok(Ending::RunEnd)))));
 }
 
@@ -246,7 +246,8 @@ fn the_coordinator_assigns_once_every_agent_is_up_and_learns_from_the_reports() 
     c.handle(2 * MS, end(0, &[0, 1]));
     assert!(c.poll().is_none(), "it waits for the reports");
     for robot in 0..2 {
-        let evaluation = Some(protocol::Evaluation { candidate: a.entries[0].candidate, fitness: 0.5 });
+        let candidate = a.entries[0].candidate.expect("the first assignment runs a request");
+        let evaluation = Some(protocol::Evaluation { candidate, fitness: 0.5 });
         let report = RoundReport { robot, round: 0, evaluation, updates: vec![], done: false };
         c.handle(3 * MS, Input::Message(Message::Report(report)));
     }

@@ -105,9 +105,12 @@ pub enum ArenaFailure {
 /// What the driver does, in the order given.
 #[derive(Debug)]
 pub enum Action {
-    /// Publish a message (readings on their robot's key, round start and
-    /// end, run end).
+    /// Publish a message (round start and end, run end).
     Send(Message),
+    /// Publish the current step's readings ([`ArenaMachine::readings`]),
+    /// each on its robot's key. (Lent, not copied into the action: the
+    /// in-process driver hands them to the agents by reference.)
+    SendReadings,
     /// The run is over: the rounds played, or why it failed. The driver
     /// lets the last messages leave, then exits.
     Finished(Result<u64, ArenaFailure>),
@@ -211,6 +214,12 @@ impl ArenaMachine {
     /// The session it plays (ground truth for trajectories, the world).
     pub fn session(&self) -> &ArenaSession {
         &self.session
+    }
+
+    /// The readings of the current step, in robot order (what
+    /// [`Action::SendReadings`] publishes).
+    pub fn readings(&self) -> &[SensorReading] {
+        self.session.view().1
     }
 
     /// The round being decided or played.
@@ -536,11 +545,8 @@ impl ArenaMachine {
             self.awaiting[r as usize] = true;
             self.waiting_for += 1;
         }
-        let count = self.session.readings().len();
-        for i in 0..count {
-            let reading = self.session.readings()[i].clone();
-            self.send(Message::Reading(reading));
-        }
+        self.session.readings();
+        self.actions.push_back(Action::SendReadings);
         self.phase = Phase::Stepping { until: now + self.options.command_timeout };
     }
 

@@ -187,6 +187,11 @@ async fn drive(
         while let Some(action) = machine.poll() {
             match action {
                 Action::Send(message) => publishers.send(&message).await?,
+                Action::SendReadings => {
+                    for reading in machine.readings() {
+                        publishers.send(&Message::Reading(reading.clone())).await?;
+                    }
+                }
                 Action::Finished(result) => {
                     tokio::time::sleep(LINGER).await;
                     return Ok(result?);

@@ -41,6 +41,7 @@ fn sent(m: &mut ArenaMachine) -> Vec<Message> {
     while let Some(action) = m.poll() {
         match action {
             Action::Send(message) => out.push(message),
+            Action::SendReadings => out.extend(m.readings().iter().cloned().map(Message::Reading)),
             Action::Finished(result) => out.push(Message::RunEnd(protocol::RunEnd {
                 rounds: result.expect("the run ends well"),
                 completed: true,

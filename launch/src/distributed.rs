@@ -18,7 +18,7 @@ use launch::experiment::Experiment;
 use launch::faults::{Clock, FaultPlan, FaultSchedule, Target, When, unix_ms};
 use launch::outcome::{RunOutcome, assemble, simulated_seconds};
 use net::{Bus, Mode, Qos, ZenohArgs};
-use protocol::{AgentHistory, KeySpace, Message, RobotId};
+use protocol::{AgentHistory, KeySpace, Learner, Message, RobotId};
 use serde::Serialize;
 use tokio::time::Instant;
 
@@ -179,7 +179,7 @@ struct Launcher<'a> {
     /// Rounds ended so far (the last round end seen + 1).
     rounds: u64,
     agent_progress: BTreeMap<RobotId, protocol::Progress>,
-    histories: BTreeMap<(bool, RobotId), AgentHistory>,
+    histories: BTreeMap<Learner, AgentHistory>,
     arena_gone_at: Option<Instant>,
 }
 
@@ -268,7 +268,7 @@ impl Launcher<'_> {
         }
         while let Some(m) = self.history_sub.try_recv()? {
             if let Message::History(h) = m.message {
-                self.histories.insert((h.coordinator, h.robot), h);
+                self.histories.insert(h.learner, h);
             }
         }
         Ok(())
@@ -303,11 +303,12 @@ impl Launcher<'_> {
             if let Some(m) = self.history_sub.recv(Duration::from_millis(100)).await?
                 && let Message::History(h) = m.message
             {
-                self.histories.insert((h.coordinator, h.robot), h);
+                self.histories.insert(h.learner, h);
             }
         }
         let handed = self.histories.len();
-        let missing_coordinator = self.system.coordinator.is_some() && !self.histories.keys().any(|(c, _)| *c);
+        let missing_coordinator =
+            self.system.coordinator.is_some() && !self.histories.contains_key(&Learner::Coordinator);
         if handed == 0 || missing_coordinator {
             bail!(
                 "only {handed} of {expected} learners handed over their history; see the logs in {}",
@@ -322,7 +323,7 @@ impl Launcher<'_> {
         let mut dead = Vec::new();
         if !self.exp.learning.needs_coordinator() {
             for r in 0..self.exp.robots as RobotId {
-                if !self.histories.contains_key(&(false, r))
+                if !self.histories.contains_key(&Learner::Robot(r))
                     && let Some(h) = checkpoint_history(self.exp, &self.system.checkpoints, r)?
                 {
                     dead.push(h);

@@ -27,7 +27,7 @@ use arena::machine::{self as am, ArenaFailure, ArenaMachine, ArenaOptions, NoWat
 use arena::session::ArenaSession;
 use arena::{ArenaError, GroundTruth};
 use fitness::Scope;
-use protocol::{AgentHistory, Message, RobotId, RoundEnd, RoundReport, SensorReading, WheelCommand};
+use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, SensorReading, WheelCommand};
 
 use crate::experiment::Experiment;
 use crate::faults::{Clock, FaultPlan, FaultSchedule, Target, When};
@@ -133,6 +133,13 @@ pub fn round_limit(exp: &Experiment) -> u64 {
     4 * b.evaluations.max(b.sequential_evaluations) + 100
 }
 
+/// What is in flight between the machines.
+enum InFlight {
+    Message(Message),
+    /// The arena's readings of its current step (`ArenaMachine::readings`).
+    Readings,
+}
+
 /// A kill due in the round being played, at its halfway step.
 struct Strike {
     round: u64,
@@ -157,12 +164,12 @@ struct Engine<'e> {
     /// The robots whose reports each agent subscribed to.
     listening: BTreeMap<RobotId, BTreeSet<RobotId>>,
     /// Messages in flight, oldest first.
-    queue: VecDeque<Message>,
+    queue: VecDeque<InFlight>,
     /// Each robot's last checkpoint: what a restarted agent resumes from,
     /// and what a dead one contributes to the swarm's history.
     checkpoints: BTreeMap<RobotId, Vec<u8>>,
     /// The histories the learners handed over at the end.
-    histories: BTreeMap<(bool, RobotId), AgentHistory>,
+    histories: BTreeMap<Learner, AgentHistory>,
     schedule: FaultSchedule,
     strike: Option<Strike>,
     /// Rounds whose time has passed (ended, abandoned, or without an arena).
@@ -227,8 +234,11 @@ impl<'e> Engine<'e> {
         }
         self.start_arena()?;
         loop {
-            while let Some(message) = self.queue.pop_front() {
-                self.route(message, observer)?;
+            while let Some(in_flight) = self.queue.pop_front() {
+                match in_flight {
+                    InFlight::Message(message) => self.route(message, observer)?,
+                    InFlight::Readings => self.readings()?,
+                }
             }
             if self.arena.as_ref().is_some_and(ArenaMachine::is_over) {
                 break;
@@ -283,29 +293,41 @@ impl<'e> Engine<'e> {
         Ok(())
     }
 
+    /// Delivers the arena's readings of the current step, each to its
+    /// robot's agent, by reference (a kill due at this step strikes first).
+    fn readings(&mut self) -> Result<(), EngineError> {
+        let Some(arena) = self.arena.as_ref() else {
+            return Ok(()); // they died with the arena
+        };
+        let step = arena.readings().first().map(|r| (r.round, r.step));
+        if let (Some(strike), Some((round, step))) = (&self.strike, step)
+            && strike.round == round
+            && step >= self.exp.arena.steps_per_round() / 2
+        {
+            self.strike_now(step)?;
+        }
+        let Some(arena) = self.arena.as_ref() else {
+            return Ok(());
+        };
+        let now = self.now;
+        for reading in arena.readings() {
+            if let Some(agent) = self.agents.get_mut(&reading.robot) {
+                if let Some(command) = agent.answer_reading(now, reading) {
+                    self.queue.push_back(InFlight::Message(Message::Command(command)));
+                }
+                // (A reading only ever yields its command.)
+                debug_assert!(agent.poll().is_none());
+            }
+        }
+        Ok(())
+    }
+
     /// Delivers one message to the machines subscribed to its key.
     fn route(&mut self, message: Message, observer: &mut dyn Observer) -> Result<(), EngineError> {
         let now = self.now;
         match message {
-            Message::Reading(reading) => {
-                if self
-                    .strike
-                    .as_ref()
-                    .is_some_and(|s| s.round == reading.round && reading.step >= self.exp.arena.steps_per_round() / 2)
-                {
-                    self.strike_now(reading.step)?;
-                    if self.arena.is_none() {
-                        return Ok(()); // it died with the arena
-                    }
-                }
-                let robot = reading.robot;
-                if let Some(a) = self.agents.get_mut(&robot) {
-                    if let Some(command) = a.answer_reading(now, reading) {
-                        self.queue.push_back(Message::Command(command));
-                    }
-                    self.collect_agent(robot)?;
-                }
-            }
+            // The arena sends readings as `InFlight::Readings`.
+            Message::Reading(_) => {}
             Message::Command(_) | Message::Ready(_) => self.deliver_arena(am::Input::Message(message), observer)?,
             Message::RoundStart(start) => {
                 self.summarise(observer)?;
@@ -349,7 +371,7 @@ impl<'e> Engine<'e> {
                 self.deliver_agents(&message)?;
             }
             Message::History(h) => {
-                self.histories.insert((h.coordinator, h.robot), h);
+                self.histories.insert(h.learner, h);
             }
             Message::Progress(_) | Message::Neighbour(_) | Message::Control(_) => {}
         }
@@ -398,7 +420,7 @@ impl<'e> Engine<'e> {
         }
         let mut dead = Vec::new();
         for (&r, bytes) in &self.checkpoints {
-            if !histories.iter().any(|h| !h.coordinator && h.robot == r) {
+            if !histories.iter().any(|h| h.learner == Learner::Robot(r)) {
                 dead.push(checkpoint_history(self.exp, r, bytes)?);
             }
         }
@@ -447,7 +469,7 @@ impl<'e> Engine<'e> {
             Target::Arena => {
                 // Its messages in flight die with it; nothing of the round counts.
                 self.arena = None;
-                self.queue.retain(|m| !matches!(m, Message::Reading(_)));
+                self.queue.retain(|m| !matches!(m, InFlight::Readings));
                 self.played += 1;
                 self.deliver_learners(learner::Input::ArenaGone)?;
             }
@@ -569,7 +591,8 @@ impl<'e> Engine<'e> {
         };
         while let Some(action) = a.poll() {
             match action {
-                am::Action::Send(m) => self.queue.push_back(m),
+                am::Action::Send(m) => self.queue.push_back(InFlight::Message(m)),
+                am::Action::SendReadings => self.queue.push_back(InFlight::Readings),
                 am::Action::Finished(Ok(_)) => {}
                 am::Action::Finished(Err(e)) => return Err(EngineError::ArenaFailed(e)),
             }
@@ -583,7 +606,7 @@ impl<'e> Engine<'e> {
         };
         while let Some(action) = a.poll() {
             match action {
-                learner::Action::Send(m) => self.queue.push_back(m),
+                learner::Action::Send(m) => self.queue.push_back(InFlight::Message(m)),
                 learner::Action::Listen(n) => {
                     self.listening.entry(robot).or_default().insert(n);
                 }
@@ -603,7 +626,7 @@ impl<'e> Engine<'e> {
         };
         while let Some(action) = c.poll() {
             match action {
-                learner::Action::Send(m) => self.queue.push_back(m),
+                learner::Action::Send(m) => self.queue.push_back(InFlight::Message(m)),
                 learner::Action::Finished(Err(e)) => return Err(EngineError::CoordinatorFailed(e)),
                 learner::Action::Listen(_) | learner::Action::Checkpoint(_) | learner::Action::Finished(Ok(_)) => {}
             }

@@ -44,7 +44,7 @@ pub struct Learnt {
 /// lost with it); a coordinator's are its followers'.
 pub fn learnt(histories: &[AgentHistory], dead: &[AgentHistory]) -> Learnt {
     let history = swarm_history_with_dead(histories, dead);
-    let evaluations = histories.iter().chain(dead).filter(|h| !h.coordinator).map(|h| h.evaluations).sum();
+    let evaluations = histories.iter().chain(dead).filter(|h| !h.is_coordinator()).map(|h| h.evaluations).sum();
     Learnt { history, evaluations }
 }
 
@@ -59,10 +59,11 @@ pub fn assemble(
     let Learnt { history, evaluations } = learnt(histories, dead);
     let fillers = histories
         .iter()
-        .flat_map(|h| {
-            h.fillers.iter().map(move |f| {
-                (h.robot, FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness })
-            })
+        .filter_map(|h| h.robot().map(|robot| (robot, h)))
+        .flat_map(|(robot, h)| {
+            h.fillers
+                .iter()
+                .map(move |f| (robot, FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness }))
         })
         .collect();
     RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults }

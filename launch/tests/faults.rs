@@ -215,7 +215,7 @@ async fn a_late_agent_joins_a_running_experiment() {
         Err(e) => panic!("{e}\n{}", roles.logs()),
     };
     roles.wait_success(std::time::Instant::now() + Duration::from_secs(20));
-    let late = heard.histories.iter().find(|h| h.robot == 3).expect("the late agent's history");
+    let late = heard.histories.iter().find(|h| h.robot() == Some(3)).expect("the late agent's history");
     assert_eq!(late.entries.len(), 30, "it learnt to the end");
     let skipped = late.entries.iter().take_while(|e| e.skipped).count();
     assert!(skipped >= 1, "it skipped the iterations it missed");

@@ -251,7 +251,8 @@ mod tests {
                         .into_iter()
                         .map(|(robot, particle, serial, params)| AssignmentEntry {
                             robot,
-                            candidate: CandidateId { particle, serial },
+                            // Every fourth entry: nothing to run yet.
+                            candidate: (particle % 4 != 0).then_some(CandidateId { particle, serial }),
                             params
                         })
                         .collect(),
@@ -272,8 +273,7 @@ mod tests {
                 )
             )
                 .prop_map(|(robot, coordinator, es)| Message::History(AgentHistory {
-                    robot,
-                    coordinator,
+                    learner: if coordinator { Learner::Coordinator } else { Learner::Robot(robot) },
                     owns_particles: !coordinator,
                     retired: robot % 2 == 1,
                     evaluations: es.len() as u64,

@@ -236,7 +236,9 @@ pub struct Assignment {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct AssignmentEntry {
     pub robot: RobotId,
-    pub candidate: CandidateId,
+    /// What the robot runs; `None` when the coordinator has nothing to give
+    /// yet (no request left and no best known): the robot stands still.
+    pub candidate: Option<CandidateId>,
     pub params: Vec<f64>,
 }
 
@@ -285,14 +287,21 @@ pub struct FillerRecord {
     pub fitness: f64,
 }
 
+/// Who learns: one robot's agent, or the coordinator of a centralised
+/// algorithm.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Learner {
+    Robot(RobotId),
+    Coordinator,
+}
+
 /// What a learner hands over at the end of a run (or when asked): the
-/// history of its particles. Sent by each agent (and by the coordinator,
-/// with `coordinator = true`) so that the launcher can merge the swarm's
-/// history without reading any process's files.
+/// history of its particles. Sent by each agent (and by the coordinator)
+/// so that the launcher can merge the swarm's history without reading any
+/// process's files.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct AgentHistory {
-    pub robot: RobotId,
-    pub coordinator: bool,
+    pub learner: Learner,
     /// Whether this learner owns particles (robots without particles send an
     /// empty history that does not take part in the merge).
     pub owns_particles: bool,
@@ -367,6 +376,21 @@ fn within(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Inval
 
 fn bounded<T>(field: &'static str, list: &[T], max: usize) -> Result<(), InvalidMessage> {
     if list.len() > max { Err(InvalidMessage::TooLong { field, len: list.len(), max }) } else { Ok(()) }
+}
+
+impl AgentHistory {
+    /// Whether the coordinator sent it.
+    pub fn is_coordinator(&self) -> bool {
+        self.learner == Learner::Coordinator
+    }
+
+    /// The robot whose agent sent it (`None`: the coordinator).
+    pub fn robot(&self) -> Option<RobotId> {
+        match self.learner {
+            Learner::Robot(r) => Some(r),
+            Learner::Coordinator => None,
+        }
+    }
 }
 
 impl Validate for Pose {

@@ -246,7 +246,12 @@ fn sigkill_while_writing_never_leaves_a_file_that_fails_to_load() {
         let what = format!("kill {kill}");
         let mut writer = Writer::spawn(dir, writer_seed(kill));
         if kill == 0 {
-            writer.wait_for("the first checkpoint", || ckpt.exists());
+            // Every target exists once before the kills begin (under load a
+            // first writer killed early would leave the test nothing to
+            // check of best.json).
+            writer.wait_for("the first checkpoint, summary and best", || {
+                ckpt.exists() && dir.join(SUMMARY).exists() && dir.join(BEST).exists()
+            });
         }
         std::thread::sleep(Duration::from_millis(sleeps.random_range(0..=MAX_SLEEP_MS)));
         let status = writer.kill(&what);

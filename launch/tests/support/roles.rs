@@ -147,7 +147,7 @@ impl Heard {
 
     /// Evaluations the robots ran for the optimiser.
     pub fn evaluations(&self) -> u64 {
-        self.histories.iter().filter(|h| !h.coordinator).map(|h| h.evaluations).sum()
+        self.histories.iter().filter(|h| !h.is_coordinator()).map(|h| h.evaluations).sum()
     }
 }
 
