@@ -105,6 +105,37 @@ impl Default for AgentOptions {
     }
 }
 
+/// The kinds of wait a learner makes, for its deadline.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Wait {
+    /// At start, for the arena: `give_up` from `since`, whatever else comes.
+    Arena { since: Duration },
+    /// For the neighbours' reports: `wait_timeout` from `since` (or giving up).
+    Reports { since: Duration },
+    /// Anything else: `give_up` after the last input.
+    Input,
+}
+
+impl AgentOptions {
+    /// When a wait's timeout is due, the last input having come at `last_input`.
+    fn deadline(&self, wait: Wait, last_input: Duration) -> Duration {
+        let give_up = last_input + self.give_up;
+        match wait {
+            Wait::Arena { since } => since + self.give_up,
+            Wait::Reports { since } => give_up.min(since + self.wait_timeout),
+            Wait::Input => give_up,
+        }
+    }
+
+    /// Whether the learner gives up waiting at `now`.
+    fn gives_up(&self, wait: Wait, last_input: Duration, now: Duration) -> bool {
+        match wait {
+            Wait::Arena { since } => now >= since + self.give_up,
+            Wait::Reports { .. } | Wait::Input => now >= last_input + self.give_up,
+        }
+    }
+}
+
 /// What a learner has heard and not used yet, by round.
 #[derive(Default)]
 struct Mailbox {
@@ -205,6 +236,16 @@ enum Phase {
 }
 
 impl Phase {
+    /// The kind of wait, if any.
+    fn wait(&self) -> Option<Wait> {
+        match self {
+            Phase::Idle | Phase::Over => None,
+            Phase::Arena { since } => Some(Wait::Arena { since: *since }),
+            Phase::Reports { since, .. } => Some(Wait::Reports { since: *since }),
+            _ => Some(Wait::Input),
+        }
+    }
+
     /// What is waited for, for the give-up error.
     fn waits_for(&self) -> &'static str {
         match self {
@@ -293,13 +334,7 @@ impl AgentMachine {
 
     /// When [`handle_timeout`](Self::handle_timeout) is due.
     pub fn deadline(&self) -> Option<Duration> {
-        let give_up = self.mail.last_input + self.options.give_up;
-        match &self.phase {
-            Phase::Idle | Phase::Over => None,
-            Phase::Arena { since } => Some(*since + self.options.give_up),
-            Phase::Reports { since, .. } => Some(give_up.min(*since + self.options.wait_timeout)),
-            _ => Some(give_up),
-        }
+        self.phase.wait().map(|w| self.options.deadline(w, self.mail.last_input))
     }
 
     pub fn handle(&mut self, now: Duration, input: Input) {
@@ -320,11 +355,7 @@ impl AgentMachine {
         if self.phase == Phase::Over {
             return;
         }
-        let give_up = match &self.phase {
-            Phase::Arena { since } => now >= *since + self.options.give_up,
-            Phase::Idle | Phase::Over => false,
-            _ => now >= self.mail.last_input + self.options.give_up,
-        };
+        let give_up = self.phase.wait().is_some_and(|w| self.options.gives_up(w, self.mail.last_input, now));
         if give_up {
             let failure = AgentFailure::GaveUp { what: self.phase.waits_for(), waited: self.options.give_up };
             return self.fail(failure);
@@ -619,12 +650,17 @@ impl CoordinatorMachine {
     }
 
     pub fn deadline(&self) -> Option<Duration> {
-        let give_up = self.mail.last_input + self.options.give_up;
+        self.wait().map(|(w, _)| self.options.deadline(w, self.mail.last_input))
+    }
+
+    /// The kind of wait, and what is waited for.
+    fn wait(&self) -> Option<(Wait, &'static str)> {
         match &self.phase {
             CoordinatorPhase::Idle | CoordinatorPhase::Over => None,
-            CoordinatorPhase::Arena { since } => Some(*since + self.options.give_up),
-            CoordinatorPhase::Reports { since, .. } => Some(give_up.min(*since + self.options.wait_timeout)),
-            _ => Some(give_up),
+            CoordinatorPhase::Arena { since } => Some((Wait::Arena { since: *since }, "arena")),
+            CoordinatorPhase::Agents => Some((Wait::Input, "agents")),
+            CoordinatorPhase::End => Some((Wait::Input, "round end")),
+            CoordinatorPhase::Reports { since, .. } => Some((Wait::Reports { since: *since }, "reports")),
         }
     }
 
@@ -637,14 +673,10 @@ impl CoordinatorMachine {
     }
 
     pub fn handle_timeout(&mut self, now: Duration) {
-        let (give_up, what) = match &self.phase {
-            CoordinatorPhase::Idle | CoordinatorPhase::Over => return,
-            CoordinatorPhase::Arena { since } => (now >= *since + self.options.give_up, "arena"),
-            CoordinatorPhase::Agents => (now >= self.mail.last_input + self.options.give_up, "agents"),
-            CoordinatorPhase::End => (now >= self.mail.last_input + self.options.give_up, "round end"),
-            CoordinatorPhase::Reports { .. } => (now >= self.mail.last_input + self.options.give_up, "reports"),
+        let Some((wait, what)) = self.wait() else {
+            return;
         };
-        if give_up {
+        if self.options.gives_up(wait, self.mail.last_input, now) {
             let failure = AgentFailure::GaveUp { what, waited: self.options.give_up };
             self.actions.push_back(Action::Finished(Err(failure)));
             self.phase = CoordinatorPhase::Over;

@@ -277,7 +277,10 @@ fn errors_say_what_is_wrong() {
     let mut b = good.clone();
     b.push(0);
     assert_eq!(err(&reseal(b)), "checkpoint body has 1 trailing bytes after the group");
-    assert!(err(&reseal(good[..good.len() - 4].to_vec())).starts_with("checkpoint body does not decode: "));
+    let torn = Group::restore(&reseal(good[..good.len() - 4].to_vec())).unwrap_err();
+    assert_eq!(torn.to_string(), "checkpoint body does not decode");
+    let cause = std::error::Error::source(&torn).expect("bincode's error is kept as the source");
+    assert!(!cause.to_string().is_empty());
     // A body that decodes but whose state is impossible: the robot index
     // (first field, one varint byte) beyond the number of robots.
     let mut b = good.clone();

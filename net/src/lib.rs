@@ -112,12 +112,12 @@ pub struct ZenohArgs {
 pub enum NetError {
     #[error("invalid zenoh option {key}={value}: {reason}")]
     Config { key: &'static str, value: String, reason: String },
-    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
-    Open { mode: &'static str, connect: Vec<String>, listen: Vec<String>, reason: String },
-    #[error("cannot declare {what} on '{key}': {reason}")]
-    Declare { what: &'static str, key: String, reason: String },
-    #[error("cannot publish on '{key}': {reason}")]
-    Put { key: String, reason: String },
+    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?})")]
+    Open { mode: &'static str, connect: Vec<String>, listen: Vec<String>, source: zenoh::Error },
+    #[error("cannot declare {what} on '{key}'")]
+    Declare { what: &'static str, key: String, source: zenoh::Error },
+    #[error("cannot publish on '{key}'")]
+    Put { key: String, source: zenoh::Error },
     #[error("subscription on '{key}' closed")]
     Closed { key: String },
 }
@@ -189,7 +189,7 @@ impl Bus {
             mode: mode.as_str(),
             connect: connect.clone(),
             listen: listen.clone(),
-            reason: e.to_string(),
+            source: e,
         })?;
         Ok(Bus { session, keys, rejects: Arc::new(RejectCounter::new()) })
     }
@@ -221,7 +221,7 @@ impl Bus {
             .priority(prio)
             .express(express)
             .await
-            .map_err(|e| NetError::Declare { what: "publisher", key: key.clone(), reason: e.to_string() })?;
+            .map_err(|e| NetError::Declare { what: "publisher", key: key.clone(), source: e })?;
         Ok(Pub { key, publisher })
     }
 
@@ -230,7 +230,7 @@ impl Bus {
         let subscriber = self.session.declare_subscriber(key_expr.clone()).await.map_err(|e| NetError::Declare {
             what: "subscriber",
             key: key_expr.clone(),
-            reason: e.to_string(),
+            source: e,
         })?;
         Ok(Sub { key_expr, subscriber, rejects: self.rejects.clone() })
     }
@@ -258,7 +258,7 @@ impl Bus {
                 }
             })
             .await
-            .map_err(|e| NetError::Declare { what: "subscriber", key: key_expr.clone(), reason: e.to_string() })?;
+            .map_err(|e| NetError::Declare { what: "subscriber", key: key_expr.clone(), source: e })?;
         Ok(CallbackSub { _subscriber: subscriber })
     }
 
@@ -290,7 +290,7 @@ impl Bus {
             .map_err(|e| NetError::Declare {
                 what: "liveliness subscriber",
                 key: key_expr.clone(),
-                reason: e.to_string(),
+                source: e,
             })?;
         Ok(LiveCallback { _subscriber: subscriber })
     }
@@ -300,7 +300,7 @@ impl Bus {
         self.session.liveliness().declare_token(key.clone()).await.map_err(|e| NetError::Declare {
             what: "liveliness token",
             key,
-            reason: e.to_string(),
+            source: e,
         })
     }
 
@@ -309,7 +309,7 @@ impl Bus {
     pub async fn watch(&self, key_expr: String) -> Result<LiveWatch, NetError> {
         let subscriber =
             self.session.liveliness().declare_subscriber(key_expr.clone()).history(true).await.map_err(|e| {
-                NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), reason: e.to_string() }
+                NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), source: e }
             })?;
         Ok(LiveWatch { key_expr, subscriber })
     }
@@ -331,7 +331,7 @@ impl Pub {
         self.publisher
             .put(protocol::encode(message))
             .await
-            .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
+            .map_err(|e| NetError::Put { key: self.key.clone(), source: e })
     }
 
     /// Sends from synchronous code (a [`Bus::subscribe_with`] handler),
@@ -340,7 +340,7 @@ impl Pub {
         self.publisher
             .put(protocol::encode(message))
             .wait()
-            .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
+            .map_err(|e| NetError::Put { key: self.key.clone(), source: e })
     }
 
     /// Whether any subscriber matches this publisher now (the slow-joiner

@@ -68,6 +68,26 @@ pub const FORMAT_VERSION: u16 = 2;
 pub const HEADER_LEN: usize = 4 + 2 + 8 + 8;
 
 /// Why a checkpoint was refused.
+/// Why a checkpoint's body did not decode: bincode's error, kept as the
+/// source (shared, so that the error can be cloned; equal when it says the
+/// same).
+#[derive(Debug, Clone)]
+pub struct DecodeFailure(pub std::sync::Arc<bincode::error::DecodeError>);
+
+impl PartialEq for DecodeFailure {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.to_string() == other.0.to_string()
+    }
+}
+
+impl std::fmt::Display for DecodeFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for DecodeFailure {}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CheckpointError {
     #[error("checkpoint of {len} bytes is shorter than its {HEADER_LEN} byte header")]
@@ -80,8 +100,8 @@ pub enum CheckpointError {
     Length { declared: u64, actual: u64 },
     #[error("checkpoint body hash {computed:#018x} does not match the stored {stored:#018x} (corrupted)")]
     Checksum { stored: u64, computed: u64 },
-    #[error("checkpoint body does not decode: {0}")]
-    Decode(String),
+    #[error("checkpoint body does not decode")]
+    Decode(#[source] DecodeFailure),
     #[error("checkpoint body has {extra} trailing bytes after the group")]
     TrailingBytes { extra: usize },
     #[error("checkpoint holds an inconsistent state: {0}")]
@@ -142,7 +162,7 @@ impl Group {
             return Err(CheckpointError::Checksum { stored, computed });
         }
         let (group, used): (Group, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| CheckpointError::Decode(e.to_string()))?;
+            .map_err(|e| CheckpointError::Decode(DecodeFailure(std::sync::Arc::new(e))))?;
         if used != body.len() {
             return Err(CheckpointError::TrailingBytes { extra: body.len() - used });
         }
