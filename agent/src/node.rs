@@ -59,9 +59,9 @@ struct AgentView {
 
 /// Why an agent stopped.
 #[derive(Debug, thiserror::Error)]
-pub enum NodeError {
+pub enum AgentProcessError {
     #[error(transparent)]
-    Config(#[from] net::ConfigError),
+    Config(#[from] net::RoleConfigError),
     #[error(transparent)]
     Net(#[from] net::NetError),
     #[error(transparent)]
@@ -87,7 +87,7 @@ impl AgentArgs {
 
 /// Runs an agent (or the coordinator) until the run ends or `shutdown`
 /// resolves (then as if the launcher had said stop).
-pub async fn serve(args: AgentArgs, shutdown: impl Future<Output = ()>) -> Result<Ending, NodeError> {
+pub async fn serve(args: AgentArgs, shutdown: impl Future<Output = ()>) -> Result<Ending, AgentProcessError> {
     let config: net::RoleConfig<AgentView> = net::read_role_config(&args.config)?;
     let (keys, seed, robots, learning) = (config.keys, config.seed, config.robots, config.part.learning);
     // Without a router there is no arena either: give up on both together.
@@ -105,8 +105,8 @@ pub async fn serve(args: AgentArgs, shutdown: impl Future<Output = ()>) -> Resul
                 Some(p) => {
                     let dir = p.parent().expect("a checkpoint path has a directory");
                     std::fs::create_dir_all(dir)
-                        .map_err(|source| NodeError::Checkpoint { path: dir.to_path_buf(), source })?;
-                    read_checkpoint(p).map_err(|source| NodeError::Checkpoint { path: p.clone(), source })?
+                        .map_err(|source| AgentProcessError::Checkpoint { path: dir.to_path_buf(), source })?;
+                    read_checkpoint(p).map_err(|source| AgentProcessError::Checkpoint { path: p.clone(), source })?
                 }
                 None => None,
             };
@@ -158,7 +158,7 @@ async fn serve_agent(
     machine: AgentMachine,
     checkpoint: Option<PathBuf>,
     shutdown: impl Future<Output = ()>,
-) -> Result<Ending, NodeError> {
+) -> Result<Ending, AgentProcessError> {
     let keys = bus.keys().clone();
     let robot = machine.robot();
     let origin = Instant::now();
@@ -212,7 +212,7 @@ async fn serve_coordinator(
     bus: &Bus,
     machine: CoordinatorMachine,
     shutdown: impl Future<Output = ()>,
-) -> Result<Ending, NodeError> {
+) -> Result<Ending, AgentProcessError> {
     let keys = bus.keys().clone();
     let mut events = Events::new();
     let mut subscriptions = Vec::new();
@@ -258,7 +258,7 @@ impl Shell<'_> {
         actions: Vec<Action>,
         subscriptions: &mut Vec<net::CallbackSub>,
         events: &Events,
-    ) -> Result<Option<Ending>, NodeError> {
+    ) -> Result<Option<Ending>, AgentProcessError> {
         for action in actions {
             match action {
                 Action::Send(message) => self.publishers.send_on(&message).send(&message).await?,
@@ -269,7 +269,7 @@ impl Shell<'_> {
                     // Atomically: a kill never leaves a torn file.
                     if let Some(path) = &self.checkpoint {
                         write_atomic(path, &bytes)
-                            .map_err(|source| NodeError::Checkpoint { path: path.clone(), source })?;
+                            .map_err(|source| AgentProcessError::Checkpoint { path: path.clone(), source })?;
                     }
                 }
                 Action::Finished(result) => return Ok(Some(result?)),
@@ -286,7 +286,7 @@ impl Shell<'_> {
         events: &mut Events,
         subscriptions: &mut Vec<net::CallbackSub>,
         shutdown: impl Future<Output = ()>,
-    ) -> Result<Ending, NodeError> {
+    ) -> Result<Ending, AgentProcessError> {
         let keys = self.bus.keys().clone();
         let mut shutdown = std::pin::pin!(shutdown);
         let mut stopping = false;

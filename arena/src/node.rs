@@ -70,9 +70,9 @@ struct LearningView {
 
 /// Why the arena stopped.
 #[derive(Debug, thiserror::Error)]
-pub enum NodeError {
+pub enum ArenaProcessError {
     #[error(transparent)]
-    Config(#[from] net::ConfigError),
+    Config(#[from] net::RoleConfigError),
     #[error(transparent)]
     Net(#[from] net::NetError),
     #[error(transparent)]
@@ -101,7 +101,7 @@ impl ArenaArgs {
 
 /// Runs the arena until the run ends or `shutdown` resolves (then as if
 /// the launcher had said stop). Returns the rounds played.
-pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Result<u64, NodeError> {
+pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Result<u64, ArenaProcessError> {
     let config: net::RoleConfig<ArenaView> = net::read_role_config(&args.config)?;
     let (keys, seed, robots, mut view) = (config.keys, config.seed, config.robots, config.part);
     if let Some(p) = args.pacing {
@@ -143,7 +143,7 @@ struct Publishers {
 }
 
 impl Publishers {
-    async fn declare(bus: &Bus, robots: usize) -> Result<Publishers, NodeError> {
+    async fn declare(bus: &Bus, robots: usize) -> Result<Publishers, ArenaProcessError> {
         let keys = bus.keys();
         let mut readings = Vec::with_capacity(robots);
         for r in 0..robots {
@@ -157,7 +157,7 @@ impl Publishers {
         })
     }
 
-    async fn send(&self, message: &Message) -> Result<(), NodeError> {
+    async fn send(&self, message: &Message) -> Result<(), ArenaProcessError> {
         let publisher = match message {
             Message::Reading(r) => &self.readings[r.robot as usize],
             Message::RoundStart(_) => &self.round_start,
@@ -177,7 +177,7 @@ async fn drive(
     events: &mut Events,
     publishers: &Publishers,
     shutdown: impl Future<Output = ()>,
-) -> Result<u64, NodeError> {
+) -> Result<u64, ArenaProcessError> {
     let origin = Instant::now();
     let now = || origin.elapsed();
     let mut shutdown = std::pin::pin!(shutdown);

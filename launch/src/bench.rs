@@ -32,7 +32,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -45,7 +44,7 @@ use protocol::{KeySpace, Message, RobotId, SensorReading, WheelCommand};
 use serde::Serialize;
 
 use crate::distributed::{self, Timing};
-use crate::run::Progress;
+use crate::run::RunProgress;
 
 /// Command line of `swarm bench`.
 #[derive(clap::Args, Debug, Clone)]
@@ -257,7 +256,7 @@ fn measure(
         let exp = Experiment::preset("table-11.3-ocbad")?;
         overall.set_message("table-11.3-ocbad, in-process");
         let t0 = Instant::now();
-        let mut progress = Progress::new(&exp, false, Arc::new(AtomicBool::new(false)));
+        let mut progress = RunProgress::new(&exp, false);
         multi.add(progress.bar().clone());
         let outcome = engine::run(&exp, &mut progress).context("table-11.3-ocbad in-process failed")?;
         let wall = t0.elapsed().as_secs_f64();
@@ -326,7 +325,7 @@ fn same_history(a: &RunOutcome, b: &RunOutcome) -> bool {
 }
 
 fn in_process_loop(exp: &Experiment, rtt_us: f64) -> anyhow::Result<(LoopFigure, RunOutcome)> {
-    let mut progress = Progress::new(exp, true, Arc::new(AtomicBool::new(false)));
+    let mut progress = RunProgress::new(exp, true);
     let t0 = Instant::now();
     let outcome = engine::run(exp, &mut progress).with_context(|| format!("{} in-process failed", exp.name))?;
     let wall = t0.elapsed().as_secs_f64();
@@ -393,7 +392,7 @@ fn distributed_run(
     let dir = work.join(format!("{}-distributed", exp.name));
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
-    let mut progress = Progress::new(exp, !visible, Arc::new(AtomicBool::new(false)));
+    let mut progress = RunProgress::new(exp, !visible);
     if visible {
         multi.add(progress.bar().clone());
     }

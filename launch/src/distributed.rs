@@ -22,13 +22,14 @@ use protocol::{AgentHistory, KeySpace, Learner, Message, RobotId};
 use serde::Serialize;
 use tokio::time::Instant;
 
-use crate::run::{Progress, RunArgs, finish_run, start_run};
+use crate::run::{RunArgs, RunProgress, finish_run, start_run};
+use launch::shutdown::Shutdown;
 use launch::system::System;
 pub use launch::system::{free_port, peak_rss_kb};
 
 /// Facts of a distributed run beyond its outcome (`summary.json`'s `extra`).
 #[derive(Serialize)]
-pub struct Extra {
+pub struct RunFacts {
     pub endpoint: String,
     /// Peak resident set of every process, kB.
     pub max_rss_kb: BTreeMap<String, u64>,
@@ -63,8 +64,15 @@ impl Timing {
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let (exp, plan, run, mut progress) = start_run(args)?;
-    let (outcome, extra) =
-        run_experiment_with_faults(&exp, run.path(), args.port, &plan, args.lease_ms, &mut progress)?;
+    let (outcome, extra) = run_experiment_with_faults(
+        &exp,
+        run.path(),
+        args.port,
+        &plan,
+        args.lease_ms,
+        &mut progress,
+        &Shutdown::on_ctrl_c(),
+    )?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
 
@@ -77,9 +85,9 @@ pub fn run_experiment(
     exp: &Experiment,
     run_dir: &Path,
     port: Option<u16>,
-    progress: &mut Progress,
-) -> anyhow::Result<(RunOutcome, Extra)> {
-    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), None, progress)
+    progress: &mut RunProgress,
+) -> anyhow::Result<(RunOutcome, RunFacts)> {
+    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), None, progress, &Shutdown::new())
 }
 
 /// [`run_experiment`], carrying out a fault schedule with real SIGKILLs.
@@ -89,10 +97,11 @@ pub fn run_experiment_with_faults(
     port: Option<u16>,
     plan: &FaultPlan,
     lease_ms: Option<u64>,
-    progress: &mut Progress,
-) -> anyhow::Result<(RunOutcome, Extra)> {
+    progress: &mut RunProgress,
+    shutdown: &Shutdown,
+) -> anyhow::Result<(RunOutcome, RunFacts)> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms))
+    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms, shutdown))
 }
 
 /// The history a robot's checkpoint file holds (`None`: no checkpoint).
@@ -190,7 +199,7 @@ impl Launcher<'_> {
 
     /// Carries out the kills due at the swarm's iteration and the restarts
     /// whose delay is over.
-    async fn faults(&mut self, progress: &Progress) -> anyhow::Result<()> {
+    async fn faults(&mut self, progress: &RunProgress) -> anyhow::Result<()> {
         let iteration = swarm_iteration(&self.agent_progress, &self.system);
         loop {
             let system = &self.system;
@@ -275,7 +284,7 @@ impl Launcher<'_> {
     }
 
     /// Shows the swarm's progress as its agents report it.
-    fn show(&self, progress: &mut Progress) {
+    fn show(&self, progress: &mut RunProgress) {
         let iteration = swarm_iteration(&self.agent_progress, &self.system);
         let evaluations: u64 = self.agent_progress.values().map(|p| p.evaluations).sum();
         let best = self
@@ -292,7 +301,7 @@ impl Launcher<'_> {
     /// that did not (it died at the very end) counts with its checkpoint,
     /// like a dead one. Without a coordinator's history there is nothing
     /// to report.
-    async fn histories(&mut self, progress: &Progress) -> anyhow::Result<(Vec<AgentHistory>, Vec<AgentHistory>)> {
+    async fn histories(&mut self, progress: &RunProgress) -> anyhow::Result<(Vec<AgentHistory>, Vec<AgentHistory>)> {
         // Hung agents say nothing more: they go now.
         for r in std::mem::take(&mut self.system.hung) {
             self.system.kill(Target::Robot(r)).await?;
@@ -349,11 +358,12 @@ impl Launcher<'_> {
 async fn drive(
     exp: &Experiment,
     run_dir: &Path,
-    progress: &mut Progress,
+    progress: &mut RunProgress,
     port: Option<u16>,
     plan: &FaultPlan,
     lease_ms: Option<u64>,
-) -> anyhow::Result<(RunOutcome, Extra)> {
+    shutdown: &Shutdown,
+) -> anyhow::Result<(RunOutcome, RunFacts)> {
     let port = match port {
         Some(p) => p,
         None => free_port()?,
@@ -393,7 +403,7 @@ async fn drive(
     let (run_end, run_end_at) = loop {
         launcher.faults(progress).await?;
         launcher.check_health().await?;
-        if progress.stopped() && !stop_sent {
+        if shutdown.requested() && !stop_sent {
             launcher.control.send(&Message::Control(protocol::Control::Stop)).await?;
             stop_sent = true;
         }
@@ -416,7 +426,7 @@ async fn drive(
     bus.close().await;
     let seconds = simulated_seconds(exp, run_end.rounds);
     let outcome = assemble(&histories, &dead, run_end.rounds, seconds, schedule.into_events());
-    if progress.stopped() {
+    if shutdown.requested() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");
     }
     let timed: Vec<f64> = ends.iter().filter_map(|(r, end)| starts.get(r).map(|start| end - start)).collect();
@@ -426,7 +436,7 @@ async fn drive(
         stepping: timed.iter().sum(),
         rounds_timed: timed.len() as u64,
     };
-    let extra = Extra {
+    let extra = RunFacts {
         endpoint: system.endpoint.clone(),
         max_rss_kb: system.memory(),
         exits,

@@ -33,6 +33,7 @@ use crate::experiment::Experiment;
 use crate::faults::{Clock, FaultPlan, FaultSchedule, Target, When};
 pub use crate::outcome::RunOutcome;
 use crate::outcome::{assemble, checkpoint_history, learnt, simulated_seconds};
+use crate::shutdown::Shutdown;
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -120,8 +121,19 @@ pub fn run_with_faults(
     plan: &FaultPlan,
     observer: &mut dyn Observer,
 ) -> Result<RunOutcome, EngineError> {
+    run_until(exp, plan, observer, &Shutdown::new())
+}
+
+/// [`run_with_faults`] that stops at the first round boundary after
+/// `shutdown` is requested (with [`EngineError::Stopped`]).
+pub fn run_until(
+    exp: &Experiment,
+    plan: &FaultPlan,
+    observer: &mut dyn Observer,
+    shutdown: &Shutdown,
+) -> Result<RunOutcome, EngineError> {
     let mut engine = Engine::new(exp, plan)?;
-    engine.run(observer)?;
+    engine.run(observer, shutdown)?;
     engine.outcome()
 }
 
@@ -141,7 +153,7 @@ enum InFlight {
 }
 
 /// A kill due in the round being played, at its halfway step.
-struct Strike {
+struct DueKill {
     round: u64,
     kill: crate::faults::Kill,
 }
@@ -171,7 +183,7 @@ struct Engine<'e> {
     /// The histories the learners handed over at the end.
     histories: BTreeMap<Learner, AgentHistory>,
     schedule: FaultSchedule,
-    strike: Option<Strike>,
+    strike: Option<DueKill>,
     /// Rounds whose time has passed (ended, abandoned, or without an arena).
     played: u64,
     /// Rounds the arena ended.
@@ -180,6 +192,8 @@ struct Engine<'e> {
     ended: Option<Ended>,
     /// The reports of the round in progress, as they were sent.
     reports: Vec<RoundReport>,
+    /// Asked at each round's end.
+    shutdown: Shutdown,
 }
 
 impl<'e> Engine<'e> {
@@ -201,6 +215,7 @@ impl<'e> Engine<'e> {
             limit: round_limit(exp) + 2 * plan.kills.len() as u64,
             ended: None,
             reports: Vec::new(),
+            shutdown: Shutdown::new(),
         };
         if exp.learning.needs_coordinator() {
             let machine = CoordinatorMachine::new(Coordinator::new(exp.seed, &exp.learning)?, exp.robots, options());
@@ -217,7 +232,8 @@ impl<'e> Engine<'e> {
         simulated_seconds(self.exp, self.played)
     }
 
-    fn run(&mut self, observer: &mut dyn Observer) -> Result<(), EngineError> {
+    fn run(&mut self, observer: &mut dyn Observer, shutdown: &Shutdown) -> Result<(), EngineError> {
+        self.shutdown = shutdown.clone();
         // Every process up: the learners subscribe and say they are there,
         // then the arena appears.
         let robots: Vec<RobotId> = self.agents.keys().copied().collect();
@@ -399,7 +415,11 @@ impl<'e> Engine<'e> {
             evaluations: so_far.evaluations,
             simulated_seconds: self.seconds(),
         };
-        if observer.round(&summary) { Ok(()) } else { Err(EngineError::Stopped { round }) }
+        if observer.round(&summary) && !self.shutdown.requested() {
+            Ok(())
+        } else {
+            Err(EngineError::Stopped { round })
+        }
     }
 
     /// The swarm's learning so far, from the live learners' state and the
@@ -447,12 +467,12 @@ impl<'e> Engine<'e> {
             Target::Robot(r) => agents.contains(&r),
             Target::Arena => arena,
         });
-        self.strike = kill.map(|kill| Strike { round, kill });
+        self.strike = kill.map(|kill| DueKill { round, kill });
     }
 
     /// The strike of this round, at step `step`.
     fn strike_now(&mut self, step: u32) -> Result<(), EngineError> {
-        let Some(Strike { round, kill }) = self.strike.take() else {
+        let Some(DueKill { round, kill }) = self.strike.take() else {
             return Ok(());
         };
         let iteration = self.learnt()?.history.len() as u32;

@@ -19,14 +19,14 @@ use serde::{Deserialize, Serialize};
 use crate::engine::{EngineError, Observer, arena_session};
 use crate::experiment::Experiment;
 
-/// The result of evaluating one candidate.
+/// The result of evaluating one candidate a posteriori (not the arena's `GroundTruth`).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
-pub struct GroundTruth {
+pub struct Evaluated {
     pub stats: Stats,
     pub samples: Vec<f64>,
 }
 
-impl GroundTruth {
+impl Evaluated {
     pub fn mean(&self) -> f64 {
         self.stats.mean
     }
@@ -44,7 +44,7 @@ pub fn evaluate(
     evaluations: u32,
     salt: u64,
     observer: &mut dyn Observer,
-) -> Result<GroundTruth, EngineError> {
+) -> Result<Evaluated, EngineError> {
     let seed = derive_seed(exp.seed, Stream::Evaluation, salt, 0);
     let mut arena = arena_session(exp, seed)?;
     let robots: Vec<protocol::RobotId> = (0..exp.robots as protocol::RobotId).collect();
@@ -95,7 +95,7 @@ pub fn evaluate(
         };
         samples.push(value);
     }
-    Ok(GroundTruth { stats: Stats::from_samples(&samples), samples })
+    Ok(Evaluated { stats: Stats::from_samples(&samples), samples })
 }
 
 /// The ground truth of one iteration's believed best.

@@ -10,6 +10,7 @@ pub mod experiment;
 pub mod faults;
 pub mod outcome;
 pub mod rundir;
+pub mod shutdown;
 pub mod simulate;
 pub mod statistics;
 pub mod system;

@@ -6,8 +6,6 @@
 //! the same files (see `launch::rundir`).
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -17,6 +15,7 @@ use launch::evaluate::{self, IterationTruth};
 use launch::experiment::Experiment;
 use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
 use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
+use launch::shutdown::Shutdown;
 use serde::Serialize;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -125,17 +124,16 @@ pub fn out_dir(args: &RunArgs, exp: &Experiment) -> PathBuf {
     })
 }
 
-/// A progress bar over iterations.
-pub struct Progress {
+/// A run's progress bar over iterations, and when each iteration ended.
+pub struct RunProgress {
     bar: ProgressBar,
     pub started: Instant,
     /// Wall-clock seconds at the end of each iteration.
     pub iteration_times: Vec<f64>,
-    stop: Arc<AtomicBool>,
 }
 
-impl Progress {
-    pub fn new(exp: &Experiment, quiet: bool, stop: Arc<AtomicBool>) -> Self {
+impl RunProgress {
+    pub fn new(exp: &Experiment, quiet: bool) -> Self {
         let iterations = exp.learning.optimizer().iterations() as u64;
         let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(iterations) };
         bar.set_style(
@@ -146,7 +144,7 @@ impl Progress {
             .progress_chars("=> "),
         );
         bar.set_prefix(exp.name.clone());
-        Self { bar, started: Instant::now(), iteration_times: Vec::new(), stop }
+        Self { bar, started: Instant::now(), iteration_times: Vec::new() }
     }
 
     /// Shows the state after a round.
@@ -161,10 +159,6 @@ impl Progress {
         self.bar.set_message(format!("| {evaluations} evaluations | {best} | {ratio:.0}x real time"));
     }
 
-    pub fn stopped(&self) -> bool {
-        self.stop.load(Ordering::Relaxed)
-    }
-
     pub fn finish(&self) {
         self.bar.finish_and_clear();
     }
@@ -174,25 +168,12 @@ impl Progress {
     }
 }
 
-impl Observer for Progress {
+impl Observer for RunProgress {
     fn round(&mut self, s: &RoundSummary<'_>) -> bool {
         let best = s.history.last().map(|r| (r.best.stats.mean, r.best.stats.count));
         self.update(s.history.len(), s.evaluations, best, s.simulated_seconds);
-        !self.stopped()
+        true
     }
-}
-
-/// Installs the Ctrl-C handler: the first Ctrl-C asks for a clean stop.
-pub fn stop_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    let _ = ctrlc::set_handler(move || {
-        if f.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        eprintln!("\nstopping cleanly (Ctrl-C again to abort)");
-    });
-    flag
 }
 
 /// What `summary.json` holds.
@@ -273,7 +254,7 @@ pub fn finish_run(
     exp: &Experiment,
     run: &RunDir,
     outcome: &RunOutcome,
-    progress: &Progress,
+    progress: &RunProgress,
     mode: &'static str,
     extra: serde_json::Value,
 ) -> anyhow::Result<()> {
@@ -376,20 +357,21 @@ pub fn finish_run(
 /// What every `swarm run` starts with: the experiment and its fault
 /// schedule (checked before anything is written), the run directory with
 /// the exact experiment in it, and the progress bar.
-pub fn start_run(args: &RunArgs) -> anyhow::Result<(Experiment, FaultPlan, RunDir, Progress)> {
+pub fn start_run(args: &RunArgs) -> anyhow::Result<(Experiment, FaultPlan, RunDir, RunProgress)> {
     let exp = load(args)?;
     let plan = args.fault_plan(&exp)?;
     let dir = out_dir(args, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
-    let progress = Progress::new(&exp, args.quiet, stop_flag());
+    let progress = RunProgress::new(&exp, args.quiet);
     Ok((exp, plan, run, progress))
 }
 
 /// `swarm run --in-process`.
 pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
     let (exp, plan, run, mut progress) = start_run(args)?;
-    let outcome = match engine::run_with_faults(&exp, &plan, &mut progress) {
+    let shutdown = Shutdown::on_ctrl_c();
+    let outcome = match engine::run_until(&exp, &plan, &mut progress, &shutdown) {
         Ok(o) => o,
         Err(engine::EngineError::Stopped { round }) => {
             progress.finish();

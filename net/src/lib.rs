@@ -65,14 +65,16 @@ fn default_seed() -> u64 {
 /// An experiment file a role could not use.
 #[derive(Debug, thiserror::Error)]
 #[error("cannot read experiment file {path}: {reason}")]
-pub struct ConfigError {
+pub struct RoleConfigError {
     pub path: String,
     pub reason: String,
 }
 
 /// Reads the experiment file at `path` for a role whose own part is `T`.
-pub fn read_role_config<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<RoleConfig<T>, ConfigError> {
-    let fail = |reason: String| ConfigError { path: path.display().to_string(), reason };
+pub fn read_role_config<T: serde::de::DeserializeOwned>(
+    path: &std::path::Path,
+) -> Result<RoleConfig<T>, RoleConfigError> {
+    let fail = |reason: String| RoleConfigError { path: path.display().to_string(), reason };
     let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
     let header: Header = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
     let part: T = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
@@ -287,11 +289,7 @@ impl Bus {
                 let _ = tx.send(Event::Live(to_change(&sample)));
             })
             .await
-            .map_err(|e| NetError::Declare {
-                what: "liveliness subscriber",
-                key: key_expr.clone(),
-                source: e,
-            })?;
+            .map_err(|e| NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), source: e })?;
         Ok(LiveCallback { _subscriber: subscriber })
     }
 
@@ -307,10 +305,13 @@ impl Bus {
     /// Watches liveliness tokens matching `key_expr`, including those that
     /// already exist.
     pub async fn watch(&self, key_expr: String) -> Result<LiveWatch, NetError> {
-        let subscriber =
-            self.session.liveliness().declare_subscriber(key_expr.clone()).history(true).await.map_err(|e| {
-                NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), source: e }
-            })?;
+        let subscriber = self
+            .session
+            .liveliness()
+            .declare_subscriber(key_expr.clone())
+            .history(true)
+            .await
+            .map_err(|e| NetError::Declare { what: "liveliness subscriber", key: key_expr.clone(), source: e })?;
         Ok(LiveWatch { key_expr, subscriber })
     }
 
