@@ -1,0 +1,103 @@
+//! What the agents learn and how (the `[learning]` section of an
+//! experiment), and why a session cannot be built or cannot go on.
+
+use fitness::{MetricConfig, MetricError, MetricKind, Scope};
+use protocol::RobotId;
+use serde::{Deserialize, Serialize};
+
+use crate::controllers::{ControllerError, ControllerKind};
+use crate::optim::{Algorithm, CheckpointError, ConfigError, DeliverError, FaultError, OptimizerConfig, TellError};
+
+/// Who the robots of a run are learning for.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Team {
+    /// Every robot evaluates its own candidates (chapters 5-8, 11, 12, and
+    /// the heterogeneous flocking of chapter 9).
+    #[default]
+    Heterogeneous,
+    /// Every robot runs the same candidate in a round and the round's
+    /// fitness scores it (homogeneous flocking, chapter 9): a coordinator
+    /// holds the swarm.
+    Homogeneous,
+}
+
+/// The `[learning]` section of an experiment: what the agents learn and how.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct LearningConfig {
+    /// The controller whose parameters are learnt; its parameter count is the
+    /// dimension D of the search space.
+    pub controller: ControllerKind,
+    /// The performance metric. A local one is computed by each agent from its
+    /// own readings; a global one by the arena from ground truth.
+    pub metric: MetricKind,
+    #[serde(default)]
+    pub metric_config: MetricConfig,
+    #[serde(default)]
+    pub team: Team,
+    /// The optimiser; `pso.dimension` is set from the controller.
+    #[serde(default)]
+    pub optimizer: OptimizerConfig,
+}
+
+/// Why a session cannot be built or cannot go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Metric(#[from] MetricError),
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    #[error("robot {robot} is not one of the {robots} robots of the run")]
+    UnknownRobot { robot: RobotId, robots: usize },
+    #[error(
+        "the global metric '{metric}' scores the whole team, so it needs team = \"homogeneous\" (each robot learning \
+         its own candidate needs a local metric)"
+    )]
+    GlobalMetricNeedsHomogeneousTeam { metric: String },
+    #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
+    HomogeneousOcbaC,
+    #[error("round {round} has no assignment for robot {robot}")]
+    NoAssignment { robot: RobotId, round: u64 },
+    #[error("round {got} started but robot {robot} prepared round {expected:?}")]
+    WrongRound { robot: RobotId, expected: Option<u64>, got: u64 },
+    #[error("round {round} ended without the global fitness its metric needs")]
+    MissingGlobalFitness { round: u64 },
+    #[error(transparent)]
+    Tell(#[from] TellError),
+    #[error(transparent)]
+    Deliver(#[from] DeliverError),
+    #[error("robot {robot}: {source}")]
+    Fault { robot: RobotId, source: FaultError },
+    #[error("robot {robot}'s checkpoint cannot be used: {source}")]
+    Checkpoint { robot: RobotId, source: CheckpointError },
+}
+
+impl LearningConfig {
+    /// The optimiser configuration with the dimension of the controller.
+    pub fn optimizer(&self) -> OptimizerConfig {
+        let mut o = self.optimizer.clone();
+        o.pso.dimension = self.controller.param_count();
+        o
+    }
+
+    /// Whether a coordinator holds the swarm (ocbaC, homogeneous teams).
+    pub fn needs_coordinator(&self) -> bool {
+        self.team == Team::Homogeneous || matches!(self.optimizer.algorithm, Algorithm::OcbaC { .. })
+    }
+
+    /// Checks the combination; errors name what does not fit.
+    pub fn validate(&self) -> Result<(), SessionError> {
+        self.optimizer().validate()?;
+        self.metric_config.validate()?;
+        if self.metric.scope() == Scope::Global && self.team == Team::Heterogeneous {
+            return Err(SessionError::GlobalMetricNeedsHomogeneousTeam { metric: self.metric.name().to_string() });
+        }
+        if self.team == Team::Homogeneous && matches!(self.optimizer.algorithm, Algorithm::OcbaC { .. }) {
+            return Err(SessionError::HomogeneousOcbaC);
+        }
+        Ok(())
+    }
+}
