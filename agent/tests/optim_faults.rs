@@ -332,11 +332,11 @@ fn drive(f: Faults) -> Ended {
                 // the comeback, the nearest survivors on each side.
                 if let Some(step) = g.step(p) {
                     let now = g.neighbours(p).unwrap();
-                    if step.0 >= CLOSE && (!back || step.0 < f.back_at) {
+                    if step.iteration >= CLOSE && (!back || step.iteration < f.back_at) {
                         assert_eq!(now, ring.neighbours_among(p, &survivors), "{f:?}: particle {p} at {step:?}");
                         assert!(!now.is_empty());
                         ring_checks += 1;
-                    } else if step.0 < CLOSE && (!back || step.0 < f.back_at) {
+                    } else if step.iteration < CLOSE && (!back || step.iteration < f.back_at) {
                         let old = ring.neighbours(p);
                         assert!(now.iter().all(|q| old.contains(q)), "{f:?}: particle {p} waits for {now:?}");
                     }

@@ -273,20 +273,20 @@ pub(crate) mod algorithm_by_variant {
 /// nobody on load.
 pub(crate) mod updates_by_value {
     use super::*;
-    use crate::optim::particle::Inbox;
+    use crate::optim::particle::{Inbox, PhaseId};
 
     /// A particle's inbox.
     pub mod inbox {
         use super::*;
 
         pub fn serialize<S: Serializer>(inbox: &Inbox, serializer: S) -> Result<S::Ok, S::Error> {
-            let plain: BTreeMap<&(u32, u32), BTreeMap<&u32, &NeighbourUpdate>> =
+            let plain: BTreeMap<&PhaseId, BTreeMap<&u32, &NeighbourUpdate>> =
                 inbox.iter().map(|(k, by)| (k, by.iter().map(|(from, u)| (from, u.as_ref())).collect())).collect();
             plain.serialize(serializer)
         }
 
         pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Inbox, D::Error> {
-            let plain = BTreeMap::<(u32, u32), BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
+            let plain = BTreeMap::<PhaseId, BTreeMap<u32, NeighbourUpdate>>::deserialize(deserializer)?;
             Ok(plain
                 .into_iter()
                 .map(|(k, by)| (k, by.into_iter().map(|(from, u)| (from, Arc::new(u))).collect()))

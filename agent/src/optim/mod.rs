@@ -67,7 +67,7 @@ pub use checkpoint::CheckpointError;
 pub use config::{Algorithm, AlgorithmKind, ConfigError, OptimizerConfig, PsoConfig};
 pub use executor::{DeliveryOrder, Executor, Outcome, RunError, Stop, shuffled_step};
 pub use group::{DeliverError, FaultError, Group, Outgoing, build_groups};
-pub use particle::Step;
+pub use particle::PhaseId;
 pub use ring::Ring;
 
 /// What the optimisers maximise: one (possibly noisy) evaluation of a

@@ -135,7 +135,7 @@ impl Group {
                 continue;
             }
             let checked: &[u32] = if rejoining { gains } else { &[] };
-            let mut a = p.step().0.max(at);
+            let mut a = p.step().iteration.max(at);
             while a < iterations && p.too_late(&self.settings, a, checked).is_some() {
                 a += 1;
             }
@@ -267,10 +267,10 @@ impl Group {
         if let Some(&particle) = absent.iter().find(|&&p| Self::owner(p, robots) == robot) {
             return Err(FaultError::OwnParticle { particle });
         }
-        if let Some(p) = particles.iter().find(|p| p.done() || p.step().0 > at) {
+        if let Some(p) = particles.iter().find(|p| p.done() || p.step().iteration > at) {
             return Err(FaultError::Backwards {
                 particle: p.index(),
-                iteration: if p.done() { iterations } else { p.step().0 },
+                iteration: if p.done() { iterations } else { p.step().iteration },
                 at,
             });
         }

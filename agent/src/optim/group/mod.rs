@@ -19,7 +19,7 @@ use super::central::Central;
 use super::config::{Algorithm, ConfigError, OptimizerConfig};
 use super::particle::{Frozen, Particle, Settings};
 use super::ring::Ring;
-use super::{Belief, IterationRecord, Request, Step, TellError, merge_records};
+use super::{Belief, IterationRecord, PhaseId, Request, TellError, merge_records};
 pub use changes::FaultError;
 
 /// An update to send, with the particles it is for: the sender's ring
@@ -417,7 +417,7 @@ impl Group {
 
     /// The step (iteration, phase) particle `particle` of this group is in;
     /// `None` once it is done, or if it is not here.
-    pub fn step(&self, particle: u32) -> Option<Step> {
+    pub fn step(&self, particle: u32) -> Option<PhaseId> {
         self.particle(particle).filter(|p| !p.done()).map(Particle::step)
     }
 

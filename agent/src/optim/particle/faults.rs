@@ -6,7 +6,7 @@
 use protocol::{CandidateId, Stats};
 
 use super::links::{Frozen, Link};
-use super::{Particle, Settings, Step};
+use super::{Particle, PhaseId, Settings};
 use crate::optim::{Belief, IterationRecord};
 
 impl Particle {
@@ -17,7 +17,7 @@ impl Particle {
         if self.done() {
             return settings.iterations;
         }
-        let lost = self.links.values().filter_map(|l| l.until).map(|(t, phase)| t + u32::from(phase > 0));
+        let lost = self.links.values().filter_map(|l| l.until).map(|u| u.iteration + u32::from(u.phase > 0));
         lost.fold(self.iteration + 1, u32::max)
     }
 
@@ -37,7 +37,11 @@ impl Particle {
         if self.iteration >= at {
             return Some(self.iteration);
         }
-        rejoining.iter().filter_map(|n| self.links.get(n)?.until).any(|u| u > (at, 0)).then_some(self.iteration)
+        rejoining
+            .iter()
+            .filter_map(|n| self.links.get(n)?.until)
+            .any(|u| u > PhaseId::new(at, 0))
+            .then_some(self.iteration)
     }
 
     /// Applies a ring change (checked with [`too_late`](Self::too_late)):
@@ -67,7 +71,7 @@ impl Particle {
             }
         }
         self.inbox.retain(|_, by_sender| !by_sender.is_empty());
-        let cut = (at, 0);
+        let cut = PhaseId::new(at, 0);
         if at < settings.iterations {
             for n in drops {
                 if let Some(link) = self.links.get_mut(n) {
@@ -95,7 +99,7 @@ impl Particle {
 
     /// The first step from now at which lost neighbour `l` counts but its
     /// update is not held: where its link ends.
-    fn lost_until(&self, settings: &Settings, l: u32) -> Step {
+    fn lost_until(&self, settings: &Settings, l: u32) -> PhaseId {
         let link = &self.links[&l];
         let mut k = self.step();
         loop {
@@ -155,7 +159,7 @@ impl Particle {
         }
         self.skipped += at - self.iteration;
         self.iteration = at;
-        self.links = neighbours.iter().map(|&n| (n, Link::starting((at, 0)))).collect();
+        self.links = neighbours.iter().map(|&n| (n, Link::starting(PhaseId::new(at, 0)))).collect();
         self.inbox.clear();
         self.sent.clear();
         self.begin_iteration(settings);

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use protocol::{CandidateId, NeighbourUpdate};
 use serde::{Deserialize, Serialize};
 
-use super::Step;
+use super::PhaseId;
 use crate::optim::candidate::Candidate;
 use crate::optim::checkpoint;
 use crate::optim::{IterationRecord, better};
@@ -22,9 +22,9 @@ pub(crate) struct Link {
     /// Membership changes, by strictly ascending step: from the step on, the
     /// neighbour counts iff the flag says so. A later change overrides an
     /// earlier one from its step on (see [`Link::set_from`]).
-    pub(super) edges: Vec<(Step, bool)>,
+    pub(super) edges: Vec<(PhaseId, bool)>,
     /// A lost neighbour: the first step at which it no longer counts.
-    pub(super) until: Option<Step>,
+    pub(super) until: Option<PhaseId>,
     /// The last update of this neighbour the particle used: what becomes
     /// its legacy if it is lost.
     #[serde(with = "checkpoint::updates_by_value::option")]
@@ -38,21 +38,21 @@ impl Link {
     }
 
     /// A link that counts from `at` on.
-    pub(super) fn starting(at: Step) -> Self {
+    pub(super) fn starting(at: PhaseId) -> Self {
         Self { initially: false, edges: vec![(at, true)], until: None, last: None }
     }
 
-    fn member(&self, k: Step) -> bool {
+    fn member(&self, k: PhaseId) -> bool {
         self.edges.iter().rev().find(|(s, _)| *s <= k).map_or(self.initially, |e| e.1)
     }
 
     /// Whether the neighbour counts at step `k`.
-    pub fn counts(&self, k: Step) -> bool {
+    pub fn counts(&self, k: PhaseId) -> bool {
         self.until.is_none_or(|u| k < u) && self.member(k)
     }
 
     /// The first step from `from` on at which the neighbour counts.
-    pub(super) fn next_counting(&self, from: Step) -> Option<Step> {
+    pub(super) fn next_counting(&self, from: PhaseId) -> Option<PhaseId> {
         if self.counts(from) {
             return Some(from);
         }
@@ -61,19 +61,19 @@ impl Link {
 
     /// Whether a counting stretch begins at step `k` (a new or returning
     /// neighbour's first step).
-    pub(super) fn starts_at(&self, k: Step) -> bool {
+    pub(super) fn starts_at(&self, k: PhaseId) -> bool {
         self.edges.iter().any(|&(s, c)| s == k && c)
     }
 
     /// From `at` on the neighbour counts iff `counts` (whatever earlier
     /// changes said about those steps).
-    pub(super) fn set_from(&mut self, at: Step, counts: bool) {
+    pub(super) fn set_from(&mut self, at: PhaseId, counts: bool) {
         self.edges.retain(|(s, _)| *s < at);
         self.edges.push((at, counts));
     }
 
     /// Forgets the changes of steps before `now`.
-    pub(super) fn compact(&mut self, now: Step) {
+    pub(super) fn compact(&mut self, now: PhaseId) {
         self.initially = self.member(now);
         self.edges.retain(|(s, _)| *s > now);
     }

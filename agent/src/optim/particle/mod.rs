@@ -2,7 +2,7 @@
 //! an ask/tell state machine that only talks to its ring neighbours.
 //!
 //! An iteration is a sequence of phases; a (iteration, phase) pair is a
-//! [`Step`]. In each phase the particle asks for some evaluations; when all
+//! [`PhaseId`]. In each phase the particle asks for some evaluations; when all
 //! are answered it folds them into its statistics (in request order), sends
 //! one [`NeighbourUpdate`] for the step and waits until it holds the update
 //! of the same step from every neighbour that counts at that step. It then
@@ -43,7 +43,7 @@
 //!   the change is needed by the other afterwards.
 //!
 //! # Modules
-//! `settings` (what every machine of a run shares, [`Step`]), `links`
+//! `settings` (what every machine of a run shares, [`PhaseId`]), `links`
 //! ([`Link`], [`Frozen`], [`shared_best`]), `phases` (the phases of an
 //! iteration, by algorithm), `faults` (the particle's side of the ring
 //! changes), `restore` (the checks of a restored state).
@@ -66,13 +66,13 @@ use super::pso::Motion;
 use super::{Belief, EvalKey, IterationRecord, Request, TellError};
 pub(crate) use links::Frozen;
 use links::{Link, shared_best};
+pub use settings::PhaseId;
 pub(crate) use settings::Settings;
-pub use settings::Step;
 
 /// Updates held until their step comes, by sender. The `Arc`s share one
 /// delivered update between the particles of a group; a checkpoint stores
 /// them by value (see [`checkpoint::updates_by_value`]).
-pub(crate) type Inbox = BTreeMap<Step, BTreeMap<u32, Arc<NeighbourUpdate>>>;
+pub(crate) type Inbox = BTreeMap<PhaseId, BTreeMap<u32, Arc<NeighbourUpdate>>>;
 
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 enum Stage {
@@ -180,8 +180,8 @@ impl Particle {
     }
 
     /// The step the particle is in.
-    pub fn step(&self) -> Step {
-        (self.iteration, self.phase)
+    pub fn step(&self) -> PhaseId {
+        PhaseId::new(self.iteration, self.phase)
     }
 
     /// The neighbours whose updates it waits for in its current step.
@@ -271,7 +271,7 @@ impl Particle {
     /// change (it cannot go further without this particle's), so the inbox
     /// stays bounded.
     pub fn receive(&mut self, update: &Arc<NeighbourUpdate>) -> bool {
-        let k = (update.iteration, update.phase);
+        let k = PhaseId::new(update.iteration, update.phase);
         let now = self.step();
         if self.stage == Stage::Done || k < now {
             return false;
@@ -284,7 +284,9 @@ impl Particle {
         // be far ahead while its old self still counts here), which it
         // cannot pass alone.
         if !link.counts(k)
-            || (k.0 > self.iteration.saturating_add(1) && link.next_counting(now) != Some(k) && !link.starts_at(k))
+            || (k.iteration > self.iteration.saturating_add(1)
+                && link.next_counting(now) != Some(k)
+                && !link.starts_at(k))
         {
             return false;
         }

@@ -4,7 +4,7 @@
 use protocol::{CandidateId, Validate};
 
 use super::links::Frozen;
-use super::{Particle, Settings, Stage};
+use super::{Particle, PhaseId, Settings, Stage};
 use crate::optim::checkpoint::{self, Inconsistent};
 use crate::optim::config::Algorithm;
 
@@ -23,8 +23,8 @@ impl Particle {
                 n < population
                     && n != who
                     && l.edges.windows(2).all(|w| w[0].0 < w[1].0)
-                    && l.edges.iter().all(|e| e.0 <= end && e.0.1 < settings.phases())
-                    && l.until.is_none_or(|u| u <= end && u.1 < settings.phases())
+                    && l.edges.iter().all(|e| e.0 <= end && e.0.phase < settings.phases())
+                    && l.until.is_none_or(|u| u <= end && u.phase < settings.phases())
                     && l.last.as_ref().is_none_or(|u| {
                         u.from == n && u.validate().is_ok() && u.entries.iter().all(|e| e.params.len() == dimension)
                     }),
@@ -101,16 +101,17 @@ impl Particle {
                 checkpoint::ensure(
                     k >= now
                         && u.from == from
-                        && (u.iteration, u.phase) == k
+                        && PhaseId::new(u.iteration, u.phase) == k
                         && link.is_some_and(|l| {
-                            l.counts(k) && (k.0 <= self.iteration.saturating_add(1) || l.next_counting(now) == Some(k))
+                            l.counts(k)
+                                && (k.iteration <= self.iteration.saturating_add(1) || l.next_counting(now) == Some(k))
                         })
                         && u.validate().is_ok()
                         && u.entries.iter().all(|e| e.params.len() == dimension),
                     || {
                         format!(
                             "particle {who} at {}/{} holds a bad update from {from} for {}/{}",
-                            self.iteration, self.phase, k.0, k.1
+                            self.iteration, self.phase, k.iteration, k.phase
                         )
                     },
                 )?;

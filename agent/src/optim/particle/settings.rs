@@ -1,14 +1,27 @@
-//! The settings every machine of a run shares, and the steps a particle
-//! goes through.
+//! The settings every machine of a run shares, and the points of its
+//! iterations and phases a particle goes through ([`PhaseId`]).
 
 use serde::{Deserialize, Serialize};
 
 use crate::optim::checkpoint;
 use crate::optim::config::{Algorithm, OptimizerConfig, PsoConfig};
 
-/// A point in a particle's sequence of phases: (iteration, phase). Steps
-/// compare in the order a particle goes through them.
-pub type Step = (u32, u32);
+/// A point in a particle's sequence of phases: an optimiser iteration and
+/// the allocation phase within it (0 for algorithms without phases; ocbaD's
+/// n_0 phase and its Delta phases otherwise). Not a control step of the
+/// arena. Points compare in the order a particle goes through them
+/// (iteration first), and encode as the two numbers in that order.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct PhaseId {
+    pub iteration: u32,
+    pub phase: u32,
+}
+
+impl PhaseId {
+    pub const fn new(iteration: u32, phase: u32) -> Self {
+        Self { iteration, phase }
+    }
+}
 
 /// What every machine of a run shares. The
 /// [`Group`](crate::optim::Group) owns the one copy and lends it to its
@@ -42,13 +55,17 @@ impl Settings {
         }
     }
 
-    /// The step after `step`.
-    pub fn next(&self, (iteration, phase): Step) -> Step {
-        if phase + 1 < self.phases() { (iteration, phase + 1) } else { (iteration.saturating_add(1), 0) }
+    /// The point after `at`.
+    pub fn next(&self, at: PhaseId) -> PhaseId {
+        if at.phase + 1 < self.phases() {
+            PhaseId::new(at.iteration, at.phase + 1)
+        } else {
+            PhaseId::new(at.iteration.saturating_add(1), 0)
+        }
     }
 
-    /// The first step after the run.
-    pub fn end(&self) -> Step {
-        (self.iterations, 0)
+    /// The first point after the run.
+    pub fn end(&self) -> PhaseId {
+        PhaseId::new(self.iterations, 0)
     }
 }
