@@ -293,18 +293,28 @@ impl ArenaMachine {
             Input::Message(Message::Assignment(a)) => {
                 self.assignment_done.insert(a.round, a.done);
             }
-            Input::Message(Message::Command(c)) => {
-                if matches!(self.phase, Phase::Stepping { .. })
-                    && c.round == self.round
-                    && c.step == self.session.step()
-                    && self.unawait(c.robot)
-                {
-                    self.commands.push(c);
-                }
-            }
+            Input::Message(Message::Command(c)) => return self.command(now, c, watch),
             Input::Message(_) => {}
         }
         self.advance(now, watch);
+    }
+
+    /// The step path: a robot's command (what [`handle`](Self::handle)
+    /// does with one, for a driver that holds commands apart from the other
+    /// messages); `watch` sees the step it completes. A command of another
+    /// round or step, of a robot not in the round, or a second one, is
+    /// ignored.
+    pub fn command(&mut self, now: Duration, c: WheelCommand, watch: &mut dyn StepWatch) {
+        if matches!(self.phase, Phase::Stepping { .. })
+            && c.round == self.round
+            && c.step == self.session.step()
+            && self.unawait(c.robot)
+        {
+            self.commands.push(c);
+            if self.waiting_for == 0 {
+                self.advance(now, watch);
+            }
+        }
     }
 
     /// The deadline passed (calling it early does no harm).

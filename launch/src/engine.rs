@@ -150,6 +150,9 @@ enum InFlight {
     Message(Message),
     /// The arena's readings of its current step (`ArenaMachine::readings`).
     Readings,
+    /// A command, kept apart from the (much larger) other messages: the
+    /// step path moves it without copying a whole `Message`.
+    Command(WheelCommand),
 }
 
 /// A kill due in the round being played, at its halfway step.
@@ -254,6 +257,7 @@ impl<'e> Engine<'e> {
                 match in_flight {
                     InFlight::Message(message) => self.route(message, observer)?,
                     InFlight::Readings => self.readings()?,
+                    InFlight::Command(command) => self.command(command, observer)?,
                 }
             }
             if self.arena.as_ref().is_some_and(ArenaMachine::is_over) {
@@ -329,13 +333,27 @@ impl<'e> Engine<'e> {
         for reading in arena.readings() {
             if let Some(agent) = self.agents.get_mut(&reading.robot) {
                 if let Some(command) = agent.answer_reading(now, reading) {
-                    self.queue.push_back(InFlight::Message(Message::Command(command)));
+                    self.queue.push_back(InFlight::Command(command));
                 }
                 // (A reading only ever yields its command.)
                 debug_assert!(agent.poll().is_none());
             }
         }
         Ok(())
+    }
+
+    /// Delivers a command to the arena.
+    fn command(&mut self, command: WheelCommand, observer: &mut dyn Observer) -> Result<(), EngineError> {
+        let now = self.now;
+        let Some(a) = self.arena.as_mut() else {
+            return Ok(()); // it died with the arena
+        };
+        if observer.wants_steps() {
+            a.command(now, command, &mut Steps(observer));
+        } else {
+            a.command(now, command, &mut NoWatch);
+        }
+        self.collect_arena()
     }
 
     /// Delivers one message to the machines subscribed to its key.
