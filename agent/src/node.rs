@@ -72,7 +72,11 @@ pub enum AgentProcessError {
     Run(#[from] AgentFailure),
 }
 
-/// How long a learner lets its last messages leave before the session closes.
+/// What the driver waits for when its machine waits for nothing (it never
+/// does while the run goes on: only before its start and after its end).
+const NO_DEADLINE: Duration = Duration::from_secs(3600);
+
+/// How long the process lets its last messages leave before the session closes.
 const LINGER: Duration = Duration::from_millis(50);
 
 impl AgentArgs {
@@ -297,7 +301,7 @@ impl Shell<'_> {
             let now = self.origin.elapsed();
             let deadline = machine.lock().expect("machine lock").deadline();
             // Far enough to mean "no deadline", near enough to add to an Instant.
-            let deadline = self.origin + deadline.unwrap_or(now + Duration::from_secs(3600));
+            let deadline = self.origin + deadline.unwrap_or(now + NO_DEADLINE);
             let input = tokio::select! {
                 event = events.next_before(deadline) => event.map(|e| to_input(&keys, e)),
                 () = &mut shutdown, if !stopping => {

@@ -83,7 +83,11 @@ pub enum ArenaProcessError {
     Run(#[from] ArenaFailure),
 }
 
-/// How long the arena lets its last messages leave before the session closes.
+/// What the driver waits for when its machine waits for nothing (it never
+/// does while the run goes on: only before its start and after its end).
+const NO_DEADLINE: Duration = Duration::from_secs(3600);
+
+/// How long the process lets its last messages leave before the session closes.
 const LINGER: Duration = Duration::from_millis(100);
 
 impl ArenaArgs {
@@ -199,7 +203,7 @@ async fn drive(
             }
         }
         // Far enough to mean "no deadline", near enough to add to an Instant.
-        let deadline = machine.deadline().map_or(origin + now() + Duration::from_secs(3600), |d| origin + d);
+        let deadline = machine.deadline().map_or(origin + now() + NO_DEADLINE, |d| origin + d);
         let event = tokio::select! {
             event = events.next_before(deadline) => event,
             () = &mut shutdown, if !stopping => {

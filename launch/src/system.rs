@@ -16,6 +16,15 @@ use tokio::time::Instant;
 use crate::experiment::Experiment;
 use crate::faults::Target;
 
+/// How long a router of its own gets to listen.
+const ROUTER_LISTENS: Duration = Duration::from_secs(20);
+/// How long one attempt to connect to a listening port may take.
+const CONNECT_PROBE: Duration = Duration::from_millis(50);
+/// The pause between two such attempts.
+const PROBE_PAUSE: Duration = Duration::from_millis(5);
+/// How long a killed process gets to be reaped.
+const REAP: Duration = Duration::from_secs(5);
+
 /// A process the launcher started.
 pub struct Spawned {
     pub name: String,
@@ -194,12 +203,15 @@ impl System {
         if own_router {
             // The arena connects as a client: the router must be up first.
             let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
-            let deadline = std::time::Instant::now() + Duration::from_secs(20);
-            while std::net::TcpStream::connect_timeout(&address, Duration::from_millis(50)).is_err() {
+            let deadline = std::time::Instant::now() + ROUTER_LISTENS;
+            while std::net::TcpStream::connect_timeout(&address, CONNECT_PROBE).is_err() {
                 if std::time::Instant::now() >= deadline {
-                    bail!("the router did not listen on {address} within 20 s; see {}", system.logs.display());
+                    bail!(
+                        "the router did not listen on {address} within {ROUTER_LISTENS:?}; see {}",
+                        system.logs.display()
+                    );
                 }
-                std::thread::sleep(Duration::from_millis(5));
+                std::thread::sleep(PROBE_PAUSE);
             }
         }
         system.start_arena_process()?;
@@ -246,7 +258,7 @@ impl System {
         };
         p.max_rss_kb = p.max_rss_kb.max(peak_rss_kb(p.pid));
         p.child.start_kill().with_context(|| format!("cannot kill {}", p.name))?;
-        let _ = tokio::time::timeout(Duration::from_secs(5), p.child.wait()).await;
+        let _ = tokio::time::timeout(REAP, p.child.wait()).await;
         self.killed.push(p);
         Ok(())
     }
@@ -273,7 +285,7 @@ impl System {
         let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
         let deadline = Instant::now() + timeout;
         loop {
-            if std::net::TcpStream::connect_timeout(&address, Duration::from_millis(50)).is_ok() {
+            if std::net::TcpStream::connect_timeout(&address, CONNECT_PROBE).is_ok() {
                 return Ok(());
             }
             if let Some(failure) = self.failed() {
@@ -285,7 +297,7 @@ impl System {
                     self.logs.display()
                 );
             }
-            tokio::time::sleep(Duration::from_millis(5)).await;
+            tokio::time::sleep(PROBE_PAUSE).await;
         }
     }
 
