@@ -639,34 +639,43 @@ impl<'e> Engine<'e> {
     }
 
     fn collect_agent(&mut self, robot: RobotId) -> Result<(), EngineError> {
-        let Some(a) = self.agents.get_mut(&robot) else {
-            return Ok(());
-        };
-        while let Some(action) = a.poll() {
-            match action {
-                learner::Action::Send(m) => self.queue.push_back(InFlight::Message(m)),
-                learner::Action::Listen(n) => {
-                    self.listening.entry(robot).or_default().insert(n);
-                }
-                learner::Action::Checkpoint(bytes) => {
-                    self.checkpoints.insert(robot, bytes);
-                }
-                learner::Action::Finished(Ok(_)) => {}
-                learner::Action::Finished(Err(source)) => return Err(EngineError::AgentFailed { robot, source }),
-            }
-        }
-        Ok(())
+        self.collect_learner(Learner::Robot(robot))
     }
 
     fn collect_coordinator(&mut self) -> Result<(), EngineError> {
-        let Some(c) = self.coordinator.as_mut() else {
-            return Ok(());
+        self.collect_learner(Learner::Coordinator)
+    }
+
+    /// Carries out a learner's actions: its messages go in flight, its
+    /// subscriptions and checkpoints are kept.
+    fn collect_learner(&mut self, who: Learner) -> Result<(), EngineError> {
+        let machine: &mut dyn learner::Learner = match who {
+            Learner::Robot(r) => match self.agents.get_mut(&r) {
+                Some(a) => a,
+                None => return Ok(()),
+            },
+            Learner::Coordinator => match self.coordinator.as_mut() {
+                Some(c) => c,
+                None => return Ok(()),
+            },
         };
-        while let Some(action) = c.poll() {
-            match action {
-                learner::Action::Send(m) => self.queue.push_back(InFlight::Message(m)),
-                learner::Action::Finished(Err(e)) => return Err(EngineError::CoordinatorFailed(e)),
-                learner::Action::Listen(_) | learner::Action::Checkpoint(_) | learner::Action::Finished(Ok(_)) => {}
+        while let Some(action) = machine.poll() {
+            match (action, who) {
+                (learner::Action::Send(m), _) => self.queue.push_back(InFlight::Message(m)),
+                (learner::Action::Listen(n), Learner::Robot(r)) => {
+                    self.listening.entry(r).or_default().insert(n);
+                }
+                (learner::Action::Checkpoint(bytes), Learner::Robot(r)) => {
+                    self.checkpoints.insert(r, bytes);
+                }
+                (learner::Action::Listen(_) | learner::Action::Checkpoint(_), Learner::Coordinator) => {}
+                (learner::Action::Finished(Ok(_)), _) => {}
+                (learner::Action::Finished(Err(source)), Learner::Robot(robot)) => {
+                    return Err(EngineError::AgentFailed { robot, source });
+                }
+                (learner::Action::Finished(Err(e)), Learner::Coordinator) => {
+                    return Err(EngineError::CoordinatorFailed(e));
+                }
             }
         }
         Ok(())
