@@ -23,17 +23,23 @@ use std::time::Duration;
 
 use agent::machine::{self as learner, AgentFailure, AgentMachine, AgentOptions, CoordinatorMachine};
 use agent::session::{AgentSession, Coordinator, SessionError};
-use arena::machine::{self as am, ArenaFailure, ArenaMachine, ArenaOptions, NoWatch, StepWatch};
+use arena::ArenaError;
+use arena::machine::{self as am, ArenaFailure, ArenaMachine, ArenaOptions, NoWatch};
 use arena::session::ArenaSession;
-use arena::{ArenaError, GroundTruth};
 use fitness::Scope;
-use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, SensorReading, WheelCommand};
+use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, WheelCommand};
 
 use crate::experiment::Experiment;
-use crate::faults::{Clock, FaultPlan, FaultSchedule, Target, When};
+
+mod faults;
+mod observe;
+
+use crate::faults::{Clock, FaultPlan, FaultSchedule};
 pub use crate::outcome::RunOutcome;
 use crate::outcome::{assemble, checkpoint_history, learnt, simulated_seconds};
 use crate::shutdown::Shutdown;
+use observe::Steps;
+pub use observe::{Observer, Quiet, RoundSummary};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -56,48 +62,6 @@ pub enum EngineError {
     Stalled { round: u64 },
     #[error("the run was stopped at round {round}")]
     Stopped { round: u64 },
-}
-
-/// What happened in one round, for observers (progress bars, trajectories).
-pub struct RoundSummary<'a> {
-    pub round: u64,
-    pub end: &'a RoundEnd,
-    pub reports: &'a [RoundReport],
-    /// The swarm's history so far.
-    pub history: &'a [agent::optim::IterationRecord],
-    /// Evaluations run for the optimiser so far.
-    pub evaluations: u64,
-    /// Simulated seconds so far.
-    pub simulated_seconds: f64,
-}
-
-/// Receives what the engine does, for progress, logs and trajectories.
-pub trait Observer {
-    /// Whether [`step`](Self::step) wants to be called (it costs a little on
-    /// the hot path).
-    fn wants_steps(&self) -> bool {
-        false
-    }
-    /// At every control step, before it is applied: the arena's ground truth
-    /// (for trajectories; the agents never see it), the readings the robots
-    /// were given and the commands they answered.
-    fn step(&mut self, _truth: &GroundTruth, _readings: &[SensorReading], _commands: &[WheelCommand]) {}
-    /// After every round. Return `false` to stop the run.
-    fn round(&mut self, _summary: &RoundSummary<'_>) -> bool {
-        true
-    }
-}
-
-/// An observer that does nothing.
-pub struct Quiet;
-impl Observer for Quiet {}
-
-/// The arena's view of an observer that watches steps.
-struct Steps<'a>(&'a mut dyn Observer);
-impl StepWatch for Steps<'_> {
-    fn step(&mut self, truth: &GroundTruth, readings: &[SensorReading], commands: &[WheelCommand]) {
-        self.0.step(truth, readings, commands);
-    }
 }
 
 /// Builds the arena's side of a run.
@@ -471,88 +435,6 @@ impl<'e> Engine<'e> {
         let rounds = self.arena.as_ref().map_or(self.rounds, |a| a.round().max(self.rounds));
         let seconds = self.seconds();
         Ok(assemble(&histories, &dead, rounds, seconds, self.schedule.into_events()))
-    }
-
-    /// Decides whether a kill strikes in round `round`.
-    fn plan_strike(&mut self, round: u64) {
-        if !self.schedule.kills_pending() {
-            return;
-        }
-        let iteration = self.learnt().map_or(0, |l| l.history.len() as u32);
-        let agents: BTreeSet<RobotId> = self.agents.keys().copied().collect();
-        let arena = self.arena.is_some();
-        let kill = self.schedule.next_kill(iteration, |t| match t {
-            Target::Robot(r) => agents.contains(&r),
-            Target::Arena => arena,
-        });
-        self.strike = kill.map(|kill| DueKill { round, kill });
-    }
-
-    /// The strike of this round, at step `step`.
-    fn strike_now(&mut self, step: u32) -> Result<(), EngineError> {
-        let Some(DueKill { round, kill }) = self.strike.take() else {
-            return Ok(());
-        };
-        let iteration = self.learnt()?.history.len() as u32;
-        let seconds = self.seconds() + step as f64 * self.exp.arena.step_seconds;
-        self.schedule.struck(&kill, When { seconds, iteration, round, unix_ms: 0 });
-        match kill.target {
-            Target::Robot(r) => {
-                // Gone with what it had not checkpointed.
-                self.agents.remove(&r);
-                self.listening.remove(&r);
-                self.deliver_arena(am::Input::AgentGone(r), &mut Quiet)?;
-                self.deliver_learners(learner::Input::RobotGone(r))?;
-            }
-            Target::Arena => {
-                // Its messages in flight die with it; nothing of the round counts.
-                self.arena = None;
-                self.queue.retain(|m| !matches!(m, InFlight::Readings));
-                self.played += 1;
-                self.deliver_learners(learner::Input::ArenaGone)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Starts what is due to restart at this round boundary.
-    fn restarts(&mut self) -> Result<(), EngineError> {
-        for target in self.schedule.due_restarts(self.seconds()) {
-            let iteration = self.learnt()?.history.len() as u32;
-            let when = When { seconds: self.seconds(), iteration, round: self.rounds, unix_ms: 0 };
-            match target {
-                Target::Arena => {
-                    self.start_arena()?;
-                    self.schedule.restarted(target, None, when);
-                }
-                Target::Robot(r) => {
-                    let (session, held) = match self.checkpoints.get(&r) {
-                        Some(bytes) => {
-                            let s = AgentSession::resume(r, self.exp.robots, self.exp.seed, &self.exp.learning, bytes)?;
-                            let held = s.history().len() as u32;
-                            (s, Some(held))
-                        }
-                        None => (AgentSession::new(r, self.exp.robots, self.exp.seed, &self.exp.learning)?, None),
-                    };
-                    let mut machine = AgentMachine::new(session, options());
-                    machine.start(self.now);
-                    self.agents.insert(r, machine);
-                    self.collect_agent(r)?;
-                    // It sees who is there; everybody sees it.
-                    let others: Vec<RobotId> = self.agents.keys().copied().filter(|&o| o != r).collect();
-                    for o in others {
-                        self.deliver_agent(r, learner::Input::RobotUp(o))?;
-                    }
-                    if self.arena.is_some() {
-                        self.deliver_agent(r, learner::Input::ArenaUp)?;
-                    }
-                    self.deliver_learners(learner::Input::RobotUp(r))?;
-                    self.deliver_arena(am::Input::AgentUp(r), &mut Quiet)?;
-                    self.schedule.restarted(target, held, when);
-                }
-            }
-        }
-        Ok(())
     }
 
     /// A new arena, knowing nothing but who is there.
