@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use arena::{CylinderGroup, Environment, MotorConfig, World, WorldConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
-use protocol::SensorReading;
+use protocol::{SensorReading, WheelSpeeds};
 
 /// 4 or 16 robots with 15 cylinders in 2 x 2 m (section 11.3's densest
 /// arena); 64 robots with 60 cylinders in 4 x 4 m (the same obstacle
@@ -35,10 +35,10 @@ fn flock(robots: usize) -> (String, World) {
 }
 
 /// A quick obstacle avoider, so that robots keep moving and meet things.
-fn avoid(r: &SensorReading) -> (f64, f64) {
+fn avoid(r: &SensorReading) -> WheelSpeeds {
     let left = r.ir[1] + r.ir[2] + r.ir[3];
     let right = r.ir[4] + r.ir[5] + r.ir[6];
-    (1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right)
+    WheelSpeeds::new(1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right)
 }
 
 /// Runs `iters` iterations of `timed` in rounds of 1000 steps, timing only
@@ -48,9 +48,9 @@ fn rounds(
     world: &mut World,
     round: &mut u64,
     iters: u64,
-    commands: &mut Vec<(f64, f64)>,
-    mut untimed: impl FnMut(&mut World, &mut Vec<(f64, f64)>),
-    mut timed: impl FnMut(&mut World, &mut Vec<(f64, f64)>),
+    commands: &mut Vec<WheelSpeeds>,
+    mut untimed: impl FnMut(&mut World, &mut Vec<WheelSpeeds>),
+    mut timed: impl FnMut(&mut World, &mut Vec<WheelSpeeds>),
 ) -> Duration {
     let mut total = Duration::ZERO;
     let mut done = 0;
@@ -72,7 +72,7 @@ fn rounds(
 /// `iters` control steps of `world` under the avoider (sensing and deciding
 /// untimed), in rounds of 1000 from `round` on.
 fn avoider_steps(world: &mut World, round: &mut u64, iters: u64) -> Duration {
-    let mut commands = vec![(1.0, 1.0); world.robot_count()];
+    let mut commands = vec![WheelSpeeds::new(1.0, 1.0); world.robot_count()];
     rounds(
         world,
         round,
@@ -114,7 +114,7 @@ fn motor_models(c: &mut Criterion) {
             group.bench_function(format!("{name}, {model}, avoider"), |b| {
                 b.iter_custom(|iters| avoider_steps(&mut world, &mut round, iters))
             });
-            let mut constant = vec![(1.0, 0.9); robots];
+            let mut constant = vec![WheelSpeeds::new(1.0, 0.9); robots];
             group.bench_function(format!("{name}, {model}, constant"), |b| {
                 b.iter_custom(|iters| {
                     rounds(&mut world, &mut round, iters, &mut constant, |_, _| {}, |w, c| w.step(black_box(c)))
@@ -131,7 +131,7 @@ fn sensor_sweep(c: &mut Criterion) {
     for (name, mut world) in scenes {
         let robots = world.robot_count();
         let mut round = 0;
-        let mut commands = vec![(1.0, 0.9); robots];
+        let mut commands = vec![WheelSpeeds::new(1.0, 0.9); robots];
         group.bench_function(name, |b| {
             b.iter_custom(|iters| {
                 rounds(

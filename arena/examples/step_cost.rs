@@ -9,6 +9,7 @@
 //! steps; the program prints the steps run and a checksum of the poses.
 
 use arena::{Environment, MotorConfig, MotorModel, World, WorldConfig};
+use protocol::WheelSpeeds;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -23,7 +24,7 @@ fn main() {
     let mut config = WorldConfig::new(Environment::preset("cylinders-2m:15").unwrap(), robots);
     config.motors = MotorConfig { model, ..MotorConfig::default() };
     let mut world = World::new(config, 1).unwrap();
-    let mut commands = vec![(0.0, 0.0); robots];
+    let mut commands = vec![WheelSpeeds::default(); robots];
     let mut checksum = 0.0;
     for k in 0..steps {
         if k % 1000 == 0 {
@@ -32,7 +33,7 @@ fn main() {
         for (c, r) in commands.iter_mut().zip(world.sense_all()) {
             let left = r.ir[1] + r.ir[2] + r.ir[3];
             let right = r.ir[4] + r.ir[5] + r.ir[6];
-            *c = (1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right);
+            *c = WheelSpeeds::new(1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right);
         }
         world.step(&commands);
         checksum += world.truth().robots[0].pose.x;

@@ -295,6 +295,7 @@ impl ArenaSession {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::WheelSpeeds;
 
     #[test]
     fn a_round_runs_its_steps_and_reports_who_took_part() {
@@ -310,7 +311,7 @@ mod tests {
             let cmds: Vec<WheelCommand> = s
                 .readings()
                 .iter()
-                .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, left: 1.0, right: 1.0 })
+                .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, speeds: WheelSpeeds::new(1.0, 1.0) })
                 .collect();
             assert_eq!(cmds.len(), 3);
             s.apply(&cmds);
@@ -333,7 +334,7 @@ mod tests {
             let cmds: Vec<WheelCommand> = s
                 .readings()
                 .iter()
-                .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, left: 0.5, right: 0.5 })
+                .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, speeds: WheelSpeeds::new(0.5, 0.5) })
                 .collect();
             s.apply(&cmds);
         };

@@ -12,7 +12,7 @@
 //! [`World::sense`] (or [`World::sense_all`]) and [`World::step`]. Ground
 //! truth ([`World::truth`]) never enters a [`SensorReading`].
 
-use protocol::{Pose, RabObservation, RobotId, SensorReading, SimRng, Stream, WheelCommand, rng_for};
+use protocol::{Pose, RabObservation, RobotId, SensorReading, SimRng, Stream, WheelCommand, WheelSpeeds, rng_for};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -141,12 +141,12 @@ pub struct RobotTruth {
     pub pose: Pose,
     /// Pose at the start of the round.
     pub start: Pose,
-    /// Normalised wheel command (left, right) applied during the last step,
-    /// after clamping (0 for robots that are not active).
-    pub command: [f64; 2],
-    /// Normalised actual wheel speeds (left, right) at the end of the last
-    /// step: the command after the motor dynamics, before motor noise.
-    pub wheel_speeds: [f64; 2],
+    /// Normalised wheel command applied during the last step, after
+    /// clamping (0 for robots that are not active).
+    pub command: WheelSpeeds,
+    /// Normalised actual wheel speeds at the end of the last step: the
+    /// command after the motor dynamics, before motor noise.
+    pub wheel_speeds: WheelSpeeds,
     /// The robot's motion was obstructed during the last step: it pushed
     /// into a wall, an obstacle or a robot (or was pushed into).
     pub in_contact: bool,
@@ -298,8 +298,8 @@ impl World {
                 status: RobotStatus::Active,
                 pose: Pose::default(),
                 start: Pose::default(),
-                command: [0.0; 2],
-                wheel_speeds: [0.0; 2],
+                command: WheelSpeeds::default(),
+                wheel_speeds: WheelSpeeds::default(),
                 in_contact: false,
                 contact_steps: 0,
                 collisions: 0,
@@ -361,8 +361,8 @@ impl World {
                 truth.pose = *pose;
             }
             truth.start = truth.pose;
-            truth.command = [0.0; 2];
-            truth.wheel_speeds = [0.0; 2];
+            truth.command = WheelSpeeds::default();
+            truth.wheel_speeds = WheelSpeeds::default();
             truth.in_contact = false;
             truth.contact_steps = 0;
             truth.collisions = 0;
@@ -603,14 +603,14 @@ impl World {
             .any(|k| blocks(&Shape::circle(self.centres[k], BODY_RADIUS)))
     }
 
-    /// Applies one command per robot, (left, right) normalised wheel speeds
-    /// (clamped to [-1, 1], NaN read as 0), for one control step. Each
-    /// wheel's actual speed follows its command through the motor model
+    /// Applies one command per robot, normalised wheel speeds (clamped to
+    /// [-1, 1], NaN read as 0), for one control step. Each wheel's actual
+    /// speed follows its command through the motor model
     /// ([`crate::motor`]); motor noise and slip act on the actual travel, and
     /// the encoders count the travel the wheels turned. Robots without a
     /// command (index beyond `commands`) are commanded to stop, and slow
     /// down as their motors allow; robots that are not active stand still.
-    pub fn step(&mut self, commands: &[(f64, f64)]) {
+    pub fn step(&mut self, commands: &[WheelSpeeds]) {
         let n = self.config.robots;
         let dt = self.config.step_seconds;
         let noise = self.config.noise;
@@ -624,19 +624,19 @@ impl World {
             let truth = &mut self.truth.robots[i];
             let state = &mut self.robots[i];
             let travel = &mut self.substep_travel[i * substeps..(i + 1) * substeps];
-            truth.command = [0.0; 2];
+            truth.command = WheelSpeeds::default();
             state.turned = [0.0; 2];
             state.ground = [0.0; 2];
             state.was_in_contact = truth.in_contact;
             truth.in_contact = false;
             if truth.status != RobotStatus::Active {
                 state.speed = [0.0; 2];
-                truth.wheel_speeds = [0.0; 2];
+                truth.wheel_speeds = WheelSpeeds::default();
                 travel.fill([0.0; 2]);
                 continue;
             }
-            let (l, r) = commands.get(i).copied().unwrap_or((0.0, 0.0));
-            truth.command = [clamp_command(l), clamp_command(r)];
+            let command = commands.get(i).copied().unwrap_or_default();
+            truth.command = WheelSpeeds::new(clamp_command(command.left), clamp_command(command.right));
             let rng = &mut state.wheel_rng;
             let (mut motor, mut slip) = ([1.0; 2], [1.0; 2]);
             for w in 0..2 {
@@ -648,7 +648,7 @@ impl World {
                     slip[w] = 1.0 + noise.wheel_slip * z.clamp(-SLIP_TRUNCATION, SLIP_TRUNCATION);
                 }
             }
-            let target = [truth.command[0] * MAX_WHEEL_SPEED, truth.command[1] * MAX_WHEEL_SPEED];
+            let target = [truth.command.left * MAX_WHEEL_SPEED, truth.command.right * MAX_WHEEL_SPEED];
             if ideal {
                 // Constant speeds: the world before motor dynamics, bit for
                 // bit (equal shares of the step below).
@@ -672,7 +672,7 @@ impl World {
                 }
             }
             state.ground = [state.turned[0] * slip[0], state.turned[1] * slip[1]];
-            truth.wheel_speeds = [state.speed[0] / MAX_WHEEL_SPEED, state.speed[1] / MAX_WHEEL_SPEED];
+            truth.wheel_speeds = WheelSpeeds::new(state.speed[0] / MAX_WHEEL_SPEED, state.speed[1] / MAX_WHEEL_SPEED);
         }
         let fraction = 1.0 / substeps as f64;
         let mut near = std::mem::take(&mut self.scratch);
@@ -714,10 +714,10 @@ impl World {
     /// (the round and step fields are the caller's business). Robots without
     /// a command stand still; commands for unknown robots are ignored.
     pub fn step_with(&mut self, commands: &[WheelCommand]) {
-        let mut speeds = vec![(0.0, 0.0); self.config.robots];
+        let mut speeds = vec![WheelSpeeds::default(); self.config.robots];
         for c in commands {
             if let Some(s) = speeds.get_mut(c.robot as usize) {
-                *s = (c.left, c.right);
+                *s = c.speeds;
             }
         }
         self.step(&speeds);
@@ -795,7 +795,7 @@ impl World {
         state.odometry = Odometry::default();
         state.travel = [0.0; 2];
         state.speed = [0.0; 2];
-        self.truth.robots[robot].wheel_speeds = [0.0; 2];
+        self.truth.robots[robot].wheel_speeds = WheelSpeeds::default();
         self.robot_grid_valid = false;
         self.invalidate();
     }

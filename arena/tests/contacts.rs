@@ -7,29 +7,29 @@ mod common;
 use arena::robot::{BODY_RADIUS, MAX_WHEEL_SPEED, body_centre};
 use arena::{Environment, Fixture, NoiseConfig, RobotStatus, World, WorldConfig};
 use common::{arena_with, deg, overlaps, pose_robots, quiet_world};
-use protocol::{Pose, SimRng};
+use protocol::{Pose, SimRng, WheelSpeeds};
 use rand::{Rng, SeedableRng};
 
 /// Random wheel commands, each held for 5 to 20 steps, mostly forwards so
 /// that robots reach and push into things.
 struct RandomDriver {
     rng: SimRng,
-    held: Vec<((f64, f64), u32)>,
+    held: Vec<(WheelSpeeds, u32)>,
 }
 
 impl RandomDriver {
     fn new(seed: u64, robots: usize) -> Self {
-        RandomDriver { rng: SimRng::seed_from_u64(seed), held: vec![((0.0, 0.0), 0); robots] }
+        RandomDriver { rng: SimRng::seed_from_u64(seed), held: vec![(WheelSpeeds::default(), 0); robots] }
     }
 
-    fn commands(&mut self) -> Vec<(f64, f64)> {
+    fn commands(&mut self) -> Vec<WheelSpeeds> {
         for (command, left) in &mut self.held {
             if *left == 0 {
                 let rng = &mut self.rng;
                 *command = if rng.random::<f64>() < 0.7 {
-                    (rng.random_range(0.3..=1.0), rng.random_range(0.3..=1.0))
+                    WheelSpeeds::new(rng.random_range(0.3..=1.0), rng.random_range(0.3..=1.0))
                 } else {
-                    (rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0))
+                    WheelSpeeds::new(rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0))
                 };
                 *left = rng.random_range(5..=20);
             }
@@ -93,7 +93,7 @@ fn driving_into_the_right_wall(heading_degrees: f64, seconds: f64) -> (World, Ve
     let steps = (seconds / world.config().step_seconds).round() as usize;
     let mut poses = vec![world.truth().robots[0].pose];
     for _ in 0..steps {
-        world.step(&[(1.0, 1.0)]);
+        world.step(&[WheelSpeeds::new(1.0, 1.0)]);
         poses.push(world.truth().robots[0].pose);
     }
     (world, poses)
@@ -142,7 +142,7 @@ fn a_robot_at_full_speed_never_passes_through_a_2_cm_cylinder() {
     for y in [0.0, 0.005, 0.02, -0.04] {
         pose_robots(&mut world, &[Pose { x: -0.5, y, theta: 0.0 }]);
         for step in 0..6 {
-            world.step(&[(1.0, 1.0)]);
+            world.step(&[WheelSpeeds::new(1.0, 1.0)]);
             let found = overlaps(&world);
             assert!(found.is_empty(), "y {y} step {step}: {found:?}");
         }
@@ -169,7 +169,7 @@ fn robots_meeting_head_on_stop_without_overlapping() {
     let mut world = quiet_world(Environment::preset("square-2m").unwrap(), 2, 5);
     pose_robots(&mut world, &[Pose { x: -0.3, y: 0.0, theta: 0.0 }, Pose { x: 0.3, y: 0.0, theta: deg(180.0) }]);
     for _ in 0..100 {
-        world.step(&[(1.0, 1.0), (1.0, 1.0)]);
+        world.step(&[WheelSpeeds::new(1.0, 1.0), WheelSpeeds::new(1.0, 1.0)]);
         assert!(overlaps(&world).is_empty());
     }
     let (a, b) = (body_centre(&world.truth().robots[0].pose), body_centre(&world.truth().robots[1].pose));
@@ -184,18 +184,18 @@ fn still_robots_are_obstacles_and_removed_robots_are_not() {
     pose_robots(&mut world, &start);
     world.set_robot_status(1, RobotStatus::Still);
     for _ in 0..60 {
-        world.step(&[(1.0, 1.0), (1.0, 1.0)]);
+        world.step(&[WheelSpeeds::new(1.0, 1.0), WheelSpeeds::new(1.0, 1.0)]);
     }
     let truth = world.truth();
     assert_eq!(truth.robots[1].pose, start[1], "a still robot does not move, even when pushed");
-    assert_eq!(truth.robots[1].command, [0.0, 0.0]);
+    assert_eq!(truth.robots[1].command, WheelSpeeds::new(0.0, 0.0));
     let (a, b) = (body_centre(&truth.robots[0].pose), body_centre(&truth.robots[1].pose));
     let gap = (b[0] - a[0]).hypot(b[1] - a[1]);
     assert!((gap - 2.0 * BODY_RADIUS).abs() < 1e-6, "{gap}");
     assert!(a[0] < b[0], "stopped in front of it");
     world.set_robot_status(1, RobotStatus::Removed);
     for _ in 0..60 {
-        world.step(&[(1.0, 1.0), (1.0, 1.0)]);
+        world.step(&[WheelSpeeds::new(1.0, 1.0), WheelSpeeds::new(1.0, 1.0)]);
     }
     assert!(world.truth().robots[0].pose.x > 0.2, "drove through where the removed robot was");
 }
@@ -204,8 +204,8 @@ fn still_robots_are_obstacles_and_removed_robots_are_not() {
 fn robots_without_commands_stand_still_and_commands_are_clamped() {
     let mut world = quiet_world(Environment::preset("square-2m").unwrap(), 2, 7);
     pose_robots(&mut world, &[Pose { x: -0.5, y: 0.0, theta: 0.0 }, Pose { x: 0.5, y: 0.0, theta: 0.0 }]);
-    world.step(&[(5.0, f64::NAN)]);
+    world.step(&[WheelSpeeds::new(5.0, f64::NAN)]);
     let truth = world.truth();
-    assert_eq!(truth.robots[0].command, [1.0, 0.0]);
+    assert_eq!(truth.robots[0].command, WheelSpeeds::new(1.0, 0.0));
     assert_eq!(truth.robots[1].pose, Pose { x: 0.5, y: 0.0, theta: 0.0 });
 }

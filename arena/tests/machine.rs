@@ -8,7 +8,7 @@ use arena::machine::{Action, ArenaMachine, ArenaOptions, Input, SETTLE};
 use arena::session::{ArenaConfig, ArenaSession, EnvironmentSpec, Pacing};
 use protocol::{
     Assignment, ChangeKind, Control, Message, Ready, RingChange, RobotId, RoundEnd, RoundStart, SensorReading,
-    WheelCommand,
+    WheelCommand, WheelSpeeds,
 };
 
 const MS: Duration = Duration::from_millis(1);
@@ -30,8 +30,7 @@ fn command(reading: &SensorReading) -> Input {
         robot: reading.robot,
         round: reading.round,
         step: reading.step,
-        left: 0.3,
-        right: 0.3,
+        speeds: WheelSpeeds::new(0.3, 0.3),
     }))
 }
 

@@ -4,7 +4,7 @@
 
 use arena::robot::{CONTROL_STEP, MAX_WHEEL_SPEED};
 use arena::{Environment, MotorConfig, NoiseConfig, World, WorldConfig};
-use protocol::Pose;
+use protocol::{Pose, WheelSpeeds};
 
 /// One robot in the middle of an empty 4 m arena, facing +x, no noise.
 fn world(motors: MotorConfig, step_seconds: f64) -> World {
@@ -23,8 +23,8 @@ fn time_to_reach(motors: MotorConfig, fraction: f64) -> f64 {
     let dt = 0.0005;
     let mut w = world(motors, dt);
     for k in 1..2000 {
-        w.step(&[(1.0, 1.0)]);
-        if w.truth().robots[0].wheel_speeds[0] >= fraction {
+        w.step(&[WheelSpeeds::new(1.0, 1.0)]);
+        if w.truth().robots[0].wheel_speeds.left >= fraction {
             return k as f64 * dt;
         }
     }
@@ -55,12 +55,13 @@ fn a_step_command_reaches_full_speed_when_the_model_says() {
 fn reversal_steps(motors: MotorConfig) -> usize {
     let mut w = world(motors, CONTROL_STEP);
     for _ in 0..20 {
-        w.step(&[(1.0, 1.0)]);
+        w.step(&[WheelSpeeds::new(1.0, 1.0)]);
     }
-    assert!(w.truth().robots[0].wheel_speeds[0] > 0.99);
+    assert!(w.truth().robots[0].wheel_speeds.left > 0.99);
     for k in 1..100 {
-        w.step(&[(-1.0, -1.0)]);
-        if w.truth().robots[0].wheel_speeds.iter().all(|&v| v <= -0.99) {
+        w.step(&[WheelSpeeds::new(-1.0, -1.0)]);
+        let speeds = w.truth().robots[0].wheel_speeds;
+        if speeds.left <= -0.99 && speeds.right <= -0.99 {
             return k;
         }
     }
@@ -79,7 +80,7 @@ fn encoders_count_the_actual_travel() {
     // From rest, the first step covers the ramp: a t^2 / 2 for t < 33 ms.
     let motors = MotorConfig::default();
     let mut w = world(motors, CONTROL_STEP);
-    w.step(&[(1.0, 1.0)]);
+    w.step(&[WheelSpeeds::new(1.0, 1.0)]);
     let travel = w.sense(0).wheel_travel;
     let expected = 0.5 * motors.max_acceleration() * CONTROL_STEP * CONTROL_STEP;
     assert!((travel[0] - expected).abs() < 1e-12, "{travel:?} vs {expected}");
@@ -93,7 +94,7 @@ fn encoders_count_the_actual_travel() {
     let mut measured = 0.0f64;
     for k in 0..100 {
         let v = if k % 2 == 0 { 1.0 } else { -1.0 };
-        w.step(&[(v, v)]);
+        w.step(&[WheelSpeeds::new(v, v)]);
         measured = measured.max(w.sense(0).wheel_travel[0].abs() / (MAX_WHEEL_SPEED * CONTROL_STEP));
     }
     assert!(measured < 0.55, "a vibrating wheel measured {measured} of full speed in a step");
@@ -108,7 +109,7 @@ fn the_robot_path_does_not_depend_on_the_substeps() {
     let mut coarse = world(motors, CONTROL_STEP);
     let mut fine = world(motors, CONTROL_STEP / 8.0);
     for k in 0..40 {
-        let c = if (k / 10) % 2 == 0 { (1.0, 0.3) } else { (-0.5, 1.0) };
+        let c = if (k / 10) % 2 == 0 { WheelSpeeds::new(1.0, 0.3) } else { WheelSpeeds::new(-0.5, 1.0) };
         coarse.step(&[c]);
         for _ in 0..8 {
             fine.step(&[c]);

@@ -8,7 +8,7 @@ use arena::sensors::ir::{IR_RANGE, RAY_ANGLES_DEGREES, SENSOR_POSES, normalize};
 use arena::sensors::range_and_bearing::MAX_RANGE;
 use arena::{Environment, Fixture, NoiseConfig, RobotStatus, World, WorldConfig};
 use common::{arena_with, deg, pose_robots, quiet_world};
-use protocol::Pose;
+use protocol::{Pose, WheelSpeeds};
 
 /// Expected noise-free proximity of sensor `k` of a robot heading along +x
 /// with its axle at `x`, facing a wall at x = 1: the nearest of its rays.
@@ -67,7 +67,7 @@ fn noisy_wall_readings_scatter_around_the_expected_value() {
                 sum[s] += ir[k];
                 spread = spread.max((ir[k] - expected_against_right_wall(k, x)).abs());
             }
-            world.step(&[(0.0, 0.0)]);
+            world.step(&[WheelSpeeds::new(0.0, 0.0)]);
         }
         for (s, k) in [3, 4].into_iter().enumerate() {
             let mean = sum[s] / n as f64;
@@ -195,7 +195,7 @@ fn relative_heading_needs_the_other_robot_to_see_this_one() {
                 }
             }
         }
-        world.step(&[(0.0, 0.0), (0.0, 0.0)]);
+        world.step(&[WheelSpeeds::new(0.0, 0.0), WheelSpeeds::new(0.0, 0.0)]);
     }
     assert!(both > 50 && one_way > 50, "both {both}, one way {one_way}");
 }
@@ -275,6 +275,6 @@ fn readings_are_measured_once_per_step() {
         let first = world.sense_all();
         let again = world.sense_all();
         assert_eq!(first, again);
-        world.step(&[(1.0, 0.9); 4]);
+        world.step(&[WheelSpeeds::new(1.0, 0.9); 4]);
     }
 }

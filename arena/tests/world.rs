@@ -5,7 +5,7 @@ mod common;
 use arena::robot::{MAX_WHEEL_SPEED, WHEEL_BASE, wrap_angle};
 use arena::{Environment, GroundTruth, MotorConfig, NoiseConfig, World, WorldConfig};
 use common::pose_robots;
-use protocol::{Pose, SensorReading, WheelCommand};
+use protocol::{Pose, SensorReading, WheelCommand, WheelSpeeds};
 
 #[test]
 fn worlds_can_move_between_threads() {
@@ -31,7 +31,7 @@ fn full_speed_straight_covers_a_quarter_metre_per_second() {
         let before = world.truth().time;
         let steps = 625; // 20 s
         for _ in 0..steps {
-            world.step(&[(speed, speed)]);
+            world.step(&[WheelSpeeds::new(speed, speed)]);
         }
         let t = world.truth();
         let elapsed = t.time - before;
@@ -53,7 +53,7 @@ fn opposite_wheel_speeds_turn_in_place() {
     pose_robots(&mut world, &[start]);
     let steps = 100;
     for _ in 0..steps {
-        world.step(&[(-0.6, 0.6)]);
+        world.step(&[WheelSpeeds::new(-0.6, 0.6)]);
     }
     let p = world.truth().robots[0].pose;
     assert!((p.x - start.x).abs() < 1e-12 && (p.y - start.y).abs() < 1e-12, "translated to {p:?}");
@@ -69,7 +69,7 @@ fn unequal_wheels_drive_a_circle_of_the_kinematic_radius() {
     // Centre of the circle is to the left, at R = b/2 (vr + vl) / (vr - vl).
     let radius = 0.5 * WHEEL_BASE * (r + l) / (r - l);
     for _ in 0..500 {
-        world.step(&[(l, r)]);
+        world.step(&[WheelSpeeds::new(l, r)]);
         let p = world.truth().robots[0].pose;
         assert!((p.x.hypot(p.y - radius) - radius).abs() < 1e-9, "{p:?}");
     }
@@ -77,11 +77,11 @@ fn unequal_wheels_drive_a_circle_of_the_kinematic_radius() {
 
 /// A small closed-loop controller: turn away from whatever the front
 /// sensors see, and towards the nearest neighbour seen by range and bearing.
-fn avoider(r: &SensorReading) -> (f64, f64) {
+fn avoider(r: &SensorReading) -> WheelSpeeds {
     let left = r.ir[1] + r.ir[2] + r.ir[3];
     let right = r.ir[4] + r.ir[5] + r.ir[6];
     let pull = r.rab.iter().map(|o| o.bearing).next().unwrap_or(0.0) * 0.1;
-    (1.0 - 1.5 * right + pull - 0.2 * r.step as f64 % 3.0 * 0.1, 1.0 - 1.5 * left - pull)
+    WheelSpeeds::new(1.0 - 1.5 * right + pull - 0.2 * r.step as f64 % 3.0 * 0.1, 1.0 - 1.5 * left - pull)
 }
 
 fn run(seed: u64, reverse_sensing: bool, rounds: &[u64]) -> (Vec<GroundTruth>, Vec<SensorReading>) {
@@ -101,10 +101,7 @@ fn run(seed: u64, reverse_sensing: bool, rounds: &[u64]) -> (Vec<GroundTruth>, V
             };
             let commands: Vec<WheelCommand> = step_readings
                 .iter()
-                .map(|r| {
-                    let (left, right) = avoider(r);
-                    WheelCommand { robot: r.robot, round, step: r.step, left, right }
-                })
+                .map(|r| WheelCommand { robot: r.robot, round, step: r.step, speeds: avoider(r) })
                 .collect();
             world.step_with(&commands);
             readings.append(&mut step_readings);
@@ -161,7 +158,7 @@ fn wander_with(noise: NoiseConfig, motors: MotorConfig, steps: usize, seed: u64)
     pose_robots(&mut world, &[Pose { x: 0.0, y: 0.0, theta: 1.0 }]);
     for k in 0..steps {
         let t = k as f64 * 0.02;
-        world.step(&[(0.8 + 0.2 * t.sin(), 0.8 + 0.2 * (1.3 * t).cos())]);
+        world.step(&[WheelSpeeds::new(0.8 + 0.2 * t.sin(), 0.8 + 0.2 * (1.3 * t).cos())]);
     }
     let odometry = world.sense(0).odometry;
     (odometry, world.true_displacement(0))
@@ -211,7 +208,7 @@ fn the_wheel_travel_reading_is_what_the_encoders_measured() {
     config.motors = MotorConfig::ideal();
     let mut world = World::new(config, 6).unwrap();
     pose_robots(&mut world, &[Pose::default()]);
-    world.step(&[(1.0, -0.5)]);
+    world.step(&[WheelSpeeds::new(1.0, -0.5)]);
     let r = world.sense(0);
     let dt = world.config().step_seconds;
     assert!((r.wheel_travel[0] - MAX_WHEEL_SPEED * dt).abs() < 1e-15);

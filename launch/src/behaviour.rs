@@ -14,7 +14,7 @@
 use std::collections::BTreeMap;
 
 use arena::GroundTruth;
-use protocol::{Pose, RobotId, SensorReading, WheelCommand};
+use protocol::{Pose, RobotId, SensorReading, WheelCommand, WheelSpeeds};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::Observer;
@@ -31,7 +31,7 @@ pub const STEP_WINDOW: f64 = 1.0;
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Track {
     pub poses: Vec<Pose>,
-    pub commands: Vec<[f64; 2]>,
+    pub commands: Vec<WheelSpeeds>,
 }
 
 /// The behaviour of one or several tracks, pooled.
@@ -97,7 +97,7 @@ impl Observer for Tracks {
         for (r, c) in readings.iter().zip(commands) {
             let track = self.tracks.entry((truth.round, r.robot)).or_default();
             track.poses.push(truth.robots[r.robot as usize].pose);
-            track.commands.push([c.left, c.right]);
+            track.commands.push(c.speeds);
         }
     }
 }
@@ -131,7 +131,7 @@ pub fn analyse<'a>(tracks: impl IntoIterator<Item = &'a Track>, step_seconds: f6
         }
         for c in track.commands.windows(2) {
             transitions += 1;
-            if (0..2).any(|w| c[0][w] * c[1][w] < 0.0) {
+            if c[0].left * c[1].left < 0.0 || c[0].right * c[1].right < 0.0 {
                 flips += 1;
             }
         }
@@ -152,7 +152,7 @@ pub fn analyse<'a>(tracks: impl IntoIterator<Item = &'a Track>, step_seconds: f6
 mod tests {
     use super::*;
 
-    fn track(poses: impl Iterator<Item = (f64, f64)>, command: impl Fn(usize) -> [f64; 2]) -> Track {
+    fn track(poses: impl Iterator<Item = (f64, f64)>, command: impl Fn(usize) -> WheelSpeeds) -> Track {
         let poses: Vec<Pose> = poses.map(|(x, y)| Pose { x, y, theta: 0.0 }).collect();
         let commands = (0..poses.len()).map(command).collect();
         Track { poses, commands }
@@ -161,7 +161,7 @@ mod tests {
     #[test]
     fn a_straight_run_at_full_speed() {
         // 0.25 m/s, 32 ms steps, 10 s.
-        let t = track((0..313).map(|k| (k as f64 * 0.008, 0.0)), |_| [1.0, 1.0]);
+        let t = track((0..313).map(|k| (k as f64 * 0.008, 0.0)), |_| WheelSpeeds::new(1.0, 1.0));
         let b = analyse([&t], 0.032);
         assert_eq!(b.steps, 313);
         assert!((b.median_step_length - 0.248).abs() < 1e-9, "{b:?}");
@@ -172,7 +172,9 @@ mod tests {
 
     #[test]
     fn a_vibrator_and_a_circle() {
-        let t = track((0..300).map(|_| (0.1, 0.1)), |k| if k % 2 == 0 { [1.0, 1.0] } else { [-1.0, -1.0] });
+        let t = track((0..300).map(|_| (0.1, 0.1)), |k| {
+            if k % 2 == 0 { WheelSpeeds::new(1.0, 1.0) } else { WheelSpeeds::new(-1.0, -1.0) }
+        });
         let b = analyse([&t], 0.032);
         assert_eq!(b.sign_changes, 1.0);
         assert_eq!(b.travelling, 0.0);
@@ -184,7 +186,7 @@ mod tests {
                 let a = k as f64 * 0.008;
                 (a.cos(), a.sin())
             }),
-            |_| [0.5, 1.0],
+            |_| WheelSpeeds::new(0.5, 1.0),
         );
         let b = analyse([&t], 0.032);
         let expected = (31.0 * 0.008f64).to_degrees();

@@ -40,7 +40,7 @@ use launch::engine::{self, RunOutcome};
 use launch::experiment::Experiment;
 use launch::rundir::RunDir;
 use net::{Bus, Mode, Qos, Received, ZenohArgs};
-use protocol::{KeySpace, Message, RobotId, SensorReading, WheelCommand};
+use protocol::{KeySpace, Message, RobotId, SensorReading, WheelCommand, WheelSpeeds};
 use serde::Serialize;
 
 use crate::distributed::{self, Timing};
@@ -422,7 +422,12 @@ fn sample_reading() -> anyhow::Result<SensorReading> {
 }
 
 fn command_for(reading: &SensorReading) -> WheelCommand {
-    WheelCommand { robot: reading.robot, round: reading.round, step: reading.step, left: 0.5, right: -0.25 }
+    WheelCommand {
+        robot: reading.robot,
+        round: reading.round,
+        step: reading.step,
+        speeds: WheelSpeeds::new(0.5, -0.25),
+    }
 }
 
 /// The runtime of the processes' shells: multi-threaded (zenoh needs it),

@@ -69,17 +69,11 @@ pub fn evaluate(
         while !arena.round_over() {
             commands.clear();
             for (i, reading) in arena.readings().iter().enumerate() {
-                let s = controllers[i].step(reading);
+                let speeds = controllers[i].step(reading);
                 if let Some(m) = metrics.get_mut(i) {
-                    m.observe(reading, s.left, s.right);
+                    m.observe(reading, speeds.left, speeds.right);
                 }
-                commands.push(WheelCommand {
-                    robot: reading.robot,
-                    round,
-                    step: reading.step,
-                    left: s.left,
-                    right: s.right,
-                });
+                commands.push(WheelCommand { robot: reading.robot, round, step: reading.step, speeds });
             }
             if observer.wants_steps() {
                 let (truth, readings) = arena.view();

@@ -168,7 +168,7 @@ impl<W: Write> TraceWriter<W> {
         record.extend([pose.x, pose.y, pose.theta].iter().map(|v| format!("{v:.5}")));
         record.extend(reading.ir.iter().map(|v| format!("{v:.4}")));
         record.extend(
-            [command.left, command.right, robot.wheel_speeds[0], robot.wheel_speeds[1]]
+            [command.speeds.left, command.speeds.right, robot.wheel_speeds.left, robot.wheel_speeds.right]
                 .iter()
                 .map(|v| format!("{v:.4}")),
         );

@@ -3,7 +3,7 @@
 
 use agent::controllers::Controller;
 use arena::{RobotStatus, World};
-use protocol::WheelCommand;
+use protocol::{WheelCommand, WheelSpeeds};
 
 use crate::engine::Observer;
 
@@ -20,7 +20,7 @@ pub fn run(
     let robots = world.robot_count();
     assert_eq!(controllers.len(), robots, "one controller per robot");
     let watched = observers.iter().any(|o| o.wants_steps());
-    let mut commands = vec![(0.0, 0.0); robots];
+    let mut commands = vec![WheelSpeeds::default(); robots];
     let mut wheel_commands = Vec::with_capacity(robots);
     for _ in 0..steps {
         let readings = world.sense_all();
@@ -31,13 +31,12 @@ pub fn run(
             } else {
                 Default::default()
             };
-            commands[i] = (speeds.left, speeds.right);
+            commands[i] = speeds;
             wheel_commands.push(WheelCommand {
                 robot: reading.robot,
                 round: world.truth().round,
                 step: reading.step,
-                left: speeds.left,
-                right: speeds.right,
+                speeds,
             });
         }
         if watched {

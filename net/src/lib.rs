@@ -526,7 +526,7 @@ pub async fn stop_signal() {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::WheelCommand;
+    use protocol::{WheelCommand, WheelSpeeds};
 
     fn args_for(mode: Mode, port: u16) -> ZenohArgs {
         let ep = format!("tcp/127.0.0.1:{port}");
@@ -537,7 +537,7 @@ mod tests {
     }
 
     fn cmd(left: f64) -> Message {
-        Message::Command(WheelCommand { robot: 1, round: 0, step: 0, left, right: 0.0 })
+        Message::Command(WheelCommand { robot: 1, round: 0, step: 0, speeds: WheelSpeeds { left, right: 0.0 } })
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

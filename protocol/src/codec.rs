@@ -154,8 +154,14 @@ mod tests {
     }
 
     fn command() -> impl Strategy<Value = WheelCommand> {
-        (any::<u16>(), any::<u64>(), any::<u32>(), -1.0f64..=1.0, -1.0f64..=1.0)
-            .prop_map(|(robot, round, step, left, right)| WheelCommand { robot, round, step, left, right })
+        (any::<u16>(), any::<u64>(), any::<u32>(), -1.0f64..=1.0, -1.0f64..=1.0).prop_map(
+            |(robot, round, step, left, right)| WheelCommand {
+                robot,
+                round,
+                step,
+                speeds: WheelSpeeds { left, right },
+            },
+        )
     }
 
     fn stats() -> impl Strategy<Value = Stats> {
@@ -296,7 +302,15 @@ mod tests {
     }
 
     fn sample_command(left: f64) -> Message {
-        Message::Command(WheelCommand { robot: 1, round: 2, step: 3, left, right: 0.5 })
+        Message::Command(WheelCommand { robot: 1, round: 2, step: 3, speeds: WheelSpeeds { left, right: 0.5 } })
+    }
+
+    #[test]
+    fn a_command_frame_holds_its_wheel_speeds_as_two_plain_fields() {
+        // The speeds are grouped in a struct, but the frame is the same as
+        // that of the flat `{ robot, round, step, left, right }` it replaced.
+        let flat = bincode::serde::encode_to_vec((1u32, 1u16, 2u64, 3u32, 0.25f64, 0.5f64), config()).unwrap();
+        assert_eq!(encode(&sample_command(0.25))[HEADER..], flat[..]);
     }
 
     #[test]

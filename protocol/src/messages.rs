@@ -76,6 +76,31 @@ pub struct SensorReading {
     pub rab: Vec<RabObservation>,
 }
 
+/// A pair of normalised wheel speeds, each in [-1, 1] (1 is the thesis'
+/// 0.25 m/s, section 5.4.1; negative turns the wheel backwards). What a
+/// controller answers, what a [`WheelCommand`] carries and what the world
+/// steps with and reports.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Default)]
+pub struct WheelSpeeds {
+    /// Normalised left wheel speed in [-1, 1].
+    pub left: f64,
+    /// Normalised right wheel speed in [-1, 1].
+    pub right: f64,
+}
+
+impl WheelSpeeds {
+    pub fn new(left: f64, right: f64) -> Self {
+        Self { left, right }
+    }
+
+    /// Both speeds clamped to [-1, 1]; NaN becomes 0 (a stopped wheel), so a
+    /// controller can never command an impossible speed.
+    pub fn clamped(self) -> Self {
+        let c = |v: f64| if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) };
+        Self { left: c(self.left), right: c(self.right) }
+    }
+}
+
 /// An agent's answer to a [`SensorReading`]: the wheel speeds to apply
 /// during the next control step.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -83,10 +108,9 @@ pub struct WheelCommand {
     pub robot: RobotId,
     pub round: u64,
     pub step: u32,
-    /// Normalised left wheel speed in [-1, 1].
-    pub left: f64,
-    /// Normalised right wheel speed in [-1, 1].
-    pub right: f64,
+    /// The wheel speeds to apply (bincode writes them as their two fields in
+    /// order, so the frame is the same as before they were grouped).
+    pub speeds: WheelSpeeds,
 }
 
 /// Names one candidate solution: the particle that created it and a serial
@@ -424,8 +448,8 @@ impl Validate for SensorReading {
 
 impl Validate for WheelCommand {
     fn validate(&self) -> Result<(), InvalidMessage> {
-        within("command.left", self.left, -1.0, 1.0)?;
-        within("command.right", self.right, -1.0, 1.0)
+        within("command.left", self.speeds.left, -1.0, 1.0)?;
+        within("command.right", self.speeds.right, -1.0, 1.0)
     }
 }
 

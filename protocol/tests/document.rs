@@ -92,7 +92,12 @@ mod samples {
         let best = BestCandidate { id: candidate(), params: vec![0.1], stats: stats() };
         vec![
             Message::Reading(reading),
-            Message::Command(WheelCommand { robot: 0, round: 1, step: 2, left: 0.5, right: -0.5 }),
+            Message::Command(WheelCommand {
+                robot: 0,
+                round: 1,
+                step: 2,
+                speeds: WheelSpeeds { left: 0.5, right: -0.5 },
+            }),
             Message::Neighbour(NeighbourUpdate { from: 1, iteration: 2, phase: 0, entries: vec![candidate_stats()] }),
             Message::RoundStart(RoundStart {
                 round: 1,
@@ -198,6 +203,10 @@ fn the_document_lists_the_fields_of_every_structure_inside_them() {
         Message::Assignment(a) => a.clone(),
         _ => unreachable!(),
     };
+    let command = match &messages[1] {
+        Message::Command(c) => *c,
+        _ => unreachable!(),
+    };
     let history = match &messages[10] {
         Message::History(h) => h.clone(),
         _ => unreachable!(),
@@ -206,6 +215,7 @@ fn the_document_lists_the_fields_of_every_structure_inside_them() {
     let evaluation = Evaluation { candidate: samples::candidate(), fitness: 0.5 };
     let code: Vec<(&str, Vec<String>)> = vec![
         ("Pose", serde_fields(&reading.odometry)),
+        ("WheelSpeeds", serde_fields(&command.speeds)),
         ("RabObservation", serde_fields(&reading.rab[0])),
         ("CandidateId", serde_fields(&samples::candidate())),
         ("CandidateStats", serde_fields(&samples::candidate_stats())),

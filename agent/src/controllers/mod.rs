@@ -29,26 +29,8 @@ pub mod neuron;
 pub mod rab_sectors;
 
 pub use kind::{ControllerError, ControllerKind};
-
-/// Normalised wheel speeds, each in [-1, 1] (1 is the thesis' 0.25 m/s).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct WheelSpeeds {
-    pub left: f64,
-    pub right: f64,
-}
-
-impl WheelSpeeds {
-    pub fn new(left: f64, right: f64) -> Self {
-        Self { left, right }
-    }
-
-    /// Both speeds clamped to [-1, 1]; NaN becomes 0 (a stopped wheel), so a
-    /// controller can never command an impossible speed.
-    pub fn clamped(self) -> Self {
-        let c = |v: f64| if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) };
-        Self { left: c(self.left), right: c(self.right) }
-    }
-}
+/// Normalised wheel speeds, each in [-1, 1]: the output of every controller.
+pub use protocol::WheelSpeeds;
 
 /// A robot controller.
 pub trait Controller: Send {

@@ -58,13 +58,7 @@ impl Stepper {
         if let Some(m) = self.metric.as_mut() {
             m.observe(reading, speeds.left, speeds.right);
         }
-        WheelCommand {
-            robot: self.robot,
-            round: reading.round,
-            step: reading.step,
-            left: speeds.left,
-            right: speeds.right,
-        }
+        WheelCommand { robot: self.robot, round: reading.round, step: reading.step, speeds }
     }
 }
 
