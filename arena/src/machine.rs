@@ -423,7 +423,7 @@ impl ArenaMachine {
                         let (truth, readings) = self.session.view();
                         watch.step(truth, readings, &self.commands);
                     }
-                    self.session.apply(&self.commands);
+                    self.session.apply_commands(&self.commands);
                     let step = self.session.step();
                     if self.session.round_over() {
                         self.end_round(now);

@@ -5,7 +5,7 @@
 //! in the order of the round protocol (`docs/protocol.md`):
 //! [`start_round`](ArenaSession::start_round) with the robots taking part,
 //! then for each step [`readings`](ArenaSession::readings) and
-//! [`apply`](ArenaSession::apply) with the robots' commands, then
+//! [`apply_commands`](ArenaSession::apply_commands) with the robots' commands, then
 //! [`end_round`](ArenaSession::end_round). The session never runs a
 //! controller; it only turns commands into motion and motion into readings.
 
@@ -263,7 +263,7 @@ impl ArenaSession {
 
     /// Applies the participants' commands for the current step (a robot with
     /// no command stands still) and advances one control step.
-    pub fn apply(&mut self, commands: &[WheelCommand]) {
+    pub fn apply_commands(&mut self, commands: &[WheelCommand]) {
         self.readings();
         self.world.step_with(commands);
         if let Some(g) = self.global.as_mut() {
@@ -314,7 +314,7 @@ mod tests {
                 .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, speeds: WheelSpeeds::new(1.0, 1.0) })
                 .collect();
             assert_eq!(cmds.len(), 3);
-            s.apply(&cmds);
+            s.apply_commands(&cmds);
             n += 1;
         }
         assert_eq!(n, 31);
@@ -336,7 +336,7 @@ mod tests {
                 .iter()
                 .map(|r| WheelCommand { robot: r.robot, round: 0, step: r.step, speeds: WheelSpeeds::new(0.5, 0.5) })
                 .collect();
-            s.apply(&cmds);
+            s.apply_commands(&cmds);
         };
         go(&mut s);
         s.drop_robot(1);

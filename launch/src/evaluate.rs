@@ -79,7 +79,7 @@ pub fn evaluate(
                 let (truth, readings) = arena.view();
                 observer.step(truth, readings, &commands);
             }
-            arena.apply(&commands);
+            arena.apply_commands(&commands);
         }
         let end = arena.end_round();
         let value = if local {
