@@ -3,12 +3,12 @@
 
 mod support;
 
-use launch::system::Role;
 use std::time::{Duration, Instant};
 
 use agent::optim::AlgorithmKind;
 use launch::Experiment;
 use launch::engine::{self, Quiet};
+use launch::system::Role;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::KeySpace;
 use support::process::{Exit, Proc, swarm};
@@ -259,4 +259,29 @@ fn assert_gave_up(exit: &Exit, give_up_ms: u64, what: &str) {
         "the agent took {:.1} s to give up (--give-up-ms {give_up_ms})",
         exit.elapsed.as_secs_f64()
     );
+}
+
+/// A SIGTERM to the arena is a clean stop: it finishes the round in
+/// progress, ends the run (not completed), and every agent hands over its
+/// history and exits successfully.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_terminated_arena_ends_the_run_cleanly() {
+    const PORT: u16 = 17827;
+    let dir = TempDir::new("arena-sigterm");
+    let exp = experiment("quick", "test-arena-sigterm", |e| e.arena.evaluation_seconds = 2.0);
+    let endpoint = loopback(PORT);
+    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone()]);
+    let watcher = Watcher::connect(&endpoint, &exp.name).await;
+    roles.start_learners(&exp, dir.path(), &endpoint, &[], &[]);
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    watcher.until_round(0, deadline).await.unwrap_or_else(|e| panic!("{e}\n{}", roles.logs()));
+    roles.arena.signal(libc::SIGTERM);
+    let heard = watcher
+        .until_histories(exp.robots, tokio::time::Instant::now() + Duration::from_secs(30))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\n{}", roles.logs()));
+    let end = heard.run_end.expect("a run end");
+    assert!(!end.completed, "stopped, not completed: {end:?}");
+    assert!(end.rounds >= 1, "the round in progress was finished: {end:?}");
+    roles.wait_success(Instant::now() + Duration::from_secs(20));
 }

@@ -110,6 +110,14 @@ impl Proc {
         }
     }
 
+    /// Sends `signal` (e.g. `libc::SIGTERM`) to the child alone.
+    pub fn signal(&self, signal: i32) {
+        let child = self.child.as_ref().expect("the child is running");
+        // SAFETY: kill(2) on the pid of a child this handle owns and has not reaped.
+        let done = unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+        assert_eq!(done, 0, "cannot signal {}: {}", self.name, std::io::Error::last_os_error());
+    }
+
     /// Kills the child (and its process group) now.
     pub fn kill(&mut self) {
         if let Some(mut child) = self.child.take() {
