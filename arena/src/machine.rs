@@ -551,10 +551,10 @@ impl ArenaMachine {
     fn begin_step(&mut self, now: Duration) {
         self.commands.clear();
         self.waiting_for = 0;
-        for r in self.session.participants().to_vec() {
+        for &r in self.session.participants() {
             self.awaiting[r as usize] = true;
-            self.waiting_for += 1;
         }
+        self.waiting_for = self.session.participants().len();
         self.session.readings();
         self.actions.push_back(Action::SendReadings);
         self.phase = Phase::Stepping { until: now + self.options.command_timeout };
