@@ -16,7 +16,7 @@ use agent::session::AgentSession;
 use launch::Experiment;
 use launch::engine::{self, Quiet};
 use protocol::RobotId;
-use support::roles::{Roles, Watcher, loopback, report_subscriptions, wildcard_report_subscription};
+use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
 use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run};
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(90);
@@ -200,10 +200,8 @@ async fn ring_neighbourhood_sees_exactly_its_neighbours() {
         assert_eq!(hosts.len(), 2, "robot {r} has two neighbours, not all five others");
     }
 
-    let endpoint = loopback(PORT);
-    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone()]);
-    let watcher = Watcher::connect(&endpoint, &exp.name).await;
-    roles.start_learners(&exp, dir.path(), &endpoint, &[], &[("RUST_LOG", "warn,zenoh::api::session=trace")]);
+    let env = [("RUST_LOG", "warn,zenoh::api::session=trace")];
+    let (mut roles, watcher) = Roles::start_watched(&exp, dir.path(), PORT, &[], &env).await;
     let deadline = tokio::time::Instant::now() + RUN_TIMEOUT;
     let heard = match watcher.until_histories(robots, deadline).await {
         Ok(h) => h,

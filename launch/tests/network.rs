@@ -105,11 +105,9 @@ async fn agents_exit_when_their_arena_dies_mid_round() {
     const GIVE_UP_MS: u64 = 2_000;
     let dir = TempDir::new("arena-dies");
     let exp = experiment("quick", "test-arena-dies", |e| e.arena.evaluation_seconds = 30.0);
-    let endpoint = loopback(PORT);
-    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone()]);
-    let watcher = Watcher::connect(&endpoint, &exp.name).await;
     let give_up = GIVE_UP_MS.to_string();
-    roles.start_learners(&exp, dir.path(), &endpoint, &["--give-up-ms", &give_up, "--wait-timeout-ms", "1000"], &[]);
+    let args = ["--give-up-ms", &give_up, "--wait-timeout-ms", "1000"];
+    let (mut roles, watcher) = Roles::start_watched(&exp, dir.path(), PORT, &args, &[]).await;
     let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
     watcher.until_round(0, deadline).await.unwrap_or_else(|e| panic!("{e}\n{}", roles.logs()));
     // Round 1 is 30 simulated seconds long: the arena dies in its middle.
@@ -269,10 +267,7 @@ async fn a_terminated_arena_ends_the_run_cleanly() {
     const PORT: u16 = 17827;
     let dir = TempDir::new("arena-sigterm");
     let exp = experiment("quick", "test-arena-sigterm", |e| e.arena.evaluation_seconds = 2.0);
-    let endpoint = loopback(PORT);
-    let mut roles = Roles::start_arena(&exp, dir.path(), &["--listen".into(), endpoint.clone()]);
-    let watcher = Watcher::connect(&endpoint, &exp.name).await;
-    roles.start_learners(&exp, dir.path(), &endpoint, &[], &[]);
+    let (mut roles, watcher) = Roles::start_watched(&exp, dir.path(), PORT, &[], &[]).await;
     let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
     watcher.until_round(0, deadline).await.unwrap_or_else(|e| panic!("{e}\n{}", roles.logs()));
     roles.arena.signal(libc::SIGTERM);

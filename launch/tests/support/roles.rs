@@ -62,6 +62,23 @@ impl Roles {
         Roles { config, arena, learners: Vec::new() }
     }
 
+    /// The arena listening on loopback `port`, a watcher connected to it,
+    /// then every learner (with `args` and `env`): the usual start of a
+    /// multi-process test.
+    pub async fn start_watched(
+        exp: &Experiment,
+        dir: &Path,
+        port: u16,
+        args: &[&str],
+        env: &[(&str, &str)],
+    ) -> (Roles, Watcher) {
+        let endpoint = loopback(port);
+        let mut roles = Roles::start_arena(exp, dir, &["--listen".into(), endpoint.clone()]);
+        let watcher = Watcher::connect(&endpoint, &exp.name).await;
+        roles.start_learners(exp, dir, &endpoint, args, env);
+        (roles, watcher)
+    }
+
     /// Starts robot `robot`'s agent alone (a late one), connecting to
     /// `connect`, with `args` added.
     pub fn start_agent(&mut self, exp: &Experiment, dir: &Path, connect: &str, robot: RobotId, args: &[&str]) {
