@@ -9,6 +9,10 @@ pub enum ArenaError {
     InvalidPreset { preset: String, problem: String },
     #[error("environment file does not parse: {0}")]
     Toml(String),
+    #[error(
+        "arena file {path} was not read: the experiment's loader reads arena files (the arena library does no I/O)"
+    )]
+    UnreadFile { path: String },
     #[error("environment '{name}': {problem}")]
     InvalidEnvironment { name: String, problem: String },
     #[error("invalid world configuration: {field} {problem}")]

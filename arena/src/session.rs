@@ -17,16 +17,44 @@ use crate::robot::CONTROL_STEP;
 use crate::{ArenaError, Environment, GroundTruth, MotorConfig, NoiseConfig, RobotStatus, World, WorldConfig};
 
 /// An environment given by preset name (`"cylinders-2m:15"`) or in full.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// The `environment` of an `[arena]` section: a preset's name, an arena
+/// file (a name ending in `.toml`, as `swarm sim --arena FILE` takes), or
+/// the environment inline. The launcher reads an experiment's arena file
+/// into it (inline), so a run directory's `experiment.toml` holds the arena
+/// that ran and the roles read no other file.
+#[derive(Serialize, Clone, Debug, PartialEq)]
 #[serde(untagged)]
 pub enum EnvironmentSpec {
     Preset(String),
     Inline(Box<Environment>),
 }
 
+/// A string or a table, with the table's own error when it is malformed
+/// (an untagged enum would only say that no variant matched).
+impl<'de> Deserialize<'de> for EnvironmentSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match toml::Value::deserialize(d)? {
+            toml::Value::String(name) => Ok(EnvironmentSpec::Preset(name)),
+            table @ toml::Value::Table(_) => Environment::deserialize(table)
+                .map(|e| EnvironmentSpec::Inline(Box::new(e)))
+                .map_err(|e| D::Error::custom(format!("inline environment: {}", e.message().trim()))),
+            other => Err(D::Error::custom(format!(
+                "environment is {other}: give a preset's name, an arena file (.toml) or a table"
+            ))),
+        }
+    }
+}
+
 impl EnvironmentSpec {
+    /// Whether a name is an arena file rather than a preset.
+    pub fn is_file(name: &str) -> bool {
+        name.ends_with(".toml")
+    }
+
     pub fn resolve(&self) -> Result<Environment, ArenaError> {
         match self {
+            EnvironmentSpec::Preset(name) if Self::is_file(name) => Err(ArenaError::UnreadFile { path: name.clone() }),
             EnvironmentSpec::Preset(name) => Environment::preset(name),
             EnvironmentSpec::Inline(env) => {
                 env.validate()?;

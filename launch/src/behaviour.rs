@@ -111,24 +111,51 @@ fn median(values: &mut [f64]) -> f64 {
     if n % 2 == 1 { values[n / 2] } else { 0.5 * (values[n / 2 - 1] + values[n / 2]) }
 }
 
+/// Control steps in one window of [`STEP_WINDOW`] seconds.
+fn window(step_seconds: f64) -> usize {
+    ((STEP_WINDOW / step_seconds).round() as usize).max(1)
+}
+
+/// A track's displacements over successive windows.
+fn moves(track: &Track, window: usize) -> Vec<[f64; 2]> {
+    let samples: Vec<&Pose> = track.poses.iter().step_by(window).collect();
+    samples.windows(2).map(|p| [p[1].x - p[0].x, p[1].y - p[0].y]).collect()
+}
+
+/// The turn from displacement `a` to `b`, degrees in (-180, 180]
+/// (counter-clockwise positive); none when either is no displacement.
+fn turn(a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+    if a == [0.0, 0.0] || b == [0.0, 0.0] {
+        return None;
+    }
+    Some((a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]).to_degrees())
+}
+
+/// Every (step length m, step angle degrees) of `tracks`: each window's
+/// displacement and its turn from the window before (figure 5.1b's points).
+pub fn step_points<'a>(tracks: impl IntoIterator<Item = &'a Track>, step_seconds: f64) -> Vec<(f64, f64)> {
+    let window = window(step_seconds);
+    let mut out = Vec::new();
+    for track in tracks {
+        for m in moves(track, window).windows(2) {
+            if let Some(angle) = turn(m[0], m[1]) {
+                out.push((m[1][0].hypot(m[1][1]), angle));
+            }
+        }
+    }
+    out
+}
+
 /// The behaviour of `tracks` pooled, for control steps of `step_seconds`.
 pub fn analyse<'a>(tracks: impl IntoIterator<Item = &'a Track>, step_seconds: f64) -> Behaviour {
-    let window = ((STEP_WINDOW / step_seconds).round() as usize).max(1);
+    let window = window(step_seconds);
     let (mut lengths, mut angles) = (Vec::new(), Vec::new());
     let (mut steps, mut transitions, mut flips) = (0usize, 0usize, 0usize);
     for track in tracks {
         steps += track.poses.len();
-        let samples: Vec<&Pose> = track.poses.iter().step_by(window).collect();
-        let moves: Vec<[f64; 2]> = samples.windows(2).map(|p| [p[1].x - p[0].x, p[1].y - p[0].y]).collect();
+        let moves = moves(track, window);
         lengths.extend(moves.iter().map(|d| d[0].hypot(d[1])));
-        for m in moves.windows(2) {
-            let (a, b) = (m[0], m[1]);
-            if a == [0.0, 0.0] || b == [0.0, 0.0] {
-                continue;
-            }
-            let turn = (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]);
-            angles.push(turn.to_degrees());
-        }
+        angles.extend(moves.windows(2).filter_map(|m| turn(m[0], m[1])));
         for c in track.commands.windows(2) {
             transitions += 1;
             if c[0].left * c[1].left < 0.0 || c[0].right * c[1].right < 0.0 {

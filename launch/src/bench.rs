@@ -306,8 +306,7 @@ fn measure(
 pub fn loop_experiment(robots: usize, evaluation_seconds: f64, iterations: u32) -> anyhow::Result<Experiment> {
     let mut exp = Experiment::preset("quick")?;
     exp.name = format!("bench-loop-{robots}");
-    exp.robots = robots;
-    exp.learning.metric_config.flock_size = robots.max(1);
+    exp.set_robots(robots);
     exp.learning.optimizer.pso.population = exp.learning.optimizer.pso.population.max(robots);
     exp.learning.optimizer.pso.iterations = Some(iterations);
     exp.arena.evaluation_seconds = evaluation_seconds;

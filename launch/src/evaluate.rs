@@ -138,11 +138,80 @@ pub fn ground_truth_every(
     Ok(out)
 }
 
-/// Root-mean-squared error between estimates and ground truth (table 12.3).
-pub fn rmse(truths: &[IterationTruth]) -> Option<f64> {
+/// Root-mean-squared error between one run's estimates and the ground
+/// truth of the same iterations' bests. This is a within-run figure, not
+/// the thesis' RMSE: equation 12.1 is over runs ([`rmse_over_runs`]).
+pub fn iteration_rmse(truths: &[IterationTruth]) -> Option<f64> {
     if truths.is_empty() {
         return None;
     }
     let sum: f64 = truths.iter().map(|t| (t.estimate - t.truth_mean).powi(2)).sum();
     Some((sum / truths.len() as f64).sqrt())
+}
+
+/// Equation 12.1: RMSE = sqrt(1/N sum_i (X^_i - X_i)^2) over N runs, with
+/// X^_i the final estimate of run i and X_i the ground truth of run i's
+/// final best (tables 12.3-12.5). `pairs` is (estimate, truth) per run.
+pub fn rmse_over_runs(pairs: &[(f64, f64)]) -> Option<f64> {
+    if pairs.is_empty() {
+        return None;
+    }
+    let sum: f64 = pairs.iter().map(|(e, t)| (e - t).powi(2)).sum();
+    Some((sum / pairs.len() as f64).sqrt())
+}
+
+/// The a posteriori evaluation of a finished run: the final best evaluated
+/// `final-evaluations` times, and, with `ground-truth-every = K`, the best
+/// of every K-th iteration (what `swarm run` and every study run do, in this
+/// one place).
+#[derive(Clone, Debug, PartialEq)]
+pub struct APosteriori {
+    /// The final best as the algorithm believed it, and its truth.
+    pub final_best: Option<(agent::optim::Belief, Evaluated)>,
+    pub truths: Vec<IterationTruth>,
+}
+
+/// What the a posteriori evaluation is doing, for a progress display.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Stage {
+    FinalBest { evaluations: u32 },
+    GroundTruth { done: usize, of: usize },
+}
+
+/// Runs the a posteriori evaluation of `history` (see [`APosteriori`]);
+/// `trace` sees the final best's evaluations (the trajectories).
+pub fn a_posteriori(
+    exp: &Experiment,
+    history: &[IterationRecord],
+    trace: &mut dyn Observer,
+    mut progress: impl FnMut(Stage),
+) -> Result<APosteriori, EngineError> {
+    let final_best = match history.last() {
+        Some(last) => {
+            progress(Stage::FinalBest { evaluations: exp.evaluation.final_evaluations });
+            let truth = evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, u64::MAX, trace)?;
+            Some((last.best.clone(), truth))
+        }
+        None => None,
+    };
+    let truths = match exp.evaluation.ground_truth_every.filter(|&k| k > 0) {
+        Some(k) => ground_truth_every(exp, history, k, exp.evaluation.ground_truth_evaluations, |done, of| {
+            progress(Stage::GroundTruth { done, of })
+        })?,
+        None => Vec::new(),
+    };
+    Ok(APosteriori { final_best, truths })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rmse_over_runs_is_equation_12_1() {
+        // Errors 0.1, -0.2, 0.2: sqrt((0.01 + 0.04 + 0.04) / 3) = sqrt(0.03).
+        let r = rmse_over_runs(&[(0.8, 0.7), (0.5, 0.7), (0.9, 0.7)]).unwrap();
+        assert!((r - 0.03f64.sqrt()).abs() < 1e-12, "{r}");
+        assert_eq!(rmse_over_runs(&[]), None);
+    }
 }

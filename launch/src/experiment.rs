@@ -29,7 +29,7 @@ use std::path::Path;
 
 use agent::optim::budget::TimeBudget;
 use agent::session::LearningConfig;
-use arena::session::ArenaConfig;
+use arena::session::{ArenaConfig, EnvironmentSpec};
 use serde::{Deserialize, Serialize};
 
 /// A whole experiment.
@@ -78,8 +78,10 @@ impl Default for EvaluationConfig {
 /// Why an experiment is not usable.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
-    #[error("cannot read experiment file {path}: {reason}")]
+    #[error("cannot read file {path}: {reason}")]
     Read { path: String, reason: String },
+    #[error("arena file {path} is not valid: {reason}")]
+    ArenaFile { path: String, reason: String },
     #[error("experiment {origin} is not valid TOML for an experiment: {reason}")]
     Parse { origin: String, reason: String },
     #[error("unknown preset '{name}' (known: {known})")]
@@ -98,6 +100,15 @@ pub enum ExperimentError {
     Evaluations { name: String },
 }
 
+/// Reads and validates an arena file (what `environment = "room.toml"` and
+/// `swarm sim --arena room.toml` name).
+pub fn read_arena_file(path: &Path) -> Result<arena::Environment, ExperimentError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ExperimentError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+    arena::Environment::from_toml(&text)
+        .map_err(|e| ExperimentError::ArenaFile { path: path.display().to_string(), reason: e.to_string() })
+}
+
 /// A preset: its name and TOML text.
 pub struct Preset {
     pub name: &'static str,
@@ -110,6 +121,7 @@ pub const PRESETS: &[Preset] = &[
     Preset { name: "table-5.2", text: include_str!("../presets/table-5.2.toml") },
     Preset { name: "table-6.1", text: include_str!("../presets/table-6.1.toml") },
     Preset { name: "table-8.1", text: include_str!("../presets/table-8.1.toml") },
+    Preset { name: "table-8.1-4-robots", text: include_str!("../presets/table-8.1-4-robots.toml") },
     Preset { name: "table-9.1-homogeneous", text: include_str!("../presets/table-9.1-homogeneous.toml") },
     Preset { name: "table-9.1-heterogeneous", text: include_str!("../presets/table-9.1-heterogeneous.toml") },
     Preset { name: "table-9.2-homogeneous", text: include_str!("../presets/table-9.2-homogeneous.toml") },
@@ -135,11 +147,29 @@ impl Experiment {
         Ok(exp)
     }
 
-    /// Reads an experiment file.
+    /// Reads an experiment file; an arena file it names (`environment =
+    /// "room.toml"`) is read too, relative to the experiment file, and kept
+    /// inline.
     pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| ExperimentError::Read { path: path.display().to_string(), reason: e.to_string() })?;
-        Self::from_toml(&text, &format!("file {}", path.display()))
+        let origin = format!("file {}", path.display());
+        let mut exp: Experiment = toml::from_str(&text)
+            .map_err(|e| ExperimentError::Parse { origin: origin.clone(), reason: e.to_string() })?;
+        exp.read_files(path.parent().unwrap_or(Path::new(".")))?;
+        exp.validate()?;
+        Ok(exp)
+    }
+
+    /// Reads the files the experiment names (its arena file), relative to
+    /// `dir`, into it.
+    pub fn read_files(&mut self, dir: &Path) -> Result<(), ExperimentError> {
+        if let EnvironmentSpec::Preset(name) = &self.arena.environment
+            && EnvironmentSpec::is_file(name)
+        {
+            self.arena.environment = EnvironmentSpec::Inline(Box::new(read_arena_file(&dir.join(name))?));
+        }
+        Ok(())
     }
 
     /// A shipped preset.
@@ -149,6 +179,14 @@ impl Experiment {
             known: PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
         })?;
         Self::from_toml(p.text, &format!("preset '{name}'"))
+    }
+
+    /// Sets N_rob. It also sets the flocking metrics' flock size
+    /// (`metric-config.flock_size`, N_rob of section 9.1.1) to the same
+    /// number, since the flock is the robots in the arena.
+    pub fn set_robots(&mut self, robots: usize) {
+        self.robots = robots;
+        self.learning.metric_config.flock_size = robots.max(1);
     }
 
     /// The experiment as TOML (what a run directory keeps as `experiment.toml`).

@@ -9,10 +9,12 @@ pub mod evaluate;
 pub mod experiment;
 pub mod faults;
 pub mod outcome;
+pub mod plot;
 pub mod rundir;
 pub mod shutdown;
 pub mod simulate;
 pub mod statistics;
+pub mod study;
 pub mod system;
 
 pub use engine::{RunOutcome, run as run_in_process};

@@ -9,6 +9,7 @@ mod bench_fn;
 mod distributed;
 mod run;
 mod sim;
+mod study_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +26,9 @@ enum Command {
     Run(run::RunArgs),
     /// List the shipped experiments with their evaluation budgets (eqs 5.1, 5.2)
     Presets,
+    /// Many runs over a grid of conditions, in parallel and resumable; their
+    /// tables, plots and report (`swarm study --list`)
+    Study(study_cmd::StudyArgs),
     /// Simulate robots with a fixed controller and write their trajectories
     Sim(sim::SimArgs),
     /// Run one optimiser on a noisy benchmark function
@@ -76,6 +80,7 @@ fn main() -> std::process::ExitCode {
         Command::Run(a) if a.in_process => run::run_in_process(&a),
         Command::Run(a) => distributed::run_distributed(&a),
         Command::Presets => run::list_presets(),
+        Command::Study(a) => study_cmd::run(&a),
         Command::Sim(a) => sim::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),

@@ -100,8 +100,7 @@ pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
         (None, None) => bail!("give --preset NAME or --config FILE (see `swarm presets`)"),
     };
     if let Some(r) = args.robots {
-        exp.robots = r;
-        exp.learning.metric_config.flock_size = r.max(1);
+        exp.set_robots(r);
     }
     if let Some(s) = args.seed {
         exp.seed = s;
@@ -192,7 +191,9 @@ pub struct Summary<'a> {
     pub real_time_factor: f64,
     pub final_best: Option<FinalBest>,
     pub ground_truth: &'a [IterationTruth],
-    pub rmse: Option<f64>,
+    /// RMSE between this run's estimates and the ground truth of the same
+    /// iterations (within one run; equation 12.1 is over runs: `swarm study`).
+    pub iteration_rmse: Option<f64>,
     pub filler_evaluations: usize,
     /// Kills and restarts, in order (empty without faults).
     pub faults: &'a [FaultEvent],
@@ -259,23 +260,29 @@ pub fn finish_run(
     extra: serde_json::Value,
 ) -> anyhow::Result<()> {
     let wall = progress.started.elapsed().as_secs_f64();
-    let mut final_best = None;
+    let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
+    let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
+    let bar = progress.bar().clone();
+    let evaluated = evaluate::a_posteriori(exp, &outcome.history, &mut trace, |stage| match stage {
+        evaluate::Stage::FinalBest { evaluations } => {
+            bar.set_message(format!("evaluating the final best {evaluations} times"))
+        }
+        evaluate::Stage::GroundTruth { done, of } => {
+            bar.set_message(format!("ground truth of iteration best {done}/{of}"))
+        }
+    })?;
+    trace.finish().context("cannot write trajectories.csv")?;
+    let truths = evaluated.truths;
+    let final_best = evaluated.final_best.map(|(best, truth)| FinalBest {
+        particle: best.id.particle,
+        serial: best.id.serial,
+        estimated_fitness: best.stats.mean,
+        samples: best.stats.count,
+        evaluated_mean: truth.mean(),
+        evaluated_std: truth.std_dev(),
+        evaluations: exp.evaluation.final_evaluations,
+    });
     if let Some(last) = outcome.history.last() {
-        progress.bar().set_message(format!("evaluating the final best {} times", exp.evaluation.final_evaluations));
-        let file =
-            std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
-        let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
-        let truth = evaluate::evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, u64::MAX, &mut trace)?;
-        trace.finish().context("cannot write trajectories.csv")?;
-        final_best = Some(FinalBest {
-            particle: last.best.id.particle,
-            serial: last.best.id.serial,
-            estimated_fitness: last.best.stats.mean,
-            samples: last.best.stats.count,
-            evaluated_mean: truth.mean(),
-            evaluated_std: truth.std_dev(),
-            evaluations: exp.evaluation.final_evaluations,
-        });
         run.write_json(
             "best.json",
             &Weights {
@@ -286,15 +293,6 @@ pub fn finish_run(
             },
         )?;
     }
-    let truths = match exp.evaluation.ground_truth_every.filter(|&k| k > 0) {
-        Some(k) => {
-            let bar = progress.bar().clone();
-            evaluate::ground_truth_every(exp, &outcome.history, k, exp.evaluation.ground_truth_evaluations, |i, n| {
-                bar.set_message(format!("ground truth of iteration best {i}/{n}"))
-            })?
-        }
-        None => Vec::new(),
-    };
     run.write("history.csv", history_csv(&outcome.history, &progress.iteration_times, &truths).as_bytes())?;
     let summary = Summary {
         experiment: &exp.name,
@@ -310,7 +308,7 @@ pub fn finish_run(
         real_time_factor: if wall > 0.0 { outcome.simulated_seconds / wall } else { 0.0 },
         final_best: final_best.clone(),
         ground_truth: &truths,
-        rmse: evaluate::rmse(&truths),
+        iteration_rmse: evaluate::iteration_rmse(&truths),
         filler_evaluations: outcome.fillers.len(),
         faults: &outcome.faults,
         losses: losses(&outcome.faults),
@@ -347,8 +345,8 @@ pub fn finish_run(
             b.estimated_fitness, b.samples, b.evaluated_mean, b.evaluated_std, b.evaluations
         );
     }
-    if let Some(r) = summary.rmse {
-        println!("ground truth: RMSE between estimates and truth {r:.4} over {} iterations", truths.len());
+    if let Some(r) = summary.iteration_rmse {
+        println!("ground truth: RMSE between estimates and truth {r:.4} over {} iterations of this run", truths.len());
     }
     println!("results:      {}", run.path().display());
     Ok(())

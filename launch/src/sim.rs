@@ -14,6 +14,7 @@ use std::time::Instant;
 
 use agent::controllers::Controller;
 use agent::controllers::fixed::{Braitenberg, Constant};
+use agent::controllers::potential_field::PotentialField;
 use anyhow::{Context, bail};
 use arena::{Environment, MotorConfig, MotorModel, NoiseConfig, World, WorldConfig};
 use launch::behaviour::Tracks;
@@ -27,6 +28,8 @@ pub enum ControllerKind {
     Braitenberg,
     /// Constant wheel speeds (--left, --right).
     Constant,
+    /// The potential field baseline of section 11.5, with its hand-tuned gains.
+    PotentialField,
 }
 
 /// The motor model of the wheels (see `arena::motor`).
@@ -106,10 +109,8 @@ pub struct SimArgs {
 /// one (or ends in `.toml`), a preset otherwise.
 pub fn load_environment(spec: &str) -> anyhow::Result<Environment> {
     let path = Path::new(spec);
-    if path.is_file() || spec.ends_with(".toml") {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read arena file '{}'", path.display()))?;
-        return Environment::from_toml(&text).with_context(|| format!("arena file '{}' is not valid", path.display()));
+    if path.is_file() || arena::session::EnvironmentSpec::is_file(spec) {
+        return Ok(launch::experiment::read_arena_file(path)?);
     }
     Environment::preset(spec)
         .with_context(|| format!("arena '{spec}' is neither a preset nor a file (try --list-arenas)"))
@@ -155,6 +156,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
             Ok(match args.controller {
                 ControllerKind::Braitenberg => Box::new(Braitenberg::default()),
                 ControllerKind::Constant => Box::new(Constant::new(args.left, args.right)),
+                ControllerKind::PotentialField => Box::new(PotentialField::new(PotentialField::TUNED)),
             })
         })
         .collect::<anyhow::Result<_>>()?;

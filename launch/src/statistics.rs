@@ -1,5 +1,7 @@
-//! Statistics of studies: the Mann-Whitney U test the thesis uses to
-//! compare conditions (e.g. section 11.6, figure 11.7).
+//! Statistics of studies: the five-number summary, mean and sd of a
+//! condition's runs (what `summary.csv` and the box plots show), and the
+//! Mann-Whitney U test the thesis uses to compare conditions (e.g. section
+//! 11.6, figure 11.7).
 //!
 //! Two-sided and one-sided p values; exact (the permutation distribution
 //! of U) for small samples without ties, otherwise the normal approximation
@@ -25,6 +27,54 @@ pub struct MannWhitney {
     pub p_greater: f64,
     /// Whether the p values come from the exact distribution.
     pub exact: bool,
+}
+
+/// What a sample of runs looks like: n, mean, sd (n - 1 denominator),
+/// extremes and quartiles (linear interpolation between order statistics,
+/// numpy's and R's default "type 7"), the numbers behind a box plot.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Describe {
+    pub n: usize,
+    pub mean: f64,
+    pub sd: f64,
+    pub min: f64,
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+    pub max: f64,
+}
+
+impl Describe {
+    /// The summary of `values` (NaNs are left out); `None` when nothing is left.
+    pub fn of(values: &[f64]) -> Option<Describe> {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let sd = if n > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { 0.0 };
+        Some(Describe {
+            n,
+            mean,
+            sd,
+            min: v[0],
+            q1: quantile_sorted(&v, 0.25),
+            median: quantile_sorted(&v, 0.5),
+            q3: quantile_sorted(&v, 0.75),
+            max: v[n - 1],
+        })
+    }
+}
+
+/// The `q`-quantile of sorted, non-empty `sorted` by linear interpolation
+/// (type 7).
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let lo = h.floor() as usize;
+    let hi = h.ceil() as usize;
+    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
 }
 
 /// Average ranks (1-based) of `values`, ties sharing the mean of their
@@ -236,6 +286,20 @@ mod tests {
         let same = mann_whitney(&low, &low);
         assert!(same.p_greater > 0.4 && same.p_greater < 0.6, "{same:?}");
         assert!(same.p_two_sided > 0.9, "{same:?}");
+    }
+
+    /// Reference: numpy 1.x `np.percentile(v, [25, 50, 75])` and
+    /// `np.std(v, ddof=1)` for v = [7, 1, 3, 9, 4, 4].
+    #[test]
+    fn describe_agrees_with_numpy() {
+        let d = Describe::of(&[7.0, 1.0, 3.0, 9.0, 4.0, 4.0]).unwrap();
+        assert_eq!(d.n, 6);
+        assert!(close(d.mean, 4.666_666_666_666_667, 1e-12));
+        assert!(close(d.sd, 2.875_181_153_713_063_7, 1e-12), "{d:?}");
+        assert_eq!((d.min, d.q1, d.median, d.q3, d.max), (1.0, 3.25, 4.0, 6.25, 9.0));
+        let one = Describe::of(&[2.5, f64::NAN]).unwrap();
+        assert_eq!((one.n, one.sd, one.q1, one.q3), (1, 0.0, 2.5, 2.5));
+        assert!(Describe::of(&[]).is_none());
     }
 
     #[test]

@@ -19,6 +19,35 @@ pub type RobotId = u16;
 /// Number of infrared proximity sensors of a Khepera III (section 3.1).
 pub const IR_SENSORS: usize = 9;
 
+/// Where a sensor sits on the robot: position in the robot frame (axle
+/// midpoint, x forward, y left, metres) and the direction it faces
+/// (radians, counter-clockwise from forward).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorPose {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+}
+
+const fn deg(d: f64) -> f64 {
+    d * std::f64::consts::PI / 180.0
+}
+
+/// The IR sensors ds0..ds8 in K-Team order: back-left, left 90, left 45,
+/// front-left, front-right, right 45, right 90, back-right, back (Webots
+/// `Khepera3.proto`; ds7's yaw mirrors ds0's, see `khepera3.md`).
+pub const IR_SENSOR_POSES: [SensorPose; IR_SENSORS] = [
+    SensorPose { x: -0.0404, y: 0.0496, yaw: deg(129.2) },
+    SensorPose { x: 0.0148, y: 0.063, yaw: deg(76.7) },
+    SensorPose { x: 0.0488, y: 0.0454, yaw: deg(42.8) },
+    SensorPose { x: 0.0656, y: 0.0155, yaw: deg(13.3) },
+    SensorPose { x: 0.0656, y: -0.0155, yaw: deg(-13.4) },
+    SensorPose { x: 0.0488, y: -0.0454, yaw: deg(-42.9) },
+    SensorPose { x: 0.0148, y: -0.063, yaw: deg(-76.8) },
+    SensorPose { x: -0.0404, y: -0.0496, yaw: deg(-129.2) },
+    SensorPose { x: -0.055, y: 0.0, yaw: deg(180.0) },
+];
+
 /// Upper bound on robots in one experiment; bounds the length of
 /// range-and-bearing lists a decoder accepts.
 pub const MAX_ROBOTS: usize = 1024;

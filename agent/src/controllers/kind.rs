@@ -13,6 +13,7 @@ use super::ann::{Ann20, Ann24};
 use super::braitenberg::{Brait2a, Brait2b, Brait10, Brait20};
 use super::discrete::DiscreteBrait20;
 use super::flocking::{Flock26, Flock50};
+use super::potential_field::PotentialField;
 
 /// A learnable controller architecture of the thesis, named as the thesis
 /// names it (table 7.1, chapters 8 and 9). Configuration files and the CLI
@@ -43,6 +44,9 @@ pub enum ControllerKind {
     /// Section 9.3.1: sectors and mean heading, four hidden units, recurrent
     /// outputs, 50 parameters.
     Flock50,
+    /// Section 11.5: the potential field baseline; its 3 gains are set by
+    /// hand (`learning.params`), not learnt.
+    PotentialField,
 }
 
 /// Why a controller could not be built.
@@ -62,7 +66,7 @@ pub enum ControllerError {
 
 impl ControllerKind {
     /// Every kind, in the order of the thesis' chapters.
-    pub const ALL: [ControllerKind; 10] = [
+    pub const ALL: [ControllerKind; 11] = [
         ControllerKind::Brait2a,
         ControllerKind::Brait2b,
         ControllerKind::Brait10,
@@ -73,6 +77,7 @@ impl ControllerKind {
         ControllerKind::Ann24,
         ControllerKind::Flock26,
         ControllerKind::Flock50,
+        ControllerKind::PotentialField,
     ];
 
     /// The name used in configuration files (the serde name).
@@ -88,6 +93,7 @@ impl ControllerKind {
             ControllerKind::Ann24 => "ann24",
             ControllerKind::Flock26 => "flock26",
             ControllerKind::Flock50 => "flock50",
+            ControllerKind::PotentialField => "potential-field",
         }
     }
 
@@ -103,6 +109,23 @@ impl ControllerKind {
             ControllerKind::Ann24 => Ann24::PARAMS,
             ControllerKind::Flock26 => Flock26::PARAMS,
             ControllerKind::Flock50 => Flock50::PARAMS,
+            ControllerKind::PotentialField => PotentialField::PARAMS,
+        }
+    }
+
+    /// Whether the parameters are learnt. A kind that is not learnt
+    /// (the potential field) is evaluated with set parameters: a study runs
+    /// it without learning, and [`default_params`](Self::default_params)
+    /// are its hand-tuned ones.
+    pub fn learnable(self) -> bool {
+        self != ControllerKind::PotentialField
+    }
+
+    /// The set parameters of a kind that is not learnt.
+    pub fn default_params(self) -> Option<Vec<f64>> {
+        match self {
+            ControllerKind::PotentialField => Some(PotentialField::TUNED.to_vec()),
+            _ => None,
         }
     }
 
@@ -132,6 +155,7 @@ impl ControllerKind {
             ControllerKind::Ann24 => Box::new(Ann24::new(arr(params))),
             ControllerKind::Flock26 => Box::new(Flock26::new(arr(params))),
             ControllerKind::Flock50 => Box::new(Flock50::new(arr(params))),
+            ControllerKind::PotentialField => Box::new(PotentialField::new(arr(params))),
         })
     }
 }
@@ -174,6 +198,7 @@ mod tests {
             ("ann24", 24),
             ("flock26", 26),
             ("flock50", 50),
+            ("potential-field", 3),
         ];
         assert_eq!(expected.len(), ControllerKind::ALL.len());
         for (name, count) in expected {

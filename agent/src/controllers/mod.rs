@@ -9,7 +9,9 @@
 //! * [`braitenberg`]: brait2a, brait2b, brait10, brait20 (equations 7.1-7.4);
 //! * [`discrete`]: the DD and CD variants of brait20 (section 8.2.1);
 //! * [`ann`]: ann20 and ann24 (equations 7.6, 4.5 / 7.7);
-//! * [`flocking`]: flock26 and flock50 (equations 9.8-9.9, section 9.3.1).
+//! * [`flocking`]: flock26 and flock50 (equations 9.8-9.9, section 9.3.1);
+//! * [`potential_field`]: the hand-tuned baseline of section 11.5, a kind
+//!   with parameters that are set, not learnt ([`ControllerKind::learnable`]).
 //!
 //! Shared pieces live in one place each: the neuron and sigmoid (equations
 //! 3.5, 3.6) in [`neuron`], the IR sensor grouping (figures 7.1, 7.4) in
@@ -26,6 +28,7 @@ pub mod flocking;
 pub mod ir_groups;
 pub mod kind;
 pub mod neuron;
+pub mod potential_field;
 pub mod rab_sectors;
 
 pub use kind::{ControllerError, ControllerKind};

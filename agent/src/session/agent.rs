@@ -103,6 +103,7 @@ impl AgentSession {
     /// The agent of robot `robot` out of `robots`, for a run seeded `seed`.
     pub fn new(robot: RobotId, robots: usize, seed: u64, config: &LearningConfig) -> Result<Self, SessionError> {
         config.validate()?;
+        config.check_learnable()?;
         if robot as usize >= robots {
             return Err(SessionError::UnknownRobot { robot, robots });
         }

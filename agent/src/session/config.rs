@@ -39,6 +39,13 @@ pub struct LearningConfig {
     /// The optimiser; `pso.dimension` is set from the controller.
     #[serde(default)]
     pub optimizer: OptimizerConfig,
+    /// Set parameters: the experiment evaluates this controller instead of
+    /// learning one (a study runs it as evaluations only: the potential
+    /// field of section 11.5, or one point of a fitness landscape, figure
+    /// 7.14). A controller that is not learnt defaults to its hand-tuned
+    /// parameters.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<Vec<f64>>,
 }
 
 /// Why a session cannot be built or cannot go on.
@@ -57,6 +64,11 @@ pub enum SessionError {
          its own candidate needs a local metric)"
     )]
     GlobalMetricNeedsHomogeneousTeam { metric: String },
+    #[error(
+        "controller '{controller}' has its parameters set (learning.params, or a controller that is not learnt): \
+         nothing to learn; evaluate it in a study (`swarm study`) or with `swarm sim`"
+    )]
+    NothingToLearn { controller: String },
     #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
     HomogeneousOcbaC,
     #[error("round {round} has no assignment for robot {robot}")]
@@ -88,8 +100,28 @@ impl LearningConfig {
         self.team == Team::Homogeneous || matches!(self.optimizer.algorithm, Algorithm::OcbaC { .. })
     }
 
+    /// The parameters to evaluate when nothing is learnt: `params`, or the
+    /// hand-tuned defaults of a controller that is not learnt. `None` when
+    /// the experiment learns.
+    pub fn set_params(&self) -> Option<Vec<f64>> {
+        self.params.clone().or_else(|| self.controller.default_params())
+    }
+
+    /// Refuses a controller with nothing to learn: what every learner
+    /// checks before it starts.
+    pub fn check_learnable(&self) -> Result<(), SessionError> {
+        if self.set_params().is_none() {
+            Ok(())
+        } else {
+            Err(SessionError::NothingToLearn { controller: self.controller.name().to_string() })
+        }
+    }
+
     /// Checks the combination; errors name what does not fit.
     pub fn validate(&self) -> Result<(), SessionError> {
+        if let Some(p) = &self.params {
+            self.controller.build(p)?;
+        }
         self.optimizer().validate()?;
         self.metric_config.validate()?;
         if self.metric.scope() == Scope::Global && self.team == Team::Heterogeneous {

@@ -25,6 +25,7 @@ pub struct Coordinator {
 impl Coordinator {
     pub fn new(seed: u64, config: &LearningConfig) -> Result<Self, SessionError> {
         config.validate()?;
+        config.check_learnable()?;
         let group = Group::new(&config.optimizer(), seed, 0, 1)?;
         Ok(Self { team: config.team, group, metric_scope: config.metric.scope(), given: BTreeMap::new(), round: None })
     }

@@ -32,33 +32,10 @@ pub const IR_RAY_LENGTH: f64 = 0.15;
 pub const RAYS_PER_SENSOR: usize = 3;
 pub const RAY_ANGLES_DEGREES: [f64; RAYS_PER_SENSOR] = [-15.0, 0.0, 15.0];
 
-/// Where a sensor sits on the robot: position in the robot frame (axle
-/// midpoint, x forward, metres) and the direction it faces (radians).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SensorPose {
-    pub x: f64,
-    pub y: f64,
-    pub yaw: f64,
-}
-
-const fn deg(d: f64) -> f64 {
-    d * std::f64::consts::PI / 180.0
-}
-
-/// The sensors ds0..ds8 in K-Team order: back-left, left 90, left 45,
-/// front-left, front-right, right 45, right 90, back-right, back (Webots
-/// `Khepera3.proto`; ds7's yaw mirrors ds0's, see `khepera3.md`).
-pub const SENSOR_POSES: [SensorPose; protocol::IR_SENSORS] = [
-    SensorPose { x: -0.0404, y: 0.0496, yaw: deg(129.2) },
-    SensorPose { x: 0.0148, y: 0.063, yaw: deg(76.7) },
-    SensorPose { x: 0.0488, y: 0.0454, yaw: deg(42.8) },
-    SensorPose { x: 0.0656, y: 0.0155, yaw: deg(13.3) },
-    SensorPose { x: 0.0656, y: -0.0155, yaw: deg(-13.4) },
-    SensorPose { x: 0.0488, y: -0.0454, yaw: deg(-42.9) },
-    SensorPose { x: 0.0148, y: -0.063, yaw: deg(-76.8) },
-    SensorPose { x: -0.0404, y: -0.0496, yaw: deg(-129.2) },
-    SensorPose { x: -0.055, y: 0.0, yaw: deg(180.0) },
-];
+/// Where each sensor sits on the robot and which way it faces: the
+/// robot's data, in `protocol` because it says what each `ir[k]` of a
+/// reading means (controllers that weigh sensors by direction use it too).
+pub use protocol::{IR_SENSOR_POSES as SENSOR_POSES, SensorPose};
 
 /// Farthest any ray reaches from the axle midpoint, metres: the broad phase
 /// must return every obstacle within this distance.

@@ -1,0 +1,2079 @@
+//! Figures of the thesis drawn from plain numbers: learning curves with bands, box plots, parameter
+//! sweeps with error bars, robot trajectories over the arena, 2-D histograms, matrices of values,
+//! bar charts and fitness landscapes.
+//!
+//! Every function takes plain data (no project types) and writes one file: PNG when the path ends in
+//! `.png`, SVG when it ends in `.svg` (any other name is an error naming the path). Text is drawn
+//! with DejaVu Sans, embedded in the binary and registered with plotters' `ab_glyph` support, so no
+//! system font or font library is needed. NaN values are skipped; axis ranges come from the data
+//! with a 5% margin.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// Width of a figure in pixels, unless the figure needs another shape (trajectories).
+pub const WIDTH: u32 = 800;
+/// Height of a figure in pixels, unless the figure needs another shape (trajectories).
+pub const HEIGHT: u32 = 500;
+
+/// The embedded font: DejaVu Sans (DejaVu fonts licence, free to redistribute).
+static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// Whether the embedded font was registered with plotters.
+static FONT_READY: OnceLock<bool> = OnceLock::new();
+
+const TITLE_SIZE: f64 = 22.0;
+const DESC_SIZE: f64 = 18.0;
+const TICK_SIZE: f64 = 16.0;
+const LEGEND_SIZE: f64 = 16.0;
+/// Height of the band above every plot that holds its title.
+const TITLE_BAND: u32 = 40;
+/// Height of the label area under a plot whose x axis has numbers and a description.
+const X_AREA: u32 = 52;
+
+/// Colours of successive series (the "category10" palette, distinguishable in print).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+const GRID: RGBColor = RGBColor(225, 225, 225);
+const BOX_FILL: RGBColor = RGBColor(158, 202, 225);
+const BOX_EDGE: RGBColor = RGBColor(33, 72, 120);
+const MISSING: RGBColor = RGBColor(215, 215, 215);
+
+/// Why a figure could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The file name ends in neither `.png` nor `.svg`.
+    #[error("cannot tell how to write {}: the file name must end in .png or .svg", .path.display())]
+    UnknownFormat { path: PathBuf },
+    /// There is no finite value to draw.
+    #[error("nothing to plot in {}: {what}", .path.display())]
+    Empty { path: PathBuf, what: String },
+    /// The data are inconsistent (mismatched lengths, unordered statistics, a bad range...).
+    #[error("bad data for {}: {reason}", .path.display())]
+    BadData { path: PathBuf, reason: String },
+    /// Plotters failed, or the file could not be written.
+    #[error("cannot draw {}: {reason}", .path.display())]
+    Draw { path: PathBuf, reason: String },
+}
+
+/// One line with a band: mean per x and sd (band = mean ± sd).
+pub struct Band {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+}
+
+/// The five numbers of one box (whiskers go to min and max) and how many values it summarises.
+pub struct BoxStats {
+    pub label: String,
+    pub n: usize,
+    pub min: f64,
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+    pub max: f64,
+}
+
+/// Mean ± sd at each value of a swept parameter: `points` are `(x, mean, sd)`.
+pub struct SweepSeries {
+    pub label: String,
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// The arena seen from above, in metres.
+pub struct ArenaDrawing {
+    /// `[min_x, min_y, max_x, max_y]`.
+    pub bounds: [f64; 4],
+    /// Wall segments, drawn as thick black lines.
+    pub walls: Vec<[(f64, f64); 2]>,
+    /// Round obstacles `(x, y, radius)`, drawn as grey discs.
+    pub circles: Vec<(f64, f64, f64)>,
+}
+
+/// One bar, with an optional error bar (± `error`).
+pub struct Bar {
+    pub label: String,
+    pub value: f64,
+    pub error: Option<f64>,
+}
+
+/// Learning curves: one line per series with a band of mean ± sd, x and y labelled with the units the
+/// caller gives, a legend when there is more than one series. Figs 6.2, 11.5, 11.6 and 12.2 of the
+/// thesis (fitness against iteration or evaluation).
+pub fn learning_curves(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Band],
+) -> Result<(), PlotError> {
+    start(path)?;
+    let mut drawn = Vec::new();
+    for (index, band) in series.iter().enumerate() {
+        if band.x.len() != band.mean.len() || band.x.len() != band.sd.len() {
+            return Err(bad(
+                path,
+                format!(
+                    "series '{}' has {} x values, {} means and {} sds",
+                    band.label,
+                    band.x.len(),
+                    band.mean.len(),
+                    band.sd.len()
+                ),
+            ));
+        }
+        let mut line = Vec::new();
+        let mut spread = Vec::new();
+        for ((&x, &m), &s) in band.x.iter().zip(&band.mean).zip(&band.sd) {
+            if x.is_finite() && m.is_finite() {
+                line.push((x, m));
+                if s.is_finite() {
+                    spread.push((x, m - s.abs(), m + s.abs()));
+                }
+            }
+        }
+        if line.is_empty() {
+            continue;
+        }
+        line.sort_by(|a, b| a.0.total_cmp(&b.0));
+        spread.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let markers = line.len() <= 15;
+        drawn.push(Series {
+            label: band.label.clone(),
+            colour: colour(index),
+            line,
+            band: spread,
+            bars: Vec::new(),
+            markers,
+        });
+    }
+    if drawn.is_empty() {
+        return Err(empty(path, "every series is empty"));
+    }
+    let figure = XyFigure { title, x_label, y_label, series: drawn, log_x: false, data_ticks: None };
+    render(path, &figure)
+}
+
+/// Box plots from precomputed statistics: one box per condition from q1 to q3 with the median, whiskers
+/// to min and max, and the condition's label with its n under the box. Figs 8.3, 11.4, 11.7 and 12.1.
+/// A box with a non-finite statistic is left out (its label stays).
+pub fn box_plot(path: &Path, title: &str, y_label: &str, boxes: &[BoxStats]) -> Result<(), PlotError> {
+    start(path)?;
+    box_figure(path, title, y_label, boxes, &[])
+}
+
+/// [`box_plot`] with each individual value drawn as a small dot over its box, spread sideways by a
+/// deterministic jitter so that equal values stay visible. `points[i]` are the values of `boxes[i]`.
+/// Figs 8.3, 11.4, 11.7 and 12.1.
+pub fn box_plot_with_points(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    boxes: &[BoxStats],
+    points: &[Vec<f64>],
+) -> Result<(), PlotError> {
+    start(path)?;
+    if points.len() != boxes.len() {
+        return Err(bad(path, format!("{} boxes but {} lists of points", boxes.len(), points.len())));
+    }
+    box_figure(path, title, y_label, boxes, points)
+}
+
+/// A parameter sweep: mean ± sd error bars against the swept parameter, one line per series (e.g. one per
+/// robot count), the series nudged sideways a little so that their bars do not hide each other. With
+/// `log_x` the x axis is logarithmic (sweeps such as t_e = 5..150 s) and every x must be positive.
+/// Figs 5.2, 5.3 and 5.5.
+pub fn sweep(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[SweepSeries],
+    log_x: bool,
+) -> Result<(), PlotError> {
+    start(path)?;
+    let mut kept = Vec::new();
+    for (index, s) in series.iter().enumerate() {
+        let mut points: Vec<(f64, f64, f64)> =
+            s.points.iter().copied().filter(|&(x, m, _)| x.is_finite() && m.is_finite()).collect();
+        if log_x && let Some(&(x, _, _)) = points.iter().find(|p| p.0 <= 0.0) {
+            return Err(bad(path, format!("series '{}' has x = {x}, which a logarithmic axis cannot show", s.label)));
+        }
+        if points.is_empty() {
+            continue;
+        }
+        if log_x {
+            for p in &mut points {
+                p.0 = p.0.log10();
+            }
+        }
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        kept.push((index, s.label.clone(), points));
+    }
+    if kept.is_empty() {
+        return Err(empty(path, "every series is empty"));
+    }
+    // Nudge the series apart by a small fraction of the x span, and of the gap between swept values.
+    let mut swept: Vec<f64> = kept.iter().flat_map(|(_, _, p)| p.iter().map(|q| q.0)).collect();
+    swept.sort_by(f64::total_cmp);
+    swept.dedup();
+    let span = if swept.len() > 1 { swept[swept.len() - 1] - swept[0] } else { 1.0 };
+    let gap = swept.windows(2).map(|w| w[1] - w[0]).fold(span, f64::min);
+    let count = kept.len() as f64;
+    let step =
+        if kept.len() > 1 { (0.04 * span / count).min(0.012 * span).min(0.3 * gap / (count - 1.0)) } else { 0.0 };
+    let drawn = kept
+        .into_iter()
+        .enumerate()
+        .map(|(k, (index, label, points))| {
+            let dx = (k as f64 - (count - 1.0) / 2.0) * step;
+            let line = points.iter().map(|&(x, m, _)| (x + dx, m)).collect();
+            let bars = points
+                .iter()
+                .filter(|p| p.2.is_finite() && p.2 != 0.0)
+                .map(|&(x, m, s)| (x + dx, m - s.abs(), m + s.abs()))
+                .collect();
+            Series { label, colour: colour(index), line, band: Vec::new(), bars, markers: true }
+        })
+        .collect();
+    let figure = XyFigure { title, x_label, y_label, series: drawn, log_x, data_ticks: Some(swept) };
+    render(path, &figure)
+}
+
+/// Robot trajectories over the arena seen from above, on equal scales (a square plot area, axes in
+/// metres): walls as thick black segments, obstacles as grey discs, one colour per robot, an open
+/// circle where each track starts and a filled square where it ends, and a legend beside the arena.
+/// Figs 5.1a and 6.3.
+pub fn trajectories(
+    path: &Path,
+    title: &str,
+    arena: &ArenaDrawing,
+    tracks: &[(String, Vec<(f64, f64)>)],
+) -> Result<(), PlotError> {
+    start(path)?;
+    let [x0, y0, x1, y1] = arena.bounds;
+    if !(arena.bounds.iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
+        return Err(bad(path, format!("the arena bounds {:?} are not [min_x, min_y, max_x, max_y]", arena.bounds)));
+    }
+    let drawn: Vec<Track> = tracks
+        .iter()
+        .enumerate()
+        .map(|(index, (label, points))| Track {
+            index,
+            label,
+            points: points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect(),
+        })
+        .filter(|track| !track.points.is_empty())
+        .collect();
+    if drawn.is_empty() {
+        return Err(empty(path, "every track is empty"));
+    }
+    let mut entries: Vec<LegendEntry> = drawn
+        .iter()
+        .map(|t| LegendEntry { label: t.label.to_string(), colour: colour(t.index), swatch: Swatch::Line })
+        .collect();
+    entries.push(LegendEntry { label: "start".into(), colour: BLACK, swatch: Swatch::Start });
+    entries.push(LegendEntry { label: "end".into(), colour: BLACK, swatch: Swatch::End });
+    let ((x0, x1), (y0, y1), plot) = arena_view(arena.bounds);
+    let x = Axis::new(x0, x1, (plot.0 / 75).max(3) as usize);
+    let y = Axis::new(y0, y1, (plot.1 / 60).max(3) as usize);
+    let y_area = y_label_area(&y);
+    let legend_w = legend_size(&entries).0 as u32;
+    let figure = ArenaFigure { title, arena, tracks: drawn, entries, x, y, plot, y_area, legend_w };
+    render(path, &figure)
+}
+
+/// A 2-D histogram as a heat map: the fraction of all finite samples that fall in each cell, with a colour
+/// bar; empty cells stay white. Points outside the ranges are not drawn but count in the total; a point
+/// on the upper edge goes in the last cell. Fig 5.1b (x = step length in m, y = step angle in degrees).
+#[allow(clippy::too_many_arguments)]
+pub fn histogram_2d(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: &[(f64, f64)],
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    bins: (usize, usize),
+) -> Result<(), PlotError> {
+    start(path)?;
+    for (name, (lo, hi)) in [("x", x_range), ("y", y_range)] {
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            return Err(bad(path, format!("the {name} range ({lo}, {hi}) must be finite and increasing")));
+        }
+    }
+    if bins.0 == 0 || bins.1 == 0 {
+        return Err(bad(path, format!("{} × {} bins: each count must be at least 1", bins.0, bins.1)));
+    }
+    let (nx, ny) = bins;
+    let mut counts = vec![0usize; nx * ny];
+    let mut total = 0usize;
+    let mut inside = 0usize;
+    for &(x, y) in points {
+        if !(x.is_finite() && y.is_finite()) {
+            continue;
+        }
+        total += 1;
+        let (Some(i), Some(j)) = (bin_of(x, x_range, nx), bin_of(y, y_range, ny)) else { continue };
+        counts[i * ny + j] += 1;
+        inside += 1;
+    }
+    if inside == 0 {
+        return Err(empty(path, "no point falls inside the ranges"));
+    }
+    let dx = (x_range.1 - x_range.0) / nx as f64;
+    let dy = (y_range.1 - y_range.0) / ny as f64;
+    let mut cells = Vec::new();
+    let mut top = 0.0f64;
+    for i in 0..nx {
+        for j in 0..ny {
+            let c = counts[i * ny + j];
+            if c > 0 {
+                let fraction = c as f64 / total as f64;
+                top = top.max(fraction);
+                let x = x_range.0 + i as f64 * dx;
+                let y = y_range.0 + j as f64 * dy;
+                cells.push(([x, y, x + dx, y + dy], fraction));
+            }
+        }
+    }
+    let figure = HeatFigure {
+        title,
+        x_label,
+        y_label,
+        x: Axis::new(x_range.0, x_range.1, 8),
+        y: Axis::new(y_range.0, y_range.1, 8),
+        cells,
+        scale: (0.0, top),
+        scale_label: "fraction of samples",
+    };
+    render(path, &figure)
+}
+
+/// A matrix of values as coloured cells with each value printed (2 decimals), row labels on the left
+/// and column labels underneath; NaN cells are grey with "-". Fig 6.4 (rows: arena learnt in, columns:
+/// arena tested in).
+pub fn matrix(
+    path: &Path,
+    title: &str,
+    row_axis: &str,
+    col_axis: &str,
+    rows: &[String],
+    cols: &[String],
+    values: &[Vec<f64>],
+) -> Result<(), PlotError> {
+    start(path)?;
+    if rows.is_empty() || cols.is_empty() {
+        return Err(empty(path, "the matrix has no rows or no columns"));
+    }
+    if values.len() != rows.len() {
+        return Err(bad(path, format!("{} row labels but {} rows of values", rows.len(), values.len())));
+    }
+    if let Some((i, row)) = values.iter().enumerate().find(|(_, r)| r.len() != cols.len()) {
+        return Err(bad(path, format!("row {i} has {} values for {} columns", row.len(), cols.len())));
+    }
+    let figure = MatrixFigure { title, row_axis, col_axis, rows, cols, values };
+    render(path, &figure)
+}
+
+/// Bars with optional ± error bars, one per label, each value printed above its bar. Tables 12.3 to
+/// 12.5 (RMSE per method). A bar whose value is NaN is left out (its label stays).
+pub fn bars(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Result<(), PlotError> {
+    start(path)?;
+    if !bars.iter().any(|b| b.value.is_finite()) {
+        return Err(empty(path, "no bar has a finite value"));
+    }
+    render(path, &BarFigure { title, y_label, bars })
+}
+
+/// A scalar field over a regular grid as a heat map with a colour scale: `z[i][j]` is the value at
+/// `(xs[i], ys[j])`, each drawn as the cell around its grid point; `xs` and `ys` must increase. NaN
+/// cells are left blank. Fig 7.14 (the fitness landscape of a two-parameter controller).
+pub fn landscape(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    xs: &[f64],
+    ys: &[f64],
+    z: &[Vec<f64>],
+) -> Result<(), PlotError> {
+    start(path)?;
+    if xs.is_empty() || ys.is_empty() {
+        return Err(empty(path, "the grid has no x or no y values"));
+    }
+    if z.len() != xs.len() {
+        return Err(bad(path, format!("{} x values but {} columns of z", xs.len(), z.len())));
+    }
+    if let Some((i, column)) = z.iter().enumerate().find(|(_, c)| c.len() != ys.len()) {
+        return Err(bad(path, format!("z[{i}] has {} values for {} y values", column.len(), ys.len())));
+    }
+    for (name, values) in [("xs", xs), ("ys", ys)] {
+        if values.iter().any(|v| !v.is_finite()) || values.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(bad(path, format!("{name} must be finite and strictly increasing")));
+        }
+    }
+    let x_edges = edges(xs);
+    let y_edges = edges(ys);
+    let mut cells = Vec::new();
+    for (i, column) in z.iter().enumerate() {
+        for (j, &v) in column.iter().enumerate() {
+            if v.is_finite() {
+                cells.push(([x_edges[i], y_edges[j], x_edges[i + 1], y_edges[j + 1]], v));
+            }
+        }
+    }
+    if cells.is_empty() {
+        return Err(empty(path, "every value of z is NaN"));
+    }
+    let (lo, hi) = min_max(cells.iter().map(|c| c.1));
+    let figure = HeatFigure {
+        title,
+        x_label,
+        y_label,
+        x: Axis::new(x_edges[0], x_edges[xs.len()], 8),
+        y: Axis::new(y_edges[0], y_edges[ys.len()], 8),
+        cells,
+        scale: (lo, hi),
+        scale_label: "",
+    };
+    render(path, &figure)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Rendering machinery.
+
+type Failure = Box<dyn std::error::Error + Send + Sync>;
+type Drawn = Result<(), Failure>;
+
+/// A backend whose errors can be boxed.
+trait Canvas: DrawingBackend<ErrorType: 'static> {}
+impl<T: DrawingBackend<ErrorType: 'static>> Canvas for T {}
+
+/// Something that can be drawn on any backend.
+trait Figure {
+    fn size(&self) -> (u32, u32) {
+        (WIDTH, HEIGHT)
+    }
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn;
+}
+
+enum Format {
+    Png,
+    Svg,
+}
+
+fn format_of(path: &Path) -> Result<Format, PlotError> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("png") => Ok(Format::Png),
+        Some("svg") => Ok(Format::Svg),
+        _ => Err(PlotError::UnknownFormat { path: path.to_path_buf() }),
+    }
+}
+
+/// Checks the file name and registers the embedded font (once per process).
+fn start(path: &Path) -> Result<Format, PlotError> {
+    let format = format_of(path)?;
+    let ready =
+        *FONT_READY.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_BYTES).is_ok());
+    if !ready {
+        return Err(draw_error(path, "the embedded DejaVu Sans font could not be loaded"));
+    }
+    Ok(format)
+}
+
+fn render(path: &Path, figure: &impl Figure) -> Result<(), PlotError> {
+    let fail = |e: Failure| draw_error(path, e.to_string());
+    let size = figure.size();
+    match start(path)? {
+        Format::Png => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| fail(e.into()))?;
+            figure.draw(&root).map_err(fail)?;
+            root.present().map_err(|e| fail(e.into()))
+        }
+        Format::Svg => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| fail(e.into()))?;
+            figure.draw(&root).map_err(fail)?;
+            root.present().map_err(|e| fail(e.into()))
+        }
+    }
+}
+
+fn bad(path: &Path, reason: String) -> PlotError {
+    PlotError::BadData { path: path.to_path_buf(), reason }
+}
+
+fn empty(path: &Path, what: &str) -> PlotError {
+    PlotError::Empty { path: path.to_path_buf(), what: what.to_string() }
+}
+
+fn draw_error(path: &Path, reason: impl Into<String>) -> PlotError {
+    PlotError::Draw { path: path.to_path_buf(), reason: reason.into() }
+}
+
+fn colour(index: usize) -> RGBColor {
+    PALETTE[index % PALETTE.len()]
+}
+
+fn font(size: f64) -> FontDesc<'static> {
+    FontDesc::new(FontFamily::SansSerif, size, FontStyle::Normal)
+}
+
+fn text_style(size: f64, colour: RGBColor, h: HPos, v: VPos) -> TextStyle<'static> {
+    TextStyle { font: font(size), color: colour.to_backend_color(), pos: Pos::new(h, v) }
+}
+
+/// Width of a text in pixels.
+fn text_width(text: &str, size: f64) -> i32 {
+    font(size).box_size(text).map(|(w, _)| w as i32).unwrap_or((text.chars().count() as f64 * size * 0.6) as i32)
+}
+
+fn min_max(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+}
+
+/// The data range widened by 5% on each side; a constant gets a range around it.
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (0.0, 1.0);
+    }
+    let span = hi - lo;
+    if span <= 1e-12 * lo.abs().max(hi.abs()) || span == 0.0 {
+        let d = if lo == 0.0 { 1.0 } else { lo.abs() * 0.1 };
+        (lo - d, hi + d)
+    } else {
+        (lo - 0.05 * span, hi + 0.05 * span)
+    }
+}
+
+/// The cell of `v` among `n` equal cells over `range`, the upper edge in the last.
+fn bin_of(v: f64, range: (f64, f64), n: usize) -> Option<usize> {
+    if v < range.0 || v > range.1 {
+        return None;
+    }
+    let i = ((v - range.0) / (range.1 - range.0) * n as f64).floor() as usize;
+    Some(i.min(n - 1))
+}
+
+/// Cell edges around increasing grid points: halfway between neighbours, half a gap beyond the ends.
+fn edges(values: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    if n == 1 {
+        let d = if values[0] == 0.0 { 0.5 } else { values[0].abs() * 0.05 };
+        return vec![values[0] - d, values[0] + d];
+    }
+    let mut out = Vec::with_capacity(n + 1);
+    out.push(values[0] - (values[1] - values[0]) / 2.0);
+    for w in values.windows(2) {
+        out.push((w[0] + w[1]) / 2.0);
+    }
+    out.push(values[n - 1] + (values[n - 1] - values[n - 2]) / 2.0);
+    out
+}
+
+/// Writes `v` with `decimals` decimals, without a minus sign on zero.
+fn fixed(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') { s[1..].to_string() } else { s }
+}
+
+/// The fewest decimals (up to 8) that write `v` exactly enough.
+fn decimals_for(v: f64) -> usize {
+    (0..8).find(|&d| ((v * 10f64.powi(d as i32)).round() - v * 10f64.powi(d as i32)).abs() < 1e-6).unwrap_or(8)
+}
+
+/// Decimals that give the largest of `values` three significant digits (for numbers printed on bars).
+fn bar_decimals(values: impl Iterator<Item = f64>) -> usize {
+    let largest = values.filter(|v| v.is_finite()).fold(0.0f64, |m, v| m.max(v.abs()));
+    if largest == 0.0 { 0 } else { (2 - largest.log10().floor() as i32).clamp(0, 8) as usize }
+}
+
+/// One axis: its range, the values of its ticks and how to write them.
+#[derive(Clone)]
+struct Axis {
+    lo: f64,
+    hi: f64,
+    ticks: Vec<f64>,
+    decimals: usize,
+    /// The values are log10 of the real ones (ticks are written as 10^v).
+    log: bool,
+}
+
+impl Axis {
+    /// An axis over exactly `lo..hi` with at most about `max_ticks` round ticks.
+    fn new(lo: f64, hi: f64, max_ticks: usize) -> Axis {
+        let span = hi - lo;
+        let raw = span / max_ticks.max(2) as f64;
+        let angle_like = (90.0..=720.0).contains(&span) && lo % 45.0 == 0.0 && hi % 45.0 == 0.0;
+        let step = if angle_like {
+            *[15.0, 30.0, 45.0, 90.0, 180.0].iter().find(|&&s| s >= raw).unwrap_or(&180.0)
+        } else {
+            let magnitude = 10f64.powf(raw.log10().floor());
+            [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * magnitude).find(|&s| s >= raw * (1.0 - 1e-9)).unwrap_or(raw)
+        };
+        let first = (lo / step - 1e-9).ceil() as i64;
+        let last = (hi / step + 1e-9).floor() as i64;
+        let decimals = decimals_for(step);
+        let ticks =
+            (first..=last).map(|k| fixed(k as f64 * step, decimals).parse().unwrap_or(k as f64 * step)).collect();
+        Axis { lo, hi, ticks, decimals, log: false }
+    }
+
+    /// An axis over the data range plus 5% on each side.
+    fn padded(lo: f64, hi: f64, max_ticks: usize) -> Axis {
+        let (lo, hi) = padded(lo, hi);
+        Axis::new(lo, hi, max_ticks)
+    }
+
+    fn label(&self, v: f64) -> String {
+        if self.log {
+            let real = 10f64.powf(v);
+            fixed(real, decimals_for(real).min(4))
+        } else {
+            fixed(v, self.decimals)
+        }
+    }
+
+    fn widest_label(&self) -> i32 {
+        self.ticks.iter().map(|&t| text_width(&self.label(t), TICK_SIZE)).max().unwrap_or(0)
+    }
+
+    /// Drops ticks whose labels would touch their neighbours on an axis `pixels` long.
+    fn thin_out(&mut self, pixels: f64) {
+        let mut kept: Vec<f64> = Vec::new();
+        let mut last_edge = f64::NEG_INFINITY;
+        for &t in &self.ticks {
+            let at = (t - self.lo) / (self.hi - self.lo) * pixels;
+            let half = text_width(&self.label(t), TICK_SIZE) as f64 / 2.0;
+            if at - half >= last_edge + 10.0 {
+                kept.push(t);
+                last_edge = at + half;
+            }
+        }
+        self.ticks = kept;
+    }
+}
+
+/// An axis is its own plotters coordinate: linear over `lo..hi`, with bold key points at its ticks
+/// (and no light ones, so no minor grid).
+impl Ranged for Axis {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        let t = (v - self.lo) / (self.hi - self.lo);
+        let length = f64::from(limit.1 - limit.0);
+        if !t.is_finite() {
+            return limit.0;
+        }
+        limit.0 + (length * t).round() as i32
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() { Vec::new() } else { self.ticks.clone() }
+    }
+
+    fn range(&self) -> Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+/// Width of the label area left of a plot whose y axis is `axis`, with its description.
+fn y_label_area(axis: &Axis) -> u32 {
+    (axis.widest_label() + 8 + 8 + DESC_SIZE as i32 + 8) as u32
+}
+
+type Coords = Cartesian2d<Axis, Axis>;
+
+/// Margins of a chart inside its area: top, right, bottom, left.
+const MARGIN: (u32, u32, u32, u32) = (8, 25, 8, 10);
+
+fn build_chart<'a, DB: Canvas>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: &Axis,
+    y: &Axis,
+    x_area: u32,
+    y_area: u32,
+) -> Result<ChartContext<'a, DB, Coords>, Failure> {
+    let chart = ChartBuilder::on(area)
+        .margin_top(MARGIN.0)
+        .margin_right(MARGIN.1)
+        .margin_bottom(MARGIN.2)
+        .margin_left(MARGIN.3)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(x.clone(), y.clone())?;
+    Ok(chart)
+}
+
+fn draw_mesh<DB: Canvas>(
+    chart: &mut ChartContext<'_, DB, Coords>,
+    x: &Axis,
+    y: &Axis,
+    x_desc: &str,
+    y_desc: &str,
+) -> Drawn {
+    let x_format = |v: &f64| x.label(*v);
+    let y_format = |v: &f64| y.label(*v);
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(font(TICK_SIZE))
+        .axis_desc_style(font(DESC_SIZE))
+        .x_label_formatter(&x_format)
+        .y_label_formatter(&y_format)
+        .bold_line_style(GRID)
+        .light_line_style(TRANSPARENT)
+        .axis_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+/// Draws the frame around the plotting area (the mesh draws only the left and bottom axes).
+fn draw_frame<DB: Canvas>(root: &DrawingArea<DB, Shift>, plot: &(Range<i32>, Range<i32>)) -> Drawn {
+    let (xs, ys) = plot;
+    root.draw(&Rectangle::new([(xs.start, ys.start), (xs.end - 1, ys.end - 1)], BLACK.stroke_width(1)))?;
+    Ok(())
+}
+
+/// Draws the title centred in the band at the top and returns the area under it.
+fn titled<DB: Canvas>(root: &DrawingArea<DB, Shift>, title: &str) -> Result<DrawingArea<DB, Shift>, Failure> {
+    let (w, _) = root.dim_in_pixel();
+    let (band, rest) = root.split_vertically(TITLE_BAND);
+    let mut size = TITLE_SIZE;
+    while size > 12.0 && text_width(title, size) > w as i32 - 20 {
+        size -= 1.0;
+    }
+    let style = text_style(size, BLACK, HPos::Center, VPos::Center);
+    band.draw(&Text::new(title.to_string(), (w as i32 / 2, TITLE_BAND as i32 / 2 + 2), style))?;
+    Ok(rest)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Legends, and where to put them.
+
+#[derive(Clone, Copy)]
+enum Swatch {
+    Line,
+    Band,
+    LineMarker,
+    Start,
+    End,
+}
+
+struct LegendEntry {
+    label: String,
+    colour: RGBColor,
+    swatch: Swatch,
+}
+
+const LEGEND_ROW: i32 = 22;
+const LEGEND_PAD: i32 = 8;
+const SWATCH_W: i32 = 30;
+
+fn legend_size(entries: &[LegendEntry]) -> (i32, i32) {
+    let text = entries.iter().map(|e| text_width(&e.label, LEGEND_SIZE)).max().unwrap_or(0);
+    (2 * LEGEND_PAD + SWATCH_W + 8 + text, 2 * LEGEND_PAD + entries.len() as i32 * LEGEND_ROW - 4)
+}
+
+fn draw_legend<DB: Canvas>(root: &DrawingArea<DB, Shift>, entries: &[LegendEntry], (x, y): (i32, i32)) -> Drawn {
+    let (w, h) = legend_size(entries);
+    root.draw(&Rectangle::new([(x, y), (x + w, y + h)], WHITE.mix(0.9).filled()))?;
+    root.draw(&Rectangle::new([(x, y), (x + w, y + h)], RGBColor(150, 150, 150).stroke_width(1)))?;
+    for (k, entry) in entries.iter().enumerate() {
+        let cy = y + LEGEND_PAD + k as i32 * LEGEND_ROW + (LEGEND_ROW - 4) / 2;
+        let (sx0, sx1) = (x + LEGEND_PAD, x + LEGEND_PAD + SWATCH_W);
+        let c = entry.colour;
+        match entry.swatch {
+            Swatch::Line | Swatch::LineMarker | Swatch::Band => {
+                if let Swatch::Band = entry.swatch {
+                    root.draw(&Rectangle::new([(sx0, cy - 7), (sx1, cy + 7)], c.mix(0.2).filled()))?;
+                }
+                root.draw(&PathElement::new(vec![(sx0, cy), (sx1, cy)], c.stroke_width(2)))?;
+                if let Swatch::LineMarker = entry.swatch {
+                    root.draw(&Circle::new(((sx0 + sx1) / 2, cy), 4, c.filled()))?;
+                }
+            }
+            Swatch::Start => {
+                root.draw(&Circle::new(((sx0 + sx1) / 2, cy), 5, WHITE.filled()))?;
+                root.draw(&Circle::new(((sx0 + sx1) / 2, cy), 5, c.stroke_width(2)))?;
+            }
+            Swatch::End => {
+                let m = (sx0 + sx1) / 2;
+                root.draw(&Rectangle::new([(m - 5, cy - 5), (m + 5, cy + 5)], c.filled()))?;
+            }
+        }
+        let style = text_style(LEGEND_SIZE, BLACK, HPos::Left, VPos::Center);
+        root.draw(&Text::new(entry.label.clone(), (sx1 + 8, cy), style))?;
+    }
+    Ok(())
+}
+
+/// Which parts of a plotting area are covered by data, on a grid of 4-pixel cells.
+struct Occupancy {
+    x0: i32,
+    y0: i32,
+    cols: i32,
+    rows: i32,
+    cells: Vec<bool>,
+}
+
+const CELL: i32 = 4;
+
+impl Occupancy {
+    fn new(plot: &(Range<i32>, Range<i32>)) -> Occupancy {
+        let cols = (plot.0.end - plot.0.start) / CELL + 1;
+        let rows = (plot.1.end - plot.1.start) / CELL + 1;
+        Occupancy { x0: plot.0.start, y0: plot.1.start, cols, rows, cells: vec![false; (cols * rows) as usize] }
+    }
+
+    fn mark(&mut self, (x, y): (i32, i32)) {
+        let (c, r) = ((x - self.x0).div_euclid(CELL), (y - self.y0).div_euclid(CELL));
+        if (0..self.cols).contains(&c) && (0..self.rows).contains(&r) {
+            self.cells[(r * self.cols + c) as usize] = true;
+        }
+    }
+
+    fn mark_line(&mut self, a: (i32, i32), b: (i32, i32)) {
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) / 2).max(1);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            self.mark((
+                (a.0 as f64 + t * (b.0 - a.0) as f64).round() as i32,
+                (a.1 as f64 + t * (b.1 - a.1) as f64).round() as i32,
+            ));
+        }
+    }
+
+    fn mark_column(&mut self, x: i32, y_a: i32, y_b: i32) {
+        let mut y = y_a.min(y_b);
+        while y <= y_a.max(y_b) {
+            self.mark((x, y));
+            y += CELL / 2;
+        }
+    }
+
+    /// How many covered cells a box at `(x, y)` of size `(w, h)` would hide.
+    fn count(&self, (x, y): (i32, i32), (w, h): (i32, i32)) -> usize {
+        let c0 = ((x - self.x0) / CELL).max(0);
+        let c1 = ((x + w - self.x0) / CELL).min(self.cols - 1);
+        let r0 = ((y - self.y0) / CELL).max(0);
+        let r1 = ((y + h - self.y0) / CELL).min(self.rows - 1);
+        let mut n = 0;
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                n += usize::from(self.cells[(r * self.cols + c) as usize]);
+            }
+        }
+        n
+    }
+}
+
+/// The place for a legend of `size` in the plotting area that hides the fewest covered cells, trying
+/// the corners first, and how many it hides.
+fn best_place(occupancy: &Occupancy, plot: &(Range<i32>, Range<i32>), size: (i32, i32)) -> ((i32, i32), usize) {
+    let inset = 10;
+    let (xs, ys) = plot;
+    let left = xs.start + inset;
+    let right = xs.end - inset - size.0;
+    let centre = (xs.start + xs.end - size.0) / 2;
+    let top = ys.start + inset;
+    let bottom = ys.end - inset - size.1;
+    let middle = (ys.start + ys.end - size.1) / 2;
+    let candidates = [
+        (right, top),
+        (left, top),
+        (right, bottom),
+        (left, bottom),
+        (centre, top),
+        (centre, bottom),
+        (right, middle),
+        (left, middle),
+    ];
+    let mut best = (candidates[0], usize::MAX);
+    for place in candidates {
+        // Leave a few pixels of air around the legend.
+        let hidden = occupancy.count((place.0 - 4, place.1 - 4), (size.0 + 8, size.1 + 8));
+        if hidden < best.1 {
+            best = (place, hidden);
+        }
+    }
+    best
+}
+
+// ---------------------------------------------------------------------------------------------
+// Line charts: learning curves and sweeps.
+
+struct Series {
+    label: String,
+    colour: RGBColor,
+    /// The line, sorted by x.
+    line: Vec<(f64, f64)>,
+    /// A band `(x, low, high)`, sorted by x.
+    band: Vec<(f64, f64, f64)>,
+    /// Error bars `(x, low, high)`.
+    bars: Vec<(f64, f64, f64)>,
+    markers: bool,
+}
+
+struct XyFigure<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    series: Vec<Series>,
+    log_x: bool,
+    /// The swept x values, where x ticks go when there are few of them (rather than at round numbers).
+    data_ticks: Option<Vec<f64>>,
+}
+
+impl XyFigure<'_> {
+    fn x_axis(&self, pixels: f64) -> Axis {
+        let xs = || self.series.iter().flat_map(|s| s.line.iter().map(|p| p.0));
+        let (lo, hi) = min_max(xs());
+        let mut axis = Axis::padded(lo, hi, (pixels / 90.0).max(2.0) as usize);
+        axis.log = self.log_x;
+        match &self.data_ticks {
+            Some(values) if values.len() <= 12 => {
+                axis.ticks = values.clone();
+                if !self.log_x {
+                    axis.decimals = values.iter().map(|&t| decimals_for(t)).max().unwrap_or(0).min(4);
+                }
+            }
+            _ if self.log_x => axis.ticks = log_ticks(axis.lo, axis.hi),
+            _ => {}
+        }
+        axis.thin_out(pixels);
+        axis
+    }
+
+    fn y_extent(&self) -> (f64, f64) {
+        let values = self.series.iter().flat_map(|s| {
+            s.line
+                .iter()
+                .map(|p| p.1)
+                .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+                .chain(s.bars.iter().flat_map(|b| [b.1, b.2]))
+        });
+        min_max(values)
+    }
+
+    /// Marks where the data are drawn.
+    fn occupancy(&self, chart: &ChartContext<'_, impl Canvas, Coords>, plot: &(Range<i32>, Range<i32>)) -> Occupancy {
+        let mut occupancy = Occupancy::new(plot);
+        for s in &self.series {
+            let px = |p: (f64, f64)| chart.backend_coord(&p);
+            for w in s.line.windows(2) {
+                occupancy.mark_line(px(w[0]), px(w[1]));
+            }
+            for &p in &s.line {
+                let (x, y) = px(p);
+                for d in [-4, 0, 4] {
+                    occupancy.mark((x + d, y));
+                    occupancy.mark((x, y + d));
+                }
+            }
+            for w in s.band.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let (xa, xb) = (px((a.0, a.1)).0, px((b.0, b.1)).0);
+                let steps = ((xb - xa).abs() / 2).max(1);
+                for k in 0..=steps {
+                    let t = k as f64 / steps as f64;
+                    let x = a.0 + t * (b.0 - a.0);
+                    let low = px((x, a.1 + t * (b.1 - a.1)));
+                    let high = px((x, a.2 + t * (b.2 - a.2)));
+                    occupancy.mark_column(low.0, low.1, high.1);
+                }
+            }
+            for &(x, low, high) in &s.bars {
+                let (a, b) = (px((x, low)), px((x, high)));
+                occupancy.mark_column(a.0, a.1, b.1);
+            }
+        }
+        occupancy
+    }
+}
+
+/// Ticks at 1, 2 and 5 times powers of ten within a log10 range.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    for decade in (lo.floor() as i32 - 1)..=(hi.ceil() as i32) {
+        for m in [1.0, 2.0, 5.0] {
+            let v = (m * 10f64.powi(decade)).log10();
+            if v >= lo && v <= hi {
+                ticks.push(v);
+            }
+        }
+    }
+    ticks
+}
+
+impl Figure for XyFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (w, h) = area.dim_in_pixel();
+        let (lo, hi) = self.y_extent();
+        let plot_h = (h - X_AREA - MARGIN.0 - MARGIN.2) as f64;
+        let mut y = Axis::padded(lo, hi, (plot_h / 42.0).max(2.0) as usize);
+        let mut y_area = y_label_area(&y);
+        let x = self.x_axis((w - y_area - MARGIN.1 - MARGIN.3) as f64);
+        let entries: Vec<LegendEntry> = self
+            .series
+            .iter()
+            .map(|s| {
+                let swatch = if !s.band.is_empty() {
+                    Swatch::Band
+                } else if s.markers {
+                    Swatch::LineMarker
+                } else {
+                    Swatch::Line
+                };
+                LegendEntry { label: s.label.clone(), colour: s.colour, swatch }
+            })
+            .collect();
+        let legend = legend_size(&entries);
+        let mut place = None;
+        if self.series.len() > 1 {
+            let (spot, hidden) = {
+                let probe = build_chart(&area, &x, &y, X_AREA, y_area)?;
+                let plot = probe.plotting_area().get_pixel_range();
+                best_place(&self.occupancy(&probe, &plot), &plot, legend)
+            };
+            if hidden > 0 {
+                // No free corner: raise the top of the y axis to make room above the data.
+                let room = (legend.1 + 24) as f64;
+                let new_hi = y.lo + (y.hi - y.lo) * plot_h / (plot_h - room).max(plot_h * 0.4);
+                y = Axis::new(y.lo, new_hi, (plot_h / 42.0).max(2.0) as usize);
+                y_area = y_label_area(&y);
+            } else {
+                place = Some(spot);
+            }
+        }
+        let mut chart = build_chart(&area, &x, &y, X_AREA, y_area)?;
+        let plot = chart.plotting_area().get_pixel_range();
+        if self.series.len() > 1 && place.is_none() {
+            place = Some(best_place(&self.occupancy(&chart, &plot), &plot, legend).0);
+        }
+        draw_mesh(&mut chart, &x, &y, self.x_label, self.y_label)?;
+        for s in &self.series {
+            if s.band.len() > 1 {
+                let mut outline: Vec<(f64, f64)> = s.band.iter().map(|b| (b.0, b.2)).collect();
+                outline.extend(s.band.iter().rev().map(|b| (b.0, b.1)));
+                chart.draw_series(std::iter::once(Polygon::new(outline, s.colour.mix(0.18).filled())))?;
+            } else if let Some(&(bx, low, high)) = s.band.first() {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(bx, low), (bx, high)], s.colour.mix(0.4))))?;
+            }
+        }
+        let cap = (x.hi - x.lo) * 5.0 / (plot.0.end - plot.0.start).max(1) as f64;
+        for s in &self.series {
+            let style = s.colour.stroke_width(2);
+            for &(bx, low, high) in &s.bars {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(bx, low), (bx, high)], style)))?;
+                for end in [low, high] {
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(bx - cap, end), (bx + cap, end)],
+                        style,
+                    )))?;
+                }
+            }
+            chart.draw_series(LineSeries::new(s.line.iter().copied(), s.colour.stroke_width(2)))?;
+            if s.markers || s.line.len() == 1 {
+                chart.draw_series(s.line.iter().map(|&p| Circle::new(p, 4, s.colour.filled())))?;
+            }
+        }
+        draw_frame(root, &plot)?;
+        if let Some(spot) = place {
+            draw_legend(root, &entries, spot)?;
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Categories along x: box plots and bars.
+
+/// Labels under categorical slots, wrapped to fit their slot, with a second text (such as n) under each.
+struct CategoryLabels {
+    lines: Vec<Vec<String>>,
+    size: f64,
+}
+
+impl CategoryLabels {
+    fn new(labels: &[String], slot: f64) -> CategoryLabels {
+        let room = (slot - 8.0).max(20.0) as i32;
+        for size in [16.0, 15.0, 14.0, 13.0, 12.0] {
+            let lines: Vec<Vec<String>> = labels.iter().map(|l| wrap(l, room, size)).collect();
+            let fits = lines.iter().flatten().all(|line| text_width(line, size) <= room);
+            if (fits && lines.iter().all(|l| l.len() <= 3)) || size == 12.0 {
+                return CategoryLabels { lines, size };
+            }
+        }
+        unreachable!("the last size is always accepted")
+    }
+
+    fn height(&self) -> u32 {
+        let rows = self.lines.iter().map(Vec::len).max().unwrap_or(1) as u32;
+        rows * (self.size as u32 + 4) + 16
+    }
+
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>, centres: &[i32], top: i32) -> Drawn {
+        let step = self.size as i32 + 4;
+        for (lines, &x) in self.lines.iter().zip(centres) {
+            for (k, line) in lines.iter().enumerate() {
+                let colour =
+                    if k + 1 == lines.len() && line.starts_with("n = ") { RGBColor(90, 90, 90) } else { BLACK };
+                let style = text_style(self.size, colour, HPos::Center, VPos::Top);
+                root.draw(&Text::new(line.clone(), (x, top + 8 + k as i32 * step), style))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Splits a text into lines no wider than `room` pixels, at spaces (a long word stays whole).
+fn wrap(text: &str, room: i32, size: f64) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for paragraph in text.split('\n') {
+        let mut line = String::new();
+        for word in paragraph.split_whitespace() {
+            let candidate = if line.is_empty() { word.to_string() } else { format!("{line} {word}") };
+            if text_width(&candidate, size) <= room || line.is_empty() {
+                line = candidate;
+            } else {
+                lines.push(std::mem::replace(&mut line, word.to_string()));
+            }
+        }
+        lines.push(line);
+    }
+    lines
+}
+
+fn box_figure(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    boxes: &[BoxStats],
+    points: &[Vec<f64>],
+) -> Result<(), PlotError> {
+    let mut any = false;
+    for b in boxes {
+        let five = [b.min, b.q1, b.median, b.q3, b.max];
+        if five.iter().all(|v| v.is_finite()) {
+            if five.windows(2).any(|w| w[1] < w[0]) {
+                return Err(bad(
+                    path,
+                    format!(
+                        "box '{}' needs min ≤ q1 ≤ median ≤ q3 ≤ max, got {}, {}, {}, {}, {}",
+                        b.label, b.min, b.q1, b.median, b.q3, b.max
+                    ),
+                ));
+            }
+            any = true;
+        }
+    }
+    if !any && !points.iter().flatten().any(|v| v.is_finite()) {
+        return Err(empty(path, "no box has finite statistics"));
+    }
+    render(path, &BoxFigure { title, y_label, boxes, points })
+}
+
+struct BoxFigure<'a> {
+    title: &'a str,
+    y_label: &'a str,
+    boxes: &'a [BoxStats],
+    points: &'a [Vec<f64>],
+}
+
+/// A deterministic spread in -0.5..0.5 for the k-th dot of a box (golden-ratio sequence).
+fn jitter(k: usize) -> f64 {
+    ((k as f64 + 0.5) * 0.618_033_988_749_895).fract() - 0.5
+}
+
+/// The vertical axis of a categorical chart and the area left of it.
+fn category_axes(lo: f64, hi: f64, plot_h: f64) -> (Axis, u32) {
+    let y = Axis::padded(lo, hi, (plot_h / 42.0).max(2.0) as usize);
+    let area = y_label_area(&y);
+    (y, area)
+}
+
+impl Figure for BoxFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (w, h) = area.dim_in_pixel();
+        let n = self.boxes.len();
+        let finite = |b: &BoxStats| [b.min, b.q1, b.median, b.q3, b.max].iter().all(|v| v.is_finite());
+        let values = self
+            .boxes
+            .iter()
+            .filter(|b| finite(b))
+            .flat_map(|b| [b.min, b.max])
+            .chain(self.points.iter().flatten().copied());
+        let (lo, hi) = min_max(values);
+        let labels: Vec<String> = self.boxes.iter().map(|b| b.label.clone()).collect();
+        let (_, y_area) = category_axes(lo, hi, (h - 120) as f64);
+        let slot = (w - y_area - MARGIN.1 - MARGIN.3) as f64 / n.max(1) as f64;
+        let mut names = CategoryLabels::new(&labels, slot);
+        for (lines, b) in names.lines.iter_mut().zip(self.boxes) {
+            lines.push(format!("n = {}", b.n));
+        }
+        let x_area = names.height();
+        let plot_h = (h - x_area - MARGIN.0 - MARGIN.2) as f64;
+        let (y, final_area) = category_axes(lo, hi, plot_h);
+        let y_area = final_area.max(y_area);
+        let x = Axis { lo: -0.5, hi: n as f64 - 0.5, ticks: Vec::new(), decimals: 0, log: false };
+        let mut chart = build_chart(&area, &x, &y, x_area, y_area)?;
+        draw_mesh(&mut chart, &x, &y, "", self.y_label)?;
+        let half = 0.25;
+        for (i, b) in self.boxes.iter().enumerate() {
+            if !finite(b) {
+                continue;
+            }
+            let c = i as f64;
+            let edge = BOX_EDGE.stroke_width(2);
+            for (from, to) in [(b.min, b.q1), (b.q3, b.max)] {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(c, from), (c, to)], edge)))?;
+            }
+            for end in [b.min, b.max] {
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(c - half / 2.0, end), (c + half / 2.0, end)],
+                    edge,
+                )))?;
+            }
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(c - half, b.q3), (c + half, b.q1)],
+                BOX_FILL.filled(),
+            )))?;
+            chart.draw_series(std::iter::once(Rectangle::new([(c - half, b.q3), (c + half, b.q1)], edge)))?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(c - half, b.median), (c + half, b.median)],
+                RGBColor(200, 40, 30).stroke_width(3),
+            )))?;
+        }
+        for (i, values) in self.points.iter().enumerate() {
+            let dots = values
+                .iter()
+                .filter(|v| v.is_finite())
+                .enumerate()
+                .map(|(k, &v)| Circle::new((i as f64 + 0.32 * jitter(k), v), 3, BLACK.mix(0.55).filled()));
+            chart.draw_series(dots)?;
+        }
+        let plot = chart.plotting_area().get_pixel_range();
+        draw_frame(root, &plot)?;
+        let centres: Vec<i32> = (0..n).map(|i| chart.backend_coord(&(i as f64, y.lo)).0).collect();
+        names.draw(root, &centres, plot.1.end)?;
+        Ok(())
+    }
+}
+
+struct BarFigure<'a> {
+    title: &'a str,
+    y_label: &'a str,
+    bars: &'a [Bar],
+}
+
+impl Figure for BarFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (w, h) = area.dim_in_pixel();
+        let n = self.bars.len();
+        let error = |b: &Bar| b.error.filter(|e| e.is_finite()).map_or(0.0, f64::abs);
+        let tops =
+            self.bars.iter().filter(|b| b.value.is_finite()).flat_map(|b| [b.value - error(b), b.value + error(b)]);
+        let (lo, hi) = min_max(tops.chain([0.0]));
+        let labels: Vec<String> = self.bars.iter().map(|b| b.label.clone()).collect();
+        let (probe, probe_area) = category_axes(lo, hi, (h - 100) as f64);
+        let slot = (w - probe_area.max(y_label_area(&probe)) - MARGIN.1 - MARGIN.3) as f64 / n.max(1) as f64;
+        let names = CategoryLabels::new(&labels, slot);
+        let x_area = names.height();
+        let plot_h = (h - x_area - MARGIN.0 - MARGIN.2) as f64;
+        // Bars start at zero; leave room above (and below, for negative values) for the printed values.
+        let span = (hi - lo).max(1e-12);
+        let text_room = span * (TICK_SIZE + 10.0) / plot_h.max(1.0);
+        let y_lo = if lo < 0.0 { lo - 0.05 * span - text_room } else { 0.0 };
+        let y_hi = if hi > 0.0 { hi + 0.05 * span + text_room } else { 0.0 };
+        let (y_lo, y_hi) = if y_hi > y_lo { (y_lo, y_hi) } else { (0.0, 1.0) };
+        let y = Axis::new(y_lo, y_hi, (plot_h / 42.0).max(2.0) as usize);
+        let y_area = y_label_area(&y);
+        let x = Axis { lo: -0.5, hi: n as f64 - 0.5, ticks: Vec::new(), decimals: 0, log: false };
+        let mut chart = build_chart(&area, &x, &y, x_area, y_area)?;
+        draw_mesh(&mut chart, &x, &y, "", self.y_label)?;
+        let half = 0.3;
+        let cap = 0.08;
+        let decimals = bar_decimals(self.bars.iter().map(|b| b.value));
+        // The printed values: with their errors if they fit over their bars at some size, else alone.
+        let slot = chart.backend_coord(&(1.0, 0.0)).0 - chart.backend_coord(&(0.0, 0.0)).0;
+        let written = |b: &Bar, with_error: bool| match b.error.filter(|e| e.is_finite() && with_error) {
+            Some(e) => format!("{} ± {}", fixed(b.value, decimals), fixed(e.abs(), decimals)),
+            None => fixed(b.value, decimals),
+        };
+        let (with_error, size) =
+            [(true, 16.0), (true, 14.0), (true, 12.0), (false, 16.0), (false, 14.0), (false, 12.0)]
+                .into_iter()
+                .find(|&(with_error, size)| {
+                    self.bars.iter().all(|b| text_width(&written(b, with_error), size) <= slot - 6)
+                })
+                .unwrap_or((false, 12.0));
+        for (i, b) in self.bars.iter().enumerate() {
+            let c = i as f64;
+            if !b.value.is_finite() {
+                let (px, py) = chart.backend_coord(&(c, 0.0));
+                let style = text_style(size, RGBColor(110, 110, 110), HPos::Center, VPos::Bottom);
+                root.draw(&Text::new("no value", (px, py - 4), style))?;
+                continue;
+            }
+            let fill = colour(0);
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(c - half, b.value), (c + half, 0.0)], fill.filled())))?;
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(c - half, b.value), (c + half, 0.0)],
+                RGBColor(20, 60, 100).stroke_width(1),
+            )))?;
+            let e = error(b);
+            if e > 0.0 {
+                let style = BLACK.stroke_width(2);
+                let (low, high) = (b.value - e, b.value + e);
+                chart.draw_series(std::iter::once(PathElement::new(vec![(c, low), (c, high)], style)))?;
+                for end in [low, high] {
+                    chart
+                        .draw_series(std::iter::once(PathElement::new(vec![(c - cap, end), (c + cap, end)], style)))?;
+                }
+            }
+            let (anchor, v_pos, dy) =
+                if b.value >= 0.0 { (b.value + e, VPos::Bottom, -4) } else { (b.value - e, VPos::Top, 4) };
+            let (px, py) = chart.backend_coord(&(c, anchor));
+            root.draw(&Text::new(written(b, with_error), (px, py + dy), text_style(size, BLACK, HPos::Center, v_pos)))?;
+        }
+        if y_lo < 0.0 {
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x.lo, 0.0), (x.hi, 0.0)],
+                BLACK.stroke_width(1),
+            )))?;
+        }
+        let plot = chart.plotting_area().get_pixel_range();
+        draw_frame(root, &plot)?;
+        let centres: Vec<i32> = (0..n).map(|i| chart.backend_coord(&(i as f64, y.lo)).0).collect();
+        names.draw(root, &centres, plot.1.end)?;
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The arena from above.
+
+/// One robot's track: its place among the caller's tracks (for its colour), its label and its finite points.
+struct Track<'a> {
+    index: usize,
+    label: &'a str,
+    points: Vec<(f64, f64)>,
+}
+
+struct ArenaFigure<'a> {
+    title: &'a str,
+    arena: &'a ArenaDrawing,
+    tracks: Vec<Track<'a>>,
+    entries: Vec<LegendEntry>,
+    x: Axis,
+    y: Axis,
+    /// Size of the plotting area in pixels.
+    plot: (u32, u32),
+    y_area: u32,
+    legend_w: u32,
+}
+
+/// Longer side of the plotting area of a trajectory figure, and the least length of the other.
+const ARENA_SIDE: u32 = 600;
+const ARENA_MIN_SIDE: u32 = 300;
+const ARENA_X_AREA: u32 = 55;
+
+/// How the arena is shown on equal scales: the x and y ranges and the plotting area's size in
+/// pixels. The longer side of the arena, with 3% of air on each end, spans `ARENA_SIDE` pixels; the
+/// other side gets the pixels its length needs at the same scale (at least `ARENA_MIN_SIDE`, its
+/// range then widened around the arena). A square arena gives a square plotting area.
+fn arena_view([x0, y0, x1, y1]: [f64; 4]) -> ((f64, f64), (f64, f64), (u32, u32)) {
+    let air = 0.03 * (x1 - x0).max(y1 - y0);
+    let (sx, sy) = (x1 - x0 + 2.0 * air, y1 - y0 + 2.0 * air);
+    // Plotters maps a range onto pixels 0..=side-1, so the scale is (side - 1) / span.
+    let scale = f64::from(ARENA_SIDE - 1) / sx.max(sy);
+    let w = ((sx * scale).round() as u32 + 1).max(ARENA_MIN_SIDE);
+    let h = ((sy * scale).round() as u32 + 1).max(ARENA_MIN_SIDE);
+    let (hx, hy) = (f64::from(w - 1) / scale / 2.0, f64::from(h - 1) / scale / 2.0);
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    ((cx - hx, cx + hx), (cy - hy, cy + hy), (w, h))
+}
+
+impl ArenaFigure<'_> {
+    fn chart_size(&self) -> (u32, u32) {
+        let (w, h) = self.plot;
+        (w + self.y_area + MARGIN.1 + MARGIN.3, h + ARENA_X_AREA + MARGIN.0 + MARGIN.2)
+    }
+}
+
+impl Figure for ArenaFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        let (w, h) = self.chart_size();
+        let legend_h = legend_size(&self.entries).1 as u32 + MARGIN.0 + 10;
+        (w + self.legend_w + 20, TITLE_BAND + h.max(legend_h))
+    }
+
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (chart_w, chart_h) = self.chart_size();
+        let (left, _) = area.split_horizontally(chart_w);
+        let (left, _) = left.split_vertically(chart_h);
+        let (x, y) = (&self.x, &self.y);
+        let mut chart = build_chart(&left, x, y, ARENA_X_AREA, self.y_area)?;
+        let (pw, ph) = chart.plotting_area().dim_in_pixel();
+        let (x_scale, y_scale) = (f64::from(pw - 1) / (x.hi - x.lo), f64::from(ph - 1) / (y.hi - y.lo));
+        if (x_scale / y_scale - 1.0).abs() > 0.01 {
+            return Err(format!("the scales differ: {x_scale:.1} px/m across and {y_scale:.1} px/m up").into());
+        }
+        draw_mesh(&mut chart, x, y, "x (m)", "y (m)")?;
+        let mut discs = Vec::new();
+        for &(cx, cy, r) in &self.arena.circles {
+            if cx.is_finite() && cy.is_finite() && r.is_finite() && r > 0.0 {
+                let outline: Vec<(f64, f64)> = (0..48)
+                    .map(|k| {
+                        let a = k as f64 / 48.0 * std::f64::consts::TAU;
+                        (cx + r * a.cos(), cy + r * a.sin())
+                    })
+                    .collect();
+                discs.push(outline);
+            }
+        }
+        chart.draw_series(discs.iter().map(|d| Polygon::new(d.clone(), RGBColor(160, 160, 160).filled())))?;
+        chart.draw_series(discs.iter().map(|d| {
+            let mut ring = d.clone();
+            ring.push(d[0]);
+            PathElement::new(ring, RGBColor(100, 100, 100).stroke_width(1))
+        }))?;
+        let walls = self.arena.walls.iter().filter(|w| w.iter().all(|p| p.0.is_finite() && p.1.is_finite()));
+        chart.draw_series(walls.map(|w| PathElement::new(w.to_vec(), BLACK.stroke_width(4))))?;
+        for track in &self.tracks {
+            let style = colour(track.index).mix(0.9).stroke_width(2);
+            chart.draw_series(LineSeries::new(track.points.iter().copied(), style))?;
+        }
+        for Track { index, points, .. } in &self.tracks {
+            let c = colour(*index);
+            let first = points[0];
+            let last = points[points.len() - 1];
+            chart.draw_series(std::iter::once(Circle::new(first, 6, WHITE.filled())))?;
+            chart.draw_series(std::iter::once(Circle::new(first, 6, c.stroke_width(3))))?;
+            let end = EmptyElement::at(last) + Rectangle::new([(-5, -5), (5, 5)], c.filled());
+            chart.draw_series(std::iter::once(end))?;
+            let end_edge = EmptyElement::at(last) + Rectangle::new([(-5, -5), (5, 5)], BLACK.stroke_width(1));
+            chart.draw_series(std::iter::once(end_edge))?;
+        }
+        let plot = chart.plotting_area().get_pixel_range();
+        draw_frame(root, &plot)?;
+        draw_legend(root, &self.entries, (chart_w as i32 + 5, plot.1.start))?;
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Heat maps: 2-D histograms and landscapes.
+
+struct HeatFigure<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    x: Axis,
+    y: Axis,
+    /// `([x0, y0, x1, y1], value)`.
+    cells: Vec<([f64; 4], f64)>,
+    scale: (f64, f64),
+    scale_label: &'a str,
+}
+
+fn heat_colour(v: f64, (lo, hi): (f64, f64)) -> RGBColor {
+    let t = if hi > lo { ((v - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.5 };
+    ViridisRGB::get_color(t)
+}
+
+/// Draws a vertical colour bar for `scale` in `area`, its bar spanning `top..bottom` of the root.
+fn colour_bar<DB: Canvas>(
+    area: &DrawingArea<DB, Shift>,
+    scale: (f64, f64),
+    label: &str,
+    top: i32,
+    bottom: i32,
+) -> Drawn {
+    let axis = colour_axis(scale, bottom - top);
+    let (lo, hi) = (axis.lo, axis.hi);
+    let base = area.get_base_pixel().1;
+    let (_, h) = area.dim_in_pixel();
+    let label_area = (axis.widest_label() + 14) as u32;
+    let (w, _) = area.dim_in_pixel();
+    let mut chart = ChartBuilder::on(area)
+        .margin_top((top - base).max(0) as u32)
+        .margin_bottom((base + h as i32 - bottom).max(0) as u32)
+        .margin_left(14)
+        .margin_right(w.saturating_sub(14 + COLOUR_BAR_STRIP + label_area))
+        .right_y_label_area_size(label_area)
+        .build_cartesian_2d(0.0..1.0, axis.clone())?;
+    let steps = 128;
+    chart.draw_series((0..steps).map(|k| {
+        let a = lo + (hi - lo) * k as f64 / steps as f64;
+        let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
+        Rectangle::new([(0.0, a), (1.0, b)], heat_colour((a + b) / 2.0, (lo, hi)).filled())
+    }))?;
+    let (xs, ys) = chart.plotting_area().get_pixel_range();
+    let (ox, oy) = area.get_base_pixel();
+    area.draw(&Rectangle::new(
+        [(xs.start - ox, ys.start - oy), (xs.end - 1 - ox, ys.end - 1 - oy)],
+        BLACK.stroke_width(1),
+    ))?;
+    for &t in &axis.ticks {
+        let y = chart.backend_coord(&(1.0, t)).1 - oy;
+        let x = xs.end - ox;
+        area.draw(&PathElement::new(vec![(x, y), (x + 5, y)], BLACK.stroke_width(1)))?;
+        let style = text_style(TICK_SIZE, BLACK, HPos::Left, VPos::Center);
+        area.draw(&Text::new(axis.label(t), (x + 9, y), style))?;
+    }
+    if !label.is_empty() {
+        let x = xs.end - ox + label_area as i32 + 4;
+        let style = text_style(DESC_SIZE, BLACK, HPos::Center, VPos::Top).transform(FontTransform::Rotate270);
+        area.draw(&Text::new(label.to_string(), (x, (ys.start + ys.end) / 2 - oy), style))?;
+    }
+    Ok(())
+}
+
+/// The axis of a colour bar `pixels` high.
+fn colour_axis(scale: (f64, f64), pixels: i32) -> Axis {
+    let (lo, hi) = if scale.1 > scale.0 { scale } else { padded(scale.0, scale.1) };
+    let mut axis = Axis::new(lo, hi, (f64::from(pixels) / 50.0).max(2.0) as usize);
+    if axis.ticks.len() < 2 {
+        axis.ticks = vec![lo, hi];
+        axis.decimals = 3;
+    }
+    axis
+}
+
+/// Width of the colour bar beside a heat map, with its tick labels and description.
+fn colour_bar_width(scale: (f64, f64), label: &str, pixels: i32) -> u32 {
+    let widest = colour_axis(scale, pixels).widest_label();
+    (14 + COLOUR_BAR_STRIP as i32 + widest + 14 + if label.is_empty() { 0 } else { DESC_SIZE as i32 + 10 } + 10) as u32
+}
+
+/// Width of the coloured strip of a colour bar.
+const COLOUR_BAR_STRIP: u32 = 24;
+
+impl Figure for HeatFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (w, h) = area.dim_in_pixel();
+        let plot_h = (h - X_AREA - MARGIN.0 - MARGIN.2) as i32;
+        let bar_w = colour_bar_width(self.scale, self.scale_label, plot_h);
+        let (main, side) = area.split_horizontally(w - bar_w);
+        let mut x = self.x.clone();
+        x.thin_out((w - bar_w - 150) as f64);
+        let y_area = y_label_area(&self.y);
+        let mut chart = build_chart(&main, &x, &self.y, X_AREA, y_area)?;
+        draw_mesh(&mut chart, &x, &self.y, self.x_label, self.y_label)?;
+        chart.draw_series(
+            self.cells.iter().map(|&([x0, y0, x1, y1], v)| {
+                Rectangle::new([(x0, y1), (x1, y0)], heat_colour(v, self.scale).filled())
+            }),
+        )?;
+        let plot = chart.plotting_area().get_pixel_range();
+        draw_frame(root, &plot)?;
+        colour_bar(&side, self.scale, self.scale_label, plot.1.start, plot.1.end)?;
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Matrices.
+
+struct MatrixFigure<'a> {
+    title: &'a str,
+    row_axis: &'a str,
+    col_axis: &'a str,
+    rows: &'a [String],
+    cols: &'a [String],
+    values: &'a [Vec<f64>],
+}
+
+impl Figure for MatrixFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let (w, h) = area.dim_in_pixel();
+        let (ox, oy) = area.get_base_pixel();
+        let row_label_w = self.rows.iter().map(|r| text_width(r, TICK_SIZE)).max().unwrap_or(0);
+        let left = 12 + DESC_SIZE as i32 + 12 + row_label_w + 10;
+        let right = 25;
+        let cell_w = (w as i32 - left - right) as f64 / self.cols.len() as f64;
+        let names = CategoryLabels::new(self.cols, cell_w);
+        let bottom = names.height() as i32 + DESC_SIZE as i32 + 12;
+        let top = 8;
+        let cell_h = (h as i32 - top - bottom) as f64 / self.rows.len() as f64;
+        let finite = self.values.iter().flatten().copied().filter(|v| v.is_finite());
+        let scale = min_max(finite);
+        let value_size = (cell_h * 0.35).min(cell_w * 0.22).clamp(10.0, 20.0);
+        let (x0, y0) = (ox + left, oy + top);
+        for (i, row) in self.values.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                let cx0 = x0 + (j as f64 * cell_w).round() as i32;
+                let cx1 = x0 + ((j + 1) as f64 * cell_w).round() as i32;
+                let cy0 = y0 + (i as f64 * cell_h).round() as i32;
+                let cy1 = y0 + ((i + 1) as f64 * cell_h).round() as i32;
+                let (fill, text, ink) = if v.is_finite() {
+                    let c = heat_colour(v, scale);
+                    let luminance = 0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64;
+                    (c, fixed(v, 2), if luminance < 140.0 { WHITE } else { BLACK })
+                } else {
+                    (MISSING, "-".to_string(), RGBColor(80, 80, 80))
+                };
+                root.draw(&Rectangle::new([(cx0 + 1, cy0 + 1), (cx1 - 1, cy1 - 1)], fill.filled()))?;
+                let style = text_style(value_size, ink, HPos::Center, VPos::Center);
+                root.draw(&Text::new(text, ((cx0 + cx1) / 2, (cy0 + cy1) / 2), style))?;
+            }
+        }
+        let plot_bottom = y0 + (self.rows.len() as f64 * cell_h).round() as i32;
+        for (i, r) in self.rows.iter().enumerate() {
+            let cy = y0 + ((i as f64 + 0.5) * cell_h).round() as i32;
+            let style = text_style(TICK_SIZE, BLACK, HPos::Right, VPos::Center);
+            root.draw(&Text::new(r.clone(), (x0 - 10, cy), style))?;
+        }
+        let centres: Vec<i32> = (0..self.cols.len()).map(|j| x0 + ((j as f64 + 0.5) * cell_w).round() as i32).collect();
+        names.draw(root, &centres, plot_bottom - 4)?;
+        let grid_w = (self.cols.len() as f64 * cell_w).round() as i32;
+        let desc = text_style(DESC_SIZE, BLACK, HPos::Center, VPos::Top);
+        let below = plot_bottom - 4 + names.height() as i32 + 2;
+        root.draw(&Text::new(self.col_axis.to_string(), (x0 + grid_w / 2, below), desc))?;
+        let rotated = text_style(DESC_SIZE, BLACK, HPos::Center, VPos::Top).transform(FontTransform::Rotate270);
+        root.draw(&Text::new(self.row_axis.to_string(), (ox + 10, (y0 + plot_bottom) / 2), rotated))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+    /// A fresh directory of its own for one test.
+    struct Scratch(PathBuf);
+
+    impl Scratch {
+        fn new() -> Scratch {
+            let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+            let dir = std::env::temp_dir().join(format!("launch-plot-{}-{n}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            Scratch(dir)
+        }
+
+        fn file(&self, name: &str) -> PathBuf {
+            self.0.join(name)
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    /// What a decoded PNG holds.
+    struct Pixels {
+        width: u32,
+        height: u32,
+        /// Pixels that are not white.
+        inked: usize,
+        /// Dark pixels: text, axes, walls.
+        dark: usize,
+        /// Pixels of a clear colour (not a grey): data, since text, axes and grid are black or grey.
+        colourful: usize,
+    }
+
+    fn pixels(path: &Path) -> Pixels {
+        let image = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8();
+        let mut p = Pixels { width: image.width(), height: image.height(), inked: 0, dark: 0, colourful: 0 };
+        for px in image.pixels() {
+            let [r, g, b] = px.0;
+            p.inked += usize::from(px.0 != [255, 255, 255]);
+            p.dark += usize::from(r.max(g).max(b) < 100);
+            p.colourful += usize::from(r.max(g).max(b) - r.min(g).min(b) > 15);
+        }
+        p
+    }
+
+    /// Deterministic numbers in 0..1.
+    fn noise(k: usize) -> f64 {
+        let mut z = (k as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn curves(n: usize) -> Vec<Band> {
+        (0..3)
+            .map(|s| Band {
+                label: format!("algorithm {s}"),
+                x: (0..n).map(|i| i as f64).collect(),
+                mean: (0..n).map(|i| 0.3 + 0.5 * (1.0 - (-(i as f64) / (8.0 + 4.0 * s as f64)).exp())).collect(),
+                sd: (0..n).map(|i| 0.05 + 0.05 * noise(i + 100 * s)).collect(),
+            })
+            .collect()
+    }
+
+    /// Checks a figure's size, that it has text and axes, and that it has more than `margin` coloured
+    /// pixels beyond `bare` (those of the same kind of figure with almost no data).
+    fn assert_drawn(path: &Path, size: (u32, u32), bare: usize, margin: usize) -> Pixels {
+        let p = pixels(path);
+        assert_eq!((p.width, p.height), size, "size of {}", path.display());
+        assert!(p.dark > 2_000, "{} has only {} dark pixels: no text or axes", path.display(), p.dark);
+        assert!(p.colourful > bare + margin, "{} has {} coloured pixels, bare {bare}", path.display(), p.colourful);
+        p
+    }
+
+    #[test]
+    fn learning_curves_draw_lines_and_bands() {
+        let dir = Scratch::new();
+        let full = dir.file("curves.png");
+        learning_curves(&full, "Learning", "iteration", "fitness", &curves(50)).unwrap();
+        // One point per series: the same frame, title and legend but almost no data.
+        let bare = dir.file("bare.png");
+        learning_curves(&bare, "Learning", "iteration", "fitness", &curves(1)).unwrap();
+        // The bands cover much of the plot.
+        assert_drawn(&full, (WIDTH, HEIGHT), pixels(&bare).colourful, 30_000);
+    }
+
+    #[test]
+    fn text_is_drawn_with_the_embedded_font() {
+        let dir = Scratch::new();
+        let (titled, untitled) = (dir.file("titled.png"), dir.file("untitled.png"));
+        learning_curves(&titled, "A long title, drawn in DejaVu Sans", "iteration", "fitness", &curves(5)).unwrap();
+        learning_curves(&untitled, "", "iteration", "fitness", &curves(5)).unwrap();
+        let (with, without) = (pixels(&titled).dark, pixels(&untitled).dark);
+        assert!(with > without + 500, "the title should add dark pixels: {with} against {without}");
+    }
+
+    #[test]
+    fn nan_points_are_skipped_and_all_empty_series_fail() {
+        let dir = Scratch::new();
+        let mut series = curves(20);
+        series[0].mean[3] = f64::NAN;
+        series[1].sd[5] = f64::NAN;
+        series[2].x[7] = f64::NAN;
+        let path = dir.file("nan.png");
+        learning_curves(&path, "With gaps", "iteration", "fitness", &series).unwrap();
+        assert_drawn(&path, (WIDTH, HEIGHT), 0, 15_000);
+
+        let nothing = vec![Band { label: "a".into(), x: vec![f64::NAN], mean: vec![1.0], sd: vec![0.1] }];
+        let path = dir.file("empty.png");
+        let error = learning_curves(&path, "t", "x", "y", &nothing).unwrap_err();
+        assert!(matches!(error, PlotError::Empty { .. }));
+        let message = error.to_string();
+        assert!(message.contains("every series is empty") && message.contains("empty.png"), "{message}");
+        assert!(!path.exists());
+        let error = sweep(&path, "t", "x", "y", &[], false).unwrap_err();
+        assert!(error.to_string().contains("every series is empty"), "{error}");
+    }
+
+    #[test]
+    fn mismatched_lengths_are_bad_data() {
+        let dir = Scratch::new();
+        let series = vec![Band { label: "short".into(), x: vec![1.0, 2.0], mean: vec![1.0], sd: vec![0.1, 0.1] }];
+        let error = learning_curves(&dir.file("bad.png"), "t", "x", "y", &series).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+        assert!(error.to_string().contains("'short'"), "{error}");
+    }
+
+    #[test]
+    fn a_constant_series_gets_a_real_range() {
+        assert_eq!(padded(0.5, 0.5), (0.45, 0.55));
+        assert_eq!(padded(0.0, 0.0), (-1.0, 1.0));
+        let (lo, hi) = padded(0.0, 10.0);
+        assert!((lo + 0.5).abs() < 1e-12 && (hi - 10.5).abs() < 1e-12);
+        let axis = Axis::padded(0.7, 0.7, 6);
+        assert!(axis.ticks.len() >= 2, "{:?}", axis.ticks);
+        let dir = Scratch::new();
+        let flat = vec![Band { label: "flat".into(), x: vec![0.0, 1.0, 2.0], mean: vec![0.7; 3], sd: vec![0.0; 3] }];
+        let path = dir.file("flat.png");
+        learning_curves(&path, "Flat", "iteration", "fitness", &flat).unwrap();
+        // The line (2 pixels thick, across the plot) is inside the plot.
+        assert_drawn(&path, (WIDTH, HEIGHT), 0, 1_000);
+    }
+
+    #[test]
+    fn ticks_are_round_and_written_plainly() {
+        let axis = Axis::new(0.0, 1.0, 5);
+        assert_eq!(
+            axis.ticks.iter().map(|&t| axis.label(t)).collect::<Vec<_>>(),
+            ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+        );
+        let angles = Axis::new(-180.0, 180.0, 8);
+        assert_eq!(angles.ticks, [-180.0, -135.0, -90.0, -45.0, 0.0, 45.0, 90.0, 135.0, 180.0]);
+        assert_eq!(fixed(-0.0001, 2), "0.00");
+        assert_eq!(bar_decimals([0.151, 0.083, f64::NAN].into_iter()), 3);
+        assert_eq!(bar_decimals([123.4, -5.0].into_iter()), 0);
+        assert_eq!(bar_decimals([0.0].into_iter()), 0);
+    }
+
+    fn boxes() -> Vec<BoxStats> {
+        ["PSO", "noise-resistant PSO", "GA"]
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let base = 0.6 + 0.05 * i as f64;
+                BoxStats {
+                    label: l.to_string(),
+                    n: 20,
+                    min: base - 0.08,
+                    q1: base - 0.03,
+                    median: base,
+                    q3: base + 0.04,
+                    max: base + 0.1,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn box_plots_draw_boxes_and_points() {
+        let dir = Scratch::new();
+        let path = dir.file("boxes.png");
+        box_plot(&path, "Final fitness", "fitness", &boxes()).unwrap();
+        let plain = assert_drawn(&path, (WIDTH, HEIGHT), 0, 15_000);
+        let points: Vec<Vec<f64>> =
+            (0..3).map(|i| (0..20).map(|k| 0.55 + 0.15 * noise(k + 20 * i)).collect()).collect();
+        let with = dir.file("points.png");
+        box_plot_with_points(&with, "Final fitness", "fitness", &boxes(), &points).unwrap();
+        let dotted = assert_drawn(&with, (WIDTH, HEIGHT), 0, 15_000);
+        assert!(dotted.inked > plain.inked + 500, "dots should add ink: {} against {}", dotted.inked, plain.inked);
+        let error = box_plot_with_points(&with, "t", "y", &boxes(), &points[..2]).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+    }
+
+    #[test]
+    fn unordered_box_statistics_are_refused() {
+        let mut b = boxes();
+        b[1].q1 = 0.9;
+        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "y", &b).unwrap_err();
+        assert!(error.to_string().contains("noise-resistant PSO"), "{error}");
+        let nan: Vec<BoxStats> =
+            vec![BoxStats { label: "x".into(), n: 0, min: f64::NAN, q1: 0.0, median: 0.0, q3: 0.0, max: 0.0 }];
+        let error = box_plot(Path::new("nan.png"), "t", "y", &nan).unwrap_err();
+        assert!(matches!(error, PlotError::Empty { .. }), "{error}");
+    }
+
+    fn sweep_series() -> Vec<SweepSeries> {
+        [1.0, 2.0, 4.0, 8.0]
+            .iter()
+            .enumerate()
+            .map(|(i, robots)| SweepSeries {
+                label: format!("{robots} robots"),
+                points: [5.0f64, 10.0, 20.0, 40.0, 80.0, 150.0]
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &t)| (t, 0.4 + 0.1 * t.ln() / 5.0 + 0.05 * i as f64, 0.03 + 0.02 * noise(k + 10 * i)))
+                    .collect(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sweeps_draw_on_linear_and_log_axes() {
+        let dir = Scratch::new();
+        let mut one_point = sweep_series();
+        for s in &mut one_point {
+            s.points.truncate(1);
+        }
+        for log in [false, true] {
+            let bare = dir.file(&format!("bare-{log}.png"));
+            sweep(&bare, "Sweep", "t_e (s)", "fitness", &one_point, log).unwrap();
+            let path = dir.file(&format!("sweep-{log}.png"));
+            sweep(&path, "Sweep", "t_e (s)", "fitness", &sweep_series(), log).unwrap();
+            assert_drawn(&path, (WIDTH, HEIGHT), pixels(&bare).colourful, 4_000);
+        }
+        let mut zero = sweep_series();
+        zero[0].points[0].0 = 0.0;
+        let error = sweep(&dir.file("zero.png"), "t", "x", "y", &zero, true).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+    }
+
+    fn arena() -> ArenaDrawing {
+        ArenaDrawing {
+            bounds: [0.0, 0.0, 2.0, 2.0],
+            walls: vec![
+                [(0.0, 0.0), (2.0, 0.0)],
+                [(2.0, 0.0), (2.0, 2.0)],
+                [(2.0, 2.0), (0.0, 2.0)],
+                [(0.0, 2.0), (0.0, 0.0)],
+            ],
+            circles: (0..15).map(|k| (0.2 + 1.6 * noise(k), 0.2 + 1.6 * noise(k + 50), 0.1)).collect(),
+        }
+    }
+
+    #[test]
+    fn trajectories_are_square_and_drawn() {
+        let dir = Scratch::new();
+        let tracks: Vec<(String, Vec<(f64, f64)>)> = (0..4)
+            .map(|r| {
+                let points = (0..300)
+                    .map(|k| {
+                        let t = k as f64 / 40.0 + r as f64;
+                        (1.0 + 0.8 * (t * 1.3).sin() * (t * 0.4).cos(), 1.0 + 0.8 * (t * 0.9).cos())
+                    })
+                    .collect();
+                (format!("robot {r}"), points)
+            })
+            .collect();
+        let path = dir.file("tracks.png");
+        trajectories(&path, "Trajectories", &arena(), &tracks).unwrap();
+        let bare = dir.file("bare.png");
+        let starts: Vec<(String, Vec<(f64, f64)>)> = tracks.iter().map(|(l, p)| (l.clone(), p[..1].to_vec())).collect();
+        trajectories(&bare, "Trajectories", &arena(), &starts).unwrap();
+        let p = pixels(&path);
+        let (w, h) = (p.width, p.height);
+        assert!(h >= ARENA_SIDE && w > h, "{w} × {h}");
+        assert_drawn(&path, (w, h), pixels(&bare).colourful, 5_000);
+        assert!(p.dark > pixels(&bare).dark / 2 && p.dark > 10_000, "walls and text: {} dark pixels", p.dark);
+        let (_, _, side) = arena_view(arena().bounds);
+        assert_eq!(side, (ARENA_SIDE, ARENA_SIDE));
+        // A corridor keeps equal scales on a wide plotting area.
+        let ((x0, x1), (y0, y1), (pw, ph)) = arena_view([0.0, 0.0, 3.0, 1.0]);
+        assert_eq!(pw, ARENA_SIDE);
+        assert!(ph < pw && ph >= ARENA_MIN_SIDE && x0 < 0.0 && x1 > 3.0 && y0 < 0.0 && y1 > 1.0);
+        let ratio = (f64::from(pw - 1) / (x1 - x0)) / (f64::from(ph - 1) / (y1 - y0));
+        assert!((ratio - 1.0).abs() < 1e-9, "{ratio}");
+        let corridor = ArenaDrawing { bounds: [0.0, 0.0, 3.0, 1.0], walls: vec![], circles: vec![] };
+        let path = dir.file("corridor.png");
+        trajectories(&path, "Corridor", &corridor, &[("r".into(), vec![(0.5, 0.5), (2.5, 0.6)])]).unwrap();
+        let p = pixels(&path);
+        assert!(p.width > p.height + 200, "{} × {}", p.width, p.height);
+        let error = trajectories(&path, "t", &arena(), &[("r".into(), vec![])]).unwrap_err();
+        assert!(error.to_string().contains("every track is empty"), "{error}");
+    }
+
+    #[test]
+    fn histograms_count_fractions() {
+        assert_eq!(bin_of(180.0, (-180.0, 180.0), 36), Some(35));
+        assert_eq!(bin_of(-180.0, (-180.0, 180.0), 36), Some(0));
+        assert_eq!(bin_of(181.0, (-180.0, 180.0), 36), None);
+        let dir = Scratch::new();
+        let points: Vec<(f64, f64)> =
+            (0..2000).map(|k| (0.25 + 0.2 * (noise(k) - 0.5), 40.0 * (noise(k + 5000) - 0.5))).collect();
+        let path = dir.file("histogram.png");
+        histogram_2d(
+            &path,
+            "Steps",
+            "step length (m)",
+            "step angle (°)",
+            &points,
+            (0.0, 0.5),
+            (-180.0, 180.0),
+            (25, 36),
+        )
+        .unwrap();
+        // One point: one cell and the colour bar.
+        let bare = dir.file("bare.png");
+        histogram_2d(&bare, "Steps", "x", "y", &points[..1], (0.0, 0.5), (-180.0, 180.0), (25, 36)).unwrap();
+        assert_drawn(&path, (WIDTH, HEIGHT), pixels(&bare).colourful, 5_000);
+        let error = histogram_2d(&path, "t", "x", "y", &[(5.0, 5.0)], (0.0, 1.0), (0.0, 1.0), (10, 10)).unwrap_err();
+        assert!(matches!(error, PlotError::Empty { .. }), "{error}");
+        let error = histogram_2d(&path, "t", "x", "y", &points, (0.0, 1.0), (0.0, 1.0), (0, 10)).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+    }
+
+    #[test]
+    fn matrices_fill_their_cells() {
+        let dir = Scratch::new();
+        let names: Vec<String> = ["empty", "cylinders", "walls", "maze"].iter().map(|s| s.to_string()).collect();
+        let mut values: Vec<Vec<f64>> =
+            (0..4).map(|i| (0..4).map(|j| 0.5 + 0.1 * i as f64 - 0.05 * j as f64).collect()).collect();
+        values[2][1] = f64::NAN;
+        let path = dir.file("matrix.png");
+        matrix(&path, "Transfer", "learnt in", "tested in", &names, &names, &values).unwrap();
+        // Coloured cells cover most of the figure.
+        assert_drawn(&path, (WIDTH, HEIGHT), 0, 150_000);
+        let error = matrix(&path, "t", "r", "c", &names, &names[..3], &values).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+    }
+
+    #[test]
+    fn bars_show_values() {
+        let dir = Scratch::new();
+        let data = vec![
+            Bar { label: "model A".into(), value: 0.12, error: Some(0.02) },
+            Bar { label: "model B".into(), value: 0.08, error: None },
+            Bar { label: "model C".into(), value: 0.15, error: Some(0.01) },
+        ];
+        let path = dir.file("bars.png");
+        bars(&path, "RMSE", "RMSE (m)", &data).unwrap();
+        assert_drawn(&path, (WIDTH, HEIGHT), 0, 40_000);
+        let none = vec![Bar { label: "x".into(), value: f64::NAN, error: None }];
+        assert!(matches!(bars(&path, "t", "y", &none).unwrap_err(), PlotError::Empty { .. }));
+    }
+
+    #[test]
+    fn landscapes_fill_the_grid() {
+        let dir = Scratch::new();
+        let xs: Vec<f64> = (0..20).map(|i| i as f64 * 0.05).collect();
+        let ys: Vec<f64> = (0..20).map(|j| j as f64 * 0.1).collect();
+        let z: Vec<Vec<f64>> =
+            xs.iter().map(|x| ys.iter().map(|y| (-(x - 0.5).powi(2) - (y - 1.0).powi(2)).exp()).collect()).collect();
+        let path = dir.file("landscape.png");
+        landscape(&path, "Landscape", "a", "b", &xs, &ys, &z).unwrap();
+        assert_drawn(&path, (WIDTH, HEIGHT), 0, 150_000);
+        let error = landscape(&path, "t", "a", "b", &[1.0, 0.0], &ys, &z[..2]).unwrap_err();
+        assert!(error.to_string().contains("xs must be"), "{error}");
+        assert_eq!(edges(&[0.0, 1.0, 3.0]), [-0.5, 0.5, 2.0, 4.0]);
+    }
+
+    #[test]
+    fn svg_files_are_svg() {
+        let dir = Scratch::new();
+        let path = dir.file("curves.svg");
+        learning_curves(&path, "Learning", "iteration", "fitness", &curves(10)).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("<svg") || text.starts_with("<?xml"), "{}", &text[..text.len().min(80)]);
+        assert!(text.contains("Learning") && text.contains("<polygon"), "title and bands should be in the SVG");
+        let path = dir.file("TRACKS.SVG");
+        trajectories(&path, "t", &arena(), &[("r".into(), vec![(0.5, 0.5), (1.0, 1.0)])]).unwrap();
+        assert!(std::fs::read_to_string(&path).unwrap().contains("<svg"));
+    }
+
+    #[test]
+    fn other_extensions_are_refused_by_name() {
+        let dir = Scratch::new();
+        for name in ["curves.pdf", "curves", "curves.png.txt"] {
+            let path = dir.file(name);
+            let error = learning_curves(&path, "t", "x", "y", &curves(5)).unwrap_err();
+            assert!(matches!(error, PlotError::UnknownFormat { .. }), "{error}");
+            assert!(error.to_string().contains(&path.display().to_string()), "{error}");
+            assert!(!path.exists());
+        }
+        let error = bars(Path::new("rmse.jpg"), "t", "y", &[]).unwrap_err();
+        assert!(error.to_string().contains("rmse.jpg"), "{error}");
+    }
+
+    #[test]
+    fn an_unwritable_path_is_a_draw_error() {
+        let error = learning_curves(Path::new("/nonexistent-dir/x/curves.png"), "t", "x", "y", &curves(5)).unwrap_err();
+        assert!(matches!(error, PlotError::Draw { .. }), "{error}");
+        assert!(error.to_string().starts_with("cannot draw /nonexistent-dir/x/curves.png"), "{error}");
+    }
+}

@@ -1,0 +1,409 @@
+//! The plots of a study, drawn from its records (`swarm study plot`): what
+//! each [`PlotKind`] shows, from which numbers. The drawing itself is
+//! `launch::plot`; trajectories are replayed from the best run's final best
+//! (the first rounds of its a posteriori evaluation, exactly), so a study
+//! keeps no trajectory files.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use arena::environment::{Bounds, Environment, Fixture};
+use arena::{Cylinder, GroundTruth};
+use protocol::{SensorReading, WheelCommand};
+
+use super::spec::{PlotSpec, value_text};
+use super::tables::summarise;
+use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
+use crate::behaviour::{Tracks, step_points};
+use crate::engine::Observer;
+use crate::evaluate;
+use crate::plot::{self, ArenaDrawing, Band, Bar, BoxStats, SweepSeries};
+use crate::statistics::Describe;
+
+/// What the y axis of a final-performance plot shows.
+const TRUTH: &str = "fitness of the final best (a posteriori mean)";
+
+/// Rounds replayed for the trajectory plot and for the step histogram.
+const TRAJECTORY_ROUNDS: u32 = 1;
+const STEP_ROUNDS: u32 = 10;
+
+/// Draws every plot the study asks for into `DIR/plots`; returns the files.
+pub fn draw(dir: &StudyDir, study: &Study, records: &[RunRecord]) -> Result<Vec<PathBuf>, StudyRunError> {
+    let out = dir.path().join("plots");
+    std::fs::create_dir_all(&out)
+        .map_err(|e| StudyRunError::Dir { path: out.display().to_string(), reason: e.to_string() })?;
+    let mut written = Vec::new();
+    for (index, spec) in study.spec.plots.iter().enumerate() {
+        let name = spec.file.clone().unwrap_or_else(|| default_name(spec, index, study));
+        let files = draw_one(&out, &name, spec, study, records)
+            .map_err(|reason| StudyRunError::Dir { path: out.display().to_string(), reason })?;
+        written.extend(files);
+    }
+    Ok(written)
+}
+
+fn default_name(spec: &PlotSpec, index: usize, study: &Study) -> String {
+    let kind = serde_json::to_value(spec.kind).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+    // Two plots of one kind get their index.
+    if study.spec.plots.iter().filter(|p| p.kind == spec.kind).count() > 1 { format!("{kind}-{index}") } else { kind }
+}
+
+/// A cell's label as a plot shows it: fields by their last path part, and
+/// only the axes that vary.
+pub fn short_label(study: &Study, cell: usize) -> String {
+    let c = &study.cells[cell];
+    let mut parts: Vec<String> = Vec::new();
+    if let Some(v) = &c.variant {
+        parts.push(v.clone());
+    }
+    // An axis of one value says nothing about the cell.
+    for (k, v) in c.point.iter().filter(|(k, _)| study.spec.grid.get(k).is_some_and(|vs| vs.len() > 1)) {
+        let key = short_field(k);
+        let value = match v {
+            toml::Value::Float(f) => format!("{f}"),
+            other => value_text(other),
+        };
+        parts.push(format!("{key}={value}"));
+    }
+    if parts.is_empty() { study.spec.name.clone() } else { parts.join(", ") }
+}
+
+/// A field by its last path part; an array index keeps its array's name
+/// ("learning.params.1" is "params[1]").
+pub fn short_field(field: &str) -> String {
+    let mut parts = field.rsplit('.');
+    let last = parts.next().unwrap_or(field);
+    match (last.parse::<usize>(), parts.next()) {
+        (Ok(i), Some(name)) => format!("{name}[{i}]"),
+        _ => last.to_string(),
+    }
+}
+
+fn cells_of<'a>(spec: &PlotSpec, study: &'a Study) -> Vec<&'a super::Cell> {
+    study.cells.iter().filter(|c| spec.only.as_ref().is_none_or(|o| c.label.contains(o.as_str()))).collect()
+}
+
+fn title(spec: &PlotSpec, study: &Study, default: &str) -> String {
+    spec.title.clone().unwrap_or_else(|| format!("{}: {default}", study.spec.name))
+}
+
+fn draw_one(
+    out: &std::path::Path,
+    name: &str,
+    spec: &PlotSpec,
+    study: &Study,
+    records: &[RunRecord],
+) -> Result<Vec<PathBuf>, String> {
+    let cells = cells_of(spec, study);
+    let summaries = summarise(study, records);
+    let path = out.join(format!("{name}.png"));
+    let e = |err: plot::PlotError| err.to_string();
+    match spec.kind {
+        PlotKind::Curves => {
+            let mut bands = Vec::new();
+            for c in &cells {
+                let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
+                let label = short_label(study, c.index);
+                let estimate = band(&runs, |p| Some(p.estimate));
+                let truth = band(&runs, |p| p.truth_mean);
+                let both = truth.is_some();
+                if let Some((x, mean, sd)) = estimate {
+                    bands.push(Band {
+                        label: if both { format!("{label}: estimate") } else { label.clone() },
+                        x,
+                        mean,
+                        sd,
+                    });
+                }
+                if let Some((x, mean, sd)) = truth {
+                    bands.push(Band { label: format!("{label}: ground truth"), x, mean, sd });
+                }
+            }
+            plot::learning_curves(
+                &path,
+                &title(spec, study, "best per iteration, mean ± sd over runs"),
+                "iteration",
+                "fitness of the iteration's best",
+                &bands,
+            )
+            .map_err(e)?;
+        }
+        PlotKind::Box => {
+            let mut boxes = Vec::new();
+            let mut points = Vec::new();
+            for c in &cells {
+                let values: Vec<f64> =
+                    records.iter().filter(|r| r.key.cell == c.index).filter_map(|r| r.truth()).collect();
+                if let Some(d) = Describe::of(&values) {
+                    boxes.push(box_stats(short_label(study, c.index), &d));
+                    points.push(values);
+                }
+            }
+            plot::box_plot_with_points(
+                &path,
+                &title(spec, study, "final performance per condition"),
+                TRUTH,
+                &boxes,
+                &points,
+            )
+            .map_err(e)?;
+        }
+        PlotKind::Sweep => {
+            let x = spec.x.as_deref().ok_or("a sweep needs x")?;
+            let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+            for c in &cells {
+                let (Some(xv), Some(t)) = (c.number_of(x), summaries[c.index].truth) else { continue };
+                let key = match spec.series.as_deref() {
+                    Some(s) => format!("{}={}", short_field(s), c.value_of(s).unwrap_or_default()),
+                    None => c.variant.clone().unwrap_or_else(|| "all".into()),
+                };
+                series.entry(key).or_default().push((xv, t.mean, t.sd));
+            }
+            let series: Vec<SweepSeries> = series
+                .into_iter()
+                .map(|(label, mut points)| {
+                    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    SweepSeries { label, points }
+                })
+                .collect();
+            plot::sweep(
+                &path,
+                &title(spec, study, "final performance, mean ± sd"),
+                &axis_label(x),
+                TRUTH,
+                &series,
+                spec.log_x,
+            )
+            .map_err(e)?;
+        }
+        PlotKind::Trajectories | PlotKind::Steps => {
+            let mut files = Vec::new();
+            for c in &cells {
+                let Some(best) = best_run(records, c.index) else { continue };
+                let exp = study.experiment(best.key);
+                let rounds = if spec.kind == PlotKind::Trajectories { TRAJECTORY_ROUNDS } else { STEP_ROUNDS };
+                let mut replay = Replay::default();
+                evaluate::evaluate(&exp, &best.best_params, rounds, u64::MAX, &mut replay)
+                    .map_err(|e| e.to_string())?;
+                let file = out.join(format!("{name}-c{:03}.png", c.index));
+                let label = short_label(study, c.index);
+                if spec.kind == PlotKind::Trajectories {
+                    let env = exp.arena.environment.resolve().map_err(|e| e.to_string())?;
+                    let tracks: Vec<(String, Vec<(f64, f64)>)> = replay
+                        .tracks
+                        .tracks()
+                        .iter()
+                        .filter(|((round, _), _)| *round == 0)
+                        .map(|((_, robot), t)| (format!("robot {robot}"), t.poses.iter().map(|p| (p.x, p.y)).collect()))
+                        .collect();
+                    let drawing =
+                        arena_drawing(&env, replay.cylinders.get(&0).map(Vec::as_slice).unwrap_or(&[]), &tracks);
+                    let t = format!("{label}: best run (seed {}), {} s", best.key.seed, exp.arena.evaluation_seconds);
+                    plot::trajectories(&file, &spec.title.clone().unwrap_or(t), &drawing, &tracks).map_err(e)?;
+                } else {
+                    let step = replay.tracks.step_seconds().unwrap_or(exp.arena.step_seconds);
+                    let points = step_points(replay.tracks.tracks().values(), step);
+                    let t = format!("{label}: steps of the best run's final best ({} evaluations)", rounds);
+                    plot::histogram_2d(
+                        &file,
+                        &spec.title.clone().unwrap_or(t),
+                        "step length over 1 s (m)",
+                        "step angle (degrees)",
+                        &points,
+                        (0.0, 0.3),
+                        (-180.0, 180.0),
+                        (30, 36),
+                    )
+                    .map_err(e)?;
+                }
+                files.push(file);
+            }
+            return Ok(files);
+        }
+        PlotKind::Matrix => {
+            let cols: Vec<String> = study.spec.cross_tests.iter().map(|t| t.name.clone()).collect();
+            if cols.is_empty() {
+                return Err("a matrix plot needs cross tests".into());
+            }
+            let rows: Vec<String> = cells.iter().map(|c| short_label(study, c.index)).collect();
+            let values: Vec<Vec<f64>> = cells
+                .iter()
+                .map(|c| {
+                    cols.iter().map(|n| summaries[c.index].cross.get(n).map(|d| d.mean).unwrap_or(f64::NAN)).collect()
+                })
+                .collect();
+            plot::matrix(
+                &path,
+                &title(spec, study, "mean performance"),
+                "learnt in",
+                "tested in",
+                &rows,
+                &cols,
+                &values,
+            )
+            .map_err(e)?;
+        }
+        PlotKind::Rmse => {
+            let bars: Vec<Bar> = cells
+                .iter()
+                .map(|c| Bar {
+                    label: short_label(study, c.index),
+                    value: summaries[c.index].rmse.unwrap_or(f64::NAN),
+                    error: None,
+                })
+                .collect();
+            plot::bars(
+                &path,
+                &title(spec, study, "RMSE of final estimates against ground truth (eq 12.1)"),
+                "RMSE",
+                &bars,
+            )
+            .map_err(e)?;
+        }
+        PlotKind::Landscape => {
+            let (x, y) = (spec.x.as_deref().ok_or("needs x")?, spec.y.as_deref().ok_or("needs y")?);
+            let mut xs: Vec<f64> = cells.iter().filter_map(|c| c.number_of(x)).collect();
+            let mut ys: Vec<f64> = cells.iter().filter_map(|c| c.number_of(y)).collect();
+            for v in [&mut xs, &mut ys] {
+                v.sort_by(f64::total_cmp);
+                v.dedup();
+            }
+            let mut z = vec![vec![f64::NAN; ys.len()]; xs.len()];
+            for c in &cells {
+                let (Some(xv), Some(yv), Some(t)) = (c.number_of(x), c.number_of(y), summaries[c.index].truth) else {
+                    continue;
+                };
+                let i = xs.iter().position(|v| *v == xv).expect("collected");
+                let j = ys.iter().position(|v| *v == yv).expect("collected");
+                z[i][j] = t.mean;
+            }
+            plot::landscape(
+                &path,
+                &title(spec, study, "mean performance"),
+                &axis_label(x),
+                &axis_label(y),
+                &xs,
+                &ys,
+                &z,
+            )
+            .map_err(e)?;
+        }
+    }
+    Ok(vec![path])
+}
+
+/// An axis label for a swept field, with its unit where it has one.
+fn axis_label(field: &str) -> String {
+    match field {
+        "arena.evaluation-seconds" => "evaluation time t_e (s)".into(),
+        "robots" => "robots N_rob".into(),
+        "learning.optimizer.pso.population" => "particles N_p".into(),
+        "learning.optimizer.pso.iterations" => "iterations N_i".into(),
+        other => match other.strip_prefix("learning.params.") {
+            Some(i) => format!("parameter w{i}"),
+            None => other.to_string(),
+        },
+    }
+}
+
+fn box_stats(label: String, d: &Describe) -> BoxStats {
+    BoxStats { label, n: d.n, min: d.min, q1: d.q1, median: d.median, q3: d.q3, max: d.max }
+}
+
+/// Mean and sd over runs per iteration of a curve's value, for iterations
+/// every run has it at.
+fn band(
+    runs: &[&RunRecord],
+    value: impl Fn(&super::CurvePoint) -> Option<f64>,
+) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let mut by_iteration: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+    for r in runs {
+        for p in &r.curve {
+            if let Some(v) = value(p) {
+                by_iteration.entry(p.iteration).or_default().push(v);
+            }
+        }
+    }
+    let (mut x, mut mean, mut sd) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, values) in by_iteration {
+        if values.len() < runs.len() {
+            continue;
+        }
+        let d = Describe::of(&values)?;
+        x.push(i as f64 + 1.0);
+        mean.push(d.mean);
+        sd.push(d.sd);
+    }
+    if x.is_empty() { None } else { Some((x, mean, sd)) }
+}
+
+/// The run of `cell` whose final best is truly best.
+pub fn best_run(records: &[RunRecord], cell: usize) -> Option<&RunRecord> {
+    records
+        .iter()
+        .filter(|r| r.key.cell == cell && r.truth().is_some())
+        .max_by(|a, b| a.truth().unwrap_or(f64::MIN).total_cmp(&b.truth().unwrap_or(f64::MIN)))
+}
+
+/// Records the tracks and each round's cylinders of a replay.
+#[derive(Default)]
+struct Replay {
+    tracks: Tracks,
+    cylinders: BTreeMap<u64, Vec<Cylinder>>,
+}
+
+impl Observer for Replay {
+    fn wants_steps(&self) -> bool {
+        true
+    }
+
+    fn step(&mut self, truth: &GroundTruth, readings: &[SensorReading], commands: &[WheelCommand]) {
+        self.cylinders.entry(truth.round).or_insert_with(|| truth.cylinders.clone());
+        self.tracks.step(truth, readings, commands);
+    }
+}
+
+/// The arena seen from above: walls, fixtures and this round's cylinders.
+fn arena_drawing(env: &Environment, cylinders: &[Cylinder], tracks: &[(String, Vec<(f64, f64)>)]) -> ArenaDrawing {
+    let mut walls = Vec::new();
+    let mut circles: Vec<(f64, f64, f64)> = cylinders.iter().map(|c| (c.x, c.y, c.radius)).collect();
+    let rect = |cx: f64, cy: f64, w: f64, h: f64, angle: f64| {
+        let (s, c) = angle.sin_cos();
+        let corner = |dx: f64, dy: f64| (cx + dx * c - dy * s, cy + dx * s + dy * c);
+        let p = [
+            corner(-w / 2.0, -h / 2.0),
+            corner(w / 2.0, -h / 2.0),
+            corner(w / 2.0, h / 2.0),
+            corner(-w / 2.0, h / 2.0),
+        ];
+        [[p[0], p[1]], [p[1], p[2]], [p[2], p[3]], [p[3], p[0]]]
+    };
+    let bounds = match env.bounds {
+        Bounds::Square { side } => {
+            walls.extend(rect(0.0, 0.0, side, side, 0.0));
+            [-side / 2.0, -side / 2.0, side / 2.0, side / 2.0]
+        }
+        Bounds::Rectangle { width, height } => {
+            walls.extend(rect(0.0, 0.0, width, height, 0.0));
+            [-width / 2.0, -height / 2.0, width / 2.0, height / 2.0]
+        }
+        Bounds::Unbounded => {
+            let (mut b, mut any) = ([f64::MAX, f64::MAX, f64::MIN, f64::MIN], false);
+            for (x, y) in tracks.iter().flat_map(|(_, t)| t.iter()) {
+                any = true;
+                b = [b[0].min(*x), b[1].min(*y), b[2].max(*x), b[3].max(*y)];
+            }
+            if any { [b[0] - 0.2, b[1] - 0.2, b[2] + 0.2, b[3] + 0.2] } else { [-1.0, -1.0, 1.0, 1.0] }
+        }
+    };
+    for f in &env.fixtures {
+        match *f {
+            Fixture::Cylinder { centre, diameter } => circles.push((centre[0], centre[1], diameter / 2.0)),
+            Fixture::Wall { from, to, .. } => walls.push([(from[0], from[1]), (to[0], to[1])]),
+            Fixture::Rectangle { centre, size, angle_degrees } => {
+                walls.extend(rect(centre[0], centre[1], size[0], size[1], angle_degrees.to_radians()))
+            }
+        }
+    }
+    ArenaDrawing { bounds, walls, circles }
+}

@@ -1,0 +1,502 @@
+//! Studies: many runs of an experiment under a grid of conditions, the
+//! statistics over them, their plots and the report beside the thesis'
+//! figures (`swarm study`).
+//!
+//! - `spec`: the study file (base experiment, grid, variants, a posteriori
+//!   tests, plots, the thesis' values) and its cells.
+//! - this module: one run of a study ([`run_one`], the same engine and a
+//!   posteriori evaluation as `swarm run --in-process`, so the same numbers
+//!   for the same seed), the parallel executor ([`execute`]), and the study
+//!   directory ([`StudyDir`]): one JSON file per finished run, written
+//!   atomically, which is what makes a study resumable, shardable and
+//!   mergeable.
+//! - `tables`: `runs.csv`, `curves.csv`, `summary.csv`.
+//! - `figures`: the plots, from the records.
+//! - `report`: REPRODUCTION.md, our figures beside the thesis'.
+//!
+//! A study directory:
+//!
+//! | file | content |
+//! |---|---|
+//! | `study.toml` | the study that runs there (later starts must match it) |
+//! | `base.toml` | its base experiment, as it was when the study started |
+//! | `runs/c<cell>-s<seed>.json` | one finished run ([`RunRecord`]) |
+//! | `runs.csv`, `curves.csv`, `summary.csv` | the tables, rewritten after every start |
+//! | `plots/*.png` | `swarm study plot` |
+
+pub mod figures;
+pub mod report;
+pub mod spec;
+pub mod tables;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::{self, EngineError, Quiet};
+use crate::evaluate::{self, Evaluated};
+use crate::faults::FaultPlan;
+use crate::shutdown::Shutdown;
+pub use spec::{Cell, CrossTest, PlotKind, RunKey, Study, StudyError, StudySpec};
+
+/// A shipped study: its name and TOML text.
+pub struct StudyPreset {
+    pub name: &'static str,
+    pub text: &'static str,
+}
+
+macro_rules! studies {
+    ($($name:literal),* $(,)?) => {
+        /// Every study shipped with the program (`launch/studies/`).
+        pub const STUDIES: &[StudyPreset] = &[
+            $(StudyPreset { name: $name, text: include_str!(concat!("../../studies/", $name, ".toml")) },)*
+        ];
+    };
+}
+
+studies![
+    "smoke",
+    "fig-5.1",
+    "table-5.2",
+    "table-5.2-small",
+    "fig-5.2-ni",
+    "fig-5.2-ni-small",
+    "fig-5.2-np",
+    "fig-5.2-np-small",
+    "fig-5.2-te",
+    "fig-5.2-te-small",
+    "fig-5.3",
+    "fig-5.3-small",
+    "fig-5.4",
+    "fig-5.4-small",
+    "fig-6.4",
+    "fig-6.4-small",
+    "fig-7.10",
+    "fig-7.10-small",
+    "fig-7.14",
+    "table-8.4",
+    "fig-11.4",
+    "potential-field-tuning",
+    "fig-11.6",
+    "fig-11.6-small",
+    "fig-11.7",
+    "fig-12.1",
+    "table-12.3",
+    "table-12.3-small",
+    "table-12.4",
+    "table-12.5",
+];
+
+/// One finished run of a study: what `runs.csv` and `curves.csv` are made of.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RunRecord {
+    pub key: RunKey,
+    pub label: String,
+    pub iterations: usize,
+    pub evaluations: u64,
+    pub simulated_seconds: f64,
+    /// Wall-clock seconds of the run and its a posteriori evaluation.
+    pub wall_seconds: f64,
+    /// The final best as the algorithm believed it (eq 12.1's X^).
+    pub final_estimate: Option<f64>,
+    pub final_samples: u64,
+    /// Its a posteriori evaluation (eq 12.1's X).
+    pub final_truth: Option<Evaluated>,
+    /// The final best's parameters (to replay its trajectories).
+    pub best_params: Vec<f64>,
+    /// Per iteration: the estimate and, where measured, the ground truth.
+    pub curve: Vec<CurvePoint>,
+    /// The final best in each cross test, in the study's order.
+    pub cross: Vec<CrossResult>,
+}
+
+impl RunRecord {
+    /// The final best's ground truth mean.
+    pub fn truth(&self) -> Option<f64> {
+        self.final_truth.as_ref().map(|t| t.mean())
+    }
+}
+
+/// One iteration of a run's learning curve.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct CurvePoint {
+    pub iteration: u32,
+    pub evaluations: u64,
+    pub estimate: f64,
+    pub samples: u64,
+    pub truth_mean: Option<f64>,
+    pub truth_sd: Option<f64>,
+}
+
+/// A final best evaluated in another setting.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct CrossResult {
+    pub name: String,
+    pub mean: f64,
+    pub sd: f64,
+    pub samples: Vec<f64>,
+}
+
+/// Why a study run or the study directory failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyRunError {
+    #[error(transparent)]
+    Study(#[from] StudyError),
+    #[error("run {label}, seed {seed} failed")]
+    Run { label: String, seed: u64, source: EngineError },
+    #[error("study directory {path}: {reason}")]
+    Dir { path: String, reason: String },
+    #[error("study directory {path} holds another study: {reason}; use another --out")]
+    Mismatch { path: String, reason: String },
+}
+
+/// Runs one run of a study: learning, then the a posteriori evaluation and
+/// the cross tests. Exactly what `swarm run --in-process` computes for the
+/// same experiment and seed.
+pub fn run_one(study: &Study, key: RunKey, shutdown: &Shutdown) -> Result<RunRecord, StudyRunError> {
+    let started = Instant::now();
+    let cell = &study.cells[key.cell];
+    let exp = study.experiment(key);
+    let fail = |source| StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source };
+    if let Some(params) = exp.learning.set_params() {
+        return evaluate_set(study, key, &exp, params, started);
+    }
+    let outcome = engine::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
+    let post = evaluate::a_posteriori(&exp, &outcome.history, &mut Quiet, |_| {}).map_err(fail)?;
+    let truths: std::collections::BTreeMap<u32, &evaluate::IterationTruth> =
+        post.truths.iter().map(|t| (t.iteration, t)).collect();
+    let curve = outcome
+        .history
+        .iter()
+        .map(|r| CurvePoint {
+            iteration: r.iteration,
+            evaluations: r.evaluations,
+            estimate: r.best.stats.mean,
+            samples: r.best.stats.count,
+            truth_mean: truths.get(&r.iteration).map(|t| t.truth_mean),
+            truth_sd: truths.get(&r.iteration).map(|t| t.truth_std),
+        })
+        .collect();
+    let cross = match &post.final_best {
+        Some((best, _)) => cross_tests(study, key, &best.params)?,
+        None => Vec::new(),
+    };
+    let (final_estimate, final_samples, best_params, final_truth) = match post.final_best {
+        Some((best, truth)) => (Some(best.stats.mean), best.stats.count, best.params, Some(truth)),
+        None => (None, 0, Vec::new(), None),
+    };
+    Ok(RunRecord {
+        key,
+        label: cell.label.clone(),
+        iterations: outcome.history.len(),
+        evaluations: outcome.evaluations,
+        simulated_seconds: outcome.simulated_seconds,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        final_estimate,
+        final_samples,
+        final_truth,
+        best_params,
+        curve,
+        cross,
+    })
+}
+
+/// A run of a controller whose parameters are set, not learnt (the
+/// potential field): its a posteriori evaluation and cross tests only.
+fn evaluate_set(
+    study: &Study,
+    key: RunKey,
+    exp: &crate::experiment::Experiment,
+    params: Vec<f64>,
+    started: Instant,
+) -> Result<RunRecord, StudyRunError> {
+    let cell = &study.cells[key.cell];
+    let fail = |source| StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source };
+    let truth =
+        evaluate::evaluate(exp, &params, exp.evaluation.final_evaluations, u64::MAX, &mut Quiet).map_err(fail)?;
+    let cross = cross_tests(study, key, &params)?;
+    Ok(RunRecord {
+        key,
+        label: cell.label.clone(),
+        iterations: 0,
+        evaluations: 0,
+        simulated_seconds: 0.0,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        final_estimate: None,
+        final_samples: 0,
+        final_truth: Some(truth),
+        best_params: params,
+        curve: Vec::new(),
+        cross,
+    })
+}
+
+/// The final best evaluated in each of the study's cross tests.
+fn cross_tests(study: &Study, key: RunKey, params: &[f64]) -> Result<Vec<CrossResult>, StudyRunError> {
+    let mut out = Vec::with_capacity(study.spec.cross_tests.len());
+    for test in &study.spec.cross_tests {
+        let e = study.cross_experiment(key, test)?;
+        let t =
+            evaluate::evaluate(&e, params, e.evaluation.final_evaluations, u64::MAX, &mut Quiet).map_err(|source| {
+                StudyRunError::Run {
+                    label: format!("{} (cross test {})", study.cells[key.cell].label, test.name),
+                    seed: key.seed,
+                    source,
+                }
+            })?;
+        out.push(CrossResult { name: test.name.clone(), mean: t.mean(), sd: t.std_dev(), samples: t.samples });
+    }
+    Ok(out)
+}
+
+/// A study directory (see the module doc).
+#[derive(Debug, Clone)]
+pub struct StudyDir {
+    path: PathBuf,
+}
+
+impl StudyDir {
+    /// Opens (or creates) the directory for `study`. A directory that holds
+    /// another study (other cells or seeds) is refused; one that holds the
+    /// same study, perhaps with fewer runs, is resumed.
+    pub fn open(path: &Path, study: &Study) -> Result<StudyDir, StudyRunError> {
+        let dir = StudyDir { path: path.to_path_buf() };
+        let io = |e: std::io::Error| StudyRunError::Dir { path: path.display().to_string(), reason: e.to_string() };
+        std::fs::create_dir_all(path.join("runs")).map_err(io)?;
+        let file = path.join("study.toml");
+        if file.exists() {
+            let held = Study::from_file(&file)?;
+            same_conditions(&held, study)
+                .map_err(|reason| StudyRunError::Mismatch { path: path.display().to_string(), reason })?;
+        }
+        // The directory keeps its base experiment, so that it means the same
+        // when a preset it was made from changes.
+        let base = std::fs::canonicalize(path).map_err(io)?.join("base.toml");
+        crate::rundir::write_atomic(&base, study.base.to_toml().as_bytes()).map_err(io)?;
+        let mut spec = study.spec.clone();
+        spec.base = None;
+        spec.base_file = Some(base);
+        let text = toml::to_string(&spec).expect("studies are plain data");
+        crate::rundir::write_atomic(&file, text.as_bytes()).map_err(io)?;
+        Ok(dir)
+    }
+
+    /// Opens a directory a study ran in, with the study it holds.
+    pub fn existing(path: &Path) -> Result<(StudyDir, Study), StudyRunError> {
+        let file = path.join("study.toml");
+        if !file.exists() {
+            return Err(StudyRunError::Dir {
+                path: path.display().to_string(),
+                reason: "no study.toml: not a study directory".into(),
+            });
+        }
+        let study = Study::from_file(&file)?;
+        Ok((StudyDir { path: path.to_path_buf() }, study))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn record_path(&self, key: RunKey) -> PathBuf {
+        self.path.join("runs").join(format!("c{:03}-s{}.json", key.cell, key.seed))
+    }
+
+    /// Whether a run is done (its record exists and reads back).
+    pub fn is_done(&self, key: RunKey) -> bool {
+        self.load(key).is_some()
+    }
+
+    /// A finished run's record.
+    pub fn load(&self, key: RunKey) -> Option<RunRecord> {
+        let text = std::fs::read_to_string(self.record_path(key)).ok()?;
+        serde_json::from_str::<RunRecord>(&text).ok().filter(|r| r.key == key)
+    }
+
+    /// Writes a finished run atomically.
+    pub fn save(&self, record: &RunRecord) -> Result<(), StudyRunError> {
+        let text = serde_json::to_string(record).expect("records are plain data");
+        crate::rundir::write_atomic(&self.record_path(record.key), text.as_bytes())
+            .map_err(|e| StudyRunError::Dir { path: self.path.display().to_string(), reason: e.to_string() })
+    }
+
+    /// Every finished run of `study`, in the study's order.
+    pub fn records(&self, study: &Study) -> Vec<RunRecord> {
+        study.runs().into_iter().filter_map(|k| self.load(k)).collect()
+    }
+
+    /// Bytes on disk under the directory.
+    pub fn size(&self) -> u64 {
+        fn walk(p: &Path) -> u64 {
+            std::fs::read_dir(p)
+                .map(|entries| {
+                    entries
+                        .filter_map(Result::ok)
+                        .map(|e| match e.metadata() {
+                            Ok(m) if m.is_dir() => walk(&e.path()),
+                            Ok(m) => m.len(),
+                            Err(_) => 0,
+                        })
+                        .sum()
+                })
+                .unwrap_or(0)
+        }
+        walk(&self.path)
+    }
+}
+
+/// Whether two studies run the same conditions on the same seeds (their
+/// run counts, plots and report texts may differ).
+fn same_conditions(held: &Study, new: &Study) -> Result<(), String> {
+    if held.spec.seed != new.spec.seed {
+        return Err(format!("first seed {} there, {} here", held.spec.seed, new.spec.seed));
+    }
+    if held.cells.len() != new.cells.len() {
+        return Err(format!("{} cells there, {} here", held.cells.len(), new.cells.len()));
+    }
+    for (a, b) in held.cells.iter().zip(&new.cells) {
+        if a.label != b.label || a.experiment != b.experiment {
+            return Err(format!("cell {} is '{}' there, '{}' here", a.index, a.label, b.label));
+        }
+    }
+    if held.spec.cross_tests != new.spec.cross_tests {
+        return Err("the cross tests differ".into());
+    }
+    Ok(())
+}
+
+/// A slice of a study: the K-th of M (`--shard K/M`, K from 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub of: usize,
+}
+
+impl Shard {
+    /// The whole study.
+    pub const ALL: Shard = Shard { index: 1, of: 1 };
+
+    /// Parses "K/M".
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let (k, m) = text.split_once('/').ok_or_else(|| format!("shard '{text}' is not K/M"))?;
+        let index: usize = k.trim().parse().map_err(|_| format!("shard '{text}': K '{k}' is not a number"))?;
+        let of: usize = m.trim().parse().map_err(|_| format!("shard '{text}': M '{m}' is not a number"))?;
+        if of == 0 || index == 0 || index > of {
+            return Err(format!("shard '{text}': need 1 <= K <= M"));
+        }
+        Ok(Shard { index, of })
+    }
+
+    /// The runs of this slice: every M-th run from the K-th, so each slice
+    /// holds some of every cell.
+    pub fn select(&self, runs: &[RunKey]) -> Vec<RunKey> {
+        runs.iter().enumerate().filter(|(i, _)| i % self.of == self.index - 1).map(|(_, k)| *k).collect()
+    }
+}
+
+/// What the executor reports as runs finish.
+#[derive(Clone, Debug)]
+pub struct Progress<'a> {
+    pub record: &'a RunRecord,
+    pub done: usize,
+    pub of: usize,
+}
+
+/// What [`execute`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Executed {
+    /// Runs finished and written by this call.
+    pub finished: usize,
+    /// Runs that were already done.
+    pub skipped: usize,
+    /// Runs not done because a stop was asked for.
+    pub left: usize,
+    pub wall_seconds: f64,
+}
+
+/// Runs the study's runs of `shard` that are not yet in `dir`, `jobs` at a
+/// time (one run per worker thread), writing each as it finishes. A stop
+/// request ends the runs in flight unwritten and starts no more; a failed
+/// run stops the study and is returned (the runs written stay).
+pub fn execute(
+    study: &Study,
+    dir: &StudyDir,
+    shard: Shard,
+    jobs: usize,
+    shutdown: &Shutdown,
+    on_progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<Executed, StudyRunError> {
+    let started = Instant::now();
+    let mine = shard.select(&study.runs());
+    let pending: Vec<RunKey> = mine.iter().copied().filter(|k| !dir.is_done(*k)).collect();
+    let skipped = mine.len() - pending.len();
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let first_error: Mutex<Option<StudyRunError>> = Mutex::new(None);
+    // A failure (or Ctrl-C) stops the other workers at their next round boundary.
+    let stop = shutdown.child();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1).min(pending.len().max(1)) {
+            scope.spawn(|| {
+                while !stop.requested() {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&key) = pending.get(i) else { break };
+                    match run_one(study, key, &stop).and_then(|r| dir.save(&r).map(|()| r)) {
+                        Ok(record) => {
+                            let done = skipped + finished.fetch_add(1, Ordering::SeqCst) + 1;
+                            on_progress(Progress { record: &record, done, of: mine.len() });
+                        }
+                        Err(StudyRunError::Run { source: EngineError::Stopped { .. }, .. }) => break,
+                        Err(e) => {
+                            stop.request();
+                            first_error.lock().expect("no panic holds it").get_or_insert(e);
+                            break;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().expect("no panic holds it") {
+        return Err(e);
+    }
+    let finished = finished.into_inner();
+    Ok(Executed { finished, skipped, left: pending.len() - finished, wall_seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Joins shard directories into `out`: every run record of the others that
+/// `out` lacks is copied in. All must hold the same study.
+pub fn merge(out: &Path, others: &[PathBuf]) -> Result<(StudyDir, Study, usize), StudyRunError> {
+    let (first, study) = match StudyDir::existing(out) {
+        Ok(found) => found,
+        Err(_) => {
+            let source = others.first().ok_or_else(|| StudyRunError::Dir {
+                path: out.display().to_string(),
+                reason: "nothing to merge".into(),
+            })?;
+            let (_, study) = StudyDir::existing(source)?;
+            (StudyDir::open(out, &study)?, study)
+        }
+    };
+    let mut copied = 0;
+    for path in others {
+        if path == out {
+            continue;
+        }
+        let (dir, held) = StudyDir::existing(path)?;
+        same_conditions(&held, &study)
+            .map_err(|reason| StudyRunError::Mismatch { path: path.display().to_string(), reason })?;
+        for key in study.runs() {
+            if !first.is_done(key)
+                && let Some(r) = dir.load(key)
+            {
+                first.save(&r)?;
+                copied += 1;
+            }
+        }
+    }
+    Ok((first, study, copied))
+}

@@ -1,0 +1,268 @@
+//! REPRODUCTION.md: each study's figures beside the thesis' (`swarm study
+//! report DIR...`).
+//!
+//! Per study: the command that regenerates it (with the runs it had, and
+//! whether that is the full preset), a table of every cell (n, ground truth
+//! mean ± sd, median and quartiles, estimate, RMSE of equation 12.1, cross
+//! tests), the thesis' numbers beside ours with the difference, whether the
+//! ordering of the thesis' conditions holds in ours and with what
+//! Mann-Whitney p, the thesis' words, the plots, and the notes on why we
+//! differ. The notes come from the shipped preset of the same name when
+//! there is one (they are written after the runs, so the preset's are the
+//! current ones), else from the directory's study file.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::figures::short_label;
+use super::spec::ThesisValue;
+use super::tables::{CellSummary, summarise};
+use super::{RunRecord, STUDIES, Study, StudyDir, StudyRunError};
+use crate::statistics::mann_whitney;
+
+/// The report of the study directories, as markdown; plots are linked
+/// relative to `base` (where the report will be written).
+pub fn report(dirs: &[PathBuf], base: &Path) -> Result<String, StudyRunError> {
+    let mut out = String::new();
+    let _ = writeln!(out, "# Reproducing the thesis' simulation results\n");
+    let _ = writeln!(
+        out,
+        "Written by `swarm study report {}` from the study directories' own runs; every number below comes from \
+         them. \"Truth\" is the a posteriori mean fitness of a run's final best (its ground truth), \"estimate\" \
+         what the algorithm believed of it, RMSE is equation 12.1 over a cell's runs.\n",
+        dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" ")
+    );
+    let mut studies = Vec::new();
+    for dir in dirs {
+        let (d, study) = StudyDir::existing(dir)?;
+        let records = d.records(&study);
+        studies.push((d, study, records));
+    }
+    let _ = writeln!(out, "| study | cells | runs per cell | finished | full preset | wall time |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for (_, study, records) in &studies {
+        let wall: f64 = records.iter().map(|r| r.wall_seconds).sum();
+        let _ = writeln!(
+            out,
+            "| [{}](#{}) | {} | {} | {} of {} | {} | {:.0} s of one core |",
+            study.spec.name,
+            anchor(&study.spec.name),
+            study.cells.len(),
+            study.spec.runs,
+            records.len(),
+            study.runs().len(),
+            fullness(study),
+            wall
+        );
+    }
+    out.push('\n');
+    for (dir, study, records) in &studies {
+        write_study(&mut out, dir, study, records, base);
+    }
+    Ok(out)
+}
+
+fn anchor(name: &str) -> String {
+    name.chars().filter(|c| c.is_alphanumeric() || *c == '-').collect::<String>().to_lowercase()
+}
+
+/// Whether the directory ran the shipped preset in full.
+fn fullness(study: &Study) -> String {
+    match STUDIES.iter().find(|p| p.name == study.spec.name).and_then(|p| Study::preset(p.name).ok()) {
+        Some(p) if p.spec.runs == study.spec.runs => {
+            if study.spec.name.ends_with("-small") {
+                "the -small variant".into()
+            } else {
+                "yes".into()
+            }
+        }
+        Some(p) => format!("no: {} of its {} runs per cell", study.spec.runs, p.spec.runs),
+        None => "not a shipped preset".into(),
+    }
+}
+
+fn notes(study: &Study) -> String {
+    STUDIES
+        .iter()
+        .find(|p| p.name == study.spec.name)
+        .and_then(|p| Study::preset(p.name).ok())
+        .map(|p| p.spec.notes)
+        .unwrap_or_else(|| study.spec.notes.clone())
+}
+
+fn f3(v: f64) -> String {
+    format!("{v:.3}")
+}
+
+fn write_study(out: &mut String, dir: &StudyDir, study: &Study, records: &[RunRecord], base: &Path) {
+    let s = &study.spec;
+    let summaries = summarise(study, records);
+    let _ = writeln!(out, "## {}\n", s.name);
+    let _ = writeln!(out, "{}\n", s.description);
+    let preset = STUDIES.iter().any(|p| p.name == s.name);
+    let source = if preset { format!("--preset {}", s.name) } else { "--config STUDY.toml".into() };
+    let _ = writeln!(out, "Command: `swarm study {source} --runs {}` ({}).\n", s.runs, fullness(study));
+    if records.len() < study.runs().len() {
+        let _ = writeln!(
+            out,
+            "**Incomplete**: {} of {} runs finished; the same command resumes it.\n",
+            records.len(),
+            study.runs().len()
+        );
+    }
+    // The cells.
+    let cross: Vec<&str> = s.cross_tests.iter().map(|t| t.name.as_str()).collect();
+    let _ = write!(out, "| cell | n | truth mean ± sd | median [q1, q3] | estimate | RMSE |");
+    for c in &cross {
+        let _ = write!(out, " in {c} |");
+    }
+    let _ = writeln!(out);
+    let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len()));
+    for c in &summaries {
+        let (truth, quart) = match &c.truth {
+            Some(t) => {
+                (format!("{} ± {}", f3(t.mean), f3(t.sd)), format!("{} [{}, {}]", f3(t.median), f3(t.q1), f3(t.q3)))
+            }
+            None => ("-".into(), "-".into()),
+        };
+        let est = c.estimate.map(|e| format!("{} ± {}", f3(e.mean), f3(e.sd))).unwrap_or_else(|| "-".into());
+        let rmse = c.rmse.map(f3).unwrap_or_else(|| "-".into());
+        let _ = write!(out, "| {} | {} | {truth} | {quart} | {est} | {rmse} |", short_label(study, c.cell), c.n);
+        for name in &cross {
+            let v = c.cross.get(*name).map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());
+            let _ = write!(out, " {v} |");
+        }
+        let _ = writeln!(out);
+    }
+    out.push('\n');
+    // The thesis beside ours.
+    let numbered: Vec<(&ThesisValue, Vec<&CellSummary>)> =
+        s.thesis.iter().filter(|t| t.value.is_some()).map(|t| (t, matching(t, &summaries))).collect();
+    if !numbered.is_empty() {
+        let _ = writeln!(out, "Beside the thesis:\n");
+        let _ = writeln!(out, "| source | cell | measure | thesis | ours | ours - thesis |");
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
+        for (t, cells) in &numbered {
+            let measure = t.measure.as_deref().unwrap_or("truth");
+            let theirs = t.value.expect("filtered");
+            for c in cells {
+                let ours = measure_of(c, measure);
+                let (o, d) = match ours {
+                    Some(v) => {
+                        (f3(v), format!("{:+.3} ({:+.0}%)", v - theirs, 100.0 * (v - theirs) / theirs.abs().max(1e-12)))
+                    }
+                    None => ("-".into(), "-".into()),
+                };
+                let _ =
+                    writeln!(out, "| {} | {} | {measure} | {} | {o} (n {}) | {d} |", t.source, c.label, theirs, c.n);
+            }
+        }
+        out.push('\n');
+        write_ordering(out, &numbered, records);
+    }
+    let quotes: Vec<&ThesisValue> = s.thesis.iter().filter(|t| !t.quote.is_empty()).collect();
+    if !quotes.is_empty() {
+        let _ = writeln!(out, "What the thesis says:\n");
+        for t in quotes {
+            let _ = writeln!(out, "> {} ({})\n", t.quote.trim(), t.source);
+        }
+    }
+    let plots = dir.path().join("plots");
+    if let Ok(entries) = std::fs::read_dir(&plots) {
+        let mut files: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|e| e == "png"))
+            .collect();
+        files.sort();
+        for f in files {
+            let shown = relative(&f, base);
+            let name = f.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            let _ = writeln!(out, "![{} {name}]({shown})\n", s.name);
+        }
+    }
+    let n = notes(study);
+    if !n.trim().is_empty() {
+        let _ = writeln!(out, "Notes: {}\n", n.trim());
+    }
+}
+
+/// Whether ours orders the thesis' conditions as the thesis does, pair by
+/// pair, with the two-sided Mann-Whitney p of the two cells' truths.
+fn write_ordering(out: &mut String, numbered: &[(&ThesisValue, Vec<&CellSummary>)], records: &[RunRecord]) {
+    let single: Vec<(&ThesisValue, &CellSummary)> =
+        numbered.iter().filter(|(_, c)| c.len() == 1).map(|(t, c)| (*t, c[0])).collect();
+    let mut lines = Vec::new();
+    let (mut agree, mut pairs) = (0, 0);
+    for (i, (a, ca)) in single.iter().enumerate() {
+        for (b, cb) in &single[i + 1..] {
+            let m = a.measure.as_deref().unwrap_or("truth");
+            if m != b.measure.as_deref().unwrap_or("truth") || ca.cell == cb.cell {
+                continue;
+            }
+            let (ta, tb) = (a.value.expect("numbered"), b.value.expect("numbered"));
+            let (Some(oa), Some(ob)) = (measure_of(ca, m), measure_of(cb, m)) else { continue };
+            if ta == tb {
+                continue;
+            }
+            pairs += 1;
+            let same = (ta > tb) == (oa > ob);
+            agree += same as usize;
+            let p = if m == "truth" {
+                let va: Vec<f64> = records.iter().filter(|r| r.key.cell == ca.cell).filter_map(|r| r.truth()).collect();
+                let vb: Vec<f64> = records.iter().filter(|r| r.key.cell == cb.cell).filter_map(|r| r.truth()).collect();
+                format!(", Mann-Whitney p = {:.2e}", mann_whitney(&va, &vb).p_two_sided)
+            } else {
+                String::new()
+            };
+            let (hi, lo) = if ta > tb { (&ca.label, &cb.label) } else { (&cb.label, &ca.label) };
+            lines.push(format!(
+                "- thesis: {hi} > {lo} on {m}; ours: {}{p}",
+                if same { "the same order" } else { "**the opposite order**" }
+            ));
+        }
+    }
+    if pairs > 0 {
+        let _ = writeln!(out, "Ordering: ours agrees with the thesis on {agree} of {pairs} pairs of conditions.\n");
+        // Long lists stay readable: the disagreements first, then at most 12 more.
+        lines.sort_by_key(|l| !l.contains("opposite"));
+        let shown = lines.len().min(12.max(lines.iter().filter(|l| l.contains("opposite")).count()));
+        for l in &lines[..shown] {
+            let _ = writeln!(out, "{l}");
+        }
+        if shown < lines.len() {
+            let _ = writeln!(out, "- ... and {} more pairs in the same order", lines.len() - shown);
+        }
+        out.push('\n');
+    }
+}
+
+fn matching<'a>(t: &ThesisValue, summaries: &'a [CellSummary]) -> Vec<&'a CellSummary> {
+    match &t.cell {
+        Some(cell) => {
+            let exact: Vec<&CellSummary> = summaries.iter().filter(|c| &c.label == cell).collect();
+            if exact.is_empty() {
+                summaries.iter().filter(|c| c.label.contains(cell.as_str())).collect()
+            } else {
+                exact
+            }
+        }
+        None => summaries.iter().collect(),
+    }
+}
+
+fn measure_of(c: &CellSummary, measure: &str) -> Option<f64> {
+    match measure {
+        "truth" => c.truth.map(|d| d.mean),
+        "rmse" => c.rmse,
+        "estimate" => c.estimate.map(|d| d.mean),
+        other => c.cross.get(other).map(|d| d.mean),
+    }
+}
+
+/// `path` relative to `base` when it is under it, else as it is.
+fn relative(path: &Path, base: &Path) -> String {
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (p, b) = (abs(path), abs(base));
+    p.strip_prefix(&b).map(|r| r.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+}
