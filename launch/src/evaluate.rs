@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::engine::{EngineError, Observer, arena_session};
 use crate::experiment::Experiment;
+use crate::shutdown::Shutdown;
 
 /// The result of evaluating one candidate a posteriori (not the arena's `GroundTruth`).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -105,12 +106,14 @@ pub struct IterationTruth {
 }
 
 /// Ground truth of the best of every `every`-th iteration (iterations
-/// every-1, 2 every-1, ..., and always the last).
+/// every-1, 2 every-1, ..., and always the last). A stop request ends it
+/// between two iterations' evaluations ([`EngineError::Stopped`]).
 pub fn ground_truth_every(
     exp: &Experiment,
     history: &[IterationRecord],
     every: u32,
     evaluations: u32,
+    shutdown: &Shutdown,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<IterationTruth>, EngineError> {
     let every = every.max(1) as usize;
@@ -123,6 +126,9 @@ pub fn ground_truth_every(
     let total = picked.len();
     let mut out = Vec::with_capacity(total);
     for (i, r) in picked.into_iter().enumerate() {
+        if shutdown.requested() {
+            return Err(EngineError::Stopped { round: r.iteration as u64 });
+        }
         progress(i, total);
         let truth =
             evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::engine::Quiet)?;
@@ -179,11 +185,13 @@ pub enum Stage {
 }
 
 /// Runs the a posteriori evaluation of `history` (see [`APosteriori`]);
-/// `trace` sees the final best's evaluations (the trajectories).
+/// `trace` sees the final best's evaluations (the trajectories). A stop
+/// request ends it between the ground truth of two iterations.
 pub fn a_posteriori(
     exp: &Experiment,
     history: &[IterationRecord],
     trace: &mut dyn Observer,
+    shutdown: &Shutdown,
     mut progress: impl FnMut(Stage),
 ) -> Result<APosteriori, EngineError> {
     let final_best = match history.last() {
@@ -195,9 +203,11 @@ pub fn a_posteriori(
         None => None,
     };
     let truths = match exp.evaluation.ground_truth_every.filter(|&k| k > 0) {
-        Some(k) => ground_truth_every(exp, history, k, exp.evaluation.ground_truth_evaluations, |done, of| {
-            progress(Stage::GroundTruth { done, of })
-        })?,
+        Some(k) => {
+            ground_truth_every(exp, history, k, exp.evaluation.ground_truth_evaluations, shutdown, |done, of| {
+                progress(Stage::GroundTruth { done, of })
+            })?
+        }
         None => Vec::new(),
     };
     Ok(APosteriori { final_best, truths })

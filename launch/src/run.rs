@@ -112,6 +112,7 @@ pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
         exp.evaluation.final_evaluations = n;
     }
     exp.validate().context("the experiment with the command line's overrides is not valid")?;
+    exp.learning.check_learnable().with_context(|| format!("experiment '{}' cannot be learnt", exp.name))?;
     Ok(exp)
 }
 
@@ -263,7 +264,7 @@ pub fn finish_run(
     let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
     let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
     let bar = progress.bar().clone();
-    let evaluated = evaluate::a_posteriori(exp, &outcome.history, &mut trace, |stage| match stage {
+    let evaluated = evaluate::a_posteriori(exp, &outcome.history, &mut trace, &Shutdown::new(), |stage| match stage {
         evaluate::Stage::FinalBest { evaluations } => {
             bar.set_message(format!("evaluating the final best {evaluations} times"))
         }

@@ -74,8 +74,7 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         Some(Action::Merge { dirs, out }) => return merge(dirs, out.as_deref()),
         Some(Action::Report { dirs, relative_to }) => {
             let base = relative_to.clone().unwrap_or_else(|| PathBuf::from("."));
-            print!("{}", study::report::report(dirs, &base)?);
-            return Ok(());
+            return print_all(&study::report::report(dirs, &base)?);
         }
         None => {}
     }
@@ -205,14 +204,31 @@ fn dry_run(study: &Study) -> anyhow::Result<()> {
 }
 
 fn list() -> anyhow::Result<()> {
-    println!("{:<28} {:>6} {:>5} {:>7}  description", "study", "cells", "runs", "evals");
+    let mut text = format!("{:<24} {:>6} {:>5} {:>10}  reproduces\n", "study", "cells", "runs", "evaluations");
     for p in study::STUDIES {
         let s = Study::preset(p.name)?;
         let evaluations: u64 =
             s.cells.iter().map(|c| c.experiment.budget().evaluations).sum::<u64>() * s.spec.runs as u64;
-        println!("{:<28} {:>6} {:>5} {:>7}  {}", p.name, s.cells.len(), s.spec.runs, evaluations, s.spec.description);
+        // The description's first clause: what the study reproduces.
+        let what = s.spec.description.split(": ").next().unwrap_or_default();
+        let what = if what.chars().count() > 90 {
+            format!("{}...", what.chars().take(87).collect::<String>())
+        } else {
+            what.to_string()
+        };
+        text.push_str(&format!("{:<24} {:>6} {:>5} {:>10}  {what}\n", p.name, s.cells.len(), s.spec.runs, evaluations));
     }
-    Ok(())
+    print_all(&text)
+}
+
+/// Prints to standard output; a reader that went away (`| head`) is not an
+/// error.
+fn print_all(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other.context("cannot write to standard output")?),
+    }
 }
 
 fn plot(path: &Path) -> anyhow::Result<()> {

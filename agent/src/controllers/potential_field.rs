@@ -75,20 +75,8 @@ impl Controller for PotentialField {
 
 #[cfg(test)]
 mod tests {
+    use super::super::braitenberg::tests::reading;
     use super::*;
-    use protocol::Pose;
-
-    fn reading(ir: [f64; 9]) -> SensorReading {
-        SensorReading {
-            robot: 0,
-            round: 0,
-            step: 0,
-            ir,
-            wheel_travel: [0.0; 2],
-            odometry: Pose::default(),
-            rab: vec![],
-        }
-    }
 
     #[test]
     fn free_space_is_full_speed_ahead() {

@@ -165,7 +165,7 @@ pub fn run_one(study: &Study, key: RunKey, shutdown: &Shutdown) -> Result<RunRec
         return evaluate_set(study, key, &exp, params, started);
     }
     let outcome = engine::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
-    let post = evaluate::a_posteriori(&exp, &outcome.history, &mut Quiet, |_| {}).map_err(fail)?;
+    let post = evaluate::a_posteriori(&exp, &outcome.history, &mut Quiet, shutdown, |_| {}).map_err(fail)?;
     let truths: std::collections::BTreeMap<u32, &evaluate::IterationTruth> =
         post.truths.iter().map(|t| (t.iteration, t)).collect();
     let curve = outcome

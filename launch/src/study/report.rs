@@ -160,6 +160,7 @@ fn write_study(out: &mut String, dir: &StudyDir, study: &Study, records: &[RunRe
         out.push('\n');
         write_ordering(out, &numbered, records);
     }
+    write_comparisons(out, study, records);
     let quotes: Vec<&ThesisValue> = s.thesis.iter().filter(|t| !t.quote.is_empty()).collect();
     if !quotes.is_empty() {
         let _ = writeln!(out, "What the thesis says:\n");
@@ -232,6 +233,60 @@ fn write_ordering(out: &mut String, numbered: &[(&ThesisValue, Vec<&CellSummary>
         }
         if shown < lines.len() {
             let _ = writeln!(out, "- ... and {} more pairs in the same order", lines.len() - shown);
+        }
+        out.push('\n');
+    }
+}
+
+/// The variants compared at each grid point: medians and the two-sided
+/// Mann-Whitney p of the runs' truths and of each cross test (the tests
+/// the thesis quotes p values of, figures 8.3 and 11.7).
+fn write_comparisons(out: &mut String, study: &Study, records: &[RunRecord]) {
+    let variants = &study.spec.variants;
+    if variants.len() < 2 || variants.len() > 6 {
+        return;
+    }
+    let values = |cell: usize, measure: Option<&str>| -> Vec<f64> {
+        records
+            .iter()
+            .filter(|r| r.key.cell == cell)
+            .filter_map(|r| match measure {
+                None => r.truth(),
+                Some(name) => r.cross.iter().find(|c| c.name == name).map(|c| c.mean),
+            })
+            .collect()
+    };
+    let median = |v: &[f64]| crate::statistics::Describe::of(v).map(|d| f3(d.median)).unwrap_or_else(|| "-".into());
+    let mut lines = Vec::new();
+    for a in &study.cells {
+        for b in study.cells.iter().filter(|b| b.index > a.index && b.point == a.point) {
+            let (va, vb) = (a.variant.as_deref().unwrap_or("-"), b.variant.as_deref().unwrap_or("-"));
+            let mut measures: Vec<Option<&str>> = vec![None];
+            measures.extend(study.spec.cross_tests.iter().map(|t| Some(t.name.as_str())));
+            let parts: Vec<String> = measures
+                .into_iter()
+                .filter_map(|m| {
+                    let (x, y) = (values(a.index, m), values(b.index, m));
+                    if x.is_empty() || y.is_empty() {
+                        return None;
+                    }
+                    let p = mann_whitney(&x, &y).p_two_sided;
+                    Some(format!("{} medians {} vs {}, p = {p:.2e}", m.unwrap_or("truth"), median(&x), median(&y)))
+                })
+                .collect();
+            if parts.is_empty() {
+                continue;
+            }
+            let at = short_label(study, a.index);
+            let at = at.split(", ").skip(1).collect::<Vec<_>>().join(", ");
+            let at = if at.is_empty() { String::new() } else { format!(" ({at})") };
+            lines.push(format!("- {va} vs {vb}{at}: {}", parts.join("; ")));
+        }
+    }
+    if !lines.is_empty() {
+        let _ = writeln!(out, "Variants compared (two-sided Mann-Whitney U over runs):\n");
+        for l in lines {
+            let _ = writeln!(out, "{l}");
         }
         out.push('\n');
     }
