@@ -11,7 +11,7 @@ use arena::environment::{Bounds, Environment, Fixture};
 use arena::{Cylinder, GroundTruth};
 use protocol::{SensorReading, WheelCommand};
 
-use super::spec::{PlotSpec, value_text};
+use super::spec::{Per, PlotSpec, value_text};
 use super::tables::summarise;
 use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
 use crate::behaviour::{Tracks, step_points};
@@ -132,17 +132,21 @@ fn draw_one(
             let mut boxes = Vec::new();
             let mut points = Vec::new();
             for c in &cells {
-                let values: Vec<f64> =
-                    records.iter().filter(|r| r.key.cell == c.index).filter_map(|r| r.truth()).collect();
+                let values = values_of(records, c.index, spec);
                 if let Some(d) = Describe::of(&values) {
                     boxes.push(box_stats(short_label(study, c.index), &d));
                     points.push(values);
                 }
             }
+            let what = match spec.per {
+                Per::Run => "per condition, a point per run",
+                Per::Evaluation => "per condition, a point per evaluation",
+            };
+            let y = spec.y_label.clone().unwrap_or_else(|| measure_label(spec));
             plot::box_plot_with_points(
                 &path,
-                &title(spec, study, "final performance per condition"),
-                TRUTH,
+                &title(spec, study, &format!("final performance {what}")),
+                &y,
                 &boxes,
                 &points,
             )
@@ -152,7 +156,11 @@ fn draw_one(
             let x = spec.x.as_deref().ok_or("a sweep needs x")?;
             let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
             for c in &cells {
-                let (Some(xv), Some(t)) = (c.number_of(x), summaries[c.index].truth) else { continue };
+                let Some(xv) = c.number_of(x) else { continue };
+                let Some(t) = Describe::of(&values_of(records, c.index, &PlotSpec { per: Per::Run, ..spec.clone() }))
+                else {
+                    continue;
+                };
                 let key = match spec.series.as_deref() {
                     Some(s) => format!("{}={}", short_field(s), c.value_of(s).unwrap_or_default()),
                     None => c.variant.clone().unwrap_or_else(|| "all".into()),
@@ -290,6 +298,29 @@ fn draw_one(
         }
     }
     Ok(vec![path])
+}
+
+/// The values a box or sweep shows for one cell: per run its mean, or
+/// every a posteriori evaluation, of the final best's truth or of a cross
+/// test.
+fn values_of(records: &[RunRecord], cell: usize, spec: &PlotSpec) -> Vec<f64> {
+    let mine = records.iter().filter(|r| r.key.cell == cell);
+    match (spec.measure.as_deref().filter(|m| *m != "truth"), spec.per) {
+        (None, Per::Run) => mine.filter_map(|r| r.truth()).collect(),
+        (None, Per::Evaluation) => mine.flat_map(|r| r.final_truth.iter().flat_map(|t| t.samples.clone())).collect(),
+        (Some(m), per) => mine
+            .filter_map(|r| r.cross.iter().find(|c| c.name == m))
+            .flat_map(|c| if per == Per::Run { vec![c.mean] } else { c.samples.clone() })
+            .collect(),
+    }
+}
+
+/// The y label of what a box or sweep shows.
+fn measure_label(spec: &PlotSpec) -> String {
+    match spec.measure.as_deref().filter(|m| *m != "truth") {
+        None => TRUTH.to_string(),
+        Some(m) => format!("fitness of the final best in {m}"),
+    }
 }
 
 /// An axis label for a swept field, with its unit where it has one.

@@ -151,11 +151,29 @@ pub struct PlotSpec {
     pub file: Option<String>,
     #[serde(default)]
     pub title: Option<String>,
+    /// What a box or sweep plot shows: "truth" (the final best's ground
+    /// truth, the default) or a cross test's name.
+    #[serde(default)]
+    pub measure: Option<String>,
+    /// Box plots: one value per run (its a posteriori mean, the default) or
+    /// per a posteriori evaluation ("evaluations": the thesis' boxes of
+    /// figures 11.4 and 11.7 are over single evaluations).
+    #[serde(default)]
+    pub per: Per,
     /// Axis labels [default: the field, with its unit where known].
     #[serde(default)]
     pub x_label: Option<String>,
     #[serde(default)]
     pub y_label: Option<String>,
+}
+
+/// What one value of a box plot is.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Per {
+    #[default]
+    Run,
+    Evaluation,
 }
 
 /// The kinds of plot (section "Statistics and plots" of the study issue).
@@ -339,6 +357,17 @@ impl Study {
         for (index, plot) in spec.plots.iter().enumerate() {
             if matches!(plot.kind, PlotKind::Sweep | PlotKind::Landscape) && plot.x.is_none() {
                 return Err(StudyError::Plot { origin: o(), index, kind: plot.kind, needs: "x" });
+            }
+            if let Some(m) = &plot.measure
+                && m != "truth"
+                && !spec.cross_tests.iter().any(|t| &t.name == m)
+            {
+                return Err(StudyError::Plot {
+                    origin: o(),
+                    index,
+                    kind: plot.kind,
+                    needs: "a measure that is truth or a cross test's name",
+                });
             }
             if plot.kind == PlotKind::Landscape && plot.y.is_none() {
                 return Err(StudyError::Plot { origin: o(), index, kind: plot.kind, needs: "y" });
