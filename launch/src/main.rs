@@ -76,6 +76,19 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // A command that only prints ends quietly when its reader goes away
+    // (`swarm study --list | head`), as Unix tools do. The networked ones
+    // keep Rust's ignored SIGPIPE, so that a closed socket is an error to
+    // handle rather than the death of the launcher or a role.
+    if matches!(
+        cli.command,
+        Command::Presets | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+    ) {
+        // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     let result = match cli.command {
         Command::Run(a) if a.in_process => run::run_in_process(&a),
         Command::Run(a) => distributed::run_distributed(&a),

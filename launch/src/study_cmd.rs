@@ -74,7 +74,8 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         Some(Action::Merge { dirs, out }) => return merge(dirs, out.as_deref()),
         Some(Action::Report { dirs, relative_to }) => {
             let base = relative_to.clone().unwrap_or_else(|| PathBuf::from("."));
-            return print_all(&study::report::report(dirs, &base)?);
+            print!("{}", study::report::report(dirs, &base)?);
+            return Ok(());
         }
         None => {}
     }
@@ -218,17 +219,8 @@ fn list() -> anyhow::Result<()> {
         };
         text.push_str(&format!("{:<24} {:>6} {:>5} {:>10}  {what}\n", p.name, s.cells.len(), s.spec.runs, evaluations));
     }
-    print_all(&text)
-}
-
-/// Prints to standard output; a reader that went away (`| head`) is not an
-/// error.
-fn print_all(text: &str) -> anyhow::Result<()> {
-    use std::io::Write;
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => Ok(other.context("cannot write to standard output")?),
-    }
+    print!("{text}");
+    Ok(())
 }
 
 fn plot(path: &Path) -> anyhow::Result<()> {

@@ -207,14 +207,16 @@ fn draw_one(
                     let drawing =
                         arena_drawing(&env, replay.cylinders.get(&0).map(Vec::as_slice).unwrap_or(&[]), &tracks);
                     let t = format!("{label}: best run (seed {}), {} s", best.key.seed, exp.arena.evaluation_seconds);
-                    plot::trajectories(&file, &spec.title.clone().unwrap_or(t), &drawing, &tracks).map_err(e)?;
+                    let t = spec.title.as_ref().map(|given| format!("{given}: {label}")).unwrap_or(t);
+                    plot::trajectories(&file, &t, &drawing, &tracks).map_err(e)?;
                 } else {
                     let step = replay.tracks.step_seconds().unwrap_or(exp.arena.step_seconds);
                     let points = step_points(replay.tracks.tracks().values(), step);
                     let t = format!("{label}: steps of the best run's final best ({} evaluations)", rounds);
+                    let t = spec.title.as_ref().map(|given| format!("{given}: {label}")).unwrap_or(t);
                     plot::histogram_2d(
                         &file,
-                        &spec.title.clone().unwrap_or(t),
+                        &t,
                         "step length over 1 s (m)",
                         "step angle (degrees)",
                         &points,
