@@ -284,3 +284,34 @@ fn an_experiment_names_an_arena_file_and_a_bad_inline_arena_names_its_field() {
     let err = launch::Experiment::from_toml(&inline, "test").unwrap_err().to_string();
     assert!(err.contains("colour") && !err.contains("untagged"), "{err}");
 }
+
+#[test]
+fn more_runs_grow_a_finished_study_and_a_shard_is_checked() {
+    let tmp = TempDir::new("study-grow");
+    let two = Study::from_toml(&small_study(2, 3), "test", tmp.path()).unwrap();
+    let dir = StudyDir::open(&tmp.path().join("out"), &two).unwrap();
+    let done = study::execute(&two, &dir, Shard::ALL, 2, &Shutdown::new(), &|_| {}).unwrap();
+    assert_eq!((done.finished, done.skipped), (4, 0));
+    let before = dir.records(&two);
+    let three = Study::from_toml(&small_study(3, 3), "test", tmp.path()).unwrap();
+    let dir = StudyDir::open(&tmp.path().join("out"), &three).unwrap();
+    let done = study::execute(&three, &dir, Shard::ALL, 2, &Shutdown::new(), &|_| {}).unwrap();
+    assert_eq!((done.finished, done.skipped), (2, 4), "only the new seed runs");
+    let after = dir.records(&three);
+    assert_eq!(after.len(), 6);
+    for r in &before {
+        assert!(after.contains(r), "run {:?} was not kept as it was", r.key);
+    }
+    // A stop asked for before the start runs nothing and loses nothing.
+    let stopped = Shutdown::new();
+    stopped.request();
+    let four = Study::from_toml(&small_study(4, 3), "test", tmp.path()).unwrap();
+    let dir = StudyDir::open(&tmp.path().join("out"), &four).unwrap();
+    let done = study::execute(&four, &dir, Shard::ALL, 2, &stopped, &|_| {}).unwrap();
+    assert_eq!((done.finished, done.skipped, done.left), (0, 6, 2));
+    for bad in ["0/3", "4/3", "3", "a/2", "1/0"] {
+        let err = Shard::parse(bad).unwrap_err();
+        assert!(err.contains(bad), "{err}");
+    }
+    assert_eq!(Shard::parse("2/3").unwrap().select(&four.runs()).len(), 3, "every 3rd of 8 runs from the 2nd");
+}
