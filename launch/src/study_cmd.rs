@@ -65,6 +65,9 @@ pub enum Action {
         /// Where the plots are linked from [default: the current directory].
         #[arg(long)]
         relative_to: Option<PathBuf>,
+        /// Copy each study's plots into DIR/<study>/ and link them there.
+        #[arg(long, value_name = "DIR")]
+        copy_plots: Option<PathBuf>,
     },
 }
 
@@ -72,9 +75,9 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     match &args.action {
         Some(Action::Plot { dir }) => return plot(dir),
         Some(Action::Merge { dirs, out }) => return merge(dirs, out.as_deref()),
-        Some(Action::Report { dirs, relative_to }) => {
+        Some(Action::Report { dirs, relative_to, copy_plots }) => {
             let base = relative_to.clone().unwrap_or_else(|| PathBuf::from("."));
-            print!("{}", study::report::report(dirs, &base)?);
+            print!("{}", study::report::report(dirs, &base, copy_plots.as_deref())?);
             return Ok(());
         }
         None => {}

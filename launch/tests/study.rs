@@ -192,10 +192,14 @@ fn a_study_draws_real_pictures() {
         let coloured = img.pixels().filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 60).count();
         assert!(coloured > 500, "{} is nearly blank ({coloured} coloured pixels)", f.display());
     }
-    let report = study::report::report(&[dir.path().to_path_buf()], tmp.path()).unwrap();
+    let report = study::report::report(&[dir.path().to_path_buf()], tmp.path(), None).unwrap();
     assert!(report.contains("## test-study"), "{report}");
     assert!(report.contains("![test-study box](out/plots/box.png)"), "{report}");
     assert!(report.contains("| robots=2 | 2 |"), "{report}");
+    let copied =
+        study::report::report(&[dir.path().to_path_buf()], tmp.path(), Some(&tmp.path().join("docs"))).unwrap();
+    assert!(copied.contains("![test-study box](docs/test-study/box.png)"), "{copied}");
+    assert!(tmp.path().join("docs/test-study/box.png").is_file());
 }
 
 #[test]

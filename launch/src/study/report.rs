@@ -21,8 +21,10 @@ use super::{RunRecord, STUDIES, Study, StudyDir, StudyRunError};
 use crate::statistics::mann_whitney;
 
 /// The report of the study directories, as markdown; plots are linked
-/// relative to `base` (where the report will be written).
-pub fn report(dirs: &[PathBuf], base: &Path) -> Result<String, StudyRunError> {
+/// relative to `base` (where the report will be written). With `copy_to`,
+/// each study's plots are copied into `copy_to/<study>/` and linked there
+/// (to commit a report without its runs).
+pub fn report(dirs: &[PathBuf], base: &Path, copy_to: Option<&Path>) -> Result<String, StudyRunError> {
     let mut out = String::new();
     let _ = writeln!(out, "# Reproducing the thesis' simulation results\n");
     let _ = writeln!(
@@ -57,7 +59,7 @@ pub fn report(dirs: &[PathBuf], base: &Path) -> Result<String, StudyRunError> {
     }
     out.push('\n');
     for (dir, study, records) in &studies {
-        write_study(&mut out, dir, study, records, base);
+        write_study(&mut out, dir, study, records, base, copy_to)?;
     }
     Ok(out)
 }
@@ -94,7 +96,14 @@ fn f3(v: f64) -> String {
     format!("{v:.3}")
 }
 
-fn write_study(out: &mut String, dir: &StudyDir, study: &Study, records: &[RunRecord], base: &Path) {
+fn write_study(
+    out: &mut String,
+    dir: &StudyDir,
+    study: &Study,
+    records: &[RunRecord],
+    base: &Path,
+    copy_to: Option<&Path>,
+) -> Result<(), StudyRunError> {
     let s = &study.spec;
     let summaries = summarise(study, records);
     let _ = writeln!(out, "## {}\n", s.name);
@@ -177,6 +186,19 @@ fn write_study(out: &mut String, dir: &StudyDir, study: &Study, records: &[RunRe
             .collect();
         files.sort();
         for f in files {
+            let f = match copy_to {
+                Some(to) => {
+                    let target = to.join(&s.name).join(f.file_name().expect("a png file"));
+                    let fail = |e: std::io::Error| StudyRunError::Dir {
+                        path: target.display().to_string(),
+                        reason: e.to_string(),
+                    };
+                    std::fs::create_dir_all(target.parent().expect("under copy_to")).map_err(fail)?;
+                    std::fs::copy(&f, &target).map_err(fail)?;
+                    target
+                }
+                None => f,
+            };
             let shown = relative(&f, base);
             let name = f.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
             let _ = writeln!(out, "![{} {name}]({shown})\n", s.name);
@@ -186,6 +208,7 @@ fn write_study(out: &mut String, dir: &StudyDir, study: &Study, records: &[RunRe
     if !n.trim().is_empty() {
         let _ = writeln!(out, "Notes: {}\n", n.trim());
     }
+    Ok(())
 }
 
 /// Whether ours orders the thesis' conditions as the thesis does, pair by
