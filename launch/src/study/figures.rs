@@ -104,8 +104,9 @@ fn draw_one(
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
                 let label = short_label(study, c.index);
-                let estimate = band(&runs, |p| Some(p.estimate));
-                let truth = band(&runs, |p| p.truth_mean);
+                let by_evaluations = spec.x.as_deref() == Some("evaluations");
+                let estimate = band(&runs, by_evaluations, |p| Some(p.estimate));
+                let truth = band(&runs, by_evaluations, |p| p.truth_mean);
                 let both = truth.is_some();
                 if let Some((x, mean, sd)) = estimate {
                     bands.push(Band {
@@ -122,7 +123,7 @@ fn draw_one(
             plot::learning_curves(
                 &path,
                 &title(spec, study, "best per iteration, mean ± sd over runs"),
-                "iteration",
+                if spec.x.as_deref() == Some("evaluations") { "evaluations" } else { "iteration" },
                 "fitness of the iteration's best",
                 &bands,
             )
@@ -344,26 +345,31 @@ fn box_stats(label: String, d: &Describe) -> BoxStats {
 }
 
 /// Mean and sd over runs per iteration of a curve's value, for iterations
-/// every run has it at.
+/// every run has it at; x is the iteration (from 1) or, with
+/// `by_evaluations`, the mean evaluations used by then (to compare
+/// algorithms with different iteration counts on one budget, figure 11.6).
 fn band(
     runs: &[&RunRecord],
+    by_evaluations: bool,
     value: impl Fn(&super::CurvePoint) -> Option<f64>,
 ) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let mut by_iteration: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+    let mut by_iteration: BTreeMap<u32, (Vec<f64>, f64)> = BTreeMap::new();
     for r in runs {
         for p in &r.curve {
             if let Some(v) = value(p) {
-                by_iteration.entry(p.iteration).or_default().push(v);
+                let entry = by_iteration.entry(p.iteration).or_default();
+                entry.0.push(v);
+                entry.1 += p.evaluations as f64;
             }
         }
     }
     let (mut x, mut mean, mut sd) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, values) in by_iteration {
+    for (i, (values, evaluations)) in by_iteration {
         if values.len() < runs.len() {
             continue;
         }
         let d = Describe::of(&values)?;
-        x.push(i as f64 + 1.0);
+        x.push(if by_evaluations { evaluations / values.len() as f64 } else { i as f64 + 1.0 });
         mean.push(d.mean);
         sd.push(d.sd);
     }

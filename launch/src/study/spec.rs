@@ -131,7 +131,9 @@ pub struct CrossTest {
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
 pub struct PlotSpec {
     pub kind: PlotKind,
-    /// The swept parameter (sweep), by TOML path.
+    /// The swept parameter (sweep, landscape), by TOML path; for curves,
+    /// "evaluations" puts the evaluations used on the x axis instead of the
+    /// iteration.
     #[serde(default)]
     pub x: Option<String>,
     /// The second swept parameter (landscape).
