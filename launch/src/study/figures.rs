@@ -23,6 +23,9 @@ use crate::statistics::Describe;
 /// What the y axis of a final-performance plot shows.
 const TRUTH: &str = "fitness of the final best (a posteriori mean)";
 
+/// Most values a box plot draws as dots.
+const MAX_POINTS: usize = 200;
+
 /// Rounds replayed for the trajectory plot and for the step histogram.
 const TRAJECTORY_ROUNDS: u32 = 1;
 const STEP_ROUNDS: u32 = 10;
@@ -51,21 +54,47 @@ fn default_name(spec: &PlotSpec, index: usize, study: &Study) -> String {
 /// A cell's label as a plot shows it: fields by their last path part, and
 /// only the axes that vary.
 pub fn short_label(study: &Study, cell: usize) -> String {
+    label(study, cell, true)
+}
+
+/// A cell's label for a table: every varying field named ("robots=4").
+pub fn table_label(study: &Study, cell: usize) -> String {
+    label(study, cell, false)
+}
+
+fn label(study: &Study, cell: usize, terse: bool) -> String {
     let c = &study.cells[cell];
     let mut parts: Vec<String> = Vec::new();
-    if let Some(v) = &c.variant {
+    // A variant, or an axis, of one value says nothing about the cell.
+    if let Some(v) = &c.variant
+        && study.spec.variants.len() > 1
+    {
         parts.push(v.clone());
     }
-    // An axis of one value says nothing about the cell.
-    for (k, v) in c.point.iter().filter(|(k, _)| study.spec.grid.get(k).is_some_and(|vs| vs.len() > 1)) {
-        let key = short_field(k);
+    let varying: Vec<&(String, toml::Value)> =
+        c.point.iter().filter(|(k, _)| study.spec.grid.get(k).is_some_and(|vs| vs.len() > 1)).collect();
+    for (k, v) in &varying {
         let value = match v {
             toml::Value::Float(f) => format!("{f}"),
             other => value_text(other),
         };
-        parts.push(format!("{key}={value}"));
+        // The one thing that varies is named by its value alone, less what
+        // all its values share ("cylinders-2m:0" .. ":15" are "0" .. "15").
+        if terse && varying.len() == 1 && parts.is_empty() {
+            let texts: Vec<String> = study.spec.grid[k.as_str()].iter().map(value_text).collect();
+            let mut common = texts.iter().skip(1).fold(texts[0].as_str(), |acc, t| {
+                let n = acc.chars().zip(t.chars()).take_while(|(a, b)| a == b).count();
+                &acc[..acc.char_indices().nth(n).map(|(i, _)| i).unwrap_or(acc.len())]
+            });
+            // Cut at a separator, so that "10" and "15" keep their "1".
+            common = &common[..common.rfind(|ch: char| !ch.is_alphanumeric()).map(|i| i + 1).unwrap_or(0)];
+            let rest = value.strip_prefix(common).filter(|r| !r.is_empty()).unwrap_or(&value);
+            parts.push(rest.to_string());
+        } else {
+            parts.push(format!("{}={value}", short_field(k)));
+        }
     }
-    if parts.is_empty() { study.spec.name.clone() } else { parts.join(", ") }
+    if parts.is_empty() { c.variant.clone().unwrap_or_else(|| study.spec.name.clone()) } else { parts.join(", ") }
 }
 
 /// A field by its last path part; an array index keeps its array's name
@@ -103,7 +132,7 @@ fn draw_one(
             let mut bands = Vec::new();
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
-                let label = short_label(study, c.index);
+                let label = table_label(study, c.index);
                 let by_evaluations = spec.x.as_deref() == Some("evaluations");
                 let estimate = band(&runs, by_evaluations, |p| Some(p.estimate));
                 let truth = band(&runs, by_evaluations, |p| p.truth_mean);
@@ -144,14 +173,13 @@ fn draw_one(
                 Per::Evaluation => "per condition, a point per evaluation",
             };
             let y = spec.y_label.clone().unwrap_or_else(|| measure_label(spec));
-            plot::box_plot_with_points(
-                &path,
-                &title(spec, study, &format!("final performance {what}")),
-                &y,
-                &boxes,
-                &points,
-            )
-            .map_err(e)?;
+            let t = title(spec, study, &format!("final performance {what}"));
+            // Hundreds of dots a box hide it: then the box alone.
+            if points.iter().any(|p| p.len() > MAX_POINTS) {
+                plot::box_plot(&path, &t, &y, &boxes).map_err(e)?;
+            } else {
+                plot::box_plot_with_points(&path, &t, &y, &boxes, &points).map_err(e)?;
+            }
         }
         PlotKind::Sweep => {
             let x = spec.x.as_deref().ok_or("a sweep needs x")?;
@@ -195,7 +223,7 @@ fn draw_one(
                 evaluate::evaluate(&exp, &best.best_params, rounds, u64::MAX, &mut replay)
                     .map_err(|e| e.to_string())?;
                 let file = out.join(format!("{name}-c{:03}.png", c.index));
-                let label = short_label(study, c.index);
+                let label = table_label(study, c.index);
                 if spec.kind == PlotKind::Trajectories {
                     let env = exp.arena.environment.resolve().map_err(|e| e.to_string())?;
                     let tracks: Vec<(String, Vec<(f64, f64)>)> = replay

@@ -14,7 +14,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::figures::short_label;
+use super::figures::table_label;
 use super::spec::ThesisValue;
 use super::tables::{CellSummary, summarise};
 use super::{RunRecord, STUDIES, Study, StudyDir, StudyRunError};
@@ -63,6 +63,9 @@ pub fn report(dirs: &[PathBuf], base: &Path, copy_to: Option<&Path>) -> Result<S
     }
     Ok(out)
 }
+
+/// Most cells a study's table lists in full.
+const MAX_CELLS: usize = 40;
 
 fn anchor(name: &str) -> String {
     name.chars().filter(|c| c.is_alphanumeric() || *c == '-').collect::<String>().to_lowercase()
@@ -127,7 +130,21 @@ fn write_study(
     }
     let _ = writeln!(out);
     let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len()));
-    for c in &summaries {
+    // A large grid (a landscape) shows its best and worst cells; the whole
+    // table is the directory's summary.csv.
+    let shown: Vec<&CellSummary> = if summaries.len() > MAX_CELLS {
+        let mut by_truth: Vec<&CellSummary> = summaries.iter().collect();
+        by_truth.sort_by(|a, b| {
+            let t = |c: &CellSummary| c.truth.map(|d| d.mean).unwrap_or(f64::NEG_INFINITY);
+            t(b).total_cmp(&t(a))
+        });
+        let mut picked: Vec<&CellSummary> = by_truth[..MAX_CELLS / 2].to_vec();
+        picked.extend(&by_truth[by_truth.len() - MAX_CELLS / 4..]);
+        picked
+    } else {
+        summaries.iter().collect()
+    };
+    for c in shown.iter().copied() {
         let (truth, quart) = match &c.truth {
             Some(t) => {
                 (format!("{} ± {}", f3(t.mean), f3(t.sd)), format!("{} [{}, {}]", f3(t.median), f3(t.q1), f3(t.q3)))
@@ -136,7 +153,7 @@ fn write_study(
         };
         let est = c.estimate.map(|e| format!("{} ± {}", f3(e.mean), f3(e.sd))).unwrap_or_else(|| "-".into());
         let rmse = c.rmse.map(f3).unwrap_or_else(|| "-".into());
-        let _ = write!(out, "| {} | {} | {truth} | {quart} | {est} | {rmse} |", short_label(study, c.cell), c.n);
+        let _ = write!(out, "| {} | {} | {truth} | {quart} | {est} | {rmse} |", table_label(study, c.cell), c.n);
         for name in &cross {
             let v = c.cross.get(*name).map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());
             let _ = write!(out, " {v} |");
@@ -144,6 +161,15 @@ fn write_study(
         let _ = writeln!(out);
     }
     out.push('\n');
+    if shown.len() < summaries.len() {
+        let _ = writeln!(
+            out,
+            "(The {} best and {} worst of {} cells by truth; every cell is in the study's summary.csv.)\n",
+            MAX_CELLS / 2,
+            MAX_CELLS / 4,
+            summaries.len()
+        );
+    }
     // The thesis beside ours.
     let numbered: Vec<(&ThesisValue, Vec<&CellSummary>)> =
         s.thesis.iter().filter(|t| t.value.is_some()).map(|t| (t, matching(t, &summaries))).collect();
@@ -266,7 +292,7 @@ fn write_ordering(out: &mut String, numbered: &[(&ThesisValue, Vec<&CellSummary>
 /// the thesis quotes p values of, figures 8.3 and 11.7).
 fn write_comparisons(out: &mut String, study: &Study, records: &[RunRecord]) {
     let variants = &study.spec.variants;
-    if variants.len() < 2 || variants.len() > 6 {
+    if variants.len() < 2 || variants.len() > 6 || study.cells.len() > MAX_CELLS {
         return;
     }
     let values = |cell: usize, measure: Option<&str>| -> Vec<f64> {
@@ -300,7 +326,7 @@ fn write_comparisons(out: &mut String, study: &Study, records: &[RunRecord]) {
             if parts.is_empty() {
                 continue;
             }
-            let at = short_label(study, a.index);
+            let at = table_label(study, a.index);
             let at = at.split(", ").skip(1).collect::<Vec<_>>().join(", ");
             let at = if at.is_empty() { String::new() } else { format!(" ({at})") };
             lines.push(format!("- {va} vs {vb}{at}: {}", parts.join("; ")));

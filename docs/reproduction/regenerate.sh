@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Regenerates REPRODUCTION.md and its plots from scratch: every study with
+# the runs per cell the committed report used (about 1.5 hours on two cores; `--runs` of each is what the report used),
+# then the report. Usage: docs/reproduction/regenerate.sh [STUDIES_DIR]
+# (default: studies/). Run it from the repository's root after
+# `cargo build --release`; a study already done in STUDIES_DIR is skipped,
+# so the script resumes where it stopped.
+set -euo pipefail
+out="${1:-studies}"
+swarm="${SWARM:-target/release/swarm}"
+# name runs-per-cell, in the order of the thesis' chapters
+studies=(
+  "fig-5.1 3"
+  "table-5.2-small 5"
+  "fig-5.4-small 2"
+  "fig-6.4-small 5"
+  "fig-7.10-small 3"
+  "fig-7.14 1"
+  "table-8.4 100"
+  "potential-field-tuning 10"
+  "fig-11.4 20"
+  "fig-11.6-small 1"
+  "fig-11.7 20"
+  "fig-12.1 20"
+  "table-12.3-small 8"
+  "table-12.4 8"
+  "table-12.5 8"
+)
+dirs=()
+for entry in "${studies[@]}"; do
+  read -r name runs <<<"$entry"
+  "$swarm" study --preset "$name" --runs "$runs" --out "$out/$name"
+  dirs+=("$out/$name")
+done
+rm -rf docs/reproduction/plots
+"$swarm" study report "${dirs[@]}" --relative-to . --copy-plots docs/reproduction/plots > REPRODUCTION.md
+for d in "${dirs[@]}"; do
+  cp "$d/summary.csv" "docs/reproduction/plots/$(basename "$d")/summary.csv"
+done
