@@ -80,7 +80,7 @@ fn label(study: &Study, cell: usize, terse: bool) -> String {
         };
         // The one thing that varies is named by its value alone, less what
         // all its values share ("cylinders-2m:0" .. ":15" are "0" .. "15").
-        if terse && varying.len() == 1 && parts.is_empty() {
+        if terse && varying.len() == 1 {
             let texts: Vec<String> = study.spec.grid[k.as_str()].iter().map(value_text).collect();
             let mut common = texts.iter().skip(1).fold(texts[0].as_str(), |acc, t| {
                 let n = acc.chars().zip(t.chars()).take_while(|(a, b)| a == b).count();
