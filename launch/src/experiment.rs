@@ -98,6 +98,8 @@ pub enum ExperimentError {
     Learning { name: String, error: agent::session::SessionError },
     #[error("experiment '{name}', section [evaluation]: final-evaluations must be at least 1")]
     Evaluations { name: String },
+    #[error("learning.init-from '{from}': {reason}")]
+    InitFrom { from: String, reason: String },
 }
 
 /// Reads and validates an arena file (what `environment = "room.toml"` and
@@ -161,13 +163,18 @@ impl Experiment {
         Ok(exp)
     }
 
-    /// Reads the files the experiment names (its arena file), relative to
-    /// `dir`, into it.
+    /// Reads the files the experiment names (its arena file, the run its
+    /// learning starts from), relative to `dir`, into it.
     pub fn read_files(&mut self, dir: &Path) -> Result<(), ExperimentError> {
         if let EnvironmentSpec::Preset(name) = &self.arena.environment
             && EnvironmentSpec::is_file(name)
         {
             self.arena.environment = EnvironmentSpec::Inline(Box::new(read_arena_file(&dir.join(name))?));
+        }
+        if let (Some(from), None) = (&self.learning.init_from, &self.learning.initial_pool) {
+            let pool = crate::rundir::PoolFile::load(&dir.join(from))
+                .map_err(|reason| ExperimentError::InitFrom { from: from.clone(), reason })?;
+            self.learning.initial_pool = Some(pool.particles);
         }
         Ok(())
     }

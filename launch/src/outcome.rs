@@ -5,7 +5,7 @@
 
 use agent::optim::IterationRecord;
 use agent::session::{AgentSession, FillerEvaluation, swarm_history_with_dead};
-use protocol::{AgentHistory, RobotId};
+use protocol::{AgentHistory, ParticleState, RobotId};
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::Experiment;
@@ -27,6 +27,24 @@ pub struct RunOutcome {
     /// The kills and restarts of the run, in order (none without faults).
     #[serde(default)]
     pub faults: Vec<FaultEvent>,
+    /// Every particle's final state, ascending: the pool a later run can
+    /// start from (section 5.7; `pool.json`). A particle retired by a fault
+    /// that never came back has none.
+    #[serde(default)]
+    pub pool: Vec<ParticleState>,
+}
+
+impl RunOutcome {
+    /// The run's `pool.json`.
+    pub fn pool_file(&self, exp: &Experiment) -> crate::rundir::PoolFile {
+        crate::rundir::PoolFile {
+            format: crate::rundir::POOL_FORMAT,
+            experiment: exp.name.clone(),
+            seed: exp.seed,
+            iterations: self.history.len() as u32,
+            particles: self.pool.clone(),
+        }
+    }
 }
 
 /// What the swarm learnt so far: its history, and the evaluations whose
@@ -66,7 +84,20 @@ pub fn assemble(
                 .map(move |f| (robot, FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness }))
         })
         .collect();
-    RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults }
+    RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults, pool: pool(histories, dead) }
+}
+
+/// The swarm's final particles: each particle's state from the learner that
+/// ran it to the end, or else from the last checkpoint of the dead agent
+/// that held it.
+pub fn pool(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<ParticleState> {
+    let mut by_particle = std::collections::BTreeMap::new();
+    for h in histories.iter().filter(|h| !h.retired).chain(dead).chain(histories.iter().filter(|h| h.retired)) {
+        for s in &h.final_state {
+            by_particle.entry(s.particle).or_insert_with(|| s.clone());
+        }
+    }
+    by_particle.into_values().collect()
 }
 
 /// The history a robot's checkpoint holds.

@@ -75,6 +75,11 @@ pub struct RunArgs {
     /// Kill and restart agents, and once the arena, at seeded random times.
     #[arg(long)]
     pub chaos: bool,
+    /// Start from the final particles of an earlier run (its run directory
+    /// or its pool.json): section 5.7's simulate-and-transfer
+    /// (`[learning] init-from`).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub init_from: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -110,6 +115,11 @@ pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
     }
     if let Some(n) = args.final_evaluations {
         exp.evaluation.final_evaluations = n;
+    }
+    if let Some(from) = &args.init_from {
+        exp.learning.init_from = Some(from.display().to_string());
+        exp.learning.initial_pool = None;
+        exp.read_files(Path::new(".")).context("cannot start from --init-from")?;
     }
     exp.validate().context("the experiment with the command line's overrides is not valid")?;
     exp.learning.check_learnable().with_context(|| format!("experiment '{}' cannot be learnt", exp.name))?;
@@ -295,6 +305,7 @@ pub fn finish_run(
         )?;
     }
     run.write("history.csv", history_csv(&outcome.history, &progress.iteration_times, &truths).as_bytes())?;
+    run.write_json("pool.json", &outcome.pool_file(exp))?;
     let summary = Summary {
         experiment: &exp.name,
         seed: exp.seed,

@@ -8,6 +8,7 @@
 //! | `summary.json` | totals, the final best and its a posteriori evaluation, RMSE |
 //! | `best.json` | the final best controller's weights (`swarm sim --weights`) |
 //! | `trajectories.csv` | the final evaluations, one row per robot and control step |
+//! | `pool.json` | every particle's final state: what `init-from` starts a later run from (section 5.7) |
 //!
 //! Every file is written atomically: to a temporary file in the same
 //! directory, flushed to disk, then renamed over the target, so a crash
@@ -50,6 +51,47 @@ impl Weights {
             serde_json::from_str(&text).map_err(|e| format!("weights file {} is not valid: {e}", path.display()))?;
         w.controller.build(&w.params).map_err(|e| format!("weights file {}: {e}", path.display()))?;
         Ok(w)
+    }
+}
+
+/// The version of the `pool.json` format this build writes and reads.
+pub const POOL_FORMAT: u32 = 1;
+
+/// `pool.json`: a run's final particles (section 5.7's "pool of candidate
+/// solutions"), for `[learning] init-from` to start a later run from.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct PoolFile {
+    pub format: u32,
+    /// The run it comes from.
+    pub experiment: String,
+    pub seed: u64,
+    /// Iterations that run made: where a run started from it goes on
+    /// counting (a study's curves of the hybrid run, figure 5.10).
+    pub iterations: u32,
+    /// One state per particle, ascending.
+    pub particles: Vec<protocol::ParticleState>,
+}
+
+impl PoolFile {
+    /// Reads a pool: `path` is a run directory (its `pool.json`) or the
+    /// file itself. The error says which file and what is wrong with it.
+    pub fn load(path: &Path) -> Result<PoolFile, String> {
+        let file = if path.is_dir() { path.join("pool.json") } else { path.to_path_buf() };
+        let text = fs::read_to_string(&file).map_err(|e| format!("cannot read pool {}: {e}", file.display()))?;
+        let pool: PoolFile =
+            serde_json::from_str(&text).map_err(|e| format!("pool {} is not valid: {e}", file.display()))?;
+        if pool.format != POOL_FORMAT {
+            return Err(format!(
+                "pool {} has format {}, this build reads format {POOL_FORMAT}",
+                file.display(),
+                pool.format
+            ));
+        }
+        for s in &pool.particles {
+            protocol::Validate::validate(s)
+                .map_err(|e| format!("pool {}: particle {}: {e}", file.display(), s.particle))?;
+        }
+        Ok(pool)
     }
 }
 

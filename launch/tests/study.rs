@@ -70,7 +70,7 @@ fn a_study_run_is_the_in_process_run_of_its_experiment() {
     let study = Study::from_toml(&small_study(1, 4), "test", tmp.path()).unwrap();
     let key = study.runs()[1];
     assert_eq!(key.cell, 1, "robots=2");
-    let record = study::run_one(&study, key, &Shutdown::new()).unwrap();
+    let record = study::run_one(&study, key, None, &Shutdown::new()).unwrap();
     let mut exp = study.experiment(key);
     exp.name = "study-equals-run".into();
     let run = swarm_run(&exp, Mode::InProcess, tmp.path(), Duration::from_secs(120));

@@ -168,6 +168,32 @@ mod tests {
         prop::collection::vec(finite(), 0..20).prop_map(|xs| Stats::from_samples(&xs))
     }
 
+    fn particle_state() -> impl Strategy<Value = ParticleState> {
+        (1usize..30).prop_flat_map(|d| {
+            (
+                any::<u32>(),
+                prop::collection::vec(finite(), d),
+                prop::collection::vec(finite(), d),
+                prop::option::of((
+                    prop::collection::vec(finite(), d),
+                    prop::collection::vec((any::<u32>(), stats()), 1..4),
+                )),
+            )
+                .prop_map(|(particle, position, velocity, best)| ParticleState {
+                    particle,
+                    position,
+                    velocity,
+                    best: best.map(|(params, cs)| CarriedBest {
+                        params,
+                        contributions: cs
+                            .into_iter()
+                            .map(|(contributor, stats)| Contribution { contributor, stats })
+                            .collect(),
+                    }),
+                })
+        })
+    }
+
     fn neighbour() -> impl Strategy<Value = NeighbourUpdate> {
         let entry = (any::<u32>(), any::<u32>(), any::<u32>(), prop::collection::vec(finite(), 1..60), stats())
             .prop_map(|(particle, serial, contributor, params, stats)| CandidateStats {
@@ -276,9 +302,10 @@ mod tests {
                 prop::collection::vec(
                     (any::<u32>(), any::<u64>(), prop::collection::vec(finite(), 1..10), stats()),
                     0..4
-                )
+                ),
+                prop::collection::vec(particle_state(), 0..4)
             )
-                .prop_map(|(robot, coordinator, es)| Message::History(AgentHistory {
+                .prop_map(|(robot, coordinator, es, final_state)| Message::History(AgentHistory {
                     learner: if coordinator { Learner::Coordinator } else { Learner::Robot(robot) },
                     owns_particles: !coordinator,
                     retired: robot % 2 == 1,
@@ -297,6 +324,7 @@ mod tests {
                         candidate: CandidateId { particle: 0, serial: 1 },
                         fitness: 0.5
                     }],
+                    final_state,
                 })),
         ]
     }

@@ -57,6 +57,9 @@ pub const MAX_ROBOTS: usize = 1024;
 /// more dimensions).
 pub const MAX_PARAMS: usize = 4096;
 
+/// Most particles a message describes.
+pub const MAX_PARTICLES: usize = 1 << 16;
+
 /// Upper bound on candidates in one neighbourhood message.
 pub const MAX_CANDIDATES: usize = 4096;
 
@@ -365,6 +368,38 @@ pub struct AgentHistory {
     pub evaluations: u64,
     pub entries: Vec<HistoryEntry>,
     pub fillers: Vec<FillerRecord>,
+    /// The final state of its particles, ascending by particle: what a
+    /// later run can start from (section 5.7's simulate-and-transfer).
+    pub final_state: Vec<ParticleState>,
+}
+
+/// A particle's state at the end of a run (section 5.7, figure 5.10: "the
+/// pool of candidate solutions" a hybrid run transfers): its last position
+/// and velocity (equations 3.7, 3.8) and its personal best with the samples
+/// behind it, kept per contributor so that the next run's evaluations
+/// average with them exactly (equation 11.5's merge).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ParticleState {
+    pub particle: u32,
+    pub position: Vec<f64>,
+    pub velocity: Vec<f64>,
+    /// `None` before its first evaluated iteration.
+    pub best: Option<CarriedBest>,
+}
+
+/// A personal best as a [`ParticleState`] carries it.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct CarriedBest {
+    pub params: Vec<f64>,
+    /// Per contributor (a particle whose evaluations these are), ascending.
+    pub contributions: Vec<Contribution>,
+}
+
+/// The samples one particle contributed to a candidate.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct Contribution {
+    pub contributor: u32,
+    pub stats: Stats,
 }
 
 /// The arena ends the run: every learner is done (or the launcher said stop).
@@ -411,6 +446,8 @@ pub enum InvalidMessage {
     TooLong { field: &'static str, len: usize, max: usize },
     #[error("list {field} is empty")]
     Empty { field: &'static str },
+    #[error("list {field} has {len} entries, expected {expected}")]
+    Length { field: &'static str, len: usize, expected: usize },
 }
 
 /// Structural checks a message must pass before anybody uses it.
@@ -561,6 +598,42 @@ impl Validate for AgentHistory {
         }
         for f in &self.fillers {
             finite("fillers.fitness", f.fitness)?;
+        }
+        bounded("final_state", &self.final_state, MAX_PARTICLES)?;
+        for s in &self.final_state {
+            s.validate()?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for ParticleState {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        if self.position.is_empty() {
+            return Err(InvalidMessage::Empty { field: "state.position" });
+        }
+        bounded("state.position", &self.position, MAX_PARAMS)?;
+        bounded("state.velocity", &self.velocity, MAX_PARAMS)?;
+        for &v in self.position.iter().chain(&self.velocity) {
+            finite("state.position", v)?;
+        }
+        if self.velocity.len() != self.position.len() {
+            return Err(InvalidMessage::Length { field: "state.velocity", len: self.velocity.len(), expected: self.position.len() });
+        }
+        if let Some(b) = &self.best {
+            if b.params.len() != self.position.len() {
+                return Err(InvalidMessage::Length { field: "state.best.params", len: b.params.len(), expected: self.position.len() });
+            }
+            for &p in &b.params {
+                finite("state.best.params", p)?;
+            }
+            bounded("state.best.contributions", &b.contributions, MAX_PARTICLES)?;
+            if b.contributions.is_empty() {
+                return Err(InvalidMessage::Empty { field: "state.best.contributions" });
+            }
+            for c in &b.contributions {
+                c.stats.validate()?;
+            }
         }
         Ok(())
     }

@@ -144,6 +144,15 @@ mod samples {
                 evaluations: 3,
                 entries: vec![HistoryEntry { iteration: 0, evaluations: 3, best, skipped: false }],
                 fillers: vec![FillerRecord { round: 1, candidate: candidate(), fitness: 0.5 }],
+                final_state: vec![ParticleState {
+                    particle: 0,
+                    position: vec![0.5],
+                    velocity: vec![-0.1],
+                    best: Some(CarriedBest {
+                        params: vec![0.5],
+                        contributions: vec![Contribution { contributor: 0, stats: Stats::from_samples(&[0.5]) }],
+                    }),
+                }],
             }),
             Message::RunEnd(RunEnd { rounds: 2, completed: true }),
         ]

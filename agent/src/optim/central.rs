@@ -11,13 +11,14 @@
 
 use std::collections::BTreeMap;
 
-use protocol::{CandidateId, Stats, Validate};
+use protocol::{CandidateId, ParticleState, Stats, Validate};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::Candidate;
 use super::checkpoint::{self, Inconsistent};
 use super::config::Algorithm;
 use super::particle::Settings;
+use super::pool;
 use super::pso::Motion;
 use super::ring::Ring;
 use super::{Belief, EvalKey, IterationRecord, Request, TellError, ocba};
@@ -50,15 +51,27 @@ pub(crate) struct Central {
 }
 
 impl Central {
-    pub fn new(settings: &Settings, ring: Ring) -> Self {
+    /// The swarm at its first iteration: random (section 3.6.1), or the
+    /// state `start` carries from another run (section 5.7,
+    /// [`pool`](super::pool)).
+    pub fn new(settings: &Settings, ring: Ring, start: Option<&[ParticleState]>) -> Self {
         let n = settings.pso.population;
         let mut candidates = BTreeMap::new();
         let members = (0..n as u32)
             .map(|p| {
-                let motion = Motion::initial(&settings.pso, settings.seed, p);
+                let carried = start.map(|s| &s[p as usize]);
+                let motion = match carried {
+                    Some(s) => pool::carried_motion(s),
+                    None => Motion::initial(&settings.pso, settings.seed, p),
+                };
                 let position = CandidateId { particle: p, serial: 0 };
                 candidates.insert(position, Candidate::new(position, motion.position.clone()));
-                Member { motion, position, pbest: None }
+                let best = carried.and_then(|s| pool::carried_best(p, s));
+                let pbest = best.as_ref().map(|c| c.id);
+                if let Some(c) = best {
+                    candidates.insert(c.id, c);
+                }
+                Member { motion, position, pbest }
             })
             .collect();
         let mut c = Self {
@@ -158,6 +171,14 @@ impl Central {
                 }),
             || format!("ocbaC has finished {finished} iterations but records {}", self.history.len()),
         )
+    }
+
+    /// Every particle's state, for a later run to start from (section
+    /// 5.7).
+    pub fn final_state(&self) -> Vec<ParticleState> {
+        (self.members.iter().enumerate())
+            .map(|(p, m)| pool::state_of(p as u32, &m.motion, m.pbest.map(|id| &self.candidates[&id])))
+            .collect()
     }
 
     pub fn history(&self) -> &[IterationRecord] {

@@ -271,11 +271,17 @@ impl FromStr for AlgorithmKind {
 pub struct OptimizerConfig {
     pub pso: PsoConfig,
     pub algorithm: Algorithm,
+    /// The particles start from this state, one per particle in order,
+    /// instead of section 3.6.1's random one: section 5.7's hybrid run
+    /// ([`pool`](super::pool)). Set from the experiment's
+    /// `learning.init-from`, never written in `[learning.optimizer]`.
+    #[serde(skip)]
+    pub start: Option<Vec<protocol::ParticleState>>,
 }
 
 impl OptimizerConfig {
     pub fn new(pso: PsoConfig, algorithm: Algorithm) -> Self {
-        Self { pso, algorithm }
+        Self { pso, algorithm, start: None }
     }
 
     /// N_i: the configured value, or the thesis' for the algorithm.
@@ -308,6 +314,9 @@ impl OptimizerConfig {
             return Err(ConfigError::InitialRange(p.initial_range));
         }
         check_neighbourhood(p.neighbourhood_size, p.population)?;
+        if let Some(start) = &self.start {
+            super::pool::check_pool(start, p.population, p.dimension)?;
+        }
         match self.algorithm {
             Algorithm::Std | Algorithm::Pbest => {}
             Algorithm::Rep { evaluations } => {
@@ -381,6 +390,8 @@ pub enum ConfigError {
     Robots(usize),
     #[error("robot {robot} does not exist among {robots} robots")]
     Robot { robot: usize, robots: usize },
+    #[error("the pool of particles to start from does not fit the run: {0}")]
+    Pool(String),
 }
 
 #[cfg(test)]

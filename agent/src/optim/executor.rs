@@ -58,6 +58,9 @@ pub struct Outcome {
     /// The configuration run, with its iterations resolved from the stop
     /// rule.
     pub config: OptimizerConfig,
+    /// Every particle's final state, ascending: what a later run can start
+    /// from (`OptimizerConfig::start`, section 5.7).
+    pub pool: Vec<protocol::ParticleState>,
 }
 
 impl Outcome {
@@ -192,7 +195,9 @@ impl Executor {
             extend_merged(&mut history, &histories);
             history[known..].iter().for_each(&mut observer);
         }
-        Ok(Outcome { history, evaluations: performed, config })
+        let mut pool: Vec<protocol::ParticleState> = groups.iter().flat_map(Group::final_state).collect();
+        pool.sort_by_key(|s| s.particle);
+        Ok(Outcome { history, evaluations: performed, config, pool })
     }
 }
 

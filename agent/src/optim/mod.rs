@@ -46,7 +46,8 @@
 //! [`budget`] (evaluation counts and times, equations 5.1 to 5.4), [`pso`]
 //! (particle motion, equations 3.7 and 3.8), [`candidate`] (statistics per
 //! contributor), [`checkpoint`] (a group's state as bytes, for crash
-//! recovery).
+//! recovery), [`pool`] (a run that starts from another run's particles,
+//! section 5.7).
 
 pub mod budget;
 pub mod candidate;
@@ -57,6 +58,7 @@ mod executor;
 mod group;
 pub mod ocba;
 mod particle;
+pub mod pool;
 pub mod pso;
 pub mod ring;
 

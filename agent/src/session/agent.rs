@@ -512,6 +512,7 @@ impl AgentSession {
                 .iter()
                 .map(|f| FillerRecord { round: f.round, candidate: f.candidate, fitness: f.fitness })
                 .collect(),
+            final_state: self.group.as_ref().map(Group::final_state).unwrap_or_default(),
         }
     }
 }

@@ -46,6 +46,18 @@ pub struct LearningConfig {
     /// parameters.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub params: Option<Vec<f64>>,
+    /// Section 5.7's hybrid simulate-and-transfer: the run directory (or its
+    /// `pool.json`) of an earlier run whose final particles this run starts
+    /// from, relative to the experiment file. The shell reads it into
+    /// `initial-pool`; a session refuses to start from a name it was not
+    /// given the pool of.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<String>,
+    /// The pool `init-from` names, one state per particle
+    /// ([`optim::pool`](crate::optim::pool)); what a run's resolved
+    /// `experiment.toml` holds, so that every process starts from the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_pool: Option<Vec<protocol::ParticleState>>,
 }
 
 /// Why a session cannot be built or cannot go on.
@@ -69,6 +81,8 @@ pub enum SessionError {
          nothing to learn; evaluate it in a study (`swarm study`) or with `swarm sim`"
     )]
     NothingToLearn { controller: String },
+    #[error("learning.init-from '{from}' was not read: its pool of particles must be loaded before the run starts")]
+    InitFromUnread { from: String },
     #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
     HomogeneousOcbaC,
     #[error("round {round} has no assignment for robot {robot}")]
@@ -92,6 +106,7 @@ impl LearningConfig {
     pub fn optimizer(&self) -> OptimizerConfig {
         let mut o = self.optimizer.clone();
         o.pso.dimension = self.controller.param_count();
+        o.start.clone_from(&self.initial_pool);
         o
     }
 
@@ -110,11 +125,13 @@ impl LearningConfig {
     /// Refuses a controller with nothing to learn: what every learner
     /// checks before it starts.
     pub fn check_learnable(&self) -> Result<(), SessionError> {
-        if self.set_params().is_none() {
-            Ok(())
-        } else {
-            Err(SessionError::NothingToLearn { controller: self.controller.name().to_string() })
+        if self.set_params().is_some() {
+            return Err(SessionError::NothingToLearn { controller: self.controller.name().to_string() });
         }
+        if let (Some(from), None) = (&self.init_from, &self.initial_pool) {
+            return Err(SessionError::InitFromUnread { from: from.clone() });
+        }
+        Ok(())
     }
 
     /// Checks the combination; errors name what does not fit.

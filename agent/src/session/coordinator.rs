@@ -115,6 +115,7 @@ impl Coordinator {
             evaluations: self.history().last().map_or(0, |r| r.evaluations),
             entries: self.history().iter().map(IterationRecord::to_entry).collect(),
             fillers: Vec::new(),
+            final_state: self.group.final_state(),
         }
     }
 }

@@ -32,7 +32,7 @@ pub mod tables;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +72,7 @@ studies![
     "fig-5.3-small",
     "fig-5.4",
     "fig-5.4-small",
+    "fig-5.10",
     "fig-6.4",
     "fig-6.4-small",
     "fig-7.10",
@@ -111,6 +112,15 @@ pub struct RunRecord {
     pub curve: Vec<CurvePoint>,
     /// The final best in each cross test, in the study's order.
     pub cross: Vec<CrossResult>,
+    /// The iteration this run's curve starts at: 0, or for a run that
+    /// started from another's particles (`init-from`) where that run's
+    /// curve ended, so that the hybrid run of figure 5.10 reads on.
+    #[serde(default)]
+    pub first_iteration: u32,
+    /// The final particles, kept when another cell's runs start from this
+    /// one's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool: Option<crate::rundir::PoolFile>,
 }
 
 impl RunRecord {
@@ -156,14 +166,38 @@ pub enum StudyRunError {
 /// Runs one run of a study: learning, then the a posteriori evaluation and
 /// the cross tests. Exactly what `swarm run --in-process` computes for the
 /// same experiment and seed.
-pub fn run_one(study: &Study, key: RunKey, shutdown: &Shutdown) -> Result<RunRecord, StudyRunError> {
+/// `source`: the record of the run it starts from ([`Study::source`]),
+/// as `swarm run --init-from` would start from that run's directory.
+pub fn run_one(
+    study: &Study,
+    key: RunKey,
+    source: Option<&RunRecord>,
+    shutdown: &Shutdown,
+) -> Result<RunRecord, StudyRunError> {
     let started = Instant::now();
     let cell = &study.cells[key.cell];
-    let exp = study.experiment(key);
+    let mut exp = study.experiment(key);
     let fail = |source| StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source };
     if let Some(params) = exp.learning.set_params() {
         return evaluate_set(study, key, &exp, params, started);
     }
+    let first_iteration = match (study.source(key), source) {
+        (None, _) => 0,
+        (Some(_), Some(RunRecord { pool: Some(pool), first_iteration, .. })) => {
+            exp.learning.init_from = Some(format!("{} seed {}", pool.experiment, pool.seed));
+            exp.learning.initial_pool = Some(pool.particles.clone());
+            first_iteration + pool.iterations
+        }
+        (Some(from), _) => {
+            return Err(StudyRunError::Dir {
+                path: study.origin.clone(),
+                reason: format!(
+                    "run {}, seed {} starts from run {}, seed {}, whose final particles are not at hand",
+                    cell.label, key.seed, study.cells[from.cell].label, from.seed
+                ),
+            });
+        }
+    };
     let outcome = engine::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
     let post = evaluate::a_posteriori(&exp, &outcome.history, &mut Quiet, shutdown, |_| {}).map_err(fail)?;
     let truths: std::collections::BTreeMap<u32, &evaluate::IterationTruth> =
@@ -172,7 +206,7 @@ pub fn run_one(study: &Study, key: RunKey, shutdown: &Shutdown) -> Result<RunRec
         .history
         .iter()
         .map(|r| CurvePoint {
-            iteration: r.iteration,
+            iteration: first_iteration + r.iteration,
             evaluations: r.evaluations,
             estimate: r.best.stats.mean,
             samples: r.best.stats.count,
@@ -201,6 +235,8 @@ pub fn run_one(study: &Study, key: RunKey, shutdown: &Shutdown) -> Result<RunRec
         best_params,
         curve,
         cross,
+        first_iteration,
+        pool: study.is_source(key.cell).then(|| outcome.pool_file(&exp)),
     })
 }
 
@@ -231,6 +267,8 @@ fn evaluate_set(
         best_params: params,
         curve: Vec::new(),
         cross,
+        first_iteration: 0,
+        pool: None,
     })
 }
 
@@ -436,6 +474,7 @@ pub fn execute(
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
     let first_error: Mutex<Option<StudyRunError>> = Mutex::new(None);
+    let in_flight = InFlight::default();
     // A failure (or Ctrl-C) stops the other workers at their next round boundary.
     let stop = shutdown.child();
     std::thread::scope(|scope| {
@@ -444,7 +483,12 @@ pub fn execute(
                 while !stop.requested() {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&key) = pending.get(i) else { break };
-                    match run_one(study, key, &stop).and_then(|r| dir.save(&r).map(|()| r)) {
+                    let result = in_flight
+                        .run(key, || source_of(study, dir, key, &in_flight, &stop))
+                        .and_then(|source| run_one(study, key, source.as_ref(), &stop))
+                        .and_then(|r| dir.save(&r).map(|()| r));
+                    in_flight.done(key);
+                    match result {
                         Ok(record) => {
                             let done = skipped + finished.fetch_add(1, Ordering::SeqCst) + 1;
                             on_progress(Progress { record: &record, done, of: mine.len() });
@@ -465,6 +509,63 @@ pub fn execute(
     }
     let finished = finished.into_inner();
     Ok(Executed { finished, skipped, left: pending.len() - finished, wall_seconds: started.elapsed().as_secs_f64() })
+}
+
+/// The runs being run now, so that a run waits for the run it starts
+/// from rather than running it twice.
+#[derive(Default)]
+struct InFlight {
+    keys: Mutex<std::collections::BTreeSet<RunKey>>,
+    changed: std::sync::Condvar,
+}
+
+impl InFlight {
+    /// Marks `key` as running, then calls `f`.
+    fn run<T>(&self, key: RunKey, f: impl FnOnce() -> T) -> T {
+        self.keys.lock().expect("no panic holds it").insert(key);
+        f()
+    }
+
+    fn done(&self, key: RunKey) {
+        self.keys.lock().expect("no panic holds it").remove(&key);
+        self.changed.notify_all();
+    }
+
+    /// Waits while `key` runs elsewhere (or a stop is asked for); true if
+    /// it was running.
+    fn wait_for(&self, key: RunKey, stop: &Shutdown) -> bool {
+        let mut keys = self.keys.lock().expect("no panic holds it");
+        let was = keys.contains(&key);
+        while keys.contains(&key) && !stop.requested() {
+            keys = self.changed.wait_timeout(keys, Duration::from_millis(200)).expect("no panic holds it").0;
+        }
+        was
+    }
+}
+
+/// The record of the run `key` starts from, if any: written already, being
+/// run by another worker (waited for), or else run here and written (a
+/// shard may not hold it; the same seed gives the same record anywhere).
+fn source_of(
+    study: &Study,
+    dir: &StudyDir,
+    key: RunKey,
+    in_flight: &InFlight,
+    stop: &Shutdown,
+) -> Result<Option<RunRecord>, StudyRunError> {
+    let Some(from) = study.source(key) else {
+        return Ok(None);
+    };
+    in_flight.wait_for(from, stop);
+    if let Some(r) = dir.load(from).filter(|r| r.pool.is_some()) {
+        return Ok(Some(r));
+    }
+    let upstream = source_of(study, dir, from, in_flight, stop)?;
+    let r = in_flight.run(from, || run_one(study, from, upstream.as_ref(), stop));
+    in_flight.done(from);
+    let r = r?;
+    dir.save(&r)?;
+    Ok(Some(r))
 }
 
 /// Joins shard directories into `out`: every run record of the others that

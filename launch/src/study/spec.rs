@@ -111,6 +111,11 @@ pub struct Variant {
     pub name: String,
     #[serde(default)]
     pub set: BTreeMap<String, toml::Value>,
+    /// Section 5.7's hybrid run: each run of this variant starts from the
+    /// final particles of the run of the named (earlier) variant with the
+    /// same grid point and seed, and its iterations count on from there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<String>,
 }
 
 /// A test of each run's final best in another setting (figure 6.4: learnt in
@@ -246,6 +251,8 @@ pub enum StudyError {
     UnknownPreset { name: String, known: String },
     #[error("study {origin}: plot {index} ({kind:?}) needs `{needs}`")]
     Plot { origin: String, index: usize, kind: PlotKind, needs: &'static str },
+    #[error("study {origin}: variant `{variant}` has init-from = \"{from}\", which is not a variant listed before it")]
+    InitFrom { origin: String, variant: String, from: String },
 }
 
 /// One condition of a study: its overrides and the experiment they make.
@@ -262,6 +269,9 @@ pub struct Cell {
     pub point: Vec<(String, toml::Value)>,
     /// The experiment of this cell (seed not yet set per run).
     pub experiment: Experiment,
+    /// The cell whose runs this cell's runs start from (its variant's
+    /// `init-from`), always an earlier one.
+    pub from: Option<usize>,
 }
 
 impl Cell {
@@ -394,12 +404,32 @@ impl Study {
                 }
                 parts.extend(point.iter().map(|(k, v)| format!("{k}={}", value_text(v))));
                 let label = if parts.is_empty() { "all".to_string() } else { parts.join(", ") };
+                let from = match variant.and_then(|v| v.init_from.as_ref().map(|f| (v, f))) {
+                    None => None,
+                    Some((v, f)) => {
+                        // Variants are outer: the source variant's cell of
+                        // the same point is `points.len()` cells per variant
+                        // earlier, at the same offset.
+                        let at = spec.variants.iter().position(|w| &w.name == f).filter(|&i| {
+                            i < spec.variants.iter().position(|w| w.name == v.name).expect("listed")
+                        });
+                        let Some(at) = at else {
+                            return Err(StudyError::InitFrom {
+                                origin: o(),
+                                variant: v.name.clone(),
+                                from: f.clone(),
+                            });
+                        };
+                        Some(at * points.len() + cells.len() % points.len())
+                    }
+                };
                 cells.push(Cell {
                     index: cells.len(),
                     label,
                     variant: variant.map(|v| v.name.clone()),
                     point: point.clone(),
                     experiment,
+                    from,
                 });
             }
         }
@@ -421,6 +451,17 @@ impl Study {
             }
         }
         out
+    }
+
+    /// The run a run starts from (its cell's `from`, same seed).
+    pub fn source(&self, key: RunKey) -> Option<RunKey> {
+        self.cells[key.cell].from.map(|cell| RunKey { cell, seed: key.seed })
+    }
+
+    /// Whether some cell's runs start from this cell's (so its records
+    /// keep their final particles).
+    pub fn is_source(&self, cell: usize) -> bool {
+        self.cells.iter().any(|c| c.from == Some(cell))
     }
 
     /// The experiment of one run.

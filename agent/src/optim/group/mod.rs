@@ -12,7 +12,7 @@ mod checks;
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
-use protocol::{InvalidMessage, NeighbourUpdate, Validate};
+use protocol::{InvalidMessage, NeighbourUpdate, ParticleState, Validate};
 use serde::{Deserialize, Serialize};
 
 use super::central::Central;
@@ -203,11 +203,14 @@ impl Group {
         let ring = Ring::new(config.pso.population, config.pso.neighbourhood_size)?;
         let settings = Settings::of(config, seed);
         let kind = match config.algorithm {
-            Algorithm::OcbaC { .. } if robot == 0 => Kind::Central(Box::new(Central::new(&settings, ring))),
+            Algorithm::OcbaC { .. } if robot == 0 => {
+                Kind::Central(Box::new(Central::new(&settings, ring, config.start.as_deref())))
+            }
             Algorithm::OcbaC { .. } => Kind::Empty,
             _ => {
+                let start = config.start.as_deref();
                 let particles: Vec<Particle> = Self::indexes(robot, robots, ring.population())
-                    .map(|p| Particle::new(p, ring.neighbours(p), &settings))
+                    .map(|p| Particle::new(p, ring.neighbours(p), &settings, start.map(|s| &s[p as usize])))
                     .collect();
                 if particles.is_empty() {
                     Kind::Empty
@@ -264,6 +267,17 @@ impl Group {
     /// Whether this group is ocbaC's central machine.
     pub fn is_central(&self) -> bool {
         matches!(self.kind, Kind::Central(_))
+    }
+
+    /// The state of the particles it runs, ascending, for a later run to
+    /// start from (section 5.7, [`pool`](super::pool)); a retired particle
+    /// keeps only its history, so it has none.
+    pub fn final_state(&self) -> Vec<ParticleState> {
+        match &self.kind {
+            Kind::Particles { particles, .. } => particles.iter().map(Particle::final_state).collect(),
+            Kind::Central(c) => c.final_state(),
+            Kind::Empty => Vec::new(),
+        }
     }
 
     /// The particles this group runs, ascending.

@@ -57,11 +57,12 @@ mod settings;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use protocol::{CandidateId, NeighbourUpdate};
+use protocol::{CandidateId, NeighbourUpdate, ParticleState};
 use serde::{Deserialize, Serialize};
 
 use super::candidate::Candidate;
 use super::checkpoint;
+use super::pool;
 use super::pso::Motion;
 use super::{Belief, EvalKey, IterationRecord, Request, TellError};
 pub(crate) use links::Frozen;
@@ -140,18 +141,29 @@ impl Particle {
         self.evaluations
     }
 
-    pub fn new(index: u32, neighbours: Vec<u32>, settings: &Settings) -> Self {
-        let motion = Motion::initial(&settings.pso, settings.seed, index);
+    /// A particle at its first iteration: at section 3.6.1's random
+    /// position and velocity, or at the state `start` carries from another
+    /// run (section 5.7, [`pool`](crate::optim::pool)).
+    pub fn new(index: u32, neighbours: Vec<u32>, settings: &Settings, start: Option<&ParticleState>) -> Self {
+        let motion = match start {
+            Some(s) => pool::carried_motion(s),
+            None => Motion::initial(&settings.pso, settings.seed, index),
+        };
         let position = CandidateId { particle: index, serial: 0 };
         let mut table = BTreeMap::new();
         table.insert(position, Candidate::new(position, motion.position.clone()));
+        let carried = start.and_then(|s| pool::carried_best(index, s));
+        let pbest = carried.as_ref().map(|c| c.id);
+        if let Some(c) = carried {
+            table.insert(c.id, c);
+        }
         let mut p = Self {
             index,
             links: neighbours.into_iter().map(|n| (n, Link::original())).collect(),
             legacy: BTreeMap::new(),
             motion,
             position,
-            pbest: None,
+            pbest,
             table,
             iteration: 0,
             phase: 0,
@@ -200,6 +212,12 @@ impl Particle {
             .iter()
             .filter(move |(_, l)| !self.done() && !l.is_lost() && l.next_counting(now).is_some())
             .map(|(&n, _)| n)
+    }
+
+    /// Its state for a later run to start from (section 5.7): where it is,
+    /// how it moves and its personal best with every sample held.
+    pub fn final_state(&self) -> ParticleState {
+        pool::state_of(self.index, &self.motion, self.pbest.map(|id| &self.table[&id]))
     }
 
     /// Its personal best with the statistics it holds.
