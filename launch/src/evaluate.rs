@@ -50,12 +50,16 @@ pub fn evaluate(
     let mut arena = arena_session(exp, seed)?;
     let robots: Vec<protocol::RobotId> = (0..exp.robots as protocol::RobotId).collect();
     let local = exp.learning.metric.scope() == Scope::Local;
+    // Figure 8.5's control experiment: the robots that do not learn run
+    // their fixed controller here too, and only the learners are scored.
+    let learners = exp.learning.learning_robots(exp.robots);
+    let fixed = exp.learning.fixed_params.clone().unwrap_or_default();
     let mut samples = Vec::with_capacity(evaluations as usize);
     for round in 0..evaluations as u64 {
         arena.start_round(round, &robots)?;
         let mut controllers = robots
             .iter()
-            .map(|_| exp.learning.controller.build(params))
+            .map(|&r| exp.learning.controller.build(if (r as usize) < learners { params } else { &fixed }))
             .collect::<Result<Vec<_>, _>>()
             .map_err(agent::session::SessionError::from)?;
         let mut metrics: Vec<Box<dyn LocalMetric>> = if local {
@@ -84,7 +88,7 @@ pub fn evaluate(
         }
         let end = arena.end_round();
         let value = if local {
-            metrics.iter().map(|m| m.value()).sum::<f64>() / metrics.len() as f64
+            metrics.iter().take(learners).map(|m| m.value()).sum::<f64>() / learners as f64
         } else {
             end.global_fitness.unwrap_or(0.0)
         };

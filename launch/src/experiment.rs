@@ -210,6 +210,9 @@ impl Experiment {
         }
         self.arena.world_config(self.robots).map_err(|error| ExperimentError::Arena { name: name.clone(), error })?;
         self.learning.validate().map_err(|error| ExperimentError::Learning { name: name.clone(), error })?;
+        self.learning
+            .validate_learners(self.robots)
+            .map_err(|error| ExperimentError::Learning { name: name.clone(), error })?;
         if self.evaluation.final_evaluations == 0 {
             return Err(ExperimentError::Evaluations { name });
         }
@@ -223,7 +226,10 @@ impl Experiment {
     /// running it, so each evaluation is on the critical path and occupies
     /// all N_rob robots for t_e.
     pub fn budget(&self) -> TimeBudget {
-        let b = TimeBudget::of(&self.learning.optimizer(), self.robots, self.arena.evaluation_seconds);
+        // The particles are dealt over the robots that learn (figure 8.5's
+        // control experiment has fewer learners than robots).
+        let learners = self.learning.learning_robots(self.robots);
+        let b = TimeBudget::of(&self.learning.optimizer(), learners, self.arena.evaluation_seconds);
         match self.learning.team {
             agent::session::Team::Heterogeneous => b,
             agent::session::Team::Homogeneous => TimeBudget {

@@ -26,6 +26,9 @@ pub enum Job {
     /// others still share the arena with a moving robot. `candidate` is
     /// `None` before any best exists: the robot then stands still.
     Filler { candidate: Option<CandidateId>, params: Vec<f64> },
+    /// A robot that does not learn runs its fixed controller (figure 8.5's
+    /// control experiment, `learning.learners`).
+    Fixed { params: Vec<f64> },
 }
 
 impl Job {
@@ -34,6 +37,7 @@ impl Job {
             Job::Request(r) => &r.params,
             Job::Assigned { params, .. } => params,
             Job::Filler { params, .. } => params,
+            Job::Fixed { params } => params,
         }
     }
 }
@@ -76,6 +80,11 @@ pub struct FillerEvaluation {
 pub struct AgentSession {
     robot: RobotId,
     robots: usize,
+    /// The robots that learn, 0..learners: the particles are dealt over
+    /// them (all robots unless `learning.learners` says fewer).
+    learners: usize,
+    /// A robot that does not learn: the parameters it always runs.
+    fixed: Option<Vec<f64>>,
     config: LearningConfig,
     /// The robot's particles; `None` for a follower of a coordinator.
     group: Option<Group>,
@@ -108,8 +117,13 @@ impl AgentSession {
             return Err(SessionError::UnknownRobot { robot, robots });
         }
         let optimizer = config.optimizer();
-        let group =
-            if config.needs_coordinator() { None } else { Some(Group::new(&optimizer, seed, robot as usize, robots)?) };
+        let learners = config.learning_robots(robots);
+        let fixed = (robot as usize >= learners).then(|| config.fixed_params.clone().unwrap_or_default());
+        let group = if config.needs_coordinator() || fixed.is_some() {
+            None
+        } else {
+            Some(Group::new(&optimizer, seed, robot as usize, learners)?)
+        };
         let metric = match config.metric.scope() {
             Scope::Local => Some(config.metric.build_local(&config.metric_config)?),
             Scope::Global => None,
@@ -117,6 +131,8 @@ impl AgentSession {
         let mut session = Self {
             robot,
             robots,
+            learners,
+            fixed,
             config: config.clone(),
             group,
             neighbours: Vec::new(),
@@ -147,7 +163,7 @@ impl AgentSession {
     ) -> Result<Self, SessionError> {
         let mut session = Self::new(robot, robots, seed, config)?;
         if session.group.is_some() {
-            let group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, robots)
+            let group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, session.learners)
                 .map_err(|source| SessionError::Checkpoint { robot, source })?;
             session.evaluations = group.evaluations();
             session.group = Some(group);
@@ -172,7 +188,7 @@ impl AgentSession {
         let mut hosts: Vec<RobotId> = g
             .peers()
             .into_iter()
-            .map(|p| Group::owner(p, self.robots) as RobotId)
+            .map(|p| Group::owner(p, self.learners) as RobotId)
             .filter(|&r| r != self.robot)
             .collect();
         hosts.sort_unstable();
@@ -183,7 +199,7 @@ impl AgentSession {
     /// The particles robot `robot` hosts.
     fn particles_of(&self, robot: RobotId) -> Vec<u32> {
         let population = self.config.optimizer().pso.population as u32;
-        (0..population).filter(|&p| Group::owner(p, self.robots) == robot as usize).collect()
+        (0..population).filter(|&p| Group::owner(p, self.learners) == robot as usize).collect()
     }
 
     /// The robot's particles (`None` for a follower), for inspection.
@@ -275,7 +291,7 @@ impl AgentSession {
         };
         let retired = group.retired();
         let mut out = Vec::new();
-        for robot in (0..self.robots as RobotId).filter(|&r| r != self.robot) {
+        for robot in (0..self.learners as RobotId).filter(|&r| r != self.robot) {
             let particles = self.particles_of(robot);
             if particles.is_empty() {
                 continue;
@@ -311,7 +327,7 @@ impl AgentSession {
 
     /// Whether this agent follows a coordinator instead of owning particles.
     pub fn is_follower(&self) -> bool {
-        self.group.is_none()
+        self.group.is_none() && self.fixed.is_none()
     }
 
     /// Robots whose reports this agent needs before it can prepare the next
@@ -334,6 +350,7 @@ impl AgentSession {
     /// gives the ring changes it proposes (see [`proposals`](Self::proposals)).
     pub fn prepare(&mut self, round: u64, alive: &std::collections::BTreeSet<RobotId>) -> Result<Ready, SessionError> {
         let job = match &self.group {
+            None if self.fixed.is_some() => Job::Fixed { params: self.fixed.clone().expect("checked") },
             None => match self.assignment.take() {
                 // Nothing to run yet: the robot stands still.
                 Some((r, AssignmentEntry { candidate: None, params, .. })) if r == round => {
@@ -428,7 +445,7 @@ impl AgentSession {
                 self.fillers.push(FillerEvaluation { round, candidate: *candidate, fitness });
                 None
             }
-            Job::Filler { candidate: None, .. } => None,
+            Job::Filler { candidate: None, .. } | Job::Fixed { .. } => None,
         };
         let updates = self.take_updates();
         Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
@@ -462,6 +479,8 @@ impl AgentSession {
         match &self.group {
             Some(_) if self.late_for_good => true,
             Some(g) => g.done(),
+            // Nothing of its own to finish: the learners end the run.
+            None if self.fixed.is_some() => true,
             None => self.coordinator_done,
         }
     }

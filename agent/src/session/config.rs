@@ -58,6 +58,18 @@ pub struct LearningConfig {
     /// `experiment.toml` holds, so that every process starts from the same.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_pool: Option<Vec<protocol::ParticleState>>,
+    /// Figure 8.5's control experiment ("one robot is learning and the
+    /// other 3 robots are avoiding obstacles with a previously optimized
+    /// controller"): only robots 0..learners learn, the particles dealt
+    /// over them; the others run `fixed-params` throughout, learning and
+    /// final evaluations alike, and are not scored. Default: every robot
+    /// learns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learners: Option<usize>,
+    /// The controller parameters the robots that do not learn run (a
+    /// previously learnt controller: a run's `best.json` params).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_params: Option<Vec<f64>>,
 }
 
 /// Why a session cannot be built or cannot go on.
@@ -83,6 +95,8 @@ pub enum SessionError {
     NothingToLearn { controller: String },
     #[error("learning.init-from '{from}' was not read: its pool of particles must be loaded before the run starts")]
     InitFromUnread { from: String },
+    #[error("{reason}")]
+    Learners { reason: String },
     #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
     HomogeneousOcbaC,
     #[error("round {round} has no assignment for robot {robot}")]
@@ -108,6 +122,39 @@ impl LearningConfig {
         o.pso.dimension = self.controller.param_count();
         o.start.clone_from(&self.initial_pool);
         o
+    }
+
+    /// The robots that learn among `robots` (see `learners`).
+    pub fn learning_robots(&self, robots: usize) -> usize {
+        self.learners.unwrap_or(robots).min(robots)
+    }
+
+    /// Checks `learners` and `fixed-params` against the run's robots.
+    pub fn validate_learners(&self, robots: usize) -> Result<(), SessionError> {
+        let Some(learners) = self.learners else {
+            return match self.fixed_params {
+                Some(_) => Err(SessionError::Learners { reason: "fixed-params is set but learners is not".into() }),
+                None => Ok(()),
+            };
+        };
+        let bad = |reason: String| Err(SessionError::Learners { reason });
+        if learners == 0 || learners > robots {
+            return bad(format!("learners is {learners}, must be between 1 and the {robots} robots"));
+        }
+        if self.needs_coordinator() {
+            return bad("learners needs a heterogeneous team and a distributed algorithm (not ocbac)".into());
+        }
+        match &self.fixed_params {
+            None if learners < robots => bad(format!(
+                "{} robots do not learn but fixed-params, the controller they run, is not set",
+                robots - learners
+            )),
+            Some(p) => match self.controller.build(p) {
+                Ok(_) => Ok(()),
+                Err(e) => bad(format!("fixed-params: {e}")),
+            },
+            None => Ok(()),
+        }
     }
 
     /// Whether a coordinator holds the swarm (ocbaC, homogeneous teams).

@@ -79,6 +79,7 @@ studies![
     "fig-7.10-small",
     "fig-7.14",
     "table-8.4",
+    "fig-8.5",
     "fig-11.4",
     "potential-field-tuning",
     "fig-11.6",
