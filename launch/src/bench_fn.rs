@@ -15,6 +15,7 @@ use std::time::Instant;
 use agent::benchfn::{Function, Noise, NoisyFunction};
 use agent::optim::{AlgorithmKind, Executor, IterationRecord, OptimizerConfig, Outcome, PsoConfig, Stop};
 use anyhow::Context;
+use launch::benchmark::objective;
 
 /// PSO parameters shared by both commands; the defaults are table 10.2's.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
@@ -79,22 +80,6 @@ pub struct BenchFnArgs {
     pub raw: bool,
     #[command(flatten)]
     pub pso: PsoArgs,
-}
-
-/// The objective of a run.
-fn objective(
-    function: Function,
-    dim: usize,
-    noise: Noise,
-    raw: bool,
-    initial_range: f64,
-) -> anyhow::Result<NoisyFunction> {
-    let f = if raw {
-        NoisyFunction::raw(function, dim, noise)?
-    } else {
-        NoisyFunction::new(function, dim, initial_range, noise)?
-    };
-    Ok(f)
 }
 
 /// One run; the observer sees every iteration.
@@ -258,7 +243,9 @@ pub fn run_table_to(args: &BenchTableArgs, out: &mut impl Write, progress: bool)
                     }
                     let job = jobs[i];
                     let result =
-                        objective(job.function, args.dim, job.noise, false, args.pso.initial_range).and_then(|f| {
+                        objective(job.function, args.dim, job.noise, false, args.pso.initial_range)
+                            .map_err(anyhow::Error::from)
+                            .and_then(|f| {
                             let config = args.pso.config(args.dim, job.algorithm);
                             let outcome = run_once(&f, config, job.seed, args.evaluations, args.pso.robots, |_| {})?;
                             Ok((f.noise_free(&outcome.last().best.params), outcome.evaluations))
@@ -448,3 +435,4 @@ mod tests {
         assert_eq!(rep, agent::optim::Algorithm::Rep { evaluations: 10 });
     }
 }
+

@@ -4,6 +4,7 @@
 //! binary is a thin CLI over it; the cross-process tests use it too.
 
 pub mod behaviour;
+pub mod benchmark;
 pub mod engine;
 pub mod evaluate;
 pub mod experiment;

@@ -178,7 +178,10 @@ fn dry_run(study: &Study) -> anyhow::Result<()> {
     println!("{:>4}  {:<56} {:>8} {:>10} {:>10}", "cell", "label", "evals", "sim. h/run", "robot-h");
     let (mut hours, mut robot_hours) = (0.0, 0.0);
     for c in &study.cells {
-        let e = &c.experiment;
+        let Some(e) = c.subject.experiment() else {
+            println!("{:>4}  {:<56} {:>8} {:>10} {:>10}", c.index, c.label, c.subject.learning_evaluations(), "-", "-");
+            continue;
+        };
         let b = e.budget();
         let learning = if e.learning.set_params().is_none() { b.evaluations } else { 0 };
         let ev = &e.evaluation;
@@ -212,7 +215,7 @@ fn list() -> anyhow::Result<()> {
     for p in study::STUDIES {
         let s = Study::preset(p.name)?;
         let evaluations: u64 =
-            s.cells.iter().map(|c| c.experiment.budget().evaluations).sum::<u64>() * s.spec.runs as u64;
+            s.cells.iter().map(|c| c.subject.learning_evaluations()).sum::<u64>() * s.spec.runs as u64;
         // The description's first clause: what the study reproduces.
         let what = s.spec.description.split(": ").next().unwrap_or_default();
         let what = if what.chars().count() > 90 {

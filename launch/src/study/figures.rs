@@ -134,8 +134,21 @@ fn draw_one(
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
                 let label = table_label(study, c.index);
                 let by_evaluations = spec.x.as_deref() == Some("evaluations");
-                let estimate = band(&runs, by_evaluations, |p| Some(p.estimate));
-                let truth = band(&runs, by_evaluations, |p| p.truth_mean);
+                // `measure`: only the ground truth ("truth") or only the
+                // estimate ("estimate"); both by default.
+                let only = spec.measure.as_deref();
+                // `log-y`: the mean and sd over runs of log10 of the values.
+                let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
+                let estimate = if only == Some("truth") {
+                    None
+                } else {
+                    band(&runs, by_evaluations, |p| Some(scale(p.estimate)))
+                };
+                let truth = if only == Some("estimate") {
+                    None
+                } else {
+                    band(&runs, by_evaluations, |p| p.truth_mean.map(scale))
+                };
                 let both = truth.is_some();
                 if let Some((x, mean, sd)) = estimate {
                     bands.push(Band {
@@ -146,14 +159,15 @@ fn draw_one(
                     });
                 }
                 if let Some((x, mean, sd)) = truth {
-                    bands.push(Band { label: format!("{label}: ground truth"), x, mean, sd });
+                    let label = if only == Some("truth") { label } else { format!("{label}: ground truth") };
+                    bands.push(Band { label, x, mean, sd });
                 }
             }
             plot::learning_curves(
                 &path,
                 &title(spec, study, "best per iteration, mean ± sd over runs"),
                 if spec.x.as_deref() == Some("evaluations") { "evaluations" } else { "iteration" },
-                "fitness of the iteration's best",
+                spec.y_label.as_deref().unwrap_or("fitness of the iteration's best"),
                 &bands,
             )
             .map_err(e)?;

@@ -40,7 +40,7 @@ use crate::engine::{self, EngineError, Quiet};
 use crate::evaluate::{self, Evaluated};
 use crate::faults::FaultPlan;
 use crate::shutdown::Shutdown;
-pub use spec::{Cell, CrossTest, PlotKind, RunKey, Study, StudyError, StudySpec};
+pub use spec::{Cell, CrossTest, PlotKind, RunKey, Study, StudyError, StudySpec, Subject};
 
 /// A shipped study: its name and TOML text.
 pub struct StudyPreset {
@@ -80,6 +80,9 @@ studies![
     "fig-7.14",
     "table-8.4",
     "fig-8.5",
+    "fig-10.4",
+    "fig-10.6",
+    "fig-10.8",
     "fig-11.4",
     "potential-field-tuning",
     "fig-11.6",
@@ -160,6 +163,8 @@ pub enum StudyRunError {
     Run { label: String, seed: u64, source: EngineError },
     #[error("study directory {path}: {reason}")]
     Dir { path: String, reason: String },
+    #[error("run {label}, seed {seed} failed: {reason}")]
+    Function { label: String, seed: u64, reason: String },
     #[error("study directory {path} holds another study: {reason}; use another --out")]
     Mismatch { path: String, reason: String },
 }
@@ -177,6 +182,9 @@ pub fn run_one(
 ) -> Result<RunRecord, StudyRunError> {
     let started = Instant::now();
     let cell = &study.cells[key.cell];
+    if let Subject::Function(f) = &cell.subject {
+        return run_function(study, key, f, shutdown, started);
+    }
     let mut exp = study.experiment(key);
     let fail = |source| StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source };
     if let Some(params) = exp.learning.set_params() {
@@ -238,6 +246,61 @@ pub fn run_one(
         cross,
         first_iteration,
         pool: study.is_source(key.cell).then(|| outcome.pool_file(&exp)),
+    })
+}
+
+/// Most iterations a function run's record keeps in its curve.
+pub const CURVE_POINTS: usize = 200;
+
+/// A run of a study of a benchmark function (chapter 10): the curve in the
+/// minimisation sense, with each iteration's best's noise-free value as its
+/// ground truth (section 10.2), and that value at the end as the final one.
+fn run_function(
+    study: &Study,
+    key: RunKey,
+    f: &crate::benchmark::FunctionRun,
+    shutdown: &Shutdown,
+    started: Instant,
+) -> Result<RunRecord, StudyRunError> {
+    let cell = &study.cells[key.cell];
+    let fail = |reason: String| StudyRunError::Function { label: cell.label.clone(), seed: key.seed, reason };
+    let Some((points, evaluations)) = f.run(key.seed, &|| shutdown.requested()).map_err(|e| fail(e.to_string()))?
+    else {
+        return Err(StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source: EngineError::Stopped { round: 0 } });
+    };
+    let last = *points.last().ok_or_else(|| fail("the run made no iteration".into()))?;
+    // Thousands of iterations: the record keeps at most CURVE_POINTS of them
+    // (evenly spaced, the last always), so that a study stays small.
+    let every = points.len().div_ceil(CURVE_POINTS).max(1);
+    let curve = points
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % every == every - 1 || *i + 1 == points.len())
+        .map(|(_, p)| p)
+        .map(|p| CurvePoint {
+            iteration: p.iteration,
+            evaluations: p.evaluations,
+            estimate: p.estimate,
+            samples: p.samples,
+            truth_mean: Some(p.noise_free),
+            truth_sd: Some(0.0),
+        })
+        .collect();
+    Ok(RunRecord {
+        key,
+        label: cell.label.clone(),
+        iterations: points.len(),
+        evaluations,
+        simulated_seconds: 0.0,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        final_estimate: Some(last.estimate),
+        final_samples: last.samples,
+        final_truth: Some(Evaluated { stats: protocol::Stats::from_samples(&[last.noise_free]), samples: vec![last.noise_free] }),
+        best_params: Vec::new(),
+        curve,
+        cross: Vec::new(),
+        first_iteration: 0,
+        pool: None,
     })
 }
 
@@ -313,11 +376,13 @@ impl StudyDir {
         }
         // The directory keeps its base experiment, so that it means the same
         // when a preset it was made from changes.
-        let base = std::fs::canonicalize(path).map_err(io)?.join("base.toml");
-        crate::rundir::write_atomic(&base, study.base.to_toml().as_bytes()).map_err(io)?;
         let mut spec = study.spec.clone();
-        spec.base = None;
-        spec.base_file = Some(base);
+        if let Some(exp) = study.base.experiment() {
+            let base = std::fs::canonicalize(path).map_err(io)?.join("base.toml");
+            crate::rundir::write_atomic(&base, exp.to_toml().as_bytes()).map_err(io)?;
+            spec.base = None;
+            spec.base_file = Some(base);
+        }
         let text = toml::to_string(&spec).expect("studies are plain data");
         crate::rundir::write_atomic(&file, text.as_bytes()).map_err(io)?;
         Ok(dir)
@@ -397,7 +462,7 @@ fn same_conditions(held: &Study, new: &Study) -> Result<(), String> {
         return Err(format!("{} cells there, {} here", held.cells.len(), new.cells.len()));
     }
     for (a, b) in held.cells.iter().zip(&new.cells) {
-        if a.label != b.label || a.experiment != b.experiment {
+        if a.label != b.label || a.subject != b.subject {
             return Err(format!("cell {} is '{}' there, '{}' here", a.index, a.label, b.label));
         }
     }

@@ -45,6 +45,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::benchmark::FunctionRun;
 use crate::experiment::{EvaluationConfig, Experiment};
 
 /// A study, as its file says it.
@@ -61,6 +62,10 @@ pub struct StudySpec {
     /// Or an experiment file, relative to the study file.
     #[serde(default)]
     pub base_file: Option<PathBuf>,
+    /// Or a run on a noisy benchmark function (chapter 10), inline: the
+    /// study's runs optimise it instead of robots.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_function: Option<FunctionRun>,
     /// Runs per cell.
     #[serde(default = "default_runs")]
     pub runs: u32,
@@ -150,6 +155,10 @@ pub struct PlotSpec {
     /// Logarithmic x axis (sweep).
     #[serde(default)]
     pub log_x: bool,
+    /// Curves: log10 of the values (the mean and sd over runs of the log),
+    /// for values over orders of magnitude (chapter 10's functions).
+    #[serde(default)]
+    pub log_y: bool,
     /// Only the cells whose label contains this text.
     #[serde(default)]
     pub only: Option<String>,
@@ -159,7 +168,8 @@ pub struct PlotSpec {
     #[serde(default)]
     pub title: Option<String>,
     /// What a box or sweep plot shows: "truth" (the final best's ground
-    /// truth, the default) or a cross test's name.
+    /// truth, the default) or a cross test's name; for curves, "truth" or
+    /// "estimate" draws only that one (both by default).
     #[serde(default)]
     pub measure: Option<String>,
     /// Box plots: one value per run (its a posteriori mean, the default) or
@@ -235,7 +245,7 @@ pub enum StudyError {
     Read { path: String, reason: String },
     #[error("study {origin} is not valid TOML for a study: {reason}")]
     Parse { origin: String, reason: String },
-    #[error("study {origin}: give exactly one of base (a preset) and base-file")]
+    #[error("study {origin}: give exactly one of base (a preset), base-file and base-function")]
     Base { origin: String },
     #[error("study {origin}: {reason}")]
     BaseExperiment { origin: String, reason: String },
@@ -251,6 +261,8 @@ pub enum StudyError {
     UnknownPreset { name: String, known: String },
     #[error("study {origin}: plot {index} ({kind:?}) needs `{needs}`")]
     Plot { origin: String, index: usize, kind: PlotKind, needs: &'static str },
+    #[error("study {origin}: a study of a benchmark function (base-function) cannot have {what}")]
+    FunctionStudy { origin: String, what: &'static str },
     #[error("study {origin}: variant `{variant}` has init-from = \"{from}\", which is not a variant listed before it")]
     InitFrom { origin: String, variant: String, from: String },
 }
@@ -267,8 +279,8 @@ pub struct Cell {
     pub variant: Option<String>,
     /// The grid point: (TOML path, value).
     pub point: Vec<(String, toml::Value)>,
-    /// The experiment of this cell (seed not yet set per run).
-    pub experiment: Experiment,
+    /// The experiment (or function run) of this cell, seed not yet set.
+    pub subject: Subject,
     /// The cell whose runs this cell's runs start from (its variant's
     /// `init-from`), always an earlier one.
     pub from: Option<usize>,
@@ -301,9 +313,44 @@ pub struct Study {
     pub origin: String,
     /// Where the study file is: files it names are relative to it.
     pub dir: PathBuf,
-    /// The base experiment, before any override.
-    pub base: Experiment,
+    /// The base experiment (or function run), before any override.
+    pub base: Subject,
     pub cells: Vec<Cell>,
+}
+
+/// What a study's runs run: robots learning a controller (an experiment),
+/// or an optimiser on a noisy benchmark function (chapter 10).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Subject {
+    Robots(Box<Experiment>),
+    Function(FunctionRun),
+}
+
+impl Subject {
+    pub fn experiment(&self) -> Option<&Experiment> {
+        match self {
+            Subject::Robots(e) => Some(e),
+            Subject::Function(_) => None,
+        }
+    }
+
+    pub fn function(&self) -> Option<&FunctionRun> {
+        match self {
+            Subject::Function(f) => Some(f),
+            Subject::Robots(_) => None,
+        }
+    }
+
+    /// Evaluations a run makes while learning (0 for set parameters).
+    pub fn learning_evaluations(&self) -> u64 {
+        match self {
+            Subject::Robots(e) if e.learning.set_params().is_some() => 0,
+            Subject::Robots(e) => e.budget().evaluations,
+            Subject::Function(f) => f.evaluations.unwrap_or_else(|| {
+                agent::optim::budget::evaluations(&f.optimizer, f.optimizer.iterations())
+            }),
+        }
+    }
 }
 
 /// A value as a label shows it: strings without quotes.
@@ -351,15 +398,44 @@ impl Study {
         if spec.runs == 0 {
             return Err(StudyError::Runs { origin: o(), runs: 0 });
         }
-        let base = match (&spec.base, &spec.base_file) {
-            (Some(p), None) => Experiment::preset(p),
-            (None, Some(f)) => Experiment::from_file(&dir.join(f)),
+        let experiment = |r: Result<Experiment, crate::experiment::ExperimentError>| {
+            r.map(|e| Subject::Robots(Box::new(e)))
+                .map_err(|e| StudyError::BaseExperiment { origin: o(), reason: e.to_string() })
+        };
+        let base = match (&spec.base, &spec.base_file, &spec.base_function) {
+            (Some(p), None, None) => experiment(Experiment::preset(p))?,
+            (None, Some(f), None) => experiment(Experiment::from_file(&dir.join(f)))?,
+            (None, None, Some(f)) => {
+                f.prepare().map_err(|e| StudyError::BaseExperiment { origin: o(), reason: e.to_string() })?;
+                Subject::Function(f.clone())
+            }
             _ => return Err(StudyError::Base { origin: o() }),
-        }
-        .map_err(|e| StudyError::BaseExperiment { origin: o(), reason: e.to_string() })?;
-        let mut base_value = toml::Value::try_from(&base).expect("experiments are plain data");
+        };
+        let mut base_value = match &base {
+            Subject::Robots(e) => toml::Value::try_from(e.as_ref()).expect("experiments are plain data"),
+            Subject::Function(f) => toml::Value::try_from(f).expect("function runs are plain data"),
+        };
         if let Some(ev) = &spec.evaluation {
+            if matches!(base, Subject::Function(_)) {
+                return Err(StudyError::FunctionStudy { origin: o(), what: "an [evaluation] section" });
+            }
             set_path(&mut base_value, "evaluation", toml::Value::try_from(ev).expect("plain data"), origin)?;
+        }
+        if matches!(base, Subject::Function(_)) {
+            if !spec.cross_tests.is_empty() {
+                return Err(StudyError::FunctionStudy { origin: o(), what: "cross tests" });
+            }
+            if spec.variants.iter().any(|v| v.init_from.is_some()) {
+                return Err(StudyError::FunctionStudy { origin: o(), what: "init-from" });
+            }
+            if spec.plots.iter().any(|p| {
+                matches!(p.kind, PlotKind::Trajectories | PlotKind::Steps | PlotKind::Matrix | PlotKind::Landscape)
+            }) {
+                return Err(StudyError::FunctionStudy {
+                    origin: o(),
+                    what: "trajectories, steps, matrix or landscape plots",
+                });
+            }
         }
         for (field, values) in &spec.grid {
             if values.is_empty() {
@@ -372,6 +448,7 @@ impl Study {
             }
             if let Some(m) = &plot.measure
                 && m != "truth"
+                && !(plot.kind == PlotKind::Curves && m == "estimate")
                 && !spec.cross_tests.iter().any(|t| &t.name == m)
             {
                 return Err(StudyError::Plot {
@@ -397,7 +474,10 @@ impl Study {
                     sets.extend(v.set.iter().map(|(k, v)| (k.clone(), v.clone())));
                 }
                 sets.extend(point.iter().cloned());
-                let experiment = make(&base_value, &sets, origin, dir)?;
+                let subject = match &base {
+                    Subject::Robots(_) => Subject::Robots(Box::new(make(&base_value, &sets, origin, dir)?)),
+                    Subject::Function(_) => Subject::Function(make_function(&base_value, &sets, origin)?),
+                };
                 let mut parts: Vec<String> = Vec::new();
                 if let Some(v) = variant {
                     parts.push(format!("variant={}", v.name));
@@ -428,15 +508,15 @@ impl Study {
                     label,
                     variant: variant.map(|v| v.name.clone()),
                     point: point.clone(),
-                    experiment,
+                    subject,
                     from,
                 });
             }
         }
         // Cross tests must make valid experiments too.
-        if let Some(cell) = cells.first() {
+        if let Some(exp) = cells.first().and_then(|c| c.subject.experiment()) {
             for t in &spec.cross_tests {
-                cross_experiment(&cell.experiment, t, origin, dir)?;
+                cross_experiment(exp, t, origin, dir)?;
             }
         }
         Ok(Study { spec, origin: origin.to_string(), dir: dir.to_path_buf(), base, cells })
@@ -464,9 +544,10 @@ impl Study {
         self.cells.iter().any(|c| c.from == Some(cell))
     }
 
-    /// The experiment of one run.
+    /// The experiment of one run of a robot study (a function study has
+    /// none: see [`Subject`]; the study refuses everything that would ask).
     pub fn experiment(&self, key: RunKey) -> Experiment {
-        let mut exp = self.cells[key.cell].experiment.clone();
+        let mut exp = self.cells[key.cell].subject.experiment().expect("a robot study's cell").clone();
         exp.seed = key.seed;
         exp
     }
@@ -494,6 +575,19 @@ fn cross_experiment(exp: &Experiment, test: &CrossTest, origin: &str, dir: &Path
     Ok(e)
 }
 
+/// The function run `sets` make of `base` (see [`make`]).
+fn make_function(
+    base: &toml::Value,
+    sets: &[(String, toml::Value)],
+    origin: &str,
+) -> Result<FunctionRun, StudyError> {
+    make_with(base, sets, origin, |value, _| {
+        let f: FunctionRun = value.try_into().map_err(|e: toml::de::Error| e.message().trim().to_string())?;
+        f.prepare().map_err(|e| e.to_string())?;
+        Ok(f)
+    })
+}
+
 /// The experiment `sets` make of `base`. A refusal names the override at
 /// fault (the first that fails on its own), with its value.
 fn make(
@@ -502,11 +596,7 @@ fn make(
     origin: &str,
     dir: &Path,
 ) -> Result<Experiment, StudyError> {
-    let parse = |sets: &[(String, toml::Value)]| -> Result<Experiment, String> {
-        let mut value = base.clone();
-        for (field, v) in sets {
-            set_path(&mut value, field, v.clone(), origin).map_err(|e| e.to_string())?;
-        }
+    make_with(base, sets, origin, |value, sets| {
         let mut exp: Experiment = value.try_into().map_err(|e: toml::de::Error| e.message().trim().to_string())?;
         // An arena file is read relative to the study file.
         exp.read_files(dir).map_err(|e| e.to_string())?;
@@ -518,6 +608,24 @@ fn make(
         }
         exp.validate().map_err(|e| e.to_string())?;
         Ok(exp)
+    })
+}
+
+/// What `sets` make of `base` through `build` (the value with the
+/// overrides applied, and the overrides). A refusal names the override at
+/// fault (the first that fails on its own), with its value.
+fn make_with<T>(
+    base: &toml::Value,
+    sets: &[(String, toml::Value)],
+    origin: &str,
+    build: impl Fn(toml::Value, &[(String, toml::Value)]) -> Result<T, String>,
+) -> Result<T, StudyError> {
+    let parse = |sets: &[(String, toml::Value)]| -> Result<T, String> {
+        let mut value = base.clone();
+        for (field, v) in sets {
+            set_path(&mut value, field, v.clone(), origin).map_err(|e| e.to_string())?;
+        }
+        build(value, sets)
     };
     for (field, v) in sets {
         set_path(&mut base.clone(), field, v.clone(), origin)?;
@@ -621,9 +729,9 @@ robots = [1, 2]
         assert_eq!(s.cells[0].label, "arena.evaluation-seconds=5.0, robots=1");
         assert_eq!(s.cells[1].label, "arena.evaluation-seconds=5.0, robots=2");
         assert_eq!(s.cells[5].label, "arena.evaluation-seconds=20.0, robots=2");
-        assert_eq!(s.cells[5].experiment.robots, 2);
-        assert_eq!(s.cells[5].experiment.arena.evaluation_seconds, 20.0);
-        assert_eq!(s.cells[1].experiment.learning.metric_config.flock_size, 2, "the flock is the robots");
+        assert_eq!(s.cells[5].subject.experiment().unwrap().robots, 2);
+        assert_eq!(s.cells[5].subject.experiment().unwrap().arena.evaluation_seconds, 20.0);
+        assert_eq!(s.cells[1].subject.experiment().unwrap().learning.metric_config.flock_size, 2, "the flock is the robots");
         let runs = s.runs();
         assert_eq!(runs.len(), 18);
         assert_eq!(runs[0], RunKey { cell: 0, seed: 10 });
@@ -652,7 +760,7 @@ robots = [1, 4]
         assert_eq!(s.cells.len(), 4);
         assert_eq!(s.cells[2].label, "variant=std, robots=1");
         assert_eq!(s.cells[2].value_of("variant").as_deref(), Some("std"));
-        assert_eq!(s.cells[2].experiment.learning.optimizer.algorithm.kind().to_string(), "std");
+        assert_eq!(s.cells[2].subject.experiment().unwrap().learning.optimizer.algorithm.kind().to_string(), "std");
         assert_eq!(s.spec.runs, 20, "the default");
     }
 
@@ -670,7 +778,7 @@ base = "quick"
         )
         .unwrap();
         assert_eq!(s.cells.len(), 2);
-        assert_eq!(s.cells[1].experiment.learning.params, Some(vec![1.0, 0.5]));
+        assert_eq!(s.cells[1].subject.experiment().unwrap().learning.params, Some(vec![1.0, 0.5]));
         assert_eq!(s.cells[1].number_of("learning.params.0"), Some(1.0));
     }
 
@@ -679,7 +787,7 @@ base = "quick"
         let s = study("name = \"s\"\nbase = \"quick\"\nruns = 2\n").unwrap();
         assert_eq!(s.cells.len(), 1);
         assert_eq!(s.cells[0].label, "all");
-        assert_eq!(s.cells[0].experiment, Experiment::preset("quick").unwrap());
+        assert_eq!(s.cells[0].subject.experiment(), Some(&Experiment::preset("quick").unwrap()));
     }
 
     #[test]
