@@ -38,8 +38,9 @@ fn a_finished_run_hands_over_every_particle_with_its_best() {
         // with the same samples.
         let last = old.last();
         assert!(
-            old.pool.iter().any(|s| s.best.as_ref().unwrap().params == last.best.params
-                && total(s) == Some(last.best.stats)),
+            old.pool
+                .iter()
+                .any(|s| s.best.as_ref().unwrap().params == last.best.params && total(s) == Some(last.best.stats)),
             "{kind}: the final best {:?} is no particle's personal best",
             last.best.stats
         );
@@ -82,11 +83,8 @@ fn a_run_started_from_a_pool_holds_it_exactly_and_asks_for_it_first() {
         }
         // pbest re-evaluates the carried personal best in its first
         // iteration; the other algorithms start with the positions.
-        let carried: usize = groups
-            .iter()
-            .flat_map(Group::requests)
-            .filter(|r| r.candidate.serial == CARRIED_SERIAL)
-            .count();
+        let carried: usize =
+            groups.iter().flat_map(Group::requests).filter(|r| r.candidate.serial == CARRIED_SERIAL).count();
         assert_eq!(carried > 0, kind == AlgorithmKind::Pbest, "{kind}: {carried} first requests of carried bests");
         // And it runs to its end.
         let new = Executor::new(config.clone(), 99).groups(4).run(&mut sphere, |_| {}).unwrap();

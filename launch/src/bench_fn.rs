@@ -242,10 +242,9 @@ pub fn run_table_to(args: &BenchTableArgs, out: &mut impl Write, progress: bool)
                         return;
                     }
                     let job = jobs[i];
-                    let result =
-                        objective(job.function, args.dim, job.noise, false, args.pso.initial_range)
-                            .map_err(anyhow::Error::from)
-                            .and_then(|f| {
+                    let result = objective(job.function, args.dim, job.noise, false, args.pso.initial_range)
+                        .map_err(anyhow::Error::from)
+                        .and_then(|f| {
                             let config = args.pso.config(args.dim, job.algorithm);
                             let outcome = run_once(&f, config, job.seed, args.evaluations, args.pso.robots, |_| {})?;
                             Ok((f.noise_free(&outcome.last().best.params), outcome.evaluations))
@@ -435,4 +434,3 @@ mod tests {
         assert_eq!(rep, agent::optim::Algorithm::Rep { evaluations: 10 });
     }
 }
-

@@ -106,7 +106,11 @@ impl FunctionRun {
 
     /// Runs it with `seed`; `stop` is asked between iterations and ends the
     /// run early (`None` then).
-    pub fn run(&self, seed: u64, stop: &dyn Fn() -> bool) -> Result<Option<(Vec<FunctionPoint>, u64)>, FunctionRunError> {
+    pub fn run(
+        &self,
+        seed: u64,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Option<(Vec<FunctionPoint>, u64)>, FunctionRunError> {
         let (f, config) = self.prepare()?;
         let mut executor = Executor::new(config, seed);
         if let Some(b) = self.evaluations {

@@ -319,3 +319,60 @@ fn more_runs_grow_a_finished_study_and_a_shard_is_checked() {
     }
     assert_eq!(Shard::parse("2/3").unwrap().select(&four.runs()).len(), 3, "every 3rd of 8 runs from the 2nd");
 }
+
+/// Chapter 10's benchmark functions through the study machinery.
+const FUNCTION_STUDY: &str = r#"
+name = "test-functions"
+base-function = { function = "sphere", dim = 6, evaluations = 2400 }
+runs = 2
+seed = 3
+[[variant]]
+name = "std"
+set = { "optimizer.algorithm" = { kind = "std" } }
+[[variant]]
+name = "pbest"
+set = { "optimizer.algorithm" = { kind = "pbest" } }
+[grid]
+noise = ["gauss:0", "gauss:0.1"]
+[[plot]]
+kind = "curves"
+x = "evaluations"
+measure = "truth"
+log-y = true
+[[plot]]
+kind = "box"
+"#;
+
+#[test]
+fn a_function_study_run_is_the_bench_fn_run_of_its_settings() {
+    let tmp = TempDir::new("study-functions");
+    let study = Study::from_toml(FUNCTION_STUDY, "test", tmp.path()).unwrap();
+    assert_eq!(study.cells.len(), 4);
+    let dir = StudyDir::open(&tmp.path().join("out"), &study).unwrap();
+    let done = study::execute(&study, &dir, Shard::ALL, 2, &Shutdown::new(), &|_| {}).unwrap();
+    assert_eq!(done.finished, 8);
+    for r in dir.records(&study) {
+        let cell = &study.cells[r.key.cell];
+        let f = cell.subject.function().unwrap();
+        let mut cmd = swarm(["bench-fn", "--function", "sphere", "--dim", "6", "--evaluations", "2400"]);
+        cmd.arg("--noise").arg(&f.noise).arg("--seed").arg(r.key.seed.to_string());
+        cmd.arg("--algorithm").arg(f.optimizer.algorithm.kind().to_string());
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let value: f64 =
+            text.lines().find_map(|l| l.strip_prefix("# final noise-free value: ")).unwrap().trim().parse().unwrap();
+        assert_eq!(r.truth(), Some(value), "{}, seed {}", cell.label, r.key.seed);
+        assert!(r.evaluations <= 2400 && r.evaluations > 2300, "whole iterations within the budget: {}", r.evaluations);
+        assert_eq!(r.curve.last().unwrap().truth_mean, Some(value));
+    }
+    let plots = study::figures::draw(&dir, &study, &dir.records(&study)).unwrap();
+    assert_eq!(plots.len(), 2);
+    // What a function has no use for is refused, with what it was.
+    let bad = format!("{FUNCTION_STUDY}\n[[cross-test]]\nname = \"x\"\nset = {{ dim = 4 }}\n");
+    let e = Study::from_toml(&bad, "bad", tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("base-function") && e.contains("cross tests"), "{e}");
+    let bad = FUNCTION_STUDY.replace("\"gauss:0.1\"", "\"gauss:-1\"");
+    let e = Study::from_toml(&bad, "bad", tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("`noise` = \"gauss:-1\"") && e.contains("sigma must not be negative"), "{e}");
+}

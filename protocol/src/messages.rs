@@ -618,11 +618,19 @@ impl Validate for ParticleState {
             finite("state.position", v)?;
         }
         if self.velocity.len() != self.position.len() {
-            return Err(InvalidMessage::Length { field: "state.velocity", len: self.velocity.len(), expected: self.position.len() });
+            return Err(InvalidMessage::Length {
+                field: "state.velocity",
+                len: self.velocity.len(),
+                expected: self.position.len(),
+            });
         }
         if let Some(b) = &self.best {
             if b.params.len() != self.position.len() {
-                return Err(InvalidMessage::Length { field: "state.best.params", len: b.params.len(), expected: self.position.len() });
+                return Err(InvalidMessage::Length {
+                    field: "state.best.params",
+                    len: b.params.len(),
+                    expected: self.position.len(),
+                });
             }
             for &p in &b.params {
                 finite("state.best.params", p)?;

@@ -85,10 +85,7 @@ pub(crate) fn state_of(particle: u32, motion: &Motion, pbest: Option<&Candidate>
         velocity: motion.velocity.clone(),
         best: pbest.map(|c| CarriedBest {
             params: c.params.clone(),
-            contributions: c
-                .entries()
-                .map(|e| Contribution { contributor: e.contributor, stats: e.stats })
-                .collect(),
+            contributions: c.entries().map(|e| Contribution { contributor: e.contributor, stats: e.stats }).collect(),
         }),
     }
 }

@@ -139,11 +139,8 @@ fn draw_one(
                 let only = spec.measure.as_deref();
                 // `log-y`: the mean and sd over runs of log10 of the values.
                 let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
-                let estimate = if only == Some("truth") {
-                    None
-                } else {
-                    band(&runs, by_evaluations, |p| Some(scale(p.estimate)))
-                };
+                let estimate =
+                    if only == Some("truth") { None } else { band(&runs, by_evaluations, |p| Some(scale(p.estimate))) };
                 let truth = if only == Some("estimate") {
                     None
                 } else {

@@ -266,7 +266,11 @@ fn run_function(
     let fail = |reason: String| StudyRunError::Function { label: cell.label.clone(), seed: key.seed, reason };
     let Some((points, evaluations)) = f.run(key.seed, &|| shutdown.requested()).map_err(|e| fail(e.to_string()))?
     else {
-        return Err(StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source: EngineError::Stopped { round: 0 } });
+        return Err(StudyRunError::Run {
+            label: cell.label.clone(),
+            seed: key.seed,
+            source: EngineError::Stopped { round: 0 },
+        });
     };
     let last = *points.last().ok_or_else(|| fail("the run made no iteration".into()))?;
     // Thousands of iterations: the record keeps at most CURVE_POINTS of them
@@ -295,7 +299,10 @@ fn run_function(
         wall_seconds: started.elapsed().as_secs_f64(),
         final_estimate: Some(last.estimate),
         final_samples: last.samples,
-        final_truth: Some(Evaluated { stats: protocol::Stats::from_samples(&[last.noise_free]), samples: vec![last.noise_free] }),
+        final_truth: Some(Evaluated {
+            stats: protocol::Stats::from_samples(&[last.noise_free]),
+            samples: vec![last.noise_free],
+        }),
         best_params: Vec::new(),
         curve,
         cross: Vec::new(),

@@ -346,9 +346,9 @@ impl Subject {
         match self {
             Subject::Robots(e) if e.learning.set_params().is_some() => 0,
             Subject::Robots(e) => e.budget().evaluations,
-            Subject::Function(f) => f.evaluations.unwrap_or_else(|| {
-                agent::optim::budget::evaluations(&f.optimizer, f.optimizer.iterations())
-            }),
+            Subject::Function(f) => f
+                .evaluations
+                .unwrap_or_else(|| agent::optim::budget::evaluations(&f.optimizer, f.optimizer.iterations())),
         }
     }
 }
@@ -490,15 +490,13 @@ impl Study {
                         // Variants are outer: the source variant's cell of
                         // the same point is `points.len()` cells per variant
                         // earlier, at the same offset.
-                        let at = spec.variants.iter().position(|w| &w.name == f).filter(|&i| {
-                            i < spec.variants.iter().position(|w| w.name == v.name).expect("listed")
-                        });
+                        let at = spec
+                            .variants
+                            .iter()
+                            .position(|w| &w.name == f)
+                            .filter(|&i| i < spec.variants.iter().position(|w| w.name == v.name).expect("listed"));
                         let Some(at) = at else {
-                            return Err(StudyError::InitFrom {
-                                origin: o(),
-                                variant: v.name.clone(),
-                                from: f.clone(),
-                            });
+                            return Err(StudyError::InitFrom { origin: o(), variant: v.name.clone(), from: f.clone() });
                         };
                         Some(at * points.len() + cells.len() % points.len())
                     }
@@ -576,11 +574,7 @@ fn cross_experiment(exp: &Experiment, test: &CrossTest, origin: &str, dir: &Path
 }
 
 /// The function run `sets` make of `base` (see [`make`]).
-fn make_function(
-    base: &toml::Value,
-    sets: &[(String, toml::Value)],
-    origin: &str,
-) -> Result<FunctionRun, StudyError> {
+fn make_function(base: &toml::Value, sets: &[(String, toml::Value)], origin: &str) -> Result<FunctionRun, StudyError> {
     make_with(base, sets, origin, |value, _| {
         let f: FunctionRun = value.try_into().map_err(|e: toml::de::Error| e.message().trim().to_string())?;
         f.prepare().map_err(|e| e.to_string())?;
@@ -731,7 +725,11 @@ robots = [1, 2]
         assert_eq!(s.cells[5].label, "arena.evaluation-seconds=20.0, robots=2");
         assert_eq!(s.cells[5].subject.experiment().unwrap().robots, 2);
         assert_eq!(s.cells[5].subject.experiment().unwrap().arena.evaluation_seconds, 20.0);
-        assert_eq!(s.cells[1].subject.experiment().unwrap().learning.metric_config.flock_size, 2, "the flock is the robots");
+        assert_eq!(
+            s.cells[1].subject.experiment().unwrap().learning.metric_config.flock_size,
+            2,
+            "the flock is the robots"
+        );
         let runs = s.runs();
         assert_eq!(runs.len(), 18);
         assert_eq!(runs[0], RunKey { cell: 0, seed: 10 });
