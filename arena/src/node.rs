@@ -42,6 +42,11 @@ pub struct ArenaArgs {
     /// reports and assignments) before going on without the silent ones, ms.
     #[arg(long, default_value_t = 10_000)]
     pub round_timeout_ms: u64,
+    /// How long the arena stays up after the run's end, ms: as the router it
+    /// carries the learners' histories to whoever collects them (`swarm
+    /// collect` across containers needs longer than the loopback default).
+    #[arg(long, default_value_t = 100)]
+    pub linger_ms: u64,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
 }
@@ -87,9 +92,6 @@ pub enum ArenaProcessError {
 /// does while the run goes on: only before its start and after its end).
 const NO_DEADLINE: Duration = Duration::from_secs(3600);
 
-/// How long the process lets its last messages leave before the session closes.
-const LINGER: Duration = Duration::from_millis(100);
-
 impl ArenaArgs {
     /// The machine's patience, from the command line.
     pub fn options(&self, pacing: Pacing) -> ArenaOptions {
@@ -133,7 +135,8 @@ pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Resul
     // Declared after the subscriptions: an agent that sees it can speak.
     let _token = bus.token(keys.alive_arena()).await?;
     tracing::info!(experiment = %keys.prefix(), robots, "arena up");
-    let result = drive(machine, &keys, &mut events, &publishers, shutdown).await;
+    let linger = Duration::from_millis(args.linger_ms);
+    let result = drive(machine, &keys, &mut events, &publishers, linger, shutdown).await;
     bus.close().await;
     result
 }
@@ -180,6 +183,7 @@ async fn drive(
     keys: &KeySpace,
     events: &mut Events,
     publishers: &Publishers,
+    linger: Duration,
     shutdown: impl Future<Output = ()>,
 ) -> Result<u64, ArenaProcessError> {
     let origin = Instant::now();
@@ -197,7 +201,8 @@ async fn drive(
                     }
                 }
                 Action::Finished(result) => {
-                    tokio::time::sleep(LINGER).await;
+                    // Its last messages leave, and the router carries the others'.
+                    tokio::time::sleep(linger).await;
                     return Ok(result?);
                 }
             }

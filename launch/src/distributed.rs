@@ -105,7 +105,7 @@ pub fn run_experiment_with_faults(
 }
 
 /// The history a robot's checkpoint file holds (`None`: no checkpoint).
-fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::Result<Option<AgentHistory>> {
+pub(crate) fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -> anyhow::Result<Option<AgentHistory>> {
     let path = agent::store::checkpoint_path(dir, robot);
     let Some(bytes) =
         agent::store::read_checkpoint(&path).with_context(|| format!("cannot read {}", path.display()))?

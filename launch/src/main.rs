@@ -6,6 +6,8 @@
 
 mod bench;
 mod bench_fn;
+mod collect;
+mod compose;
 mod distributed;
 mod run;
 mod sim;
@@ -24,6 +26,12 @@ struct Cli {
 enum Command {
     /// Run a learning experiment (arena and agents as processes, or --in-process)
     Run(run::RunArgs),
+    /// The docker-compose file of an experiment: the arena, one container
+    /// per agent, the coordinator and the collector (`deploy/`)
+    Compose(compose::ComposeArgs),
+    /// Watch a run whose roles were started elsewhere (containers, other
+    /// hosts) and write its results as `swarm run` does
+    Collect(collect::CollectArgs),
     /// List the shipped experiments with their evaluation budgets (eqs 5.1, 5.2)
     Presets,
     /// Many runs over a grid of conditions, in parallel and resumable; their
@@ -82,7 +90,7 @@ fn main() -> std::process::ExitCode {
     // handle rather than the death of the launcher or a role.
     if matches!(
         cli.command,
-        Command::Presets | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+        Command::Presets | Command::Compose(_) | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
     ) {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
         unsafe {
@@ -93,6 +101,8 @@ fn main() -> std::process::ExitCode {
         Command::Run(a) if a.in_process => run::run_in_process(&a),
         Command::Run(a) => distributed::run_distributed(&a),
         Command::Presets => run::list_presets(),
+        Command::Compose(a) => compose::run(&a),
+        Command::Collect(a) => collect::run(&a),
         Command::Study(a) => study_cmd::run(&a),
         Command::Sim(a) => sim::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),

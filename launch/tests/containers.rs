@@ -1,0 +1,425 @@
+//! The swarm across containers (issue 12): `swarm compose` files run with
+//! `docker-compose`, one container per role on a private network, and the
+//! faults that only separate hosts have: a container killed, a host cut off
+//! from the network for longer or shorter than the lease, the arena's
+//! container restarted.
+//!
+//! The image is built FROM scratch (`deploy/build-image.sh --binary`) from
+//! the `swarm` executable cargo built for this test run and the shared
+//! libraries it loads: no release build, no registry. Every test skips with
+//! a message where no Docker engine or `docker-compose` answers, except on
+//! CI (`CI` set), where they must run. Each test has its own compose project
+//! (and experiment name), removed with its containers, network and volumes
+//! when the test ends, even when it fails; every wait has a deadline. The
+//! tests run one at a time: two cores cannot carry two swarms of
+//! containers without leases expiring falsely.
+
+mod support;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::time::{Duration, Instant};
+
+use agent::optim::AlgorithmKind;
+use launch::Experiment;
+use support::process::{Proc, swarm_exe, tail};
+use support::runs::{
+    Mode, RUN_FILES, RunResult, TempDir, assert_same_learning, experiment, read_history, read_json, swarm_run,
+    write_experiment,
+};
+
+/// The image the tests build and run.
+const IMAGE: &str = "swarm:containers-test";
+/// How long one docker or docker-compose command may take.
+const COMMAND: Duration = Duration::from_secs(120);
+/// How long a compose run may take from `up` to the last exit.
+const RUN: Duration = Duration::from_secs(150);
+/// The lease of every process in the fault tests, ms.
+const LEASE_MS: u64 = 2_000;
+
+/// Whether the container tests can run here; the image is built once.
+fn docker() -> Option<MutexGuard<'static, ()>> {
+    static READY: OnceLock<Result<(), String>> = OnceLock::new();
+    static SERIAL: Mutex<()> = Mutex::new(());
+    let ready = READY.get_or_init(|| {
+        let dir = TempDir::new("containers-setup");
+        for (what, args) in [("docker", vec!["info"]), ("docker-compose", vec!["version"])] {
+            let mut cmd = Command::new(what);
+            cmd.args(&args);
+            run_command(&format!("{what} {}", args.join(" ")), cmd, dir.path(), Duration::from_secs(30))
+                .map_err(|e| format!("no answer from `{what}`: {e}"))?;
+        }
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/build-image.sh");
+        let mut cmd = Command::new(&script);
+        cmd.arg("--binary").arg(swarm_exe()).args(["--tag", IMAGE]);
+        let out = run_command("deploy/build-image.sh", cmd, dir.path(), COMMAND)?;
+        eprintln!("{}", out.trim());
+        Ok(())
+    });
+    match ready {
+        Ok(()) => Some(SERIAL.lock().unwrap_or_else(|p| p.into_inner())),
+        Err(e) if std::env::var_os("CI").is_some() => panic!("CI must run the container tests: {e}"),
+        Err(e) => {
+            eprintln!("skipping the container test: {e}");
+            None
+        }
+    }
+}
+
+/// Runs `cmd` to its end within `timeout`; its output, or why it failed.
+fn run_command(name: &str, cmd: Command, dir: &Path, timeout: Duration) -> Result<String, String> {
+    static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut proc = Proc::spawn(name, cmd, &dir.join(format!("command-{n}.log")));
+    let exit = proc.wait_until(Instant::now() + timeout)?;
+    if exit.status.success() {
+        Ok(exit.log)
+    } else {
+        Err(format!("{name} failed ({}):\n{}", exit.status, tail(&exit.log, 30)))
+    }
+}
+
+fn unix_ms() -> u64 {
+    launch::faults::unix_ms()
+}
+
+/// The quick preset cut down: 4 robots, ocbaD, `iterations` of 2 s
+/// evaluations, 3 final evaluations.
+fn tiny(name: &str, seed: u64, iterations: u32) -> Experiment {
+    experiment("quick", name, |e| {
+        e.seed = seed;
+        e.arena.evaluation_seconds = 2.0;
+        e.learning.optimizer.pso.iterations = Some(iterations);
+        e.learning.optimizer.algorithm = AlgorithmKind::OcbaD.thesis_default();
+        if let agent::optim::Algorithm::OcbaD { iteration_budget, .. } = &mut e.learning.optimizer.algorithm {
+            *iteration_budget = 4; // n0 = 2, plus two steps of 1
+        }
+        e.evaluation.final_evaluations = 3;
+    })
+}
+
+/// One compose project: its directory (experiment, compose file, run
+/// directory), brought down with everything it made when dropped.
+struct Project {
+    name: String,
+    dir: TempDir,
+    file: PathBuf,
+    run_dir: PathBuf,
+    exp: Experiment,
+    /// When `up` was called (ms since the Unix epoch).
+    up_at: Option<u64>,
+}
+
+impl Project {
+    /// `swarm compose` of `exp` with `args`, into a new directory.
+    fn new(exp: &Experiment, args: &[&str]) -> Project {
+        let dir = TempDir::new(&exp.name);
+        let config = write_experiment(dir.path(), exp);
+        let run_dir = dir.path().join("run");
+        let file = dir.path().join("compose.yml");
+        // `swarm compose ... > compose.yml`, as the README says.
+        let mut cmd = Command::new("sh");
+        cmd.args(["-c", "exec \"$0\" \"$@\" > \"$COMPOSE_FILE_OUT\""]).arg(swarm_exe());
+        cmd.args(["compose", "--image", IMAGE, "--config"]).arg(&config).arg("--out").arg(&run_dir).args(args);
+        cmd.env("COMPOSE_FILE_OUT", &file);
+        run_command("swarm compose", cmd, dir.path(), COMMAND).unwrap_or_else(|e| panic!("{e}"));
+        // Unique across tests and concurrent test runs on one engine.
+        let name = format!("{}{}", exp.name.replace(|c: char| !c.is_ascii_alphanumeric(), ""), std::process::id());
+        Project { name, dir, file, run_dir, exp: exp.clone(), up_at: None }
+    }
+
+    fn compose(&self, args: &[&str]) -> String {
+        let mut cmd = Command::new("docker-compose");
+        cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args(args);
+        // The arena says at info when it resumes a running experiment.
+        cmd.env("RUST_LOG", "warn,arena=info");
+        run_command(&format!("docker-compose {}", args.join(" ")), cmd, self.dir.path(), COMMAND)
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn docker(&self, args: &[&str]) -> String {
+        let mut cmd = Command::new("docker");
+        cmd.args(args);
+        run_command(&format!("docker {}", args.join(" ")), cmd, self.dir.path(), COMMAND)
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn up(&mut self) {
+        self.up_at = Some(unix_ms());
+        self.compose(&["up", "--detach", "--no-color"]);
+    }
+
+    /// The services of the compose file.
+    fn services(&self) -> Vec<String> {
+        self.compose(&["config", "--services"]).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect()
+    }
+
+    /// The container of `service`.
+    fn container(&self, service: &str) -> String {
+        let id = self.compose(&["ps", "--quiet", service]).trim().to_string();
+        assert!(!id.is_empty(), "no container for service {service}");
+        id
+    }
+
+    /// The private network of the project.
+    fn network(&self) -> String {
+        format!("{}_swarm", self.name)
+    }
+
+    /// (running, exit code) of `service`'s container.
+    fn state(&self, service: &str) -> (bool, i64) {
+        let out = self.docker(&["inspect", "--format", "{{.State.Running}} {{.State.ExitCode}}", &self.container(service)]);
+        let mut parts = out.split_whitespace();
+        let running = parts.next() == Some("true");
+        (running, parts.next().and_then(|c| c.parse().ok()).unwrap_or(-1))
+    }
+
+    /// Waits until every container has exited; their exit codes by service.
+    fn exits(&self, timeout: Duration) -> BTreeMap<String, i64> {
+        let deadline = Instant::now() + timeout;
+        let services = self.services();
+        loop {
+            let states: BTreeMap<String, (bool, i64)> = services.iter().map(|s| (s.clone(), self.state(s))).collect();
+            if states.values().all(|(running, _)| !running) {
+                return states.into_iter().map(|(s, (_, code))| (s, code)).collect();
+            }
+            if Instant::now() >= deadline {
+                panic!(
+                    "still running after {timeout:?}: {:?}\n{}",
+                    states.iter().filter(|(_, (r, _))| *r).map(|(s, _)| s).collect::<Vec<_>>(),
+                    self.logs()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+
+    /// Waits until `file` exists in the run directory.
+    fn wait_for_file(&self, file: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while !self.run_dir.join(file).exists() {
+            if Instant::now() >= deadline {
+                panic!("no {file} after {timeout:?}\n{}", self.logs());
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Every service's log, with docker's timestamps.
+    fn log_of(&self, service: &str) -> String {
+        self.docker(&["logs", "--timestamps", &self.container(service)])
+    }
+
+    /// The end of every service's log, for failure messages.
+    fn logs(&self) -> String {
+        let mut cmd = Command::new("docker-compose");
+        cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args(["logs", "--no-color", "--tail", "15"]);
+        run_command("docker-compose logs", cmd, self.dir.path(), COMMAND).unwrap_or_else(|e| e)
+    }
+
+    /// What the run left in its directory, read as the process tests do.
+    fn result(&self) -> RunResult {
+        for f in RUN_FILES {
+            assert!(self.run_dir.join(f).is_file(), "the compose run wrote no {f}\n{}", self.logs());
+        }
+        RunResult {
+            dir: self.run_dir.clone(),
+            history: read_history(&self.run_dir.join("history.csv")),
+            summary: read_json(&self.run_dir.join("summary.json")),
+            elapsed: Duration::ZERO,
+            output: String::new(),
+        }
+    }
+
+    /// Asserts that every container exited 0 (but `except`).
+    fn all_exited_cleanly(&self, exits: &BTreeMap<String, i64>, except: &[&str]) {
+        for (service, code) in exits {
+            if !except.contains(&service.as_str()) {
+                assert_eq!(*code, 0, "{service} exited with {code}\n{}", self.logs());
+            }
+        }
+        assert_eq!(exits.len(), 2 + self.exp.robots, "arena, collector and one service per agent: {exits:?}");
+    }
+
+    /// How long after `up` the first round started (the collector's clock;
+    /// every container shares the host's).
+    fn first_round_after_up(&self, run: &RunResult) -> Option<f64> {
+        let first = run.summary["extra"]["first_round_unix_ms"].as_u64()?;
+        Some((first as f64 - self.up_at? as f64) / 1000.0)
+    }
+}
+
+impl Drop for Project {
+    fn drop(&mut self) {
+        let mut cmd = Command::new("docker-compose");
+        cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file);
+        cmd.args(["down", "--volumes", "--remove-orphans", "--timeout", "2"]);
+        if let Err(e) = run_command("docker-compose down", cmd, self.dir.path(), COMMAND) {
+            eprintln!("cannot bring project {} down: {e}", self.name);
+        }
+    }
+}
+
+/// The timestamp docker gave a log line (RFC 3339, UTC), ms since the epoch.
+fn log_time_ms(line: &str) -> Option<u64> {
+    let stamp = line.split_whitespace().next()?;
+    // 2026-12-15T14:03:07.123456789Z
+    let (date, time) = stamp.trim_end_matches('Z').split_once('T')?;
+    let d: Vec<i64> = date.split('-').map(|p| p.parse().ok()).collect::<Option<_>>()?;
+    let (hms, frac) = time.split_once('.').unwrap_or((time, "0"));
+    let t: Vec<i64> = hms.split(':').map(|p| p.parse().ok()).collect::<Option<_>>()?;
+    let ms: i64 = format!("{frac:0<3}")[..3].parse().ok()?;
+    // Days from the civil date (Howard Hinnant's algorithm).
+    let (y, m) = if d[1] <= 2 { (d[0] - 1, d[1] + 9) } else { (d[0], d[1] - 3) };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * m + 2) / 5 + d[2] - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some((((days * 24 + t[0]) * 60 + t[1]) * 60 + t[2]) as u64 * 1000 + ms as u64)
+}
+
+#[test]
+fn log_times_are_read() {
+    assert_eq!(log_time_ms("1970-01-01T00:00:01.5Z x"), Some(1500));
+    assert_eq!(log_time_ms("2026-12-15T14:03:07.123456789Z agent gone"), Some(1_797_343_387_123));
+}
+
+#[test]
+fn a_compose_run_learns_exactly_what_the_in_process_run_learns() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-eq", 6, 3);
+    let mut project = Project::new(&exp, &[]);
+    project.up();
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let compose = project.result();
+    assert_eq!(compose.summary["extra"]["completed"], true);
+    let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
+    assert_same_learning(&compose, &in_process);
+    let first = project.first_round_after_up(&compose).expect("the collector saw the first round");
+    eprintln!("compose run: first round {first:.2} s after `docker-compose up`, {} iterations", compose.iterations());
+}
+
+/// The lines of a timestamped log that contain every one of `parts`.
+fn lines_with<'a>(log: &'a str, parts: &[&str]) -> Vec<&'a str> {
+    log.lines().filter(|l| parts.iter().all(|p| l.contains(p))).collect()
+}
+
+/// Polls `service`'s log until a line holds every one of `parts`; that
+/// line's time (ms since the epoch).
+fn wait_for_line(project: &Project, service: &str, parts: &[&str], timeout: Duration) -> u64 {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let log = project.log_of(service);
+        if let Some(line) = lines_with(&log, parts).first() {
+            return log_time_ms(line).unwrap_or_else(|| panic!("no timestamp on {line}"));
+        }
+        if Instant::now() >= deadline {
+            panic!("no line with {parts:?} in {service}'s log after {timeout:?}:\n{}", tail(&log, 30));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The learners that handed over their history in a collected run.
+fn histories(run: &RunResult) -> Vec<String> {
+    run.summary["extra"]["histories"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|h| h.as_str().map(String::from)).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-kill", 2, 5);
+    let lease = LEASE_MS.to_string();
+    let mut project = Project::new(&exp, &["--lease-ms", &lease]);
+    project.up();
+    // Mid-run: after its first completed iteration.
+    project.wait_for_file("checkpoints/robot-2.ckpt", RUN);
+    project.docker(&["kill", &project.container("agent-2")]);
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &["agent-2"]);
+    assert_eq!(exits["agent-2"], 137, "docker kill is a SIGKILL");
+    let run = project.result();
+    assert_eq!(run.iterations(), 5, "every iteration of the survivors is in the history");
+    assert!(run.final_best().is_object(), "the run ended with a final best");
+    let arena = project.log_of("arena");
+    assert!(!lines_with(&arena, &["agent gone", "robot=2"]).is_empty(), "{arena}");
+    assert!(!lines_with(&arena, &["robot=2", "kind=Retire"]).is_empty(), "the ring healed around it:\n{arena}");
+    let handed = histories(&run);
+    assert_eq!(handed.len(), 3, "the killed agent counts with its checkpoint: {handed:?}");
+    assert!(!handed.contains(&"Robot(2)".to_string()), "{handed:?}");
+}
+
+#[test]
+fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins_from_its_checkpoint() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-partition", 3, 6);
+    let lease = LEASE_MS.to_string();
+    let mut project = Project::new(&exp, &["--lease-ms", &lease]);
+    project.up();
+    project.wait_for_file("checkpoints/robot-1.ckpt", RUN);
+    let agent = project.container("agent-1");
+    let network = project.network();
+    project.docker(&["network", "disconnect", &network, &agent]);
+    let cut = unix_ms();
+    let gone = wait_for_line(&project, "arena", &["agent gone", "robot=1"], Duration::from_millis(5 * LEASE_MS));
+    eprintln!("partitioned agent detected {:.2} s after the cut (lease {LEASE_MS} ms)", (gone - cut) as f64 / 1000.0);
+    wait_for_line(&project, "arena", &["robot=1", "kind=Retire"], Duration::from_secs(30));
+    project.docker(&["network", "connect", &network, &agent]);
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let run = project.result();
+    assert_eq!(run.iterations(), 6);
+    let arena = project.log_of("arena");
+    assert!(!lines_with(&arena, &["robot=1", "kind=Rejoin"]).is_empty(), "it came back into the ring:\n{arena}");
+    assert!(histories(&run).contains(&"Robot(1)".to_string()), "it handed over its history: {:?}", histories(&run));
+}
+
+#[test]
+fn an_agent_cut_off_for_less_than_the_lease_loses_nothing() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-blip", 4, 4);
+    let lease = LEASE_MS.to_string();
+    let mut project = Project::new(&exp, &["--lease-ms", &lease]);
+    project.up();
+    project.wait_for_file("checkpoints/robot-3.ckpt", RUN);
+    let agent = project.container("agent-3");
+    let network = project.network();
+    project.docker(&["network", "disconnect", &network, &agent]);
+    std::thread::sleep(Duration::from_millis(LEASE_MS / 4));
+    project.docker(&["network", "connect", &network, &agent]);
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let compose = project.result();
+    let arena = project.log_of("arena");
+    assert!(lines_with(&arena, &["agent gone"]).is_empty(), "nobody was lost:\n{arena}");
+    assert!(lines_with(&arena, &["kind=Retire"]).is_empty(), "nobody was retired:\n{arena}");
+    assert_eq!(histories(&compose).len(), exp.robots, "every agent handed over its history");
+    // Nothing lost, nothing counted twice: what the run learnt is the
+    // in-process run's.
+    let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
+    assert_same_learning(&compose, &in_process);
+}
+
+#[test]
+fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-arena", 5, 4);
+    let mut project = Project::new(&exp, &[]);
+    project.up();
+    project.wait_for_file("checkpoints/robot-0.ckpt", RUN);
+    project.docker(&["restart", "--time", "0", &project.container("arena")]);
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let compose = project.result();
+    let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
+    assert_same_learning(&compose, &in_process);
+    let arena = project.log_of("arena");
+    assert!(!lines_with(&arena, &["resuming a running experiment"]).is_empty(), "the arena restarted mid-run:\n{arena}");
+}
