@@ -252,7 +252,8 @@ pub fn document(exp: &Experiment, spec: &Spec) -> String {
         if let Some(user) = &spec.user {
             out.push_str(&format!("    user: {}\n", q(user)));
         }
-        out.push_str("    environment:\n      RUST_LOG: \"${RUST_LOG:-warn}\"\n");
+        // Plain log lines: `docker logs` keeps them in files.
+        out.push_str("    environment:\n      RUST_LOG: \"${RUST_LOG:-warn}\"\n      NO_COLOR: \"1\"\n");
         out.push_str("    restart: \"no\"\n");
         out.push_str("    networks: [\"swarm\"]\n");
         list(&mut out, "volumes", &s.volumes);
@@ -336,7 +337,9 @@ mod tests {
         let doc = document(&exp, &spec());
         assert!(services(&doc).contains(&"coordinator".to_string()));
         assert!(doc.contains("[\"agent\", \"--config\", \"/data/experiment.toml\", \"--coordinator\", \"--connect\""));
-        assert!(doc.contains("[\"arena\", \"--config\", \"/data/experiment.toml\", \"--listen\", \"tcp/0.0.0.0:7447\", \"--coordinator\""));
+        assert!(doc.contains(
+            "[\"arena\", \"--config\", \"/data/experiment.toml\", \"--listen\", \"tcp/0.0.0.0:7447\", \"--coordinator\""
+        ));
     }
 
     #[test]

@@ -90,7 +90,12 @@ fn main() -> std::process::ExitCode {
     // handle rather than the death of the launcher or a role.
     if matches!(
         cli.command,
-        Command::Presets | Command::Compose(_) | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+        Command::Presets
+            | Command::Compose(_)
+            | Command::Study(_)
+            | Command::Sim(_)
+            | Command::BenchFn(_)
+            | Command::BenchFnTable(_)
     ) {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
         unsafe {

@@ -100,6 +100,17 @@ fn tiny(name: &str, seed: u64, iterations: u32) -> Experiment {
     })
 }
 
+/// [`tiny`] paced in real time with 1 s evaluations: a round takes a
+/// second of wall-clock time, so that a fault lands mid-run and a
+/// partition spans rounds.
+fn paced(name: &str, seed: u64, iterations: u32) -> Experiment {
+    let mut exp = tiny(name, seed, iterations);
+    exp.arena.evaluation_seconds = 1.0;
+    exp.arena.pacing = arena::session::Pacing::RealTime;
+    exp.validate().expect("a valid experiment");
+    exp
+}
+
 /// One compose project: its directory (experiment, compose file, run
 /// directory), brought down with everything it made when dropped.
 struct Project {
@@ -153,7 +164,11 @@ impl Project {
 
     /// The services of the compose file.
     fn services(&self) -> Vec<String> {
-        self.compose(&["config", "--services"]).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect()
+        self.compose(&["config", "--services"])
+            .lines()
+            .map(|l| l.trim().to_string())
+            .filter(|l| !l.is_empty())
+            .collect()
     }
 
     /// The container of `service`.
@@ -170,7 +185,8 @@ impl Project {
 
     /// (running, exit code) of `service`'s container.
     fn state(&self, service: &str) -> (bool, i64) {
-        let out = self.docker(&["inspect", "--format", "{{.State.Running}} {{.State.ExitCode}}", &self.container(service)]);
+        let out =
+            self.docker(&["inspect", "--format", "{{.State.Running}} {{.State.ExitCode}}", &self.container(service)]);
         let mut parts = out.split_whitespace();
         let running = parts.next() == Some("true");
         (running, parts.next().and_then(|c| c.parse().ok()).unwrap_or(-1))
@@ -215,7 +231,12 @@ impl Project {
     /// The end of every service's log, for failure messages.
     fn logs(&self) -> String {
         let mut cmd = Command::new("docker-compose");
-        cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args(["logs", "--no-color", "--tail", "15"]);
+        cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args([
+            "logs",
+            "--no-color",
+            "--tail",
+            "15",
+        ]);
         run_command("docker-compose logs", cmd, self.dir.path(), COMMAND).unwrap_or_else(|e| e)
     }
 
@@ -335,7 +356,7 @@ fn histories(run: &RunResult) -> Vec<String> {
 #[test]
 fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
     let Some(_serial) = docker() else { return };
-    let exp = tiny("test-compose-kill", 2, 5);
+    let exp = paced("test-compose-kill", 2, 4);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
     project.up();
@@ -346,7 +367,7 @@ fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
     project.all_exited_cleanly(&exits, &["agent-2"]);
     assert_eq!(exits["agent-2"], 137, "docker kill is a SIGKILL");
     let run = project.result();
-    assert_eq!(run.iterations(), 5, "every iteration of the survivors is in the history");
+    assert_eq!(run.iterations(), 4, "every iteration of the survivors is in the history");
     assert!(run.final_best().is_object(), "the run ended with a final best");
     let arena = project.log_of("arena");
     assert!(!lines_with(&arena, &["agent gone", "robot=2"]).is_empty(), "{arena}");
@@ -359,7 +380,7 @@ fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
 #[test]
 fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins_from_its_checkpoint() {
     let Some(_serial) = docker() else { return };
-    let exp = tiny("test-compose-partition", 3, 6);
+    let exp = paced("test-compose-partition", 3, 6);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
     project.up();
@@ -384,7 +405,7 @@ fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins_from_its_ch
 #[test]
 fn an_agent_cut_off_for_less_than_the_lease_loses_nothing() {
     let Some(_serial) = docker() else { return };
-    let exp = tiny("test-compose-blip", 4, 4);
+    let exp = paced("test-compose-blip", 4, 4);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
     project.up();
@@ -410,7 +431,7 @@ fn an_agent_cut_off_for_less_than_the_lease_loses_nothing() {
 #[test]
 fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
     let Some(_serial) = docker() else { return };
-    let exp = tiny("test-compose-arena", 5, 4);
+    let exp = paced("test-compose-arena", 5, 4);
     let mut project = Project::new(&exp, &[]);
     project.up();
     project.wait_for_file("checkpoints/robot-0.ckpt", RUN);
@@ -421,5 +442,8 @@ fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
     let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
     assert_same_learning(&compose, &in_process);
     let arena = project.log_of("arena");
-    assert!(!lines_with(&arena, &["resuming a running experiment"]).is_empty(), "the arena restarted mid-run:\n{arena}");
+    assert!(
+        !lines_with(&arena, &["resuming a running experiment"]).is_empty(),
+        "the arena restarted mid-run:\n{arena}"
+    );
 }
