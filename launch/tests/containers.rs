@@ -183,21 +183,29 @@ impl Project {
         format!("{}_swarm", self.name)
     }
 
-    /// (running, exit code) of `service`'s container.
-    fn state(&self, service: &str) -> (bool, i64) {
-        let out =
-            self.docker(&["inspect", "--format", "{{.State.Running}} {{.State.ExitCode}}", &self.container(service)]);
-        let mut parts = out.split_whitespace();
-        let running = parts.next() == Some("true");
-        (running, parts.next().and_then(|c| c.parse().ok()).unwrap_or(-1))
-    }
-
     /// Waits until every container has exited; their exit codes by service.
     fn exits(&self, timeout: Duration) -> BTreeMap<String, i64> {
         let deadline = Instant::now() + timeout;
-        let services = self.services();
+        let ids: Vec<String> = self.services().iter().map(|s| self.container(s)).collect();
+        let mut args = vec![
+            "inspect",
+            "--format",
+            "{{index .Config.Labels \"com.docker.compose.service\"}} {{.State.Running}} {{.State.ExitCode}}",
+        ];
+        args.extend(ids.iter().map(String::as_str));
         loop {
-            let states: BTreeMap<String, (bool, i64)> = services.iter().map(|s| (s.clone(), self.state(s))).collect();
+            // One command for every container: docker-compose is slow to start.
+            let out = self.docker(&args);
+            let states: BTreeMap<String, (bool, i64)> = out
+                .lines()
+                .filter_map(|l| {
+                    let mut parts = l.split_whitespace();
+                    let service = parts.next()?.to_string();
+                    let running = parts.next()? == "true";
+                    Some((service, (running, parts.next()?.parse().ok()?)))
+                })
+                .collect();
+            assert_eq!(states.len(), ids.len(), "cannot read every container's state:\n{out}");
             if states.values().all(|(running, _)| !running) {
                 return states.into_iter().map(|(s, (_, code))| (s, code)).collect();
             }
@@ -333,8 +341,9 @@ fn lines_with<'a>(log: &'a str, parts: &[&str]) -> Vec<&'a str> {
 /// line's time (ms since the epoch).
 fn wait_for_line(project: &Project, service: &str, parts: &[&str], timeout: Duration) -> u64 {
     let deadline = Instant::now() + timeout;
+    let id = project.container(service);
     loop {
-        let log = project.log_of(service);
+        let log = project.docker(&["logs", "--timestamps", &id]);
         if let Some(line) = lines_with(&log, parts).first() {
             return log_time_ms(line).unwrap_or_else(|| panic!("no timestamp on {line}"));
         }
