@@ -33,12 +33,13 @@ done
 
 if [ -z "$binary" ]; then
     target_dir=${CARGO_TARGET_DIR:-$root/target}
+    case "$target_dir" in /*) ;; *) target_dir=$root/$target_dir ;; esac
     musl="$(uname -m)-unknown-linux-musl"
     if rustup target list --installed 2>/dev/null | grep -qx "$musl"; then
-        (cd "$root" && cargo build --release -p launch --bin swarm --target "$musl")
+        (cd "$root" && cargo build --release --locked -p launch --bin swarm --target "$musl")
         binary=$target_dir/$musl/release/swarm
     else
-        (cd "$root" && cargo build --release -p launch --bin swarm)
+        (cd "$root" && cargo build --release --locked -p launch --bin swarm)
         binary=$target_dir/release/swarm
     fi
 fi
