@@ -144,8 +144,9 @@ impl Project {
     fn compose(&self, args: &[&str]) -> String {
         let mut cmd = Command::new("docker-compose");
         cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args(args);
-        // The arena says at info when it resumes a running experiment.
-        cmd.env("RUST_LOG", "warn,arena=info");
+        // The arena says at info when it resumes a running experiment, an
+        // agent when it resumes from its checkpoint.
+        cmd.env("RUST_LOG", "warn,arena=info,agent::node=info");
         run_command(&format!("docker-compose {}", args.join(" ")), cmd, self.dir.path(), COMMAND)
             .unwrap_or_else(|e| panic!("{e}"))
     }
@@ -384,6 +385,29 @@ fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
     let handed = histories(&run);
     assert_eq!(handed.len(), 3, "the killed agent counts with its checkpoint: {handed:?}");
     assert!(!handed.contains(&"Robot(2)".to_string()), "{handed:?}");
+}
+
+#[test]
+fn a_killed_agent_container_started_again_resumes_from_its_checkpoint_on_the_volume() {
+    let Some(_serial) = docker() else { return };
+    let exp = paced("test-compose-restart", 7, 5);
+    let lease = LEASE_MS.to_string();
+    let mut project = Project::new(&exp, &["--lease-ms", &lease]);
+    project.up();
+    project.wait_for_file("checkpoints/robot-1.ckpt", RUN);
+    let agent = project.container("agent-1");
+    project.docker(&["kill", &agent]);
+    wait_for_line(&project, "arena", &["robot=1", "kind=Retire"], Duration::from_secs(30));
+    project.docker(&["start", &agent]);
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let run = project.result();
+    assert_eq!(run.iterations(), 5);
+    let log = project.log_of("agent-1");
+    assert!(!lines_with(&log, &["resuming from checkpoint"]).is_empty(), "it read its checkpoint:\n{log}");
+    let arena = project.log_of("arena");
+    assert!(!lines_with(&arena, &["robot=1", "kind=Rejoin"]).is_empty(), "it came back into the ring:\n{arena}");
+    assert!(histories(&run).contains(&"Robot(1)".to_string()), "it handed over its history: {:?}", histories(&run));
 }
 
 #[test]
