@@ -411,7 +411,7 @@ fn a_killed_agent_container_started_again_resumes_from_its_checkpoint_on_the_vol
 }
 
 #[test]
-fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins_from_its_checkpoint() {
+fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins() {
     let Some(_serial) = docker() else { return };
     let exp = paced("test-compose-partition", 3, 6);
     let lease = LEASE_MS.to_string();
