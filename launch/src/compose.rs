@@ -124,6 +124,7 @@ pub fn run(args: &ComposeArgs) -> anyhow::Result<()> {
         kill_random: None,
         restart_after: None,
         chaos: false,
+        init_from: None,
     };
     let exp = load(&run_args)?;
     let dir = out_dir(&run_args, &exp);
