@@ -18,6 +18,7 @@
 //! * `grid` (internal): the broad phase that keeps a step linear in the
 //!   robots.
 //! * [`world`]: the [`World`] that ties it together, and its [`GroundTruth`].
+//! * [`view`]: the view stream for people watching (what and when).
 
 pub mod contacts;
 pub mod environment;
@@ -33,6 +34,7 @@ pub mod placement;
 pub mod robot;
 pub mod sensors;
 pub mod session;
+pub mod view;
 pub mod world;
 
 pub use environment::{Bounds, CylinderGroup, Environment, Fixture, PresetInfo, Start, presets};

@@ -17,6 +17,7 @@ use tokio::time::Instant;
 
 use crate::machine::{Action, ArenaFailure, ArenaMachine, ArenaOptions, Input};
 use crate::session::{ArenaConfig, ArenaSession, Pacing};
+use crate::view::ViewStream;
 
 /// Command line of the arena process.
 #[derive(clap::Args, Debug, Clone)]
@@ -42,6 +43,10 @@ pub struct ArenaArgs {
     /// reports and assignments) before going on without the silent ones, ms.
     #[arg(long, default_value_t = 10_000)]
     pub round_timeout_ms: u64,
+    /// The most frames per second of wall clock the view stream shows
+    /// (`swarm view`); 0 turns it off.
+    #[arg(long, default_value_t = crate::view::MAX_FPS)]
+    pub view_fps: f64,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
 }
@@ -133,7 +138,8 @@ pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Resul
     // Declared after the subscriptions: an agent that sees it can speak.
     let _token = bus.token(keys.alive_arena()).await?;
     tracing::info!(experiment = %keys.prefix(), robots, "arena up");
-    let result = drive(machine, &keys, &mut events, &publishers, shutdown).await;
+    let view = ViewStream::new(args.view_fps);
+    let result = drive(machine, view, &keys, &mut events, &publishers, shutdown).await;
     bus.close().await;
     result
 }
@@ -144,6 +150,9 @@ struct Publishers {
     round_end: Pub,
     run_end: Pub,
     readings: Vec<Pub>,
+    /// The view stream's keys: droppable, low priority (telemetry QoS).
+    view_frame: Pub,
+    view_layout: Pub,
 }
 
 impl Publishers {
@@ -158,6 +167,8 @@ impl Publishers {
             round_end: bus.publisher(keys.round_end(), Qos::Round).await?,
             run_end: bus.publisher(keys.run_end(), Qos::Round).await?,
             readings,
+            view_frame: bus.publisher(keys.view_frame(), Qos::Telemetry).await?,
+            view_layout: bus.publisher(keys.view_layout(), Qos::Telemetry).await?,
         })
     }
 
@@ -167,6 +178,8 @@ impl Publishers {
             Message::RoundStart(_) => &self.round_start,
             Message::RoundEnd(_) => &self.round_end,
             Message::RunEnd(_) => &self.run_end,
+            Message::View(_) => &self.view_frame,
+            Message::Layout(_) => &self.view_layout,
             other => unreachable!("the arena machine does not send {other:?}"),
         };
         Ok(publisher.send(message).await?)
@@ -177,6 +190,7 @@ impl Publishers {
 /// the run is over. No protocol decision is made here.
 async fn drive(
     mut machine: ArenaMachine,
+    mut view: ViewStream,
     keys: &KeySpace,
     events: &mut Events,
     publishers: &Publishers,
@@ -194,6 +208,11 @@ async fn drive(
                 Action::SendReadings => {
                     for reading in machine.readings() {
                         publishers.send(&Message::Reading(reading.clone())).await?;
+                    }
+                    // After the readings, so that a step never waits for its picture.
+                    let (layout, frame) = view.poll(now(), machine.session());
+                    for message in [layout.map(Message::Layout), frame.map(Message::View)].into_iter().flatten() {
+                        publishers.send(&message).await?;
                     }
                 }
                 Action::Finished(result) => {

@@ -64,16 +64,86 @@ impl Timing {
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let (exp, plan, run, mut progress) = start_run(args)?;
+    let port = match args.port {
+        Some(p) => p,
+        None => free_port()?,
+    };
+    let _viewer = match &args.view {
+        Some(listen) => Some(Viewer::start(&exp, run.path(), port, listen, &progress)?),
+        None => None,
+    };
     let (outcome, extra) = run_experiment_with_faults(
         &exp,
         run.path(),
-        args.port,
+        Some(port),
         &plan,
         args.lease_ms,
         &mut progress,
         &Shutdown::on_ctrl_c(),
     )?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
+}
+
+/// `swarm view` beside a run (`swarm run --view`), stopped with it.
+struct Viewer {
+    child: std::process::Child,
+}
+
+/// How long the viewer gets to say where it serves.
+const VIEWER_STARTS: Duration = Duration::from_secs(10);
+
+impl Viewer {
+    /// Starts `swarm view` on `listen` for the run whose router is on
+    /// `port` and prints its address; its output goes to `logs/viewer.log`.
+    fn start(
+        exp: &Experiment,
+        run_dir: &Path,
+        port: u16,
+        listen: &str,
+        progress: &RunProgress,
+    ) -> anyhow::Result<Viewer> {
+        let logs = run_dir.join("logs");
+        std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+        let log_path = logs.join("viewer.log");
+        let log = std::fs::File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
+        let exe = std::env::current_exe().context("cannot find the swarm executable")?;
+        let mut command = std::process::Command::new(exe);
+        command
+            .args([
+                "view",
+                "--connect",
+                &format!("tcp/127.0.0.1:{port}"),
+                "--experiment",
+                &exp.name,
+                "--listen",
+                listen,
+            ])
+            .stdin(std::process::Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log);
+        // Its own process group, like the roles: a Ctrl-C reaches the launcher only.
+        std::os::unix::process::CommandExt::process_group(&mut command, 0);
+        let mut viewer = Viewer { child: command.spawn().context("cannot start the viewer")? };
+        let deadline = std::time::Instant::now() + VIEWER_STARTS;
+        loop {
+            let text = std::fs::read_to_string(&log_path).unwrap_or_default();
+            if let Some(url) = text.lines().find_map(|l| l.strip_prefix("viewer: http://")) {
+                progress.bar().suspend(|| println!("viewer:       http://{url}"));
+                return Ok(viewer);
+            }
+            if viewer.child.try_wait()?.is_some() || std::time::Instant::now() > deadline {
+                bail!("the viewer did not start on {listen}: {}", text.trim());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Viewer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 /// Runs the learning phase of `exp` distributed (arena, agents and

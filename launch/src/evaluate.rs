@@ -37,6 +37,15 @@ impl Evaluated {
     }
 }
 
+/// The salt of the final best's evaluations (the trajectories a run keeps).
+pub const FINAL_SALT: u64 = u64::MAX;
+
+/// The arena of the evaluations salted `salt`: its round `r` is the world
+/// of evaluation `r` (what a replay draws the trajectories in).
+pub fn evaluation_arena(exp: &Experiment, salt: u64) -> Result<arena::session::ArenaSession, EngineError> {
+    arena_session(exp, derive_seed(exp.seed, Stream::Evaluation, salt, 0))
+}
+
 /// Evaluates `params` `evaluations` times. `salt` separates the arena seeds
 /// of different candidates (use the iteration number).
 pub fn evaluate(
@@ -46,8 +55,7 @@ pub fn evaluate(
     salt: u64,
     observer: &mut dyn Observer,
 ) -> Result<Evaluated, EngineError> {
-    let seed = derive_seed(exp.seed, Stream::Evaluation, salt, 0);
-    let mut arena = arena_session(exp, seed)?;
+    let mut arena = evaluation_arena(exp, salt)?;
     let robots: Vec<protocol::RobotId> = (0..exp.robots as protocol::RobotId).collect();
     let local = exp.learning.metric.scope() == Scope::Local;
     let mut samples = Vec::with_capacity(evaluations as usize);
@@ -197,7 +205,7 @@ pub fn a_posteriori(
     let final_best = match history.last() {
         Some(last) => {
             progress(Stage::FinalBest { evaluations: exp.evaluation.final_evaluations });
-            let truth = evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, u64::MAX, trace)?;
+            let truth = evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, FINAL_SALT, trace)?;
             Some((last.best.clone(), truth))
         }
         None => None,

@@ -37,6 +37,8 @@ enum Command {
     BenchFnTable(bench_fn::BenchTableArgs),
     /// Measure the transport, the distributed loop and the in-process engine
     Bench(bench::BenchArgs),
+    /// Watch a running experiment in a web page, or replay a finished run
+    View(launch::view::ViewArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
     Arena(arena::node::ArenaArgs),
@@ -98,6 +100,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::View(a) => launch::view::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
         Command::Router(a) => router(a),

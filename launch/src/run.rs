@@ -75,6 +75,10 @@ pub struct RunArgs {
     /// Kill and restart agents, and once the arena, at seeded random times.
     #[arg(long)]
     pub chaos: bool,
+    /// Watch the run in a web page: start `swarm view` beside it, serving
+    /// on ADDR (a distributed run only).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = launch::view::DEFAULT_LISTEN)]
+    pub view: Option<String>,
 }
 
 impl RunArgs {
@@ -368,6 +372,9 @@ pub fn start_run(args: &RunArgs) -> anyhow::Result<(Experiment, FaultPlan, RunDi
 
 /// `swarm run --in-process`.
 pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
+    if args.view.is_some() {
+        bail!("--view watches a distributed run: leave out --in-process, or replay the run with `swarm view RUN_DIR`");
+    }
     let (exp, plan, run, mut progress) = start_run(args)?;
     let shutdown = Shutdown::on_ctrl_c();
     let outcome = match engine::run_until(&exp, &plan, &mut progress, &shutdown) {

@@ -180,8 +180,62 @@ mod tests {
             .prop_map(|(from, iteration, phase, entries)| NeighbourUpdate { from, iteration, phase, entries })
     }
 
+    fn view() -> impl Strategy<Value = ViewFrame> {
+        let robot = (
+            any::<u16>(),
+            pose(),
+            0u8..3,
+            0u8..IR_SENSORS as u8,
+            0.0f64..=1.0,
+            any::<bool>(),
+            prop::collection::vec(any::<u16>(), 0..4),
+        )
+            .prop_map(|(robot, p, status, ir_sensor, ir_value, contact, neighbours)| RobotView {
+                robot,
+                x: p.x,
+                y: p.y,
+                theta: p.theta,
+                status: [RobotPresence::Active, RobotPresence::Still, RobotPresence::Removed][status as usize],
+                ir_sensor,
+                ir_value,
+                contact,
+                neighbours,
+            });
+        (any::<u64>(), any::<u32>(), any::<u32>(), 0.001f64..1.0, any::<u64>(), prop::collection::vec(robot, 0..6))
+            .prop_map(|(round, step, steps, step_seconds, layout, robots)| ViewFrame {
+                round,
+                step,
+                steps,
+                step_seconds,
+                layout,
+                robots,
+            })
+    }
+
+    fn layout() -> impl Strategy<Value = ArenaLayout> {
+        let obstacle = (any::<bool>(), finite(), finite(), 0.0f64..2.0, 0.0f64..2.0, angle()).prop_map(
+            |(circle, x, y, a, b, angle)| {
+                if circle {
+                    Obstacle::Circle { x, y, radius: a }
+                } else {
+                    Obstacle::Box { x, y, half_x: a, half_y: b, angle }
+                }
+            },
+        );
+        (any::<u64>(), prop::option::of(prop::array::uniform4(finite())), prop::collection::vec(obstacle, 0..8))
+            .prop_map(|(round, interior, obstacles)| ArenaLayout {
+                round,
+                name: "square-2m".into(),
+                interior,
+                obstacles,
+                robot_radius: 0.0653,
+            })
+    }
+
     fn message() -> impl Strategy<Value = Message> {
         prop_oneof![
+            view().prop_map(Message::View),
+            layout().prop_map(Message::Layout),
             reading().prop_map(Message::Reading),
             command().prop_map(Message::Command),
             neighbour().prop_map(Message::Neighbour),
@@ -357,6 +411,32 @@ mod tests {
         let mut long = frame.clone();
         long.push(0);
         assert_eq!(decode(&long), Err(DecodeError::TrailingBytes { extra: 1 }));
+    }
+
+    #[test]
+    fn view_frames_with_bad_values_are_rejected() {
+        let robot = RobotView {
+            robot: 0,
+            x: 0.1,
+            y: 0.2,
+            theta: 0.3,
+            status: RobotPresence::Active,
+            ir_sensor: 3,
+            ir_value: 0.5,
+            contact: false,
+            neighbours: vec![],
+        };
+        let frame = |r: RobotView| {
+            Message::View(ViewFrame { round: 1, step: 2, steps: 3, step_seconds: 0.032, layout: 1, robots: vec![r] })
+        };
+        assert!(decode(&encode(&frame(robot.clone()))).is_ok());
+        for bad in [
+            RobotView { ir_sensor: IR_SENSORS as u8, ..robot.clone() },
+            RobotView { ir_value: 1.5, ..robot.clone() },
+            RobotView { x: f64::NAN, ..robot.clone() },
+        ] {
+            assert!(matches!(decode(&encode(&frame(bad))), Err(DecodeError::Invalid(_))));
+        }
     }
 
     #[test]

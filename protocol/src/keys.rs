@@ -19,9 +19,12 @@
 //! | `history/<id>`             | `AgentHistory`     | agents -> launcher          |
 //! | `history/coordinator`      | `AgentHistory`     | coordinator -> launcher     |
 //! | `control`                  | `Control`          | launcher -> everyone        |
+//! | `arena/view/frame`         | `ViewFrame`        | arena -> viewers            |
+//! | `arena/view/layout`        | `ArenaLayout`      | arena -> viewers            |
 //! | `alive/arena`              | liveliness token   | arena                       |
 //! | `alive/robot/<id>`         | liveliness token   | agent `<id>`                |
 //! | `alive/coordinator`        | liveliness token   | coordinator                 |
+//! | `alive/viewer/<n>`         | liveliness token   | a viewer (`swarm view`)     |
 
 use crate::messages::RobotId;
 
@@ -76,6 +79,16 @@ impl KeySpace {
 
     pub fn run_end(&self) -> String {
         format!("{}/arena/run/end", self.prefix)
+    }
+
+    /// The view stream's frames (robots' true poses, for people).
+    pub fn view_frame(&self) -> String {
+        format!("{}/arena/view/frame", self.prefix)
+    }
+
+    /// The view stream's arena geometry.
+    pub fn view_layout(&self) -> String {
+        format!("{}/arena/view/layout", self.prefix)
     }
 
     pub fn history(&self, robot: RobotId) -> String {
@@ -153,9 +166,25 @@ impl KeySpace {
         format!("{}/alive/coordinator", self.prefix)
     }
 
+    /// A viewer's liveliness token (`n` tells viewers apart: a process id).
+    pub fn alive_viewer(&self, n: u64) -> String {
+        format!("{}/alive/viewer/{n}", self.prefix)
+    }
+
     /// Every liveliness token of the experiment.
     pub fn all_alive(&self) -> String {
         format!("{}/alive/**", self.prefix)
+    }
+
+    /// Every arena's liveliness token on the network, whatever its
+    /// experiment: what a viewer that hears nothing of its own lists.
+    pub fn every_arena() -> String {
+        format!("{ROOT}/*/alive/arena")
+    }
+
+    /// The experiment name in a key (`swarm/<experiment>/...`).
+    pub fn experiment_of(key: &str) -> Option<&str> {
+        key.strip_prefix(ROOT)?.strip_prefix('/')?.split('/').next().filter(|s| !s.is_empty())
     }
 
     /// The robot id in a `robot/<id>/...` or `alive/robot/<id>` or
@@ -223,5 +252,14 @@ mod tests {
         let a = KeySpace::new("exp").unwrap();
         let b = KeySpace::new("exp2").unwrap();
         assert!(!b.reading(1).starts_with(&format!("{}/", a.prefix())));
+    }
+
+    #[test]
+    fn experiment_names_parse_back_from_keys() {
+        let k = KeySpace::new("table-11.3").unwrap();
+        assert_eq!(KeySpace::experiment_of(&k.alive_arena()), Some("table-11.3"));
+        assert_eq!(KeySpace::experiment_of("other/x"), None);
+        assert_eq!(k.robot_of(&k.alive_viewer(4)), None);
+        assert_eq!(k.robot_of(&k.view_frame()), None);
     }
 }

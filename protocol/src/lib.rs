@@ -22,8 +22,9 @@ pub use messages::*;
 pub use seed::{SimRng, Stream, derive_seed, rng_for};
 pub use stats::Stats;
 
-/// Version of the wire format. Bumped on every incompatible change (3:
+/// Version of the wire format. Bumped on every incompatible change (4:
+/// the view stream's `ViewFrame` and `ArenaLayout`; 3:
 /// `AgentHistory` names its `Learner`, an `AssignmentEntry`'s candidate is
 /// optional; 2: ring changes in `RoundStart`, proposals in `Ready`); a frame
 /// of another version is rejected, never guessed at.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;

@@ -57,6 +57,10 @@ pub const MAX_ROBOTS: usize = 1024;
 /// more dimensions).
 pub const MAX_PARAMS: usize = 4096;
 
+/// Upper bound on obstacles in an [`ArenaLayout`] a decoder accepts (an
+/// environment's random cylinders are limited to 100 000).
+pub const MAX_OBSTACLES: usize = 200_000;
+
 /// Upper bound on candidates in one neighbourhood message.
 pub const MAX_CANDIDATES: usize = 4096;
 
@@ -376,6 +380,84 @@ pub struct RunEnd {
     pub completed: bool,
 }
 
+/// What one robot looks like in a [`ViewFrame`]: where it truly is and
+/// what it senses most. Ground truth, for people only (no agent subscribes
+/// to the view keys).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RobotView {
+    pub robot: RobotId,
+    /// True pose of the axle midpoint, world frame (metres, radians).
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub status: RobotPresence,
+    /// The most active IR sensor (K-Team order, see [`IR_SENSOR_POSES`])
+    /// and its normalised value in [0, 1] (0: nothing within 10 cm).
+    pub ir_sensor: u8,
+    pub ir_value: f64,
+    /// The robot was obstructed during the last step.
+    pub contact: bool,
+    /// The neighbours its range and bearing board sees (empty without one).
+    pub neighbours: Vec<RobotId>,
+}
+
+/// Whether a robot drives in the round a [`ViewFrame`] shows.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RobotPresence {
+    /// It takes part in the round.
+    Active,
+    /// Its agent is out of the round (lost or not there yet): it stands
+    /// still where it is, an obstacle.
+    Still,
+    /// It is out of the arena.
+    Removed,
+}
+
+/// A picture of the arena for people watching (`swarm view`): every robot
+/// at one control step, published by the arena on `arena/view/frame` at
+/// most 30 times per second of wall clock, on a droppable key. It carries
+/// ground truth, which is why nothing but a viewer listens to it.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ViewFrame {
+    pub round: u64,
+    /// Control steps done in the round (the robots are where this step starts).
+    pub step: u32,
+    /// Control steps in the round, and their length in seconds: the
+    /// evaluation span t_e is their product.
+    pub steps: u32,
+    pub step_seconds: f64,
+    /// The round of the [`ArenaLayout`] the robots are in (the world is
+    /// re-placed every round unless the layout is fixed).
+    pub layout: u64,
+    /// Every robot of the world, by id.
+    pub robots: Vec<RobotView>,
+}
+
+/// A fixed obstacle of an [`ArenaLayout`].
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub enum Obstacle {
+    /// A cylinder of `radius` at (`x`, `y`).
+    Circle { x: f64, y: f64, radius: f64 },
+    /// A box (wall, block) centred at (`x`, `y`) with half extents
+    /// `half_x` by `half_y`, rotated by `angle` radians.
+    Box { x: f64, y: f64, half_x: f64, half_y: f64, angle: f64 },
+}
+
+/// The geometry of the arena in one round (`arena/view/layout`): its free
+/// interior and every obstacle, walls included. Published when a round
+/// re-places the world, and again every second for viewers that join late.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ArenaLayout {
+    pub round: u64,
+    /// The environment's name (a preset's, or an arena file's).
+    pub name: String,
+    /// The free interior (min x, min y, max x, max y), `None` if unbounded.
+    pub interior: Option<[f64; 4]>,
+    pub obstacles: Vec<Obstacle>,
+    /// Robot body radius, metres.
+    pub robot_radius: f64,
+}
+
 /// Orders from the launcher.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Control {
@@ -398,6 +480,8 @@ pub enum Message {
     Control(Control),
     History(AgentHistory),
     RunEnd(RunEnd),
+    View(ViewFrame),
+    Layout(ArenaLayout),
 }
 
 /// Why a decoded message is not well formed.
@@ -566,6 +650,43 @@ impl Validate for AgentHistory {
     }
 }
 
+impl Validate for ViewFrame {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        within("step_seconds", self.step_seconds, f64::MIN_POSITIVE, 3600.0)?;
+        bounded("view.robots", &self.robots, MAX_ROBOTS)?;
+        for r in &self.robots {
+            finite("view.x", r.x)?;
+            finite("view.y", r.y)?;
+            finite("view.theta", r.theta)?;
+            within("view.ir_value", r.ir_value, 0.0, 1.0)?;
+            within("view.ir_sensor", f64::from(r.ir_sensor), 0.0, (IR_SENSORS - 1) as f64)?;
+            bounded("view.neighbours", &r.neighbours, MAX_ROBOTS)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for ArenaLayout {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        bounded("layout.obstacles", &self.obstacles, MAX_OBSTACLES)?;
+        bounded("layout.name", self.name.as_bytes(), 1024)?;
+        within("layout.robot_radius", self.robot_radius, 0.0, 10.0)?;
+        for &v in self.interior.iter().flatten() {
+            finite("layout.interior", v)?;
+        }
+        for o in &self.obstacles {
+            let values: &[f64] = match o {
+                Obstacle::Circle { x, y, radius } => &[*x, *y, *radius],
+                Obstacle::Box { x, y, half_x, half_y, angle } => &[*x, *y, *half_x, *half_y, *angle],
+            };
+            for &v in values {
+                finite("layout.obstacle", v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Validate for Message {
     fn validate(&self) -> Result<(), InvalidMessage> {
         match self {
@@ -580,6 +701,8 @@ impl Validate for Message {
             Message::Report(m) => m.validate(),
             Message::Assignment(m) => m.validate(),
             Message::Progress(m) => finite("progress.best_estimate", m.best_estimate),
+            Message::View(m) => m.validate(),
+            Message::Layout(m) => m.validate(),
         }
     }
 }

@@ -77,6 +77,20 @@ mod samples {
         CandidateStats { id: candidate(), contributor: 1, params: vec![0.1], stats: stats() }
     }
 
+    pub fn robot_view() -> RobotView {
+        RobotView {
+            robot: 0,
+            x: 0.1,
+            y: 0.2,
+            theta: 0.3,
+            status: RobotPresence::Active,
+            ir_sensor: 3,
+            ir_value: 0.5,
+            contact: false,
+            neighbours: vec![1],
+        }
+    }
+
     pub fn all() -> Vec<Message> {
         let rab = RabObservation { robot: 1, range: 0.5, bearing: 0.1, relative_heading: Some(0.2) };
         let reading = SensorReading {
@@ -146,6 +160,21 @@ mod samples {
                 fillers: vec![FillerRecord { round: 1, candidate: candidate(), fitness: 0.5 }],
             }),
             Message::RunEnd(RunEnd { rounds: 2, completed: true }),
+            Message::View(ViewFrame {
+                round: 1,
+                step: 2,
+                steps: 3,
+                step_seconds: 0.032,
+                layout: 1,
+                robots: vec![robot_view()],
+            }),
+            Message::Layout(ArenaLayout {
+                round: 1,
+                name: "square-2m".into(),
+                interior: Some([-1.0, -1.0, 1.0, 1.0]),
+                obstacles: vec![Obstacle::Circle { x: 0.0, y: 0.0, radius: 0.1 }],
+                robot_radius: 0.0653,
+            }),
         ]
     }
 }
@@ -226,6 +255,7 @@ fn the_document_lists_the_fields_of_every_structure_inside_them() {
         ("HistoryEntry", serde_fields(&history.entries[0])),
         ("BestCandidate", serde_fields(&history.entries[0].best)),
         ("FillerRecord", serde_fields(&history.fillers[0])),
+        ("RobotView", serde_fields(&samples::robot_view())),
     ];
     for (ty, fields_in_code) in code {
         let row = rows.iter().find(|r| name(&r[0]) == ty).unwrap_or_else(|| panic!("docs/protocol.md lists no {ty}"));

@@ -126,3 +126,18 @@ fn arena_and_agent_do_not_depend_on_each_other() {
         }
     }
 }
+
+/// The view stream carries ground truth for people: no agent listens to it
+/// (ARCHITECTURE.md, "Ground truth never leaves the arena").
+#[test]
+fn no_agent_listens_to_the_view_stream() {
+    let mut files = Vec::new();
+    rust_files(&workspace().join("agent").join("src"), &mut files);
+    assert!(!files.is_empty());
+    for file in files {
+        let text = code(&file);
+        for key in ["view_frame(", "view_layout(", "Message::View", "Message::Layout"] {
+            assert!(!text.contains(key), "{} uses {key}: agents must not see ground truth", file.display());
+        }
+    }
+}

@@ -324,8 +324,9 @@ impl<'e> Engine<'e> {
     fn route(&mut self, message: Message, observer: &mut dyn Observer) -> Result<(), EngineError> {
         let now = self.now;
         match message {
-            // The arena sends readings as `InFlight::Readings`.
-            Message::Reading(_) => {}
+            // The arena sends readings as `InFlight::Readings`; the view
+            // stream is the arena process's, never sent in process.
+            Message::Reading(_) | Message::View(_) | Message::Layout(_) => {}
             Message::Command(_) | Message::Ready(_) => self.deliver_arena(am::Input::Message(message), observer)?,
             Message::RoundStart(start) => {
                 self.summarise(observer)?;

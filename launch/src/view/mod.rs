@@ -1,0 +1,82 @@
+//! `swarm view`: a web page that shows a swarm, live or replayed.
+//!
+//! * Live (`swarm view --connect tcp/HOST:PORT --experiment NAME`): the
+//!   [`observer`] joins the experiment's Zenoh network and listens to the
+//!   arena's view stream (`docs/protocol.md`, "The view stream"), the round
+//!   messages, progress and liveliness; it publishes nothing.
+//! * Replay (`swarm view RUN_DIR`): [`replay`] reads a finished run's files.
+//!
+//! Either way [`server`] serves one static page (`launch/assets/view/`,
+//! embedded) that draws on a canvas, fed by server-sent events (live) or
+//! one JSON document (replay); [`state`] is what it shows besides the
+//! frames. The page keeps counters in its DOM (frames received and drawn,
+//! robots drawn, frames per second, round, iteration, lost robots) that
+//! the browser tests read.
+
+pub mod observer;
+pub mod replay;
+pub mod server;
+pub mod state;
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use self::server::Hub;
+use self::state::{Level, Mode, ViewState};
+
+/// Where `swarm view` serves its page by default.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
+
+/// Command line of `swarm view`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ViewArgs {
+    /// A finished run's directory to replay instead of watching a live run.
+    #[arg(value_name = "RUN_DIR", conflicts_with_all = ["connect", "experiment"])]
+    pub run_dir: Option<PathBuf>,
+    /// The Zenoh router of the run to watch (the arena's, by default on the
+    /// port `swarm run --port` gave it).
+    #[arg(long, value_name = "ENDPOINT", default_value = net::DEFAULT_ROUTER)]
+    pub connect: String,
+    /// The experiment to watch: its name, the prefix of its keys.
+    #[arg(long, required_unless_present = "run_dir")]
+    pub experiment: Option<String>,
+    /// Where to serve the page (ADDRESS:PORT; port 0 picks a free one).
+    #[arg(long, value_name = "ADDR", default_value = DEFAULT_LISTEN)]
+    pub listen: String,
+}
+
+/// `swarm view`: serves the page until Ctrl-C.
+pub fn run(args: &ViewArgs) -> anyhow::Result<()> {
+    let (state, replay, live) = match (&args.run_dir, &args.experiment) {
+        (Some(dir), _) => {
+            let replay = replay::Replay::load(dir).with_context(|| format!("cannot replay {}", dir.display()))?;
+            for note in &replay.notes {
+                eprintln!("viewer: {note}");
+            }
+            let mut state = ViewState::new(Mode::Replay, &replay.experiment, &dir.display().to_string());
+            state.set_status(Level::Ok, format!("replay of {}", dir.display()));
+            state.curve = replay.curve.clone();
+            let json = serde_json::to_string(&replay).context("cannot write the replay as JSON")?;
+            (state, Some(json), None)
+        }
+        (None, Some(name)) => {
+            let keys = protocol::KeySpace::new(name).with_context(|| format!("bad experiment name '{name}'"))?;
+            (ViewState::new(Mode::Live, name, &args.connect), None, Some(keys))
+        }
+        (None, None) => anyhow::bail!("give a run directory to replay, or --experiment NAME to watch a live run"),
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&args.listen)
+            .await
+            .with_context(|| format!("cannot serve the page on {}", args.listen))?;
+        let address = listener.local_addr()?;
+        let hub = Hub::new(state, replay);
+        println!("viewer: http://{address}/");
+        if let Some(keys) = live {
+            tokio::spawn(observer::observe(args.connect.clone(), keys, hub.clone()));
+        }
+        server::serve(listener, hub, net::stop_signal()).await.context("the viewer's web server failed")
+    })
+}

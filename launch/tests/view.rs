@@ -1,0 +1,292 @@
+//! `swarm view` in a real browser (issue 13): Debian's Chromium, headless,
+//! loads the page while a distributed run goes on (and a finished run's
+//! replay), and the test reads the counters the page keeps in its DOM.
+//! Without Chromium these tests say so and pass, except on CI
+//! (`CI` set), where `.ci/run` installs it and they must run.
+//!
+//! Also: bad input is said within seconds, and a viewer that stops
+//! reading leaves the run's history bit-identical to the in-process one.
+
+mod support;
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use launch::Experiment;
+use support::process::{Proc, swarm, tail};
+use support::runs::{Mode, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
+
+/// The longest any one wait of these tests lasts.
+const WAIT: Duration = Duration::from_secs(30);
+const RUN_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// The Chromium of this machine, or `None` (outside CI) to skip.
+fn chromium() -> Option<PathBuf> {
+    for name in ["chromium", "chromium-browser"] {
+        for dir in std::env::var("PATH").unwrap_or_default().split(':') {
+            let path = Path::new(dir).join(name);
+            if path.is_file() {
+                return Some(path);
+            }
+        }
+    }
+    assert!(std::env::var_os("CI").is_none(), "chromium is not installed, and CI must run the browser tests");
+    eprintln!("skipped: chromium is not installed (apt-get install chromium)");
+    None
+}
+
+/// Chromium's DOM of `url` once the page has had `settle_ms` to take in
+/// what arrives (the page's `?settle=` holds the load event).
+fn dump_dom(chromium: &Path, dir: &Path, url: &str, settle_ms: u64) -> String {
+    let profile = dir.join(format!("chromium-profile-{settle_ms}-{}", url.len()));
+    let mut cmd = std::process::Command::new(chromium);
+    cmd.args(["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--dump-dom"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("{url}?settle={settle_ms}"));
+    let log = dir.join(format!("chromium-{settle_ms}.log"));
+    let mut proc = Proc::spawn("chromium", cmd, &log);
+    let exit = proc.wait(Duration::from_millis(settle_ms) + WAIT);
+    assert!(exit.status.success(), "chromium failed: {}", tail(&exit.log, 20));
+    exit.log
+}
+
+/// The text of the element with id `id` in `dom`.
+fn counter(dom: &str, id: &str) -> String {
+    let marker = format!("id=\"{id}\"");
+    let at = dom.find(&marker).unwrap_or_else(|| panic!("the page has no #{id}:\n{dom}"));
+    let rest = &dom[at..];
+    let open = rest.find('>').expect("the element's tag closes") + 1;
+    let close = rest[open..].find('<').expect("the element closes") + open;
+    rest[open..close].trim().to_string()
+}
+
+fn number(dom: &str, id: &str) -> i64 {
+    let text = counter(dom, id);
+    text.parse().unwrap_or_else(|_| panic!("#{id} is '{text}', not a number"))
+}
+
+/// GET `path` from `address`, the body (a request that lasts at most `WAIT`).
+fn http_get(address: &str, path: &str) -> Option<String> {
+    let mut stream = TcpStream::connect(address).ok()?;
+    stream.set_read_timeout(Some(WAIT)).ok()?;
+    write!(stream, "GET {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\r\n").ok()?;
+    let mut text = String::new();
+    stream.read_to_string(&mut text).ok()?;
+    text.split_once("\r\n\r\n").map(|(_, body)| body.to_string())
+}
+
+/// The viewer's state at `address` (`/state.json`).
+fn state(address: &str) -> Option<serde_json::Value> {
+    serde_json::from_str(&http_get(address, "/state.json")?).ok()
+}
+
+/// Polls the viewer at `address` until `ok` holds of its state, at most
+/// `timeout`; panics naming `what` when it does not.
+fn wait_for_state(
+    address: &str,
+    timeout: Duration,
+    what: &str,
+    ok: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let deadline = Instant::now() + timeout;
+    let mut last = None;
+    while Instant::now() < deadline {
+        if let Some(s) = state(address) {
+            if ok(&s) {
+                return s;
+            }
+            last = Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("the viewer at {address} never showed {what} in {timeout:?}; its last state: {last:?}");
+}
+
+/// Waits until `proc`'s log holds `text`, at most `timeout`.
+fn wait_for_log(proc: &Proc, text: &str, timeout: Duration) -> Duration {
+    let started = Instant::now();
+    while started.elapsed() < timeout {
+        if proc.log().contains(text) {
+            return started.elapsed();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("{} never said '{text}' in {timeout:?}:\n{}", proc.name, tail(&proc.log(), 20));
+}
+
+/// A learning run long enough to watch: 4 robots, 10 s evaluations.
+fn watched(name: &str, iterations: u32) -> Experiment {
+    experiment("quick", name, |e| {
+        e.seed = 3;
+        e.arena.evaluation_seconds = 10.0;
+        e.learning.optimizer.pso.iterations = Some(iterations);
+        e.evaluation.final_evaluations = 2;
+    })
+}
+
+/// A distributed run with `swarm run --view`, a robot SIGKILLed at
+/// iteration 2: Chromium, opened as soon as the viewer has frames, shows
+/// frames arriving and drawn, the four robots, the iteration advancing and
+/// robot 1 lost.
+#[test]
+fn the_live_page_shows_a_distributed_run_and_a_lost_robot() {
+    let Some(chromium) = chromium() else { return };
+    let dir = TempDir::new("view-live");
+    let exp = watched("test-view-live", 30);
+    let config = support::runs::write_experiment(dir.path(), &exp);
+    let (port, http) = (17951, "127.0.0.1:18951");
+    let mut cmd = swarm(["run", "--quiet", "--config"]);
+    cmd.arg(&config).arg("--out").arg(dir.path().join("run"));
+    cmd.args(["--port", &port.to_string(), "--view", http, "--kill", "1@2"]);
+    let mut run = Proc::spawn("swarm run --view", cmd, &dir.path().join("run.log"));
+    wait_for_log(&run, &format!("viewer:       http://{http}/"), WAIT);
+    wait_for_state(http, WAIT, "a frame", |s| s["frames"].as_u64() > Some(0));
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 8_000);
+    assert!(number(&dom, "frames-received") > 10, "frames arrived:\n{dom}");
+    assert!(number(&dom, "frames-drawn") > 10, "frames were drawn:\n{dom}");
+    assert_eq!(number(&dom, "robots-drawn"), 4, "every robot is drawn (the lost one stands still)");
+    let (first, now) = (number(&dom, "iteration-first"), number(&dom, "iteration"));
+    assert!(now > first, "the iteration advanced while the page was open: {first} -> {now}");
+    assert_eq!(counter(&dom, "lost-robots"), "1", "robot 1 was killed at iteration 2");
+    assert!(dom.contains("data-robot=\"1\" data-state=\"lost\""), "the robots table shows robot 1 lost");
+    assert!(dom.contains("robot 1 lost"), "the page lists the loss");
+    let exit = run.wait(RUN_TIMEOUT);
+    assert!(exit.status.success(), "the run failed: {}", tail(&exit.log, 30));
+}
+
+/// `swarm view RUN_DIR` replays a finished run in Chromium; a directory
+/// without trajectories says what is missing.
+#[test]
+fn the_replay_page_draws_a_finished_run_and_a_bad_directory_says_what_is_missing() {
+    let dir = TempDir::new("view-replay");
+    let exp = experiment("quick", "test-view-replay", |e| {
+        e.arena.evaluation_seconds = 2.0;
+        e.learning.optimizer.pso.iterations = Some(3);
+        e.evaluation.final_evaluations = 2;
+    });
+    let run = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
+    // Without trajectories: said at once, naming the file.
+    let bare = dir.path().join("bare");
+    std::fs::create_dir_all(&bare).unwrap();
+    std::fs::copy(run.dir.join("experiment.toml"), bare.join("experiment.toml")).unwrap();
+    let mut view =
+        Proc::spawn("swarm view bare", swarm(["view".as_ref(), bare.as_os_str()]), &dir.path().join("bare.log"));
+    let exit = view.wait(WAIT);
+    assert!(!exit.status.success());
+    assert!(exit.log.contains("trajectories.csv") && exit.log.contains("final evaluations"), "{}", exit.log);
+
+    let Some(chromium) = chromium() else { return };
+    let http = "127.0.0.1:18952";
+    let mut cmd = swarm(["view".as_ref(), run.dir.as_os_str()]);
+    cmd.args(["--listen", http]);
+    let _view = {
+        let p = Proc::spawn("swarm view RUN_DIR", cmd, &dir.path().join("view.log"));
+        wait_for_log(&p, &format!("viewer: http://{http}/"), WAIT);
+        p
+    };
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_500);
+    assert_eq!(counter(&dom, "mode"), "replay");
+    // Two evaluations of 62 steps each.
+    assert_eq!(number(&dom, "frames-received"), 124, "the replay's steps:\n{dom}");
+    assert!(number(&dom, "frames-drawn") > 5, "the replay plays:\n{dom}");
+    assert_eq!(number(&dom, "robots-drawn"), 4);
+    assert!(counter(&dom, "status").contains("replay of"), "{}", counter(&dom, "status"));
+}
+
+/// A viewer pointed at a port where nothing listens, or at an experiment
+/// that is not there, says so on the terminal and on the page within
+/// seconds.
+#[test]
+fn a_wrong_port_or_experiment_is_said_within_seconds() {
+    let dir = TempDir::new("view-bad");
+    // Nothing listens on 17953.
+    let http = "127.0.0.1:18953";
+    let mut cmd = swarm(["view", "--connect", "tcp/127.0.0.1:17953", "--experiment", "nobody", "--listen", http]);
+    let wrong_port = Proc::spawn("swarm view (wrong port)", cmd.env("RUST_LOG", "off"), &dir.path().join("port.log"));
+    let took = wait_for_log(&wrong_port, "cannot reach a zenoh router at tcp/127.0.0.1:17953", WAIT);
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+    let s = wait_for_state(http, WAIT, "an error", |s| s["status"]["level"] == "error");
+    assert!(s["status"]["text"].as_str().unwrap().contains("is the port right"), "{s}");
+
+    // A router with no such experiment on it.
+    let router_port = 17954;
+    let mut router = swarm(["router", "--listen", &format!("tcp/127.0.0.1:{router_port}")]);
+    let _router = Proc::spawn("swarm router", router.env("RUST_LOG", "off"), &dir.path().join("router.log"));
+    let http2 = "127.0.0.1:18954";
+    let mut cmd = swarm([
+        "view",
+        "--connect",
+        &format!("tcp/127.0.0.1:{router_port}"),
+        "--experiment",
+        "nobody-here",
+        "--listen",
+        http2,
+    ]);
+    let wrong_name =
+        Proc::spawn("swarm view (wrong experiment)", cmd.env("RUST_LOG", "off"), &dir.path().join("name.log"));
+    let took = wait_for_log(&wrong_name, "nothing of experiment 'nobody-here' arrived", WAIT);
+    assert!(took < Duration::from_secs(15), "took {took:?}");
+    if let Some(chromium) = chromium() {
+        let dom = dump_dom(&chromium, dir.path(), &format!("http://{http2}/"), 500);
+        assert!(dom.contains("class=\"status error\""), "the page shows an error:\n{dom}");
+        assert!(counter(&dom, "status").contains("is the name right"), "{}", counter(&dom, "status"));
+    }
+}
+
+/// A viewer that stops reading changes nothing: a page that opened the
+/// event stream and never reads it, and a whole `swarm view` process
+/// stopped (SIGSTOP) once it had frames, leave the distributed run's
+/// history, final best and evaluations bit-identical to the in-process run's.
+#[test]
+fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
+    let dir = TempDir::new("view-stalled");
+    let exp = experiment("quick", "test-view-stalled", |e| {
+        e.seed = 9;
+        e.arena.evaluation_seconds = 4.0;
+        e.learning.optimizer.pso.iterations = Some(6);
+        e.evaluation.final_evaluations = 3;
+    });
+    let (port, http, http_stopped) = (17955, "127.0.0.1:18955", "127.0.0.1:18956");
+    let stall_dir = dir.path().to_path_buf();
+    let name = exp.name.clone();
+    let staller = std::thread::spawn(move || {
+        // A second viewer on the run's router, stopped once it has frames.
+        let mut cmd = swarm([
+            "view",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--experiment",
+            &name,
+            "--listen",
+            http_stopped,
+        ]);
+        let stopped =
+            Proc::spawn("swarm view (to be stopped)", cmd.env("RUST_LOG", "off"), &stall_dir.join("stopped.log"));
+        // A page of the launcher's viewer that never reads.
+        let deadline = Instant::now() + RUN_TIMEOUT;
+        let mut reader = loop {
+            if let Ok(mut s) = TcpStream::connect(http) {
+                write!(s, "GET /events HTTP/1.1\r\nHost: {http}\r\n\r\n").unwrap();
+                break s;
+            }
+            assert!(Instant::now() < deadline, "the launcher's viewer never served");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut first = [0u8; 64];
+        let _ = reader.set_read_timeout(Some(WAIT));
+        let _ = reader.read(&mut first);
+        wait_for_state(http_stopped, RUN_TIMEOUT, "a frame", |s| s["frames"].as_u64() > Some(0));
+        stopped.signal(libc::SIGSTOP);
+        (stopped, reader)
+    });
+    let distributed = swarm_run_full(&exp, Mode::Distributed { port }, dir.path(), RUN_TIMEOUT, &[], &["--view", http]);
+    let (mut stopped, _reader) = staller.join().expect("the staller");
+    stopped.signal(libc::SIGCONT);
+    stopped.kill();
+    let in_process = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
+    assert_same_learning(&distributed, &in_process);
+    let viewer_log = std::fs::read_to_string(distributed.dir.join("logs/viewer.log")).unwrap_or_default();
+    assert!(viewer_log.contains("watching 'test-view-stalled'"), "the launcher's viewer watched: {viewer_log}");
+}
