@@ -188,8 +188,9 @@ fn the_replay_page_draws_a_finished_run_and_a_bad_directory_says_what_is_missing
     };
     let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_500);
     assert_eq!(counter(&dom, "mode"), "replay");
-    // Two evaluations of 62 steps each.
-    assert_eq!(number(&dom, "frames-received"), 124, "the replay's steps:\n{dom}");
+    // Every step of the final evaluations.
+    let steps = i64::from(exp.arena.steps_per_round() * exp.evaluation.final_evaluations);
+    assert_eq!(number(&dom, "frames-received"), steps, "the replay's steps:\n{dom}");
     assert!(number(&dom, "frames-drawn") > 5, "the replay plays:\n{dom}");
     assert_eq!(number(&dom, "robots-drawn"), 4);
     assert!(counter(&dom, "status").contains("replay of"), "{}", counter(&dom, "status"));
@@ -203,8 +204,8 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
     let dir = TempDir::new("view-bad");
     // Nothing listens on 17953.
     let http = "127.0.0.1:18953";
-    let mut cmd = swarm(["view", "--connect", "tcp/127.0.0.1:17953", "--experiment", "nobody", "--listen", http]);
-    let wrong_port = Proc::spawn("swarm view (wrong port)", cmd.env("RUST_LOG", "off"), &dir.path().join("port.log"));
+    let cmd = swarm(["view", "--connect", "tcp/127.0.0.1:17953", "--experiment", "nobody", "--listen", http]);
+    let wrong_port = Proc::spawn("swarm view (wrong port)", cmd, &dir.path().join("port.log"));
     let took = wait_for_log(&wrong_port, "cannot reach a zenoh router at tcp/127.0.0.1:17953", WAIT);
     assert!(took < Duration::from_secs(10), "took {took:?}");
     let s = wait_for_state(http, WAIT, "an error", |s| s["status"]["level"] == "error");
@@ -212,10 +213,10 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
 
     // A router with no such experiment on it.
     let router_port = 17954;
-    let mut router = swarm(["router", "--listen", &format!("tcp/127.0.0.1:{router_port}")]);
-    let _router = Proc::spawn("swarm router", router.env("RUST_LOG", "off"), &dir.path().join("router.log"));
+    let router = swarm(["router", "--listen", &format!("tcp/127.0.0.1:{router_port}")]);
+    let _router = Proc::spawn("swarm router", router, &dir.path().join("router.log"));
     let http2 = "127.0.0.1:18954";
-    let mut cmd = swarm([
+    let cmd = swarm([
         "view",
         "--connect",
         &format!("tcp/127.0.0.1:{router_port}"),
@@ -224,8 +225,7 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
         "--listen",
         http2,
     ]);
-    let wrong_name =
-        Proc::spawn("swarm view (wrong experiment)", cmd.env("RUST_LOG", "off"), &dir.path().join("name.log"));
+    let wrong_name = Proc::spawn("swarm view (wrong experiment)", cmd, &dir.path().join("name.log"));
     let took = wait_for_log(&wrong_name, "nothing of experiment 'nobody-here' arrived", WAIT);
     assert!(took < Duration::from_secs(15), "took {took:?}");
     if let Some(chromium) = chromium() {
@@ -253,7 +253,7 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
     let name = exp.name.clone();
     let staller = std::thread::spawn(move || {
         // A second viewer on the run's router, stopped once it has frames.
-        let mut cmd = swarm([
+        let cmd = swarm([
             "view",
             "--connect",
             &format!("tcp/127.0.0.1:{port}"),
@@ -262,8 +262,7 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
             "--listen",
             http_stopped,
         ]);
-        let stopped =
-            Proc::spawn("swarm view (to be stopped)", cmd.env("RUST_LOG", "off"), &stall_dir.join("stopped.log"));
+        let stopped = Proc::spawn("swarm view (to be stopped)", cmd, &stall_dir.join("stopped.log"));
         // A page of the launcher's viewer that never reads.
         let deadline = Instant::now() + RUN_TIMEOUT;
         let mut reader = loop {
