@@ -18,7 +18,7 @@ use protocol::{ArenaLayout, IR_SENSORS, Obstacle, RobotPresence, RobotView, Sens
 use crate::geometry::Shape;
 use crate::robot::BODY_RADIUS;
 use crate::session::ArenaSession;
-use crate::{GroundTruth, RobotStatus, World};
+use crate::{Environment, GroundTruth, RobotStatus, World};
 
 /// The most frames per second of wall clock the arena shows by default.
 pub const MAX_FPS: f64 = 30.0;
@@ -114,7 +114,12 @@ pub fn most_active(ir: &[f64; IR_SENSORS]) -> (u8, f64) {
 
 /// The geometry of `world` as it is now (its round's cylinders).
 pub fn layout(world: &World) -> ArenaLayout {
-    let environment = &world.config().environment;
+    layout_of(&world.config().environment, world.truth())
+}
+
+/// The geometry of `environment` with the cylinders of `truth` (a world of
+/// that environment).
+pub fn layout_of(environment: &Environment, truth: &GroundTruth) -> ArenaLayout {
     let mut obstacles: Vec<Obstacle> = environment
         .fixed_shapes()
         .iter()
@@ -129,7 +134,6 @@ pub fn layout(world: &World) -> ArenaLayout {
             },
         })
         .collect();
-    let truth = world.truth();
     obstacles.extend(truth.cylinders.iter().map(|c| Obstacle::Circle { x: c.x, y: c.y, radius: c.radius }));
     ArenaLayout {
         round: truth.round,

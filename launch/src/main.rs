@@ -82,10 +82,9 @@ fn main() -> std::process::ExitCode {
     // (`swarm study --list | head`), as Unix tools do. The networked ones
     // keep Rust's ignored SIGPIPE, so that a closed socket is an error to
     // handle rather than the death of the launcher or a role.
-    if matches!(
-        cli.command,
-        Command::Presets | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
-    ) {
+    if matches!(cli.command, Command::Presets | Command::Study(_) | Command::BenchFn(_) | Command::BenchFnTable(_))
+        || matches!(&cli.command, Command::Sim(a) if a.view.is_none())
+    {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
         unsafe {
             libc::signal(libc::SIGPIPE, libc::SIG_DFL);

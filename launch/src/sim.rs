@@ -103,6 +103,10 @@ pub struct SimArgs {
     /// its parameters. Overrides --controller.
     #[arg(long, value_name = "FILE")]
     pub weights: Option<PathBuf>,
+    /// Then show the simulation in a web page served on ADDR (`swarm
+    /// view`'s replay), until Ctrl-C.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = launch::view::DEFAULT_LISTEN)]
+    pub view: Option<String>,
 }
 
 /// An arena given on the command line: a TOML file if the argument names
@@ -178,9 +182,19 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let steps = (args.seconds / world.config().step_seconds).round().max(1.0) as u64;
     let started = Instant::now();
     let mut tracks = Tracks::default();
-    match trace.as_mut() {
-        Some(t) => simulate::run(&mut world, &mut controllers, steps, &mut [t, &mut tracks]),
-        None => simulate::run(&mut world, &mut controllers, steps, &mut [&mut tracks]),
+    let mut recorder = args.view.as_ref().map(|_| {
+        let config = world.config();
+        launch::view::replay::Recorder::new(&name, &config.environment, robots, config.step_seconds)
+    });
+    {
+        let mut observers: Vec<&mut dyn launch::engine::Observer> = vec![&mut tracks];
+        if let Some(t) = trace.as_mut() {
+            observers.push(t);
+        }
+        if let Some(r) = recorder.as_mut() {
+            observers.push(r);
+        }
+        simulate::run(&mut world, &mut controllers, steps, &mut observers);
     }
     let elapsed = started.elapsed().as_secs_f64();
     let rows = match trace {
@@ -211,6 +225,9 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     );
     if let Some(path) = &args.trace {
         println!("trace:      {} ({rows} rows)", path.display());
+    }
+    if let (Some(listen), Some(recorder)) = (&args.view, recorder) {
+        return launch::view::serve_replay(&recorder.finish(), listen);
     }
     Ok(())
 }

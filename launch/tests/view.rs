@@ -289,3 +289,20 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
     let viewer_log = std::fs::read_to_string(distributed.dir.join("logs/viewer.log")).unwrap_or_default();
     assert!(viewer_log.contains("watching 'test-view-stalled'"), "the launcher's viewer watched: {viewer_log}");
 }
+
+/// `swarm sim --view` shows the simulation the same way: every step, every
+/// robot, in its arena.
+#[test]
+fn swarm_sim_view_shows_the_simulation() {
+    let Some(chromium) = chromium() else { return };
+    let dir = TempDir::new("view-sim");
+    let http = "127.0.0.1:18957";
+    let cmd = swarm(["sim", "--arena", "cylinders-2m:5", "--robots", "3", "--seconds", "2", "--view", http]);
+    let sim = Proc::spawn("swarm sim --view", cmd, &dir.path().join("sim.log"));
+    wait_for_log(&sim, &format!("viewer: http://{http}/"), WAIT);
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_000);
+    assert_eq!(counter(&dom, "mode"), "replay");
+    assert_eq!(number(&dom, "frames-received"), (2.0f64 / arena::robot::CONTROL_STEP).round() as i64, "{dom}");
+    assert_eq!(number(&dom, "robots-drawn"), 3);
+    assert!(number(&dom, "frames-drawn") > 5, "{dom}");
+}

@@ -87,6 +87,7 @@ function onFrame(frame) {
 
 async function startReplay() {
   $("replay-controls").hidden = false;
+  $("ring-panel").hidden = true; // a replay shows the final evaluations: no ring, no faults
   let replay;
   try {
     const response = await fetch("/replay.json");

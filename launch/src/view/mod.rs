@@ -46,6 +46,14 @@ pub struct ViewArgs {
     pub listen: String,
 }
 
+/// Serves `replay` on `listen` until Ctrl-C (`swarm sim --view`).
+pub fn serve_replay(replay: &replay::Replay, listen: &str) -> anyhow::Result<()> {
+    let mut state = ViewState::new(Mode::Replay, &replay.experiment, &replay.dir);
+    state.set_status(Level::Ok, replay.dir.clone());
+    let json = serde_json::to_string(replay).context("cannot write the replay as JSON")?;
+    serve(state, Some(json), None, listen, "")
+}
+
 /// `swarm view`: serves the page until Ctrl-C.
 pub fn run(args: &ViewArgs) -> anyhow::Result<()> {
     let (state, replay, live) = match (&args.run_dir, &args.experiment) {
@@ -66,16 +74,28 @@ pub fn run(args: &ViewArgs) -> anyhow::Result<()> {
         }
         (None, None) => anyhow::bail!("give a run directory to replay, or --experiment NAME to watch a live run"),
     };
+    serve(state, replay, live, &args.listen, &args.connect)
+}
+
+/// Serves the page on `listen` until Ctrl-C; with `live` keys, observes
+/// that experiment at `connect`.
+fn serve(
+    state: ViewState,
+    replay: Option<String>,
+    live: Option<protocol::KeySpace>,
+    listen: &str,
+    connect: &str,
+) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     runtime.block_on(async {
-        let listener = tokio::net::TcpListener::bind(&args.listen)
+        let listener = tokio::net::TcpListener::bind(listen)
             .await
-            .with_context(|| format!("cannot serve the page on {}", args.listen))?;
+            .with_context(|| format!("cannot serve the page on {listen}"))?;
         let address = listener.local_addr()?;
         let hub = Hub::new(state, replay);
         println!("viewer: http://{address}/");
         if let Some(keys) = live {
-            tokio::spawn(observer::observe(args.connect.clone(), keys, hub.clone()));
+            tokio::spawn(observer::observe(connect.to_string(), keys, hub.clone()));
         }
         server::serve(listener, hub, net::stop_signal()).await.context("the viewer's web server failed")
     })

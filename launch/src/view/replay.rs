@@ -106,6 +106,53 @@ impl Replay {
     }
 }
 
+/// Records a simulation as a replay (`swarm sim --view`): every step's
+/// robots, and the layout of each round it sees.
+pub struct Recorder {
+    environment: arena::Environment,
+    replay: Replay,
+}
+
+impl Recorder {
+    pub fn new(name: &str, environment: &arena::Environment, robots: usize, step_seconds: f64) -> Recorder {
+        Recorder {
+            environment: environment.clone(),
+            replay: Replay {
+                experiment: name.to_string(),
+                dir: format!("swarm sim in {}", environment.name),
+                robots,
+                step_seconds,
+                rounds: Vec::new(),
+                curve: Vec::new(),
+                notes: Vec::new(),
+            },
+        }
+    }
+
+    pub fn finish(self) -> Replay {
+        self.replay
+    }
+}
+
+impl crate::engine::Observer for Recorder {
+    fn wants_steps(&self) -> bool {
+        true
+    }
+
+    fn step(&mut self, truth: &arena::GroundTruth, readings: &[protocol::SensorReading], _: &[protocol::WheelCommand]) {
+        if self.replay.rounds.last().is_none_or(|r| r.round != truth.round) {
+            let layout = arena::view::layout_of(&self.environment, truth);
+            self.replay.rounds.push(ReplayRound { round: truth.round, layout, steps: Vec::new() });
+        }
+        let frame = arena::view::frame(truth, readings, 0, self.replay.step_seconds);
+        let mut values = vec![0.0; self.replay.robots * PER_ROBOT];
+        for (r, v) in frame.robots.iter().zip(values.chunks_mut(PER_ROBOT)) {
+            v.copy_from_slice(&[r.x, r.y, r.theta, f64::from(r.ir_sensor), r.ir_value]);
+        }
+        self.replay.rounds.last_mut().expect("a round was pushed").steps.push(values);
+    }
+}
+
 /// The rows of trajectories.csv grouped by round, then by step.
 fn read_trajectories(path: &Path, robots: usize) -> Result<BTreeMap<u64, Vec<Vec<f64>>>, ReplayError> {
     let read_err = |reason: String| ReplayError::Read { path: path.to_path_buf(), reason };

@@ -98,7 +98,7 @@ pub struct ViewState {
     pub status: Status,
     pub layout: Option<ArenaLayout>,
     pub round: Option<RoundInfo>,
-    /// The last round that ended, and its global fitness where measured.
+    /// Rounds ended so far.
     pub rounds_ended: u64,
     pub curve: Vec<CurvePoint>,
     pub robots: BTreeMap<RobotId, RobotInfo>,
