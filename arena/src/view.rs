@@ -191,7 +191,7 @@ mod tests {
         for pair in frames.windows(2) {
             assert!(pair[1].0 - pair[0].0 >= 33, "frames {} ms apart", pair[1].0 - pair[0].0);
         }
-        // 62 steps a round: 48 rounds, each with its layout first.
+        // 63 steps a round: 47 rounds, each with its layout first.
         let rounds: Vec<u64> = layouts.iter().map(|(_, l)| l.round).collect();
         assert_eq!(rounds.iter().copied().collect::<std::collections::BTreeSet<_>>().len(), round as usize + 1);
         assert!(layouts.len() <= round as usize + 1 + 3, "{} layouts", layouts.len());
@@ -200,7 +200,7 @@ mod tests {
         assert_eq!(last.robots.len(), 4);
         assert_eq!(last.robots[2].status, RobotPresence::Still, "robot 2 sits out after round 0");
         assert_eq!(last.robots[0].status, RobotPresence::Active);
-        assert_eq!(last.steps, 62);
+        assert_eq!(last.steps, s.steps());
     }
 
     #[test]

@@ -202,7 +202,8 @@ impl ViewState {
     }
 
     /// A robot's progress: the curve gains a point when the swarm's
-    /// iteration (the least of the robots' that report) advances.
+    /// iteration (the least of the robots' that report) advances, and
+    /// that point follows the swarm's best while it stays there.
     fn progress(&mut self, p: &Progress) -> bool {
         let info = self.robots.entry(p.robot).or_default();
         info.iteration = Some(p.iteration);
@@ -216,10 +217,13 @@ impl ViewState {
         let evaluations = self.robots.values().map(|r| r.evaluations).sum();
         let best =
             self.robots.values().filter_map(|r| r.best.map(|b| (b, r.samples))).max_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((best, samples)) = best
-            && self.curve.last().is_none_or(|last| iteration > last.iteration)
-        {
-            self.curve.push(CurvePoint { iteration, evaluations, best, samples, truth: None });
+        let Some((best, samples)) = best else { return true };
+        let point = CurvePoint { iteration, evaluations, best, samples, truth: None };
+        match self.curve.last_mut() {
+            // The swarm is still in this iteration: its point gets better.
+            Some(last) if last.iteration == iteration => *last = point,
+            Some(last) if last.iteration > iteration => {}
+            _ => self.curve.push(point),
         }
         true
     }
@@ -308,9 +312,10 @@ mod tests {
         s.message(0.0, &progress(1, 1, 0.4));
         s.message(0.0, &progress(0, 2, 0.5));
         assert_eq!(s.curve.len(), 1, "robot 1 is still in iteration 1");
-        assert_eq!((s.curve[0].iteration, s.curve[0].best), (1, 0.4));
+        assert_eq!((s.curve[0].iteration, s.curve[0].best), (1, 0.5), "the best known while the swarm is in 1");
         s.message(0.0, &progress(1, 2, 0.3));
         assert_eq!((s.curve[1].iteration, s.curve[1].best, s.curve[1].evaluations), (2, 0.5, 16));
+        assert_eq!(s.curve[0].best, 0.5, "the point of iteration 1 stays as the swarm left it");
         // A lost robot's progress stops: the curve goes on with the others.
         s.liveliness(1.0, &keys, &keys.alive_robot(1), false);
         s.message(0.0, &progress(0, 3, 0.6));
