@@ -244,8 +244,8 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
     let dir = TempDir::new("view-stalled");
     let exp = experiment("quick", "test-view-stalled", |e| {
         e.seed = 9;
-        e.arena.evaluation_seconds = 4.0;
-        e.learning.optimizer.pso.iterations = Some(6);
+        e.arena.evaluation_seconds = 8.0;
+        e.learning.optimizer.pso.iterations = Some(10);
         e.evaluation.final_evaluations = 3;
     });
     let (port, http, http_stopped) = (17955, "127.0.0.1:18955", "127.0.0.1:18956");
@@ -278,10 +278,13 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
         let _ = reader.read(&mut first);
         wait_for_state(http_stopped, RUN_TIMEOUT, "a frame", |s| s["frames"].as_u64() > Some(0));
         stopped.signal(libc::SIGSTOP);
-        (stopped, reader)
+        // The run was still learning when the viewer stopped.
+        let learning = state(http).is_some_and(|s| s["run_end"].is_null());
+        (stopped, reader, learning)
     });
     let distributed = swarm_run_full(&exp, Mode::Distributed { port }, dir.path(), RUN_TIMEOUT, &[], &["--view", http]);
-    let (mut stopped, _reader) = staller.join().expect("the staller");
+    let (mut stopped, _reader, learning) = staller.join().expect("the staller");
+    assert!(learning, "the viewer was stopped after the run's learning ended: make the run longer");
     stopped.signal(libc::SIGCONT);
     stopped.kill();
     let in_process = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
