@@ -245,7 +245,7 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
     let exp = experiment("quick", "test-view-stalled", |e| {
         e.seed = 9;
         e.arena.evaluation_seconds = 8.0;
-        e.learning.optimizer.pso.iterations = Some(10);
+        e.learning.optimizer.pso.iterations = Some(14);
         e.evaluation.final_evaluations = 3;
     });
     let (port, http, http_stopped) = (17955, "127.0.0.1:18955", "127.0.0.1:18956");
