@@ -87,7 +87,7 @@ fn serve(
     connect: &str,
 ) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    runtime.block_on(async {
+    let served = runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(listen)
             .await
             .with_context(|| format!("cannot serve the page on {listen}"))?;
@@ -98,5 +98,11 @@ fn serve(
             tokio::spawn(observer::observe(connect.to_string(), keys, hub.clone()));
         }
         server::serve(listener, hub, net::stop_signal()).await.context("the viewer's web server failed")
-    })
+    });
+    // The observer's session and the pages' connections go with the runtime.
+    runtime.shutdown_timeout(SHUTDOWN);
+    served
 }
+
+/// How long the viewer lets its tasks end when it stops.
+const SHUTDOWN: std::time::Duration = std::time::Duration::from_millis(300);

@@ -104,13 +104,17 @@ pub fn router(hub: Arc<Hub>) -> Router {
         .with_state(hub)
 }
 
-/// Serves `hub` on `listener` until `stop` resolves.
+/// Serves `hub` on `listener` until `stop` resolves. Not gracefully: an
+/// open page's event stream never ends, and would hold the exit for ever.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     hub: Arc<Hub>,
     stop: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    axum::serve(listener, router(hub)).with_graceful_shutdown(stop).await
+    tokio::select! {
+        served = axum::serve(listener, router(hub)).into_future() => served,
+        () = stop => Ok(()),
+    }
 }
 
 async fn events(State(hub): State<Arc<Hub>>) -> Sse<impl Stream<Item = Result<Event, std::convert::Infallible>>> {
