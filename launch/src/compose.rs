@@ -125,6 +125,7 @@ pub fn run(args: &ComposeArgs) -> anyhow::Result<()> {
         restart_after: None,
         chaos: false,
         init_from: None,
+        view: None,
     };
     let exp = load(&run_args)?;
     let dir = out_dir(&run_args, &exp);

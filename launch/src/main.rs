@@ -45,6 +45,8 @@ enum Command {
     BenchFnTable(bench_fn::BenchTableArgs),
     /// Measure the transport, the distributed loop and the in-process engine
     Bench(bench::BenchArgs),
+    /// Watch a running experiment in a web page, or replay a finished run
+    View(launch::view::ViewArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
     Arena(arena::node::ArenaArgs),
@@ -90,13 +92,9 @@ fn main() -> std::process::ExitCode {
     // handle rather than the death of the launcher or a role.
     if matches!(
         cli.command,
-        Command::Presets
-            | Command::Compose(_)
-            | Command::Study(_)
-            | Command::Sim(_)
-            | Command::BenchFn(_)
-            | Command::BenchFnTable(_)
-    ) {
+        Command::Presets | Command::Compose(_) | Command::Study(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+    ) || matches!(&cli.command, Command::Sim(a) if a.view.is_none())
+    {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
         unsafe {
             libc::signal(libc::SIGPIPE, libc::SIG_DFL);
@@ -113,6 +111,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::View(a) => launch::view::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
         Command::Router(a) => router(a),
