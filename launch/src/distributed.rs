@@ -23,6 +23,7 @@ use serde::Serialize;
 use tokio::time::Instant;
 
 use crate::run::{RunArgs, RunProgress, finish_run, start_run};
+use launch::secure::{Credentials, Neighbours, Subject};
 use launch::shutdown::Shutdown;
 use launch::system::System;
 pub use launch::system::{free_port, peak_rss_kb};
@@ -64,7 +65,16 @@ impl Timing {
 /// `swarm run` (distributed).
 pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     let (exp, plan, run, mut progress) = start_run(args)?;
-    let (outcome, extra) = run_experiment_with_faults(
+    let tls = if args.secure {
+        let tls = launch::secure::make_credentials(&run.path().join("certs"), exp.robots, &[])?;
+        // Faults change the ring during the run: any robot may become a neighbour.
+        let neighbours = if plan.is_empty() { Neighbours::Ring } else { Neighbours::Any };
+        launch::secure::write_access_control(&tls, &exp, neighbours)?;
+        Some(tls)
+    } else {
+        None
+    };
+    let (outcome, extra) = run_secured(
         &exp,
         run.path(),
         args.port,
@@ -72,6 +82,7 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
         args.lease_ms,
         &mut progress,
         &Shutdown::on_ctrl_c(),
+        tls.as_ref(),
     )?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
@@ -100,8 +111,23 @@ pub fn run_experiment_with_faults(
     progress: &mut RunProgress,
     shutdown: &Shutdown,
 ) -> anyhow::Result<(RunOutcome, RunFacts)> {
+    run_secured(exp, run_dir, port, plan, lease_ms, progress, shutdown, None)
+}
+
+/// [`run_experiment_with_faults`], secured with `tls` when given.
+#[allow(clippy::too_many_arguments)]
+pub fn run_secured(
+    exp: &Experiment,
+    run_dir: &Path,
+    port: Option<u16>,
+    plan: &FaultPlan,
+    lease_ms: Option<u64>,
+    progress: &mut RunProgress,
+    shutdown: &Shutdown,
+    tls: Option<&Credentials>,
+) -> anyhow::Result<(RunOutcome, RunFacts)> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms, shutdown))
+    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms, shutdown, tls))
 }
 
 /// The history a robot's checkpoint file holds (`None`: no checkpoint).
@@ -355,6 +381,7 @@ impl Launcher<'_> {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 async fn drive(
     exp: &Experiment,
     run_dir: &Path,
@@ -363,6 +390,7 @@ async fn drive(
     plan: &FaultPlan,
     lease_ms: Option<u64>,
     shutdown: &Shutdown,
+    tls: Option<&Credentials>,
 ) -> anyhow::Result<(RunOutcome, RunFacts)> {
     let port = match port {
         Some(p) => p,
@@ -371,13 +399,18 @@ async fn drive(
     let keys = KeySpace::new(&exp.name)?;
     let origin = Instant::now();
     let exe = std::env::current_exe().context("cannot find the swarm executable")?;
-    let mut system = System::start(&exe, exp, run_dir, port, &[], plan.kills_arena(), lease_ms)?;
+    let mut system = System::start_with(&exe, exp, run_dir, port, &[], plan.kills_arena(), lease_ms, tls)?;
     system.wait_for_arena(port, ARENA_LISTENS).await?;
-    let zenoh = ZenohArgs {
+    let mut zenoh = ZenohArgs {
         connect: vec![system.endpoint.clone()],
         connect_timeout_ms: CONNECT_TIMEOUT_MS,
         ..Default::default()
     };
+    if let Some(tls) = tls {
+        zenoh.tls_ca = Some(tls.ca());
+        zenoh.tls_cert = Some(tls.cert(Subject::Launcher));
+        zenoh.tls_key = Some(tls.key(Subject::Launcher));
+    }
     let bus = Bus::open(&zenoh, Mode::Client, keys.clone()).await.context("the launcher cannot reach the arena")?;
     let run_end_sub = bus.subscribe(keys.run_end()).await?;
     let (starts, _starts_sub) = RoundClock::record(&bus, keys.round_start(), origin).await?;

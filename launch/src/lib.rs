@@ -11,6 +11,7 @@ pub mod faults;
 pub mod outcome;
 pub mod plot;
 pub mod rundir;
+pub mod secure;
 pub mod shutdown;
 pub mod simulate;
 pub mod statistics;

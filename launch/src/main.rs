@@ -6,6 +6,7 @@
 
 mod bench;
 mod bench_fn;
+mod certs_cmd;
 mod distributed;
 mod run;
 mod sim;
@@ -37,6 +38,9 @@ enum Command {
     BenchFnTable(bench_fn::BenchTableArgs),
     /// Measure the transport, the distributed loop and the in-process engine
     Bench(bench::BenchArgs),
+    /// The CA, a certificate per role and the router's access control of a
+    /// secured swarm (docs/security.md)
+    Certs(certs_cmd::CertsArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
     Arena(arena::node::ArenaArgs),
@@ -82,7 +86,12 @@ fn main() -> std::process::ExitCode {
     // handle rather than the death of the launcher or a role.
     if matches!(
         cli.command,
-        Command::Presets | Command::Study(_) | Command::Sim(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+        Command::Presets
+            | Command::Study(_)
+            | Command::Sim(_)
+            | Command::BenchFn(_)
+            | Command::BenchFnTable(_)
+            | Command::Certs(_)
     ) {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
         unsafe {
@@ -98,6 +107,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::Certs(a) => certs_cmd::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
         Command::Router(a) => router(a),

@@ -75,6 +75,12 @@ pub struct RunArgs {
     /// Kill and restart agents, and once the arena, at seeded random times.
     #[arg(long)]
     pub chaos: bool,
+    /// Secure the distributed run: TLS with mutual authentication, a
+    /// certificate per role from a CA of its own (in the run directory's
+    /// `certs/`), and the router's access control from the experiment
+    /// (docs/security.md).
+    #[arg(long, conflicts_with = "in_process")]
+    pub secure: bool,
 }
 
 impl RunArgs {

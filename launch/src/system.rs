@@ -15,6 +15,7 @@ use tokio::time::Instant;
 
 use crate::experiment::Experiment;
 use crate::faults::Target;
+use crate::secure::{Credentials, Subject};
 
 /// How long a router of its own gets to listen.
 const ROUTER_LISTENS: Duration = Duration::from_secs(20);
@@ -139,6 +140,8 @@ pub struct System {
     common: Vec<String>,
     /// Agents hung on purpose (SIGSTOP): alive, silent, killed at the end.
     pub hung: std::collections::BTreeSet<RobotId>,
+    /// The run's credentials when it is secured.
+    pub tls: Option<Credentials>,
 }
 
 impl System {
@@ -160,23 +163,50 @@ impl System {
         own_router: bool,
         lease_ms: Option<u64>,
     ) -> anyhow::Result<System> {
+        Self::start_with(exe, exp, run_dir, port, arena_extra, own_router, lease_ms, None)
+    }
+
+    /// [`start`](Self::start), secured with `tls` when given (TLS with
+    /// mutual authentication, each role with its own certificate, the
+    /// router with its access control: `crate::secure`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn start_with(
+        exe: &Path,
+        exp: &Experiment,
+        run_dir: &Path,
+        port: u16,
+        arena_extra: &[String],
+        own_router: bool,
+        lease_ms: Option<u64>,
+        tls: Option<&Credentials>,
+    ) -> anyhow::Result<System> {
         let common: Vec<String> = lease_ms.map(|ms| vec!["--lease-ms".to_string(), ms.to_string()]).unwrap_or_default();
         let exe = exe.to_path_buf();
         let config = run_dir.join("experiment.toml");
         let logs = run_dir.join("logs");
         std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let scheme = if tls.is_some() { "tls" } else { "tcp" };
+        let endpoint = format!("{scheme}/127.0.0.1:{port}");
         let mut extra = Vec::new();
         let mut router = None;
         if own_router {
             let mut args = vec!["--listen".to_string(), endpoint.clone()];
             args.extend(common.iter().cloned());
+            if let Some(tls) = tls {
+                args.extend(tls.router_args(Subject::Router));
+            }
             let mut cmd = role_command(&exe, Role::Router, &config, &args, &logs.join("router.log"))?;
             cmd.kill_on_drop(true);
             router = Some(spawn(cmd, "router".into())?);
             extra.extend(["--mode".to_string(), "client".into(), "--connect".into(), endpoint.clone()]);
+            if let Some(tls) = tls {
+                extra.extend(tls.args(Subject::Arena));
+            }
         } else {
             extra.extend(["--listen".to_string(), endpoint.clone()]);
+            if let Some(tls) = tls {
+                extra.extend(tls.router_args(Subject::Arena));
+            }
         }
         if exp.learning.needs_coordinator() {
             // The arena ends the run when the coordinator says so.
@@ -199,6 +229,7 @@ impl System {
             starts: BTreeMap::new(),
             common,
             hung: Default::default(),
+            tls: tls.cloned(),
         };
         if own_router {
             // The arena connects as a client: the router must be up first.
@@ -271,6 +302,7 @@ impl System {
         if exp.learning.needs_coordinator() {
             let mut extra = vec!["--connect".to_string(), self.endpoint.clone()];
             extra.extend(self.common.iter().cloned());
+            extra.extend(self.tls.iter().flat_map(|t| t.args(Subject::Coordinator)));
             let cmd =
                 role_command(&self.exe, Role::Coordinator, &self.config, &extra, &self.logs.join("coordinator.log"))?;
             self.coordinator = Some(spawn(cmd, "coordinator".into())?);
@@ -309,7 +341,8 @@ impl System {
             "--checkpoint-dir".into(),
             self.checkpoints.display().to_string(),
         ];
-        let extra: Vec<String> = extra.into_iter().chain(self.common.iter().cloned()).collect();
+        let tls = self.tls.iter().flat_map(|t| t.args(Subject::Agent(r)));
+        let extra: Vec<String> = extra.into_iter().chain(self.common.iter().cloned()).chain(tls).collect();
         let log = self.log_for(&format!("agent-{r}"));
         let cmd = role_command(&self.exe, Role::Agent(r), &self.config, &extra, &log)?;
         self.agents.insert(r, spawn(cmd, format!("agent {r}"))?);

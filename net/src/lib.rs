@@ -2,7 +2,10 @@
 //!
 //! This crate is the only one that talks to Zenoh. It gives the shells:
 //! * [`ZenohArgs`], the one CLI struct every binary flattens (`--mode`,
-//!   `--connect`, `--listen`, `--multicast-scouting`, `--lease-ms`);
+//!   `--connect`, `--listen`, `--multicast-scouting`, `--lease-ms`, and
+//!   TLS with mutual authentication and a router's access control:
+//!   `--tls-ca`, `--tls-cert`, `--tls-key`, `--access-control`; plain TCP
+//!   beyond loopback gets a one-line warning);
 //! * [`Bus`], an open session bound to one experiment's [`KeySpace`], with
 //!   typed publishers ([`Pub`]) and subscribers ([`Sub`]) that encode and
 //!   decode through `protocol::codec`, counting rejected frames;
@@ -11,10 +14,11 @@
 //!
 //! Every wait takes a deadline: nothing here can block forever.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use protocol::{KeySpace, Message, RejectCounter};
+use protocol::{KeySpace, Message, RejectCounter, RejectCounts};
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
@@ -107,11 +111,27 @@ pub struct ZenohArgs {
     /// How long a client keeps trying to reach its router at start, ms.
     #[arg(long, value_name = "MS", default_value_t = 10_000)]
     pub connect_timeout_ms: u64,
+    /// TLS with mutual authentication: the experiment's CA certificate
+    /// (PEM); with it, `--tls-cert` and `--tls-key`, and `tls/` endpoints.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This process's certificate (PEM), signed by the CA.
+    #[arg(long, value_name = "FILE", requires = "tls_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// This process's private key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_ca")]
+    pub tls_key: Option<PathBuf>,
+    /// A router's access control (zenoh's `access_control` section, JSON5,
+    /// e.g. the one `swarm certs` writes).
+    #[arg(long, value_name = "FILE")]
+    pub access_control: Option<PathBuf>,
 }
 
 /// What went wrong on the network.
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
     #[error("invalid zenoh option {key}={value}: {reason}")]
     Config { key: &'static str, value: String, reason: String },
     #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?})")]
@@ -157,8 +177,45 @@ impl ZenohArgs {
         if let Some(ms) = self.lease_ms {
             set("transport/link/tx/lease", ms.to_string())?;
         }
+        if let (Some(ca), Some(cert), Some(key)) = (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            let path = |p: &PathBuf| format!("{:?}", p.display().to_string());
+            set("transport/link/tls/root_ca_certificate", path(ca))?;
+            set("transport/link/tls/enable_mtls", "true".into())?;
+            // The same identity both ways: a router listens with it, a client connects with it.
+            set("transport/link/tls/listen_certificate", path(cert))?;
+            set("transport/link/tls/listen_private_key", path(key))?;
+            set("transport/link/tls/connect_certificate", path(cert))?;
+            set("transport/link/tls/connect_private_key", path(key))?;
+        }
+        if let Some(file) = &self.access_control {
+            let text = std::fs::read_to_string(file).map_err(|source| NetError::Read { path: file.clone(), source })?;
+            set("access_control", text)?;
+        }
+        for endpoint in &listen {
+            if let Some(warning) = plain_listen_warning(endpoint) {
+                tracing::warn!("{warning}");
+            }
+        }
         Ok((c, mode, connect, listen))
     }
+}
+
+/// The one-line warning for a router that listens on `endpoint` beyond
+/// loopback without TLS (`None` for TLS, loopback, or a form not understood).
+pub fn plain_listen_warning(endpoint: &str) -> Option<String> {
+    let address = endpoint.strip_prefix("tcp/")?;
+    let host = address.rsplit_once(':').map_or(address, |(h, _)| h);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let loopback = match host.parse::<std::net::IpAddr>() {
+        Ok(ip) => ip.is_loopback(),
+        Err(_) => host == "localhost",
+    };
+    (!loopback).then(|| {
+        format!(
+            "listening on {endpoint} without TLS: anyone who reaches it can read every key and publish any robot's \
+             messages (see docs/security.md: swarm certs, --tls-ca)"
+        )
+    })
 }
 
 /// Quality of service of a key.
@@ -175,12 +232,25 @@ pub enum Qos {
     Telemetry,
 }
 
+/// The rejected frames of one session and the origin of the times its
+/// rate-limited log is given (the protocol crate reads no clock).
+struct Rejects {
+    counter: RejectCounter,
+    origin: std::time::Instant,
+}
+
+impl Rejects {
+    fn decode(&self, key: &str, frame: &[u8]) -> Option<Message> {
+        self.counter.decode(key, frame, self.origin.elapsed())
+    }
+}
+
 /// An open session bound to one experiment.
 #[derive(Clone)]
 pub struct Bus {
     session: zenoh::Session,
     keys: KeySpace,
-    rejects: Arc<RejectCounter>,
+    rejects: Arc<Rejects>,
 }
 
 impl Bus {
@@ -193,7 +263,8 @@ impl Bus {
             listen: listen.clone(),
             source: e,
         })?;
-        Ok(Bus { session, keys, rejects: Arc::new(RejectCounter::new()) })
+        let rejects = Rejects { counter: RejectCounter::new(), origin: std::time::Instant::now() };
+        Ok(Bus { session, keys, rejects: Arc::new(rejects) })
     }
 
     pub fn keys(&self) -> &KeySpace {
@@ -206,7 +277,12 @@ impl Bus {
 
     /// Frames rejected by this process's decoders so far.
     pub fn rejected(&self) -> u64 {
-        self.rejects.rejected()
+        self.rejects.counter.rejected()
+    }
+
+    /// Frames rejected by this process's decoders so far, by reason.
+    pub fn reject_counts(&self) -> RejectCounts {
+        self.rejects.counter.counts()
     }
 
     /// Declares a typed publisher on `key`.
@@ -315,9 +391,12 @@ impl Bus {
         Ok(LiveWatch { key_expr, subscriber })
     }
 
-    /// Closes the session, flushing what is queued.
+    /// Closes the session, flushing what is queued, and logs the rejected
+    /// frames not logged yet and the session's counts (if it rejected any:
+    /// `rejected frames this session: total N (...)`).
     pub async fn close(self) {
         let _ = self.session.close().await;
+        self.rejects.counter.flush(self.rejects.origin.elapsed());
     }
 }
 
@@ -415,7 +494,7 @@ impl Events {
 pub struct Sub {
     key_expr: String,
     subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    rejects: Arc<RejectCounter>,
+    rejects: Arc<Rejects>,
 }
 
 /// A message with the key it arrived on.
@@ -584,6 +663,17 @@ mod tests {
         assert_eq!(change, Some(Liveliness::Gone(keys.alive_robot(1))));
         client.close().await;
         router.close().await;
+    }
+
+    #[test]
+    fn a_plain_listener_beyond_loopback_is_warned_about() {
+        for quiet in ["tcp/127.0.0.1:7447", "tcp/[::1]:7447", "tcp/localhost:7447", "tls/0.0.0.0:7447"] {
+            assert_eq!(plain_listen_warning(quiet), None, "{quiet}");
+        }
+        for loud in ["tcp/0.0.0.0:7447", "tcp/10.1.2.3:7447", "tcp/[::]:7447", "tcp/arena:7447"] {
+            let w = plain_listen_warning(loud).unwrap_or_else(|| panic!("{loud} is not warned about"));
+            assert!(w.contains(loud) && !w.contains('\n'), "{w}");
+        }
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -9,9 +9,13 @@
 //! returns messages that pass [`Validate`]: wrong versions, truncated or
 //! over-long frames, trailing bytes, NaN and infinities, out-of-range values
 //! and over-long lists are all [`DecodeError`]s. Shells count and log them
-//! with [`RejectCounter`].
+//! with [`RejectCounter`], whose log is rate-limited ([`RejectLimiter`]: the
+//! first few frames in detail, then one count line per interval) so that a
+//! flood of bad frames cannot flood the logs.
 
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
 
 use crate::PROTOCOL_VERSION;
 use crate::messages::{InvalidMessage, Message, Validate};
@@ -77,10 +81,171 @@ pub fn decode(frame: &[u8]) -> Result<Message, DecodeError> {
     Ok(message)
 }
 
-/// Counts rejected frames and logs each one; shared by every process shell.
+/// What kind of fault made a frame fail, for the counts (one per
+/// [`DecodeError`] variant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RejectReason {
+    TooShort,
+    TooLong,
+    WrongVersion,
+    Malformed,
+    TrailingBytes,
+    Invalid,
+}
+
+impl RejectReason {
+    /// Every reason, in the order of [`RejectCounts::by_reason`].
+    pub const ALL: [RejectReason; 6] = [
+        RejectReason::TooShort,
+        RejectReason::TooLong,
+        RejectReason::WrongVersion,
+        RejectReason::Malformed,
+        RejectReason::TrailingBytes,
+        RejectReason::Invalid,
+    ];
+
+    /// Its name in log lines.
+    pub fn name(self) -> &'static str {
+        match self {
+            RejectReason::TooShort => "too-short",
+            RejectReason::TooLong => "too-long",
+            RejectReason::WrongVersion => "wrong-version",
+            RejectReason::Malformed => "malformed",
+            RejectReason::TrailingBytes => "trailing-bytes",
+            RejectReason::Invalid => "invalid",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl DecodeError {
+    /// The kind of fault, for counting.
+    pub fn reason(&self) -> RejectReason {
+        match self {
+            DecodeError::TooShort { .. } => RejectReason::TooShort,
+            DecodeError::TooLong { .. } => RejectReason::TooLong,
+            DecodeError::WrongVersion { .. } => RejectReason::WrongVersion,
+            DecodeError::Malformed(_) => RejectReason::Malformed,
+            DecodeError::TrailingBytes { .. } => RejectReason::TrailingBytes,
+            DecodeError::Invalid(_) => RejectReason::Invalid,
+        }
+    }
+}
+
+/// The frames a process rejected, in total and by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectCounts {
+    pub total: u64,
+    /// Indexed like [`RejectReason::ALL`].
+    pub by_reason: [u64; 6],
+}
+
+impl RejectCounts {
+    pub fn of(&self, reason: RejectReason) -> u64 {
+        self.by_reason[reason.index()]
+    }
+}
+
+/// `total 12 (too-short 3, too-long 0, ...)`: the form of the summary line
+/// a shell logs when its session ends, which tests read back.
+impl std::fmt::Display for RejectCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "total {} (", self.total)?;
+        for (i, reason) in RejectReason::ALL.iter().enumerate() {
+            let sep = if i == 0 { "" } else { ", " };
+            write!(f, "{sep}{} {}", reason.name(), self.by_reason[i])?;
+        }
+        write!(f, ")")
+    }
+}
+
+/// How many rejected frames are logged one by one, with their key and
+/// error, before the log switches to counts.
+pub const DETAILED_REJECTS: u32 = 5;
+
+/// The shortest time between two count lines once the detailed ones are used up.
+pub const REJECT_LOG_INTERVAL: Duration = Duration::from_secs(10);
+
+/// What to log for one rejected frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RejectLine {
+    /// The frame itself, with its key and error.
+    Detail,
+    /// Nothing now: it is counted for the next count line.
+    Quiet,
+    /// A count line: `frames` rejected (this one included) over `over`
+    /// without a line of their own.
+    Count { frames: u64, over: Duration },
+}
+
+/// The rate limit of the reject log, sans-IO: the time comes in as a value
+/// (the time since the shell's origin, like the machines' inputs). The first
+/// [`DETAILED_REJECTS`] frames are logged in detail; after that at most one
+/// line per interval, counting the frames since the previous line. A flood
+/// of bad frames thus costs a few lines, not one per frame.
+#[derive(Debug, Clone)]
+pub struct RejectLimiter {
+    detailed_left: u32,
+    interval: Duration,
+    /// When the current counting window began (the last line logged).
+    window_start: Duration,
+    /// Frames since the last line logged.
+    pending: u64,
+}
+
+impl Default for RejectLimiter {
+    fn default() -> Self {
+        Self::new(DETAILED_REJECTS, REJECT_LOG_INTERVAL)
+    }
+}
+
+impl RejectLimiter {
+    pub fn new(detailed: u32, interval: Duration) -> Self {
+        Self { detailed_left: detailed, interval, window_start: Duration::ZERO, pending: 0 }
+    }
+
+    /// A frame was rejected at `now`: what to log.
+    pub fn reject(&mut self, now: Duration) -> RejectLine {
+        if self.detailed_left > 0 {
+            self.detailed_left -= 1;
+            self.window_start = now;
+            return RejectLine::Detail;
+        }
+        self.pending += 1;
+        let over = now.saturating_sub(self.window_start);
+        if over >= self.interval {
+            let frames = std::mem::take(&mut self.pending);
+            self.window_start = now;
+            RejectLine::Count { frames, over }
+        } else {
+            RejectLine::Quiet
+        }
+    }
+
+    /// The frames counted but not yet logged, as a count line (at the end
+    /// of a session, or whenever the shell likes); `None` if there are none.
+    pub fn flush(&mut self, now: Duration) -> Option<RejectLine> {
+        if self.pending == 0 {
+            return None;
+        }
+        let frames = std::mem::take(&mut self.pending);
+        let over = now.saturating_sub(self.window_start);
+        self.window_start = now;
+        Some(RejectLine::Count { frames, over })
+    }
+}
+
+/// Counts rejected frames (in total and by reason) and logs them through a
+/// [`RejectLimiter`]; shared by every process shell. Safe to use from
+/// several receive threads at once.
 #[derive(Debug, Default)]
 pub struct RejectCounter {
     rejected: AtomicU64,
+    by_reason: [AtomicU64; 6],
+    limiter: Mutex<RejectLimiter>,
 }
 
 impl RejectCounter {
@@ -88,22 +253,76 @@ impl RejectCounter {
         Self::default()
     }
 
-    /// Decodes a frame received on `key`; on failure, counts it, logs it with
-    /// the key and returns `None`.
-    pub fn decode(&self, key: &str, frame: &[u8]) -> Option<Message> {
+    /// A counter whose log follows `limiter`.
+    pub fn with_limiter(limiter: RejectLimiter) -> Self {
+        Self { limiter: Mutex::new(limiter), ..Self::default() }
+    }
+
+    /// Decodes a frame received on `key` at `now` (the shell's time since
+    /// its origin); on failure, counts it, logs it if the rate limit lets
+    /// it, and returns `None`.
+    pub fn decode(&self, key: &str, frame: &[u8], now: Duration) -> Option<Message> {
         match decode(frame) {
             Ok(m) => Some(m),
             Err(error) => {
-                let total = self.rejected.fetch_add(1, Ordering::Relaxed) + 1;
-                tracing::warn!(%key, %error, rejected_total = total, "rejected frame");
+                self.count(key, &error, now);
                 None
             }
         }
     }
 
+    /// Counts and logs a frame rejected with `error`.
+    pub fn count(&self, key: &str, error: &DecodeError, now: Duration) {
+        let total = self.rejected.fetch_add(1, Ordering::Relaxed) + 1;
+        self.by_reason[error.reason().index()].fetch_add(1, Ordering::Relaxed);
+        let line = self.limiter.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).reject(now);
+        match line {
+            RejectLine::Detail => {
+                tracing::warn!(%key, %error, rejected_total = total, "rejected frame");
+                if total == u64::from(DETAILED_REJECTS) {
+                    tracing::warn!(
+                        "further rejected frames are counted, one line per {} s at most",
+                        REJECT_LOG_INTERVAL.as_secs()
+                    );
+                }
+            }
+            RejectLine::Quiet => {}
+            RejectLine::Count { frames, over } => tracing::warn!(
+                %key,
+                %error,
+                rejected_total = total,
+                "rejected {frames} frames in {:.1} s (the last on this key, with this error)",
+                over.as_secs_f64()
+            ),
+        }
+    }
+
+    /// Logs the frames counted since the last line (if any), then the
+    /// counts so far: what a shell logs when its session ends.
+    pub fn flush(&self, now: Duration) -> RejectCounts {
+        let pending = self.limiter.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).flush(now);
+        if let Some(RejectLine::Count { frames, over }) = pending {
+            tracing::warn!("rejected {frames} more frames in {:.1} s", over.as_secs_f64());
+        }
+        let counts = self.counts();
+        if counts.total > 0 {
+            tracing::warn!("rejected frames this session: {counts}");
+        }
+        counts
+    }
+
     /// Frames rejected so far.
     pub fn rejected(&self) -> u64 {
         self.rejected.load(Ordering::Relaxed)
+    }
+
+    /// Frames rejected so far, by reason.
+    pub fn counts(&self) -> RejectCounts {
+        let mut by_reason = [0; 6];
+        for (n, a) in by_reason.iter_mut().zip(&self.by_reason) {
+            *n = a.load(Ordering::Relaxed);
+        }
+        RejectCounts { total: self.rejected(), by_reason }
     }
 }
 
@@ -360,12 +579,98 @@ mod tests {
     }
 
     #[test]
-    fn counter_counts_rejections() {
+    fn counter_counts_rejections_by_reason() {
         let counter = RejectCounter::new();
-        assert!(counter.decode("k", &encode(&sample_command(0.2))).is_some());
-        assert!(counter.decode("k", &[1]).is_none());
-        assert!(counter.decode("k", &encode(&sample_command(f64::NAN))).is_none());
-        assert_eq!(counter.rejected(), 2);
+        let t = Duration::ZERO;
+        assert!(counter.decode("k", &encode(&sample_command(0.2)), t).is_some());
+        assert!(counter.decode("k", &[1], t).is_none());
+        assert!(counter.decode("k", &encode(&sample_command(f64::NAN)), t).is_none());
+        let mut wrong = encode(&sample_command(0.2));
+        wrong[0] ^= 0xff;
+        assert!(counter.decode("k", &wrong, t).is_none());
+        assert!(counter.decode("k", &[PROTOCOL_VERSION as u8, 0, 200, 200, 200], t).is_none());
+        let mut long = encode(&sample_command(0.2));
+        long.push(7);
+        assert!(counter.decode("k", &long, t).is_none());
+        assert!(counter.decode("k", &vec![0; MAX_FRAME + HEADER + 1], t).is_none());
+        let counts = counter.counts();
+        assert_eq!(counter.rejected(), 6);
+        assert_eq!(counts.total, 6);
+        for reason in RejectReason::ALL {
+            assert_eq!(counts.of(reason), 1, "{}", reason.name());
+        }
+        assert_eq!(
+            counts.to_string(),
+            "total 6 (too-short 1, too-long 1, wrong-version 1, malformed 1, trailing-bytes 1, invalid 1)"
+        );
+    }
+
+    #[test]
+    fn the_first_rejects_are_detailed_then_counted_per_interval() {
+        let s = Duration::from_secs;
+        let mut limiter = RejectLimiter::new(3, s(10));
+        let lines: Vec<RejectLine> = (0..3).map(|i| limiter.reject(s(i))).collect();
+        assert_eq!(lines, vec![RejectLine::Detail; 3]);
+        // The window starts at the last detailed line (2 s): quiet until 12 s.
+        for t in [2, 5, 11] {
+            assert_eq!(limiter.reject(s(t)), RejectLine::Quiet, "at {t} s");
+        }
+        assert_eq!(limiter.reject(s(12)), RejectLine::Count { frames: 4, over: s(10) });
+        assert_eq!(limiter.reject(s(13)), RejectLine::Quiet);
+        assert_eq!(limiter.reject(s(40)), RejectLine::Count { frames: 2, over: s(28) });
+        assert_eq!(limiter.flush(s(41)), None, "nothing pending");
+        assert_eq!(limiter.reject(s(42)), RejectLine::Quiet);
+        assert_eq!(
+            limiter.flush(s(45)),
+            Some(RejectLine::Count { frames: 1, over: s(5) }),
+            "since the last line, at 40 s"
+        );
+        assert_eq!(limiter.flush(s(46)), None);
+    }
+
+    #[test]
+    fn a_flood_of_rejects_costs_a_line_per_interval() {
+        // 100,000 frames over 60 s: 5 detailed lines, then one per 10 s.
+        let mut limiter = RejectLimiter::default();
+        let mut lines = 0;
+        let mut counted = 0;
+        for i in 0..100_000u64 {
+            match limiter.reject(Duration::from_micros(i * 600)) {
+                RejectLine::Detail => lines += 1,
+                RejectLine::Quiet => {}
+                RejectLine::Count { frames, over } => {
+                    assert!(over >= REJECT_LOG_INTERVAL);
+                    counted += frames;
+                    lines += 1;
+                }
+            }
+        }
+        if let Some(RejectLine::Count { frames, .. }) = limiter.flush(Duration::from_secs(60)) {
+            counted += frames;
+            lines += 1;
+        }
+        assert_eq!(counted + u64::from(DETAILED_REJECTS), 100_000, "every frame is in some line");
+        assert!(lines <= DETAILED_REJECTS as usize + 7, "{lines} lines");
+    }
+
+    #[test]
+    fn the_counter_is_shared_by_threads() {
+        let counter = std::sync::Arc::new(RejectCounter::new());
+        let handles: Vec<_> = (0..4)
+            .map(|_| {
+                let c = counter.clone();
+                std::thread::spawn(move || {
+                    for _ in 0..1000 {
+                        c.decode("k", &[], Duration::ZERO);
+                    }
+                })
+            })
+            .collect();
+        for h in handles {
+            h.join().unwrap();
+        }
+        assert_eq!(counter.counts().of(RejectReason::TooShort), 4000);
+        assert_eq!(counter.flush(Duration::from_secs(1)).total, 4000);
     }
 
     proptest! {

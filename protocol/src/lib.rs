@@ -16,7 +16,7 @@ pub mod messages;
 pub mod seed;
 pub mod stats;
 
-pub use codec::{DecodeError, RejectCounter, decode, encode};
+pub use codec::{DecodeError, RejectCounter, RejectCounts, RejectLimiter, RejectReason, decode, encode};
 pub use keys::KeySpace;
 pub use messages::*;
 pub use seed::{SimRng, Stream, derive_seed, rng_for};
