@@ -332,6 +332,7 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
         let log = p.log();
         let got = logged_counts(&log).unwrap_or_else(|| panic!("{role} logged no reject counts:\n{}", log));
         assert_eq!(got, want, "{role}'s reject counts");
+        eprintln!("{role}: rejected frames this session: {got}");
         // A few lines, not one per frame: the detailed ones, a count per
         // interval, the end of session.
         let lines = log.lines().filter(|l| l.contains("rejected")).count();
