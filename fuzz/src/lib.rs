@@ -4,6 +4,10 @@
 //! disk; a decoder may refuse them, but it must never panic, hang or run
 //! out of memory, and what it accepts must be consistent.
 
+//! Built without its default `files` feature (the protocol targets
+//! alone), the checks of files are left out (`--cfg no_file_decoders`,
+//! which the fuzz build sets through `build.rs`).
+
 use protocol::PROTOCOL_VERSION;
 
 /// A frame with the right version header and `Message` variant `index`,
@@ -25,12 +29,14 @@ pub fn check_frame(frame: &[u8]) {
     }
 }
 
+#[cfg(not(no_file_decoders))]
 /// The experiment checkpoints are read for: the quick preset (4 robots).
 fn experiment() -> &'static launch::Experiment {
     static EXP: std::sync::OnceLock<launch::Experiment> = std::sync::OnceLock::new();
     EXP.get_or_init(|| launch::Experiment::preset("quick").expect("the quick preset loads"))
 }
 
+#[cfg(not(no_file_decoders))]
 /// A checkpoint file as an agent reads it when it restarts (robot 1 of the
 /// quick preset) and as the launcher reads a dead agent's: resume the
 /// session, then use it.
@@ -44,6 +50,7 @@ pub fn check_checkpoint(bytes: &[u8]) {
     let _ = launch::outcome::checkpoint_history(exp, 1, bytes);
 }
 
+#[cfg(not(no_file_decoders))]
 /// A checkpoint whose header is right for `body` (magic, version, length,
 /// hash): the fuzzer's bytes reach the body's decoder and the consistency
 /// checks, past the checksum that random bytes never pass.
@@ -57,6 +64,7 @@ pub fn with_header(body: &[u8]) -> Vec<u8> {
     bytes
 }
 
+#[cfg(not(no_file_decoders))]
 /// An experiment file: parsed and validated, then what `swarm run` does
 /// before it starts anything (its budget, its TOML read back).
 pub fn check_experiment(bytes: &[u8]) {
@@ -72,6 +80,7 @@ pub fn check_experiment(bytes: &[u8]) {
     }
 }
 
+#[cfg(not(no_file_decoders))]
 /// An arena file: parsed and validated, then read back from its TOML.
 pub fn check_arena(bytes: &[u8]) {
     let Ok(text) = std::str::from_utf8(bytes) else {

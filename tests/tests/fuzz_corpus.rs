@@ -8,7 +8,7 @@
 //! `cargo test -p tests --test fuzz_corpus -- --ignored` writes the seeds
 //! again.
 
-#[allow(dead_code)]
+#[allow(dead_code, unexpected_cfgs)]
 #[path = "../../fuzz/src/lib.rs"]
 mod checks;
 
