@@ -126,6 +126,7 @@ pub fn run(args: &ComposeArgs) -> anyhow::Result<()> {
         chaos: false,
         init_from: None,
         view: None,
+        secure: false,
     };
     let exp = load(&run_args)?;
     let dir = out_dir(&run_args, &exp);

@@ -6,6 +6,7 @@
 
 mod bench;
 mod bench_fn;
+mod certs_cmd;
 mod collect;
 mod compose;
 mod distributed;
@@ -47,6 +48,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Watch a running experiment in a web page, or replay a finished run
     View(launch::view::ViewArgs),
+    /// The CA, a certificate per role and the router's access control of a
+    /// secured swarm (docs/security.md)
+    Certs(certs_cmd::CertsArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
     Arena(arena::node::ArenaArgs),
@@ -92,7 +96,12 @@ fn main() -> std::process::ExitCode {
     // handle rather than the death of the launcher or a role.
     if matches!(
         cli.command,
-        Command::Presets | Command::Compose(_) | Command::Study(_) | Command::BenchFn(_) | Command::BenchFnTable(_)
+        Command::Presets
+            | Command::Compose(_)
+            | Command::Study(_)
+            | Command::BenchFn(_)
+            | Command::BenchFnTable(_)
+            | Command::Certs(_)
     ) || matches!(&cli.command, Command::Sim(a) if a.view.is_none())
     {
         // SAFETY: called before any thread starts; SIG_DFL is a valid disposition.
@@ -112,6 +121,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
         Command::View(a) => launch::view::run(&a),
+        Command::Certs(a) => certs_cmd::run(&a),
         Command::Arena(a) => return arena::node::main(a),
         Command::Agent(a) => return agent::node::main(a),
         Command::Router(a) => router(a),

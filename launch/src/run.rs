@@ -84,6 +84,12 @@ pub struct RunArgs {
     /// on ADDR (a distributed run only).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = launch::view::DEFAULT_LISTEN)]
     pub view: Option<String>,
+    /// Secure the distributed run: TLS with mutual authentication, a
+    /// certificate per role from a CA of its own (in the run directory's
+    /// `certs/`), and the router's access control from the experiment
+    /// (docs/security.md).
+    #[arg(long, conflicts_with = "in_process")]
+    pub secure: bool,
 }
 
 impl RunArgs {
