@@ -54,25 +54,46 @@ fn default_name(spec: &PlotSpec, index: usize, study: &Study) -> String {
 /// A cell's label as a plot shows it: fields by their last path part, and
 /// only the axes that vary.
 pub fn short_label(study: &Study, cell: usize) -> String {
-    label(study, cell, true)
+    label(study, cell, true, &study.cells.iter().collect::<Vec<_>>())
 }
 
 /// A cell's label for a table: every varying field named ("robots=4").
 pub fn table_label(study: &Study, cell: usize) -> String {
-    label(study, cell, false)
+    label(study, cell, false, &study.cells.iter().collect::<Vec<_>>())
 }
 
-fn label(study: &Study, cell: usize, terse: bool) -> String {
+/// [`short_label`] among the cells of one plot: what is the same in all of
+/// them (its `only`) is not repeated on every label.
+fn short_label_in(study: &Study, cell: usize, among: &[&super::Cell]) -> String {
+    label(study, cell, true, among)
+}
+
+/// [`table_label`] among the cells of one plot.
+fn table_label_in(study: &Study, cell: usize, among: &[&super::Cell]) -> String {
+    label(study, cell, false, among)
+}
+
+fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> String {
     let c = &study.cells[cell];
     let mut parts: Vec<String> = Vec::new();
-    // A variant, or an axis, of one value says nothing about the cell.
+    // A variant, or an axis, of one value among the cells says nothing
+    // about the cell.
+    let variants: std::collections::BTreeSet<&Option<String>> = among.iter().map(|c| &c.variant).collect();
     if let Some(v) = &c.variant
-        && study.spec.variants.len() > 1
+        && variants.len() > 1
     {
         parts.push(v.clone());
     }
-    let varying: Vec<&(String, toml::Value)> =
-        c.point.iter().filter(|(k, _)| study.spec.grid.get(k).is_some_and(|vs| vs.len() > 1)).collect();
+    let values_of = |k: &str| -> Vec<String> {
+        let mut seen: Vec<String> = Vec::new();
+        for t in among.iter().filter_map(|c| c.point.iter().find(|(f, _)| f == k)).map(|(_, v)| value_text(v)) {
+            if !seen.contains(&t) {
+                seen.push(t);
+            }
+        }
+        seen
+    };
+    let varying: Vec<&(String, toml::Value)> = c.point.iter().filter(|(k, _)| values_of(k).len() > 1).collect();
     for (k, v) in &varying {
         let value = match v {
             toml::Value::Float(f) => format!("{f}"),
@@ -81,7 +102,7 @@ fn label(study: &Study, cell: usize, terse: bool) -> String {
         // The one thing that varies is named by its value alone, less what
         // all its values share ("cylinders-2m:0" .. ":15" are "0" .. "15").
         if terse && varying.len() == 1 {
-            let texts: Vec<String> = study.spec.grid[k.as_str()].iter().map(value_text).collect();
+            let texts: Vec<String> = values_of(k);
             let mut common = texts.iter().skip(1).fold(texts[0].as_str(), |acc, t| {
                 let n = acc.chars().zip(t.chars()).take_while(|(a, b)| a == b).count();
                 &acc[..acc.char_indices().nth(n).map(|(i, _)| i).unwrap_or(acc.len())]
@@ -132,7 +153,7 @@ fn draw_one(
             let mut bands = Vec::new();
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
-                let label = table_label(study, c.index);
+                let label = table_label_in(study, c.index, &cells);
                 let by_evaluations = spec.x.as_deref() == Some("evaluations");
                 // `measure`: only the ground truth ("truth") or only the
                 // estimate ("estimate"); both by default.
@@ -175,7 +196,7 @@ fn draw_one(
             for c in &cells {
                 let values = values_of(records, c.index, spec);
                 if let Some(d) = Describe::of(&values) {
-                    boxes.push(box_stats(short_label(study, c.index), &d));
+                    boxes.push(box_stats(short_label_in(study, c.index, &cells), &d));
                     points.push(values);
                 }
             }
@@ -234,7 +255,7 @@ fn draw_one(
                 evaluate::evaluate(&exp, &best.best_params, rounds, u64::MAX, &mut replay)
                     .map_err(|e| e.to_string())?;
                 let file = out.join(format!("{name}-c{:03}.png", c.index));
-                let label = table_label(study, c.index);
+                let label = table_label_in(study, c.index, &cells);
                 if spec.kind == PlotKind::Trajectories {
                     let env = exp.arena.environment.resolve().map_err(|e| e.to_string())?;
                     let tracks: Vec<(String, Vec<(f64, f64)>)> = replay
@@ -275,7 +296,7 @@ fn draw_one(
             if cols.is_empty() {
                 return Err("a matrix plot needs cross tests".into());
             }
-            let rows: Vec<String> = cells.iter().map(|c| short_label(study, c.index)).collect();
+            let rows: Vec<String> = cells.iter().map(|c| short_label_in(study, c.index, &cells)).collect();
             let values: Vec<Vec<f64>> = cells
                 .iter()
                 .map(|c| {
@@ -297,7 +318,7 @@ fn draw_one(
             let bars: Vec<Bar> = cells
                 .iter()
                 .map(|c| Bar {
-                    label: short_label(study, c.index),
+                    label: short_label_in(study, c.index, &cells),
                     value: summaries[c.index].rmse.unwrap_or(f64::NAN),
                     error: None,
                 })
