@@ -201,7 +201,8 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
     let exp = experiment("quick", "test-hostile", |e| {
         e.seed = 11;
         e.arena.evaluation_seconds = 2.0;
-        e.learning.optimizer.pso.iterations = Some(12);
+        // Long enough that the flood (about 4 s) ends well before the run.
+        e.learning.optimizer.pso.iterations = Some(30);
         e.evaluation.final_evaluations = 2;
     });
     let keys = KeySpace::new(&exp.name).unwrap();

@@ -27,6 +27,15 @@ use tokio::time::Instant;
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);
 
+/// The tests of this file run one at a time: each is a swarm of TLS
+/// processes (one floods forged frames), and three at once on two cores
+/// starve a session past its lease.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn tls(port: u16) -> String {
     format!("tls/127.0.0.1:{port}")
 }
@@ -83,8 +92,11 @@ async fn opens(args: ZenohArgs, keys: &KeySpace) -> bool {
     }
 }
 
+// The guard serialises whole tests, each on a runtime of its own.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nobody_without_a_certificate_of_the_experiments_ca_opens_a_session() {
+    let _serial = serial();
     const PORT: u16 = 17851;
     let dir = TempDir::new("secure-strangers");
     let exp = tiny("test-secure-strangers", 1);
@@ -147,8 +159,11 @@ const FORGED_SPEED: f64 = 0.123_456;
 const FORGED_ROUND: u64 = 1_000_000;
 const MARKER_SAMPLES: u64 = 424_242;
 
+// The guard serialises whole tests, each on a runtime of its own.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn forged_messages_are_refused_by_the_router_and_the_run_learns_as_in_process() {
+    let _serial = serial();
     const PORT: u16 = 17852;
     let dir = TempDir::new("secure-forgery");
     let exp = tiny("test-secure-forgery", 3);
@@ -262,6 +277,7 @@ async fn forged_messages_are_refused_by_the_router_and_the_run_learns_as_in_proc
 
 #[test]
 fn swarm_run_secure_learns_as_in_process() {
+    let _serial = serial();
     let exp = tiny("test-secure-run", 4);
     let dir = TempDir::new(&exp.name);
     let secure =

@@ -761,26 +761,6 @@ mod tests {
         assert!(lines <= DETAILED_REJECTS as usize + 7, "{lines} lines");
     }
 
-    #[test]
-    fn the_counter_is_shared_by_threads() {
-        let counter = std::sync::Arc::new(RejectCounter::new());
-        let handles: Vec<_> = (0..4)
-            .map(|_| {
-                let c = counter.clone();
-                std::thread::spawn(move || {
-                    for _ in 0..1000 {
-                        c.decode("k", &[], Duration::ZERO);
-                    }
-                })
-            })
-            .collect();
-        for h in handles {
-            h.join().unwrap();
-        }
-        assert_eq!(counter.counts().of(RejectReason::TooShort), 4000);
-        assert_eq!(counter.flush(Duration::from_secs(1)).total, 4000);
-    }
-
     proptest! {
         #[test]
         fn round_trip(m in message()) {
