@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates REPRODUCTION.md and its plots from scratch: every study with
-# the runs per cell the committed report used (about 2.5 hours on two cores; `--runs` of each is what the report used),
+# the runs per cell the committed report used (about 4 hours on two cores; `--runs` of each is what the report used),
 # then the report. Usage: docs/reproduction/regenerate.sh [STUDIES_DIR]
 # (default: studies/). Run it from the repository's root after
 # `cargo build --release`; a study already done in STUDIES_DIR is skipped,
@@ -11,6 +11,10 @@ swarm="${SWARM:-target/release/swarm}"
 # name runs-per-cell, in the order of the thesis' chapters
 studies=(
   "fig-5.1 3"
+  "fig-5.2-te-small 2"
+  "fig-5.2-np-small 2"
+  "fig-5.2-ni-small 2"
+  "fig-5.3-small 2"
   "table-5.2-small 5"
   "fig-5.4-small 2"
   "fig-5.10 20"
