@@ -395,7 +395,7 @@ fn distributed_run(
     if visible {
         multi.add(progress.bar().clone());
     }
-    let result = distributed::run_experiment(exp, run.path(), None, &mut progress);
+    let result = distributed::run_experiment(exp, run.path(), &mut progress, &distributed::Launch::default());
     progress.finish();
     let (outcome, extra) = result.with_context(|| format!("{} distributed failed", exp.name))?;
     if !extra.completed {

@@ -85,16 +85,8 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
         Some(listen) => Some(Viewer::start(&exp, run.path(), port, listen, &progress)?),
         None => None,
     };
-    let (outcome, extra) = run_secured(
-        &exp,
-        run.path(),
-        Some(port),
-        &plan,
-        args.lease_ms,
-        &mut progress,
-        &Shutdown::on_ctrl_c(),
-        tls.as_ref(),
-    )?;
+    let launch = Launch { port: Some(port), plan, lease_ms: args.experiment.lease_ms, shutdown: Shutdown::on_ctrl_c(), tls };
+    let (outcome, extra) = run_experiment(&exp, run.path(), &mut progress, &launch)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
 
@@ -160,47 +152,34 @@ impl Drop for Viewer {
     }
 }
 
+/// How a distributed run is launched, besides its experiment.
+#[derive(Clone, Debug, Default)]
+pub struct Launch {
+    /// The arena router's loopback port (a free one when `None`).
+    pub port: Option<u16>,
+    /// The faults to carry out, with real SIGKILLs and restarts.
+    pub plan: FaultPlan,
+    /// Zenoh lease of every process, ms (zenoh's when `None`).
+    pub lease_ms: Option<u64>,
+    /// Asked for, the run stops cleanly (the results cover what it did).
+    pub shutdown: Shutdown,
+    /// Secures the run (TLS with mutual authentication, each role with its
+    /// certificate, the router with its access control) when given.
+    pub tls: Option<Credentials>,
+}
+
 /// Runs the learning phase of `exp` distributed (arena, agents and
 /// coordinator as processes of this executable) and returns its outcome
 /// without the a posteriori evaluation. `run_dir` must hold the run's
-/// `experiment.toml`; the processes' logs go to `run_dir/logs`. `port`: the
-/// arena router's loopback port (a free one when `None`).
+/// `experiment.toml`; the processes' logs go to `run_dir/logs`.
 pub fn run_experiment(
     exp: &Experiment,
     run_dir: &Path,
-    port: Option<u16>,
     progress: &mut RunProgress,
-) -> anyhow::Result<(RunOutcome, RunFacts)> {
-    run_experiment_with_faults(exp, run_dir, port, &FaultPlan::default(), None, progress, &Shutdown::new())
-}
-
-/// [`run_experiment`], carrying out a fault schedule with real SIGKILLs.
-pub fn run_experiment_with_faults(
-    exp: &Experiment,
-    run_dir: &Path,
-    port: Option<u16>,
-    plan: &FaultPlan,
-    lease_ms: Option<u64>,
-    progress: &mut RunProgress,
-    shutdown: &Shutdown,
-) -> anyhow::Result<(RunOutcome, RunFacts)> {
-    run_secured(exp, run_dir, port, plan, lease_ms, progress, shutdown, None)
-}
-
-/// [`run_experiment_with_faults`], secured with `tls` when given.
-#[allow(clippy::too_many_arguments)]
-pub fn run_secured(
-    exp: &Experiment,
-    run_dir: &Path,
-    port: Option<u16>,
-    plan: &FaultPlan,
-    lease_ms: Option<u64>,
-    progress: &mut RunProgress,
-    shutdown: &Shutdown,
-    tls: Option<&Credentials>,
+    launch: &Launch,
 ) -> anyhow::Result<(RunOutcome, RunFacts)> {
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(drive(exp, run_dir, progress, port, plan, lease_ms, shutdown, tls))
+    runtime.block_on(drive(exp, run_dir, progress, launch))
 }
 
 /// The history a robot's checkpoint file holds (`None`: no checkpoint).
@@ -454,25 +433,22 @@ impl Launcher<'_> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 async fn drive(
     exp: &Experiment,
     run_dir: &Path,
     progress: &mut RunProgress,
-    port: Option<u16>,
-    plan: &FaultPlan,
-    lease_ms: Option<u64>,
-    shutdown: &Shutdown,
-    tls: Option<&Credentials>,
+    launch: &Launch,
 ) -> anyhow::Result<(RunOutcome, RunFacts)> {
-    let port = match port {
+    let Launch { port, plan, lease_ms, shutdown, tls } = launch;
+    let tls = tls.as_ref();
+    let port = match *port {
         Some(p) => p,
         None => free_port()?,
     };
     let keys = KeySpace::new(&exp.name)?;
     let origin = Instant::now();
     let exe = std::env::current_exe().context("cannot find the swarm executable")?;
-    let mut system = System::start_with(&exe, exp, run_dir, port, &[], plan.kills_arena(), lease_ms, tls)?;
+    let mut system = System::start(&exe, exp, run_dir, port, &[], plan.kills_arena(), *lease_ms, tls)?;
     system.wait_for_arena(port, ARENA_LISTENS).await?;
     let mut zenoh = ZenohArgs {
         connect: vec![system.endpoint.clone()],

@@ -18,28 +18,30 @@ use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
 use launch::shutdown::Shutdown;
 use serde::Serialize;
 
-#[derive(clap::Args, Debug, Clone)]
-pub struct RunArgs {
+/// Which experiment a command runs, with the command line's overrides,
+/// where its results go and the network's lease: what `swarm run` and
+/// `swarm compose` share (flattened into both).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ExperimentArgs {
     /// A shipped experiment (see `swarm presets`).
     #[arg(long, conflicts_with = "config", required_unless_present = "config")]
     pub preset: Option<String>,
     /// An experiment TOML file.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Override the number of robots. It also sets the flocking metrics'
-    /// flock size (`metric-config.flock_size`, N_rob of section 9.1.1) to
-    /// the same number, since the flock is the robots in the arena.
+    /// Override the number of robots (one agent each). It also sets the
+    /// flocking metrics' flock size (`metric-config.flock_size`, N_rob of
+    /// section 9.1.1) to the same number, since the flock is the robots in
+    /// the arena.
     #[arg(long)]
     pub robots: Option<usize>,
     /// Override the seed.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run directory [default: runs/<name>-seed<S>-<unix time>].
+    /// Run directory, created with the experiment in it [default:
+    /// runs/<name>-seed<S>-<unix time>].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Run every core in this process, without the network.
-    #[arg(long)]
-    pub in_process: bool,
     /// Also evaluate the best of every K-th iteration (100 times by default)
     /// and report the RMSE between estimates and ground truth.
     #[arg(long, value_name = "K")]
@@ -47,6 +49,24 @@ pub struct RunArgs {
     /// Evaluations of the final best [default: the experiment's, 40].
     #[arg(long)]
     pub final_evaluations: Option<u32>,
+    /// Start from the final particles of an earlier run (its run directory
+    /// or its pool.json): section 5.7's simulate-and-transfer
+    /// (`[learning] init-from`).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub init_from: Option<PathBuf>,
+    /// Zenoh lease of every process, ms: how soon a hung or cut-off
+    /// process counts as gone [default: zenoh's, 10 s].
+    #[arg(long, value_name = "MS")]
+    pub lease_ms: Option<u64>,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub experiment: ExperimentArgs,
+    /// Run every core in this process, without the network.
+    #[arg(long)]
+    pub in_process: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -61,10 +81,6 @@ pub struct RunArgs {
     /// once the swarm reaches iteration ITERATION (repeatable).
     #[arg(long = "hang", value_name = "ROBOT@ITERATION")]
     pub hang: Vec<String>,
-    /// Zenoh lease of every process, ms: how soon a hung process counts as
-    /// gone [default: zenoh's, 10 s].
-    #[arg(long, value_name = "MS")]
-    pub lease_ms: Option<u64>,
     /// Kill K distinct agents at seeded random iterations.
     #[arg(long, value_name = "K")]
     pub kill_random: Option<usize>,
@@ -75,11 +91,6 @@ pub struct RunArgs {
     /// Kill and restart agents, and once the arena, at seeded random times.
     #[arg(long)]
     pub chaos: bool,
-    /// Start from the final particles of an earlier run (its run directory
-    /// or its pool.json): section 5.7's simulate-and-transfer
-    /// (`[learning] init-from`).
-    #[arg(long, value_name = "RUN_DIR")]
-    pub init_from: Option<PathBuf>,
     /// Watch the run in a web page: start `swarm view` beside it, serving
     /// on ADDR (a distributed run only).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = launch::view::DEFAULT_LISTEN)]
@@ -108,7 +119,7 @@ impl RunArgs {
 }
 
 /// Loads the experiment the arguments name, with their overrides applied.
-pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
+pub fn load(args: &ExperimentArgs) -> anyhow::Result<Experiment> {
     let mut exp = match (&args.preset, &args.config) {
         (Some(p), _) => Experiment::preset(p)?,
         (None, Some(path)) => Experiment::from_file(path)?,
@@ -137,7 +148,7 @@ pub fn load(args: &RunArgs) -> anyhow::Result<Experiment> {
 }
 
 /// The run directory to use.
-pub fn out_dir(args: &RunArgs, exp: &Experiment) -> PathBuf {
+pub fn out_dir(args: &ExperimentArgs, exp: &Experiment) -> PathBuf {
     args.out.clone().unwrap_or_else(|| {
         let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
         Path::new("runs").join(format!("{}-seed{}-{t}", exp.name, exp.seed))
@@ -378,9 +389,9 @@ pub fn finish_run(
 /// schedule (checked before anything is written), the run directory with
 /// the exact experiment in it, and the progress bar.
 pub fn start_run(args: &RunArgs) -> anyhow::Result<(Experiment, FaultPlan, RunDir, RunProgress)> {
-    let exp = load(args)?;
+    let exp = load(&args.experiment)?;
     let plan = args.fault_plan(&exp)?;
-    let dir = out_dir(args, &exp);
+    let dir = out_dir(&args.experiment, &exp);
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let progress = RunProgress::new(&exp, args.quiet);

@@ -153,24 +153,11 @@ impl System {
     /// With `own_router`, a router
     /// process listens on `port` and the arena connects to it as a client,
     /// so that killing the arena does not take the network down.
-    /// `exe` is the `swarm` executable.
-    pub fn start(
-        exe: &Path,
-        exp: &Experiment,
-        run_dir: &Path,
-        port: u16,
-        arena_extra: &[String],
-        own_router: bool,
-        lease_ms: Option<u64>,
-    ) -> anyhow::Result<System> {
-        Self::start_with(exe, exp, run_dir, port, arena_extra, own_router, lease_ms, None)
-    }
-
-    /// [`start`](Self::start), secured with `tls` when given (TLS with
-    /// mutual authentication, each role with its own certificate, the
-    /// router with its access control: `crate::secure`).
+    /// `exe` is the `swarm` executable. With `tls`, the run is secured: TLS
+    /// with mutual authentication, each role with its own certificate, the
+    /// router with its access control (`crate::secure`).
     #[allow(clippy::too_many_arguments)]
-    pub fn start_with(
+    pub fn start(
         exe: &Path,
         exp: &Experiment,
         run_dir: &Path,

@@ -237,6 +237,18 @@ impl Project {
         self.docker(&["logs", "--timestamps", &self.container(service)])
     }
 
+    /// Where each of `service`'s mounts comes from on the host, by where it
+    /// is in the container.
+    fn mounts(&self, service: &str) -> BTreeMap<String, String> {
+        let out = self.docker(&[
+            "inspect",
+            "--format",
+            "{{range .Mounts}}{{.Destination}} {{.Source}}\n{{end}}",
+            &self.container(service),
+        ]);
+        out.lines().filter_map(|l| l.split_once(' ')).map(|(d, s)| (d.to_string(), s.to_string())).collect()
+    }
+
     /// The end of every service's log, for failure messages.
     fn logs(&self) -> String {
         let mut cmd = Command::new("docker-compose");
@@ -331,6 +343,51 @@ fn a_compose_run_learns_exactly_what_the_in_process_run_learns() {
     assert_same_learning(&compose, &in_process);
     let first = project.first_round_after_up(&compose).expect("the collector saw the first round");
     eprintln!("compose run: first round {first:.2} s after `docker-compose up`, {} iterations", compose.iterations());
+}
+
+#[test]
+fn a_secure_compose_run_learns_exactly_what_the_in_process_run_learns() {
+    let Some(_serial) = docker() else { return };
+    let exp = tiny("test-compose-secure", 9, 3);
+    let mut project = Project::new(&exp, &["--secure"]);
+    let certs = project.dir.path().join("run-certs");
+    project.up();
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let compose = project.result();
+    assert_eq!(compose.summary["extra"]["completed"], true);
+    assert_eq!(compose.summary["extra"]["connect"], serde_json::json!(["tls/arena:7447"]), "the collector spoke TLS");
+    let arena = project.log_of("arena");
+    assert!(lines_with(&arena, &["without TLS"]).is_empty(), "the router listened on plain TCP:\n{arena}");
+    // Each container holds the CA's certificate and its own pair: no other
+    // key, and the CA's key none.
+    for service in project.services() {
+        let who = if service == "collector" { "observer".to_string() } else { service.clone() };
+        let mut expected: BTreeMap<String, String> = ["ca.pem".to_string(), format!("{who}.pem"), format!("{who}.key")]
+            .into_iter()
+            .map(|f| (format!("/certs/{f}"), certs.join(&f).display().to_string()))
+            .collect();
+        if service == "arena" {
+            let acl = "access-control.json5";
+            expected.insert(format!("/certs/{acl}"), certs.join(acl).display().to_string());
+        }
+        let mounted: BTreeMap<String, String> =
+            project.mounts(&service).into_iter().filter(|(d, _)| d.starts_with("/certs/")).collect();
+        assert_eq!(mounted, expected, "{service}'s credentials");
+        let run_mount = project.mounts(&service).get("/data/run").cloned();
+        assert!(run_mount.is_none_or(|m| !certs.starts_with(&m)), "{service} mounts a directory holding the keys");
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        for entry in std::fs::read_dir(&certs).expect("the credentials are on the host") {
+            let path = entry.unwrap().path();
+            let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600, "{}", path.display());
+        }
+    }
+    let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
+    assert_same_learning(&compose, &in_process);
 }
 
 /// The lines of a timestamped log that contain every one of `parts`.
@@ -479,4 +536,70 @@ fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
         !lines_with(&arena, &["resuming a running experiment"]).is_empty(),
         "the arena restarted mid-run:\n{arena}"
     );
+}
+
+/// How long every role of the cut-off test waits for the others, ms.
+const GIVE_UP_MS: u64 = 10_000;
+
+/// How many iterations robot `r`'s checkpoint holds (it must be there and
+/// decode as the experiment's).
+fn checkpoint_iterations(project: &Project, r: protocol::RobotId) -> usize {
+    let path = agent::store::checkpoint_path(&project.run_dir.join("checkpoints"), r);
+    let bytes = agent::store::read_checkpoint(&path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+        .unwrap_or_else(|| panic!("no checkpoint {}", path.display()));
+    let history = launch::outcome::checkpoint_history(&project.exp, r, &bytes)
+        .unwrap_or_else(|e| panic!("checkpoint {} does not resume: {e}", path.display()));
+    history.entries.len()
+}
+
+#[test]
+fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_second_up_resumes() {
+    let Some(_serial) = docker() else { return };
+    let exp = paced("test-compose-cutoff", 8, 6);
+    let iterations = 6;
+    let (lease, give_up) = (LEASE_MS.to_string(), GIVE_UP_MS.to_string());
+    let mut project = Project::new(&exp, &["--lease-ms", &lease, "--give-up-ms", &give_up]);
+    project.up();
+    // Mid-run: every robot has completed an iteration.
+    for r in 0..exp.robots {
+        project.wait_for_file(&format!("checkpoints/robot-{r}.ckpt"), RUN);
+    }
+    let network = project.network();
+    let arena = project.container("arena");
+    project.docker(&["network", "disconnect", &network, &arena]);
+    let cut = Instant::now();
+    // Nobody is killed: every role gives up on its own.
+    let exits = project.exits(Duration::from_millis(LEASE_MS + 3 * GIVE_UP_MS));
+    eprintln!("every container exited {:.1} s after the cut", cut.elapsed().as_secs_f64());
+    for r in 0..exp.robots {
+        let service = format!("agent-{r}");
+        assert_eq!(exits[&service], 1, "{service} ended with its give-up error\n{}", project.logs());
+        let log = project.log_of(&service);
+        assert!(!lines_with(&log, &["giving up"]).is_empty(), "{service} said why it stopped:\n{log}");
+    }
+    assert_eq!(exits.len(), 2 + exp.robots, "{exits:?}");
+    assert!(!project.run_dir.join("summary.json").exists(), "a run cut off has no results yet");
+    // The checkpoints are intact, mid-run.
+    let held: Vec<usize> = (0..exp.robots as protocol::RobotId).map(|r| checkpoint_iterations(&project, r)).collect();
+    assert!(held.iter().all(|&n| n >= 1 && n < iterations), "checkpoints mid-run: {held:?}");
+    // The partition heals; the operator runs `docker-compose up` again.
+    project.docker(&["network", "connect", &network, &arena]);
+    project.up();
+    let exits = project.exits(RUN);
+    project.all_exited_cleanly(&exits, &[]);
+    let run = project.result();
+    assert_eq!(run.iterations(), iterations, "the run went on to its end");
+    assert_eq!(histories(&run).len(), exp.robots, "every agent handed over its history");
+    for (r, n) in held.iter().enumerate() {
+        let log = project.log_of(&format!("agent-{r}"));
+        let resumed = lines_with(&log, &["resuming from checkpoint", &format!("iterations={n}")]);
+        assert!(!resumed.is_empty(), "agent {r} resumed from its checkpoint of {n} iterations:\n{log}");
+    }
+    let arena = project.log_of("arena");
+    assert!(!lines_with(&arena, &["resuming a running experiment"]).is_empty(), "{arena}");
+    // Every robot resumed from its last completed iteration, together:
+    // what the run learnt is the in-process run's.
+    let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
+    assert_same_learning(&run, &in_process);
 }
