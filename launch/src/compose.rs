@@ -203,9 +203,8 @@ pub fn document(exp: &Experiment, spec: &Spec) -> String {
     let inside = Credentials::new(CERTS);
     let credentials = |who: Subject| -> (Vec<String>, Vec<String>) {
         let Some(host) = &spec.tls else { return (Vec::new(), Vec::new()) };
-        let mount = |on_host: PathBuf, in_container: PathBuf| {
-            format!("{}:{}:ro", on_host.display(), in_container.display())
-        };
+        let mount =
+            |on_host: PathBuf, in_container: PathBuf| format!("{}:{}:ro", on_host.display(), in_container.display());
         let mut volumes = vec![
             mount(host.ca(), inside.ca()),
             mount(host.cert(who), inside.cert(who)),

@@ -85,7 +85,8 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
         Some(listen) => Some(Viewer::start(&exp, run.path(), port, listen, &progress)?),
         None => None,
     };
-    let launch = Launch { port: Some(port), plan, lease_ms: args.experiment.lease_ms, shutdown: Shutdown::on_ctrl_c(), tls };
+    let launch =
+        Launch { port: Some(port), plan, lease_ms: args.experiment.lease_ms, shutdown: Shutdown::on_ctrl_c(), tls };
     let (outcome, extra) = run_experiment(&exp, run.path(), &mut progress, &launch)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
