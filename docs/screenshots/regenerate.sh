@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates the README's screenshots of `swarm view`:
 #   live.png    a distributed run of watch.toml watched with `swarm run --view`,
-#               robot 1's agent SIGKILLed at iteration 3 (shown lost)
+#               robot 1's agent SIGKILLed at iteration 3 (shown lost, then
+#               retired in the ring panel)
 #   replay.png  `swarm view RUN_DIR` replaying that run's final evaluations
 # Needs Debian's chromium (apt-get install chromium) and curl.
 # Usage: docs/screenshots/regenerate.sh   (SWARM=path/to/swarm to use a built one)
@@ -31,7 +32,7 @@ wait_for() { # ADDRESS PATTERN
 "$swarm" run --config "$here/watch.toml" --quiet --out "$work/run" --port 17990 \
     --view 127.0.0.1:18990 --kill 1@3 &
 pids+=($!)
-wait_for 127.0.0.1:18990 '"alive":false'
+wait_for 127.0.0.1:18990 '"ring":"retired"'
 shot http://127.0.0.1:18990/ "$here/live.png" 4000
 wait "${pids[0]}"
 

@@ -132,6 +132,8 @@ impl Viewer {
                 "--listen",
                 listen,
             ])
+            .arg("--config")
+            .arg(run_dir.join("experiment.toml"))
             .stdin(std::process::Stdio::null())
             .stdout(log.try_clone()?)
             .stderr(log);

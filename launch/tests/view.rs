@@ -126,12 +126,26 @@ fn watched(name: &str, iterations: u32) -> Experiment {
     })
 }
 
+/// The `data-` attributes of the robots table's row for `robot`.
+fn robot_row(dom: &str, robot: u32) -> (String, String) {
+    let marker = format!("data-robot=\"{robot}\" ");
+    let at = dom.find(&marker).unwrap_or_else(|| panic!("the robots table has no row for robot {robot}:\n{dom}"));
+    let row = &dom[at..at + dom[at..].find('>').expect("the row's tag closes")];
+    let attribute = |name: &str| {
+        let start = row.find(&format!("{name}=\"")).unwrap_or_else(|| panic!("robot {robot}'s row has no {name}: {row}"));
+        let value = &row[start + name.len() + 2..];
+        value[..value.find('"').expect("the attribute closes")].to_string()
+    };
+    (attribute("data-state"), attribute("data-particles"))
+}
+
 /// A distributed run with `swarm run --view`, a robot SIGKILLed at
 /// iteration 2: Chromium, opened as soon as the viewer has frames, shows
-/// frames arriving and drawn, the four robots, the iteration advancing and
-/// robot 1 lost.
+/// frames arriving and drawn, the four robots, the iteration advancing,
+/// robot 1 lost and then retired from the ring, and every robot's
+/// particles (the experiment's `Group::owner`).
 #[test]
-fn the_live_page_shows_a_distributed_run_and_a_lost_robot() {
+fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
     let Some(chromium) = chromium() else { return };
     let dir = TempDir::new("view-live");
     let exp = watched("test-view-live", 30);
@@ -150,11 +164,73 @@ fn the_live_page_shows_a_distributed_run_and_a_lost_robot() {
     let (first, now) = (number(&dom, "iteration-first"), number(&dom, "iteration"));
     assert!(now > first, "the iteration advanced while the page was open: {first} -> {now}");
     assert_eq!(counter(&dom, "lost-robots"), "1", "robot 1 was killed at iteration 2");
-    assert!(dom.contains("data-robot=\"1\" data-state=\"lost\""), "the robots table shows robot 1 lost");
     assert!(dom.contains("robot 1 lost"), "the page lists the loss");
+    assert!(dom.contains("robot 1's particles retire from iteration"), "the page lists the ring change");
+    // The ring panel: who hosts which particles, and robot 1 out of the ring.
+    let population = exp.learning.optimizer.pso.population as u32;
+    for robot in 0..exp.robots as u32 {
+        let (state, particles) = robot_row(&dom, robot);
+        let hosted: Vec<String> = (0..population)
+            .filter(|&p| agent::optim::Group::owner(p, exp.robots) == robot as usize)
+            .map(|p| p.to_string())
+            .collect();
+        assert!(!hosted.is_empty(), "the test wants every robot to host a particle");
+        assert_eq!(particles, hosted.join(","), "robot {robot}'s particles on the page");
+        let expected = if robot == 1 { "retired" } else { "in-ring" };
+        assert_eq!(state, expected, "robot {robot}'s place in the ring");
+    }
+    let summary = counter(&dom, "ring-summary");
+    let out = (0..population).filter(|&p| agent::optim::Group::owner(p, exp.robots) == 1).count();
+    assert_eq!(summary, format!("{population} particles on {} robots, {out} out of the ring", exp.robots), "{summary}");
     let exit = run.wait(RUN_TIMEOUT);
     assert!(exit.status.success(), "the run failed: {}", tail(&exit.log, 30));
 }
+
+/// A distributed run with `swarm run --view` whose arena is SIGKILLed at
+/// iteration 2 and restarted (a router of its own keeps the network up):
+/// the page, open across the restart, lists the arena lost and restarted,
+/// counts the restart, and frames arrive again after it.
+#[test]
+fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
+    let Some(chromium) = chromium() else { return };
+    let dir = TempDir::new("view-arena");
+    let exp = watched("test-view-arena", 14);
+    let config = support::runs::write_experiment(dir.path(), &exp);
+    let (port, http) = (17958, "127.0.0.1:18958");
+    let mut cmd = swarm(["run", "--quiet", "--config"]);
+    cmd.arg(&config).arg("--out").arg(dir.path().join("run"));
+    cmd.args(["--port", &port.to_string(), "--view", http, "--kill", "arena@2", "--restart-after", "0.5"]);
+    let mut run = Proc::spawn("swarm run --view (arena killed)", cmd, &dir.path().join("run.log"));
+    wait_for_log(&run, &format!("viewer:       http://{http}/"), WAIT);
+    wait_for_state(http, WAIT, "a frame", |s| s["frames"].as_u64() > Some(0));
+    // The page opens before the kill (iteration 2) and is read once the
+    // viewer has had frames from the second arena for a while.
+    let before = state(http).expect("the viewer answers");
+    assert_eq!(before["arena_restarts"], 0, "the page opens before the arena is killed: make the kill later");
+    let page = {
+        let (chromium, dir, url) = (chromium.clone(), dir.path().to_path_buf(), format!("http://{http}/"));
+        std::thread::spawn(move || dump_dom(&chromium, &dir, &url, SEEN_RESTART_MS))
+    };
+    let restarted = wait_for_state(http, RUN_TIMEOUT, "the arena restarted", |s| s["arena_restarts"] == 1);
+    let frames_then = restarted["frames"].as_u64().unwrap();
+    wait_for_state(http, WAIT, "frames after the restart", |s| s["frames"].as_u64() > Some(frames_then + 10));
+    let dom = page.join().expect("chromium");
+    assert_eq!(number(&dom, "arena-restarts"), 1, "the page counts the restart:\n{dom}");
+    assert!(dom.contains("arena lost") && dom.contains("arena restarted"), "the page lists the fault:\n{dom}");
+    let after = counter(&dom, "frames-after-restart");
+    let after: i64 = after.parse().unwrap_or_else(|_| panic!("the page heard no restart while open: '{after}'\n{dom}"));
+    assert!(after > 10, "frames resumed after the restart: {after}\n{dom}");
+    assert!(number(&dom, "frames-received") > after, "frames came before the kill too");
+    assert_eq!(number(&dom, "robots-drawn"), 4, "the second arena's frames show every robot");
+    let exit = run.wait(RUN_TIMEOUT);
+    assert!(exit.status.success(), "the run failed: {}", tail(&exit.log, 30));
+    let log = std::fs::read_to_string(dir.path().join("run/logs/viewer.log")).unwrap_or_default();
+    assert!(log.contains("the arena is gone"), "the viewer said so on its terminal too: {log}");
+}
+
+/// How long the arena-restart test's page stays open: past the kill at
+/// iteration 2, the restart and a few seconds of the second arena's frames.
+const SEEN_RESTART_MS: u64 = 20_000;
 
 /// `swarm view RUN_DIR` replays a finished run in Chromium; a directory
 /// without trajectories says what is missing.

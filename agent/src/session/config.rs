@@ -6,7 +6,7 @@ use protocol::RobotId;
 use serde::{Deserialize, Serialize};
 
 use crate::controllers::{ControllerError, ControllerKind};
-use crate::optim::{Algorithm, CheckpointError, ConfigError, DeliverError, FaultError, OptimizerConfig, TellError};
+use crate::optim::{Algorithm, CheckpointError, Group, ConfigError, DeliverError, FaultError, OptimizerConfig, TellError};
 
 /// Who the robots of a run are learning for.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -20,6 +20,27 @@ pub enum Team {
     /// fitness scores it (homogeneous flocking, chapter 9): a coordinator
     /// holds the swarm.
     Homogeneous,
+}
+
+/// Where a run's particles live ([`LearningConfig::hosting`]).
+#[derive(Serialize, Clone, Debug, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Hosting {
+    /// The coordinator holds all `population` particles; the robots only
+    /// evaluate what it assigns.
+    Coordinator { population: u32 },
+    /// The particles each robot hosts, by robot, ascending.
+    Robots(Vec<Vec<u32>>),
+}
+
+impl Hosting {
+    /// The particles robot `robot` hosts (none under a coordinator).
+    pub fn particles_of(&self, robot: RobotId) -> &[u32] {
+        match self {
+            Hosting::Coordinator { .. } => &[],
+            Hosting::Robots(by_robot) => by_robot.get(robot as usize).map_or(&[], Vec::as_slice),
+        }
+    }
 }
 
 /// The `[learning]` section of an experiment: what the agents learn and how.
@@ -127,6 +148,26 @@ impl LearningConfig {
     /// The robots that learn among `robots` (see `learners`).
     pub fn learning_robots(&self, robots: usize) -> usize {
         self.learners.unwrap_or(robots).min(robots)
+    }
+
+    /// Who hosts the particles in a run of `robots` robots: the
+    /// coordinator (ocbaC, a homogeneous team) or, robot by robot, the
+    /// particles each learning robot owns (`Group::owner` over the learning
+    /// robots; a robot that does not learn hosts none). A pure function of
+    /// the experiment, so an observer (the viewer) knows it without asking.
+    pub fn hosting(&self, robots: usize) -> Hosting {
+        let population = self.optimizer.pso.population as u32;
+        if self.needs_coordinator() {
+            return Hosting::Coordinator { population };
+        }
+        let learners = self.learning_robots(robots);
+        let mut by_robot = vec![Vec::new(); robots];
+        for p in 0..population {
+            if let Some(host) = by_robot.get_mut(Group::owner(p, learners)) {
+                host.push(p);
+            }
+        }
+        Hosting::Robots(by_robot)
     }
 
     /// Checks `learners` and `fixed-params` against the run's robots.

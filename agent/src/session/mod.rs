@@ -32,6 +32,6 @@ mod coordinator;
 mod history;
 
 pub use agent::{AgentSession, FillerEvaluation, Job};
-pub use config::{LearningConfig, SessionError, Team};
+pub use config::{Hosting, LearningConfig, SessionError, Team};
 pub use coordinator::Coordinator;
 pub use history::{swarm_history, swarm_history_with_dead};

@@ -28,6 +28,8 @@ const S = {
   playing: true,
   speed: 4,
   view: null,         // smoothed world bounds for unbounded arenas
+  arenaRestarts: 0,   // the arena's restarts this page has heard of
+  receivedAtRestart: null, // frames received when it heard of the last one
 };
 
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
@@ -353,13 +355,25 @@ function renderSide() {
   // Robots and the ring.
   const body = $("robots").tBodies[0];
   const rows = Object.entries(st.robots).map(([id, r]) => {
-    const state = r.seen && !r.alive ? "lost" : r.retired && r.alive ? "rejoining" : r.retired ? "retired" : r.alive ? "in the ring" : "not there yet";
-    const cls = state === "lost" ? "lost" : state === "retired" ? "retired" : state === "rejoining" ? "rejoining" : "";
-    return `<tr class="${cls}" data-robot="${id}" data-state="${state}"><td>${id}</td><td>${state}${r.lost > 1 ? ` (lost ${r.lost} times)` : ""}</td>` +
+    let label = RING_LABELS[r.ring] || r.ring;
+    if (r.ring === "rejoining" && r.rejoin_at !== null) label += ` at iteration ${r.rejoin_at}`;
+    if (r.lost > 1) label += ` (lost ${r.lost} times)`;
+    const particles = r.particles.join(",");
+    const hosted = st.hosting === null ? "?" : r.particles.length ? r.particles.join(" ") : "none";
+    return `<tr class="${r.ring}" data-robot="${id}" data-state="${r.ring}" data-particles="${particles}">` +
+      `<td><span class="swatch" style="background:${colour(Number(id))}"></span>${id}</td><td>${label}</td><td class="particles">${hosted}</td>` +
       `<td>${r.iteration ?? "-"}</td><td>${r.best === null ? "-" : r.best.toFixed(4)}</td></tr>`;
   });
   const html = rows.join("");
   if (body.innerHTML !== html) body.innerHTML = html;
+  setText("ring-summary", ringSummary(st));
+  drawRing(st);
+  // The arena's restarts, and the frames that came after the last one.
+  if (st.arena_restarts > S.arenaRestarts) {
+    S.arenaRestarts = st.arena_restarts;
+    S.receivedAtRestart = S.received;
+  }
+  setText("arena-restarts", st.arena_restarts);
   const list = st.happenings.slice().reverse().map((h) => `<li>${h.at.toFixed(1)} s: ${h.text}</li>`).join("");
   if ($("happenings").innerHTML !== list) $("happenings").innerHTML = list;
   // Who can be followed.
@@ -370,6 +384,88 @@ function renderSide() {
     follow.value = S.follow === null ? "" : String(S.follow);
   }
   drawCurve();
+}
+
+const RING_LABELS = {
+  "not-there-yet": "not there yet",
+  "in-ring": "in the ring",
+  "lost": "lost",
+  "retired": "retired",
+  "rejoining": "rejoining",
+  "fixed": "fixed controller",
+  "follower": "follower",
+};
+
+// The particles' hosts: particle -> [robot, its ring state].
+function hosts(st) {
+  const out = new Map();
+  for (const [id, r] of Object.entries(st.robots)) for (const p of r.particles) out.set(p, [Number(id), r.ring]);
+  return out;
+}
+
+function ringSummary(st) {
+  if (st.hosting === null) return "which robot hosts which particles is known with the experiment (swarm view --config FILE)";
+  if (st.hosting.coordinator) return `the coordinator hosts all ${st.hosting.coordinator.population} particles`;
+  const h = hosts(st);
+  const out = [...h.values()].filter(([, ring]) => ring === "retired" || ring === "lost" || ring === "rejoining").length;
+  const robots = Object.values(st.robots).filter((r) => r.particles.length).length;
+  return `${h.size} particles on ${robots} robots` + (out ? `, ${out} out of the ring` : ", all in the ring");
+}
+
+// The ring by particle index, each particle in its host's colour: retired
+// particles hollow, a lost host's in red, a rejoining one's dashed. The
+// ring's links close over the particles in it.
+function drawRing(st) {
+  const canvas = $("ring");
+  const g = canvas.getContext("2d");
+  g.clearRect(0, 0, canvas.width, canvas.height);
+  const h = hosts(st);
+  const n = h.size;
+  g.font = "11px sans-serif";
+  g.textAlign = "center";
+  g.textBaseline = "middle";
+  if (n === 0) {
+    g.fillStyle = "#888";
+    g.fillText(st.hosting && st.hosting.coordinator ? "the coordinator holds the swarm" : "particles unknown", canvas.width / 2, canvas.height / 2);
+    return;
+  }
+  const cx = canvas.width / 2, cy = canvas.height / 2, radius = Math.min(cx, cy) - 18;
+  const at = (p) => [cx + radius * Math.sin((2 * Math.PI * p) / n), cy - radius * Math.cos((2 * Math.PI * p) / n)];
+  const inRing = (ring) => ring !== "retired" && ring !== "lost" && ring !== "rejoining";
+  const members = [...h.keys()].sort((a, b) => a - b).filter((p) => inRing(h.get(p)[1]));
+  g.strokeStyle = "#aaa";
+  g.lineWidth = 1;
+  if (members.length > 1) {
+    g.beginPath();
+    members.forEach((p, i) => (i ? g.lineTo(...at(p)) : g.moveTo(...at(p))));
+    g.closePath();
+    g.stroke();
+  }
+  const dot = Math.max(4, Math.min(9, (Math.PI * radius) / n - 1));
+  for (const [p, [robot, ring]] of h) {
+    const [x, y] = at(p);
+    g.beginPath();
+    g.arc(x, y, dot, 0, 2 * Math.PI);
+    g.setLineDash(ring === "rejoining" ? [3, 2] : []);
+    if (inRing(ring)) {
+      g.fillStyle = colour(robot);
+      g.fill();
+      g.strokeStyle = "#333";
+      g.lineWidth = 1;
+    } else {
+      g.fillStyle = "#fff";
+      g.fill();
+      g.strokeStyle = ring === "lost" ? "#b71c1c" : ring === "rejoining" ? "#1565c0" : colour(robot);
+      g.lineWidth = 2;
+    }
+    g.stroke();
+    g.setLineDash([]);
+    const [lx, ly] = [cx + (radius + dot + 7) * Math.sin((2 * Math.PI * p) / n), cy - (radius + dot + 7) * Math.cos((2 * Math.PI * p) / n)];
+    g.fillStyle = "#555";
+    g.fillText(String(p), lx, ly);
+  }
+  g.fillStyle = "#444";
+  g.fillText(`${members.length} of ${n} in the ring`, cx, cy);
 }
 
 function renderFrameFacts(frame) {
@@ -398,6 +494,7 @@ function loop(now) {
     renderFrameFacts(S.frame);
   }
   setText("frames-received", S.received);
+  if (S.receivedAtRestart !== null) setText("frames-after-restart", S.received - S.receivedAtRestart);
   requestAnimationFrame(loop);
 }
 

@@ -32,15 +32,21 @@ pub const DEFAULT_LISTEN: &str = "127.0.0.1:8080";
 #[derive(clap::Args, Debug, Clone)]
 pub struct ViewArgs {
     /// A finished run's directory to replay instead of watching a live run.
-    #[arg(value_name = "RUN_DIR", conflicts_with_all = ["connect", "experiment"])]
+    #[arg(value_name = "RUN_DIR", conflicts_with_all = ["connect", "experiment", "config"])]
     pub run_dir: Option<PathBuf>,
     /// The Zenoh router of the run to watch (the arena's, by default on the
     /// port `swarm run --port` gave it).
     #[arg(long, value_name = "ENDPOINT", default_value = net::DEFAULT_ROUTER)]
     pub connect: String,
-    /// The experiment to watch: its name, the prefix of its keys.
-    #[arg(long, required_unless_present = "run_dir")]
+    /// The experiment to watch: its name, the prefix of its keys (by
+    /// default the name in `--config`).
+    #[arg(long, required_unless_present_any = ["run_dir", "config"])]
     pub experiment: Option<String>,
+    /// The watched run's experiment file (a run directory's
+    /// `experiment.toml`; `swarm run --view` passes it): the page then
+    /// shows which robot hosts which particles.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Where to serve the page (ADDRESS:PORT; port 0 picks a free one).
     #[arg(long, value_name = "ADDR", default_value = DEFAULT_LISTEN)]
     pub listen: String,
@@ -68,11 +74,30 @@ pub fn run(args: &ViewArgs) -> anyhow::Result<()> {
             let json = serde_json::to_string(&replay).context("cannot write the replay as JSON")?;
             (state, Some(json), None)
         }
-        (None, Some(name)) => {
-            let keys = protocol::KeySpace::new(name).with_context(|| format!("bad experiment name '{name}'"))?;
-            (ViewState::new(Mode::Live, name, &args.connect), None, Some(keys))
+        (None, _) => {
+            let exp = match &args.config {
+                Some(path) => Some(
+                    crate::Experiment::from_file(path)
+                        .with_context(|| format!("cannot read the experiment {}", path.display()))?,
+                ),
+                None => None,
+            };
+            let Some(name) = args.experiment.clone().or_else(|| exp.as_ref().map(|e| e.name.clone())) else {
+                anyhow::bail!("give a run directory to replay, or --experiment NAME to watch a live run")
+            };
+            let keys = protocol::KeySpace::new(&name).with_context(|| format!("bad experiment name '{name}'"))?;
+            let mut state = ViewState::new(Mode::Live, &name, &args.connect);
+            if let Some(exp) = &exp {
+                if exp.name != name {
+                    eprintln!(
+                        "viewer: --config names experiment '{}' but --experiment is '{name}': the particles shown are the file's",
+                        exp.name
+                    );
+                }
+                state.set_hosting(exp.learning.hosting(exp.robots), exp.robots);
+            }
+            (state, None, Some(keys))
         }
-        (None, None) => anyhow::bail!("give a run directory to replay, or --experiment NAME to watch a live run"),
     };
     serve(state, replay, live, &args.listen, &args.connect)
 }

@@ -7,6 +7,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use agent::session::Hosting;
 use protocol::{ArenaLayout, ChangeKind, IR_SENSOR_POSES, KeySpace, Message, Progress, RingChange, RobotId, RunEnd};
 use serde::Serialize;
 
@@ -39,6 +40,31 @@ pub struct Status {
     pub text: String,
 }
 
+/// Where a robot stands in the ring, as the page shows it
+/// ([`ViewState::ring_state`]).
+#[derive(Serialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RingState {
+    /// Its agent was never seen.
+    #[default]
+    NotThereYet,
+    /// Its agent is there and its particles are in the ring.
+    InRing,
+    /// Its agent is gone; the ring has not closed over its particles yet
+    /// (the next round start will retire them).
+    Lost,
+    /// Its particles are out of the ring and its agent is gone.
+    Retired,
+    /// Its agent is back: its particles wait to be brought back, or were
+    /// announced back at an iteration the robot has not reached.
+    Rejoining,
+    /// A robot that does not learn (`learning.learners`): it runs its fixed
+    /// controller and hosts no particle.
+    Fixed,
+    /// A robot of a run whose coordinator holds every particle.
+    Follower,
+}
+
 /// One robot as the viewer knows it.
 #[derive(Serialize, Clone, Debug, Default, PartialEq)]
 pub struct RobotInfo {
@@ -50,6 +76,14 @@ pub struct RobotInfo {
     pub lost: u32,
     /// Its particles are out of the ring (the last round start says so).
     pub retired: bool,
+    /// The iteration at which the last round start that brought it back
+    /// said its particles rejoin (cleared when it is retired again).
+    pub rejoin_at: Option<u32>,
+    /// The particles it hosts (from the experiment, when the viewer has it:
+    /// `LearningConfig::hosting`).
+    pub particles: Vec<u32>,
+    /// Where it stands, from all of the above.
+    pub ring: RingState,
     /// Its last progress report.
     pub iteration: Option<u32>,
     pub evaluations: u64,
@@ -102,7 +136,13 @@ pub struct ViewState {
     pub rounds_ended: u64,
     pub curve: Vec<CurvePoint>,
     pub robots: BTreeMap<RobotId, RobotInfo>,
+    /// Who hosts the particles, when the viewer has the experiment
+    /// (`swarm view --config`, which `swarm run --view` passes); `None`:
+    /// the page cannot say.
+    pub hosting: Option<Hosting>,
     pub arena_alive: bool,
+    /// Times the arena came back after it was lost.
+    pub arena_restarts: u32,
     pub arena_seen: bool,
     pub coordinator_alive: bool,
     pub happenings: Vec<Happening>,
@@ -129,7 +169,9 @@ impl ViewState {
             rounds_ended: 0,
             curve: Vec::new(),
             robots: BTreeMap::new(),
+            hosting: None,
             arena_alive: false,
+            arena_restarts: 0,
             arena_seen: false,
             coordinator_alive: false,
             happenings: Vec::new(),
@@ -140,9 +182,55 @@ impl ViewState {
         }
     }
 
+    /// Takes in who hosts the particles of the experiment watched, for its
+    /// `robots` robots: every robot is listed from the start, with its
+    /// particles.
+    pub fn set_hosting(&mut self, hosting: Hosting, robots: usize) {
+        for robot in 0..robots as RobotId {
+            let info = self.robots.entry(robot).or_default();
+            info.particles = hosting.particles_of(robot).to_vec();
+        }
+        self.hosting = Some(hosting);
+        self.refresh_ring();
+    }
+
     /// Whether anything of the experiment has arrived.
     pub fn heard(&self) -> bool {
-        self.frames > 0 || self.arena_seen || self.round.is_some() || !self.robots.is_empty()
+        self.frames > 0 || self.arena_seen || self.round.is_some()
+            || self.robots.values().any(|r| r.seen || r.iteration.is_some())
+    }
+
+    /// Where robot `info` stands in the ring (see [`RingState`]).
+    pub fn ring_state(&self, info: &RobotInfo) -> RingState {
+        let gone = info.seen && !info.alive;
+        let rejoin_pending = info.rejoin_at.is_some_and(|at| info.iteration.is_none_or(|i| i < at));
+        if gone {
+            return if info.retired { RingState::Retired } else { RingState::Lost };
+        }
+        if info.alive && (info.retired || rejoin_pending) {
+            return RingState::Rejoining;
+        }
+        if info.retired {
+            // Retired before this viewer saw its agent.
+            return RingState::Retired;
+        }
+        if !info.seen {
+            return RingState::NotThereYet;
+        }
+        match &self.hosting {
+            Some(Hosting::Coordinator { .. }) => RingState::Follower,
+            Some(Hosting::Robots(_)) if info.particles.is_empty() => RingState::Fixed,
+            _ => RingState::InRing,
+        }
+    }
+
+    fn refresh_ring(&mut self) {
+        let states: Vec<(RobotId, RingState)> = self.robots.iter().map(|(&r, i)| (r, self.ring_state(i))).collect();
+        for (r, state) in states {
+            if let Some(info) = self.robots.get_mut(&r) {
+                info.ring = state;
+            }
+        }
     }
 
     pub fn set_status(&mut self, level: Level, text: impl Into<String>) -> bool {
@@ -163,6 +251,14 @@ impl ViewState {
     /// Takes in a message of the experiment (frames are counted, not kept
     /// here). Returns whether the state changed.
     pub fn message(&mut self, at: f64, message: &Message) -> bool {
+        let changed = self.take_message(at, message);
+        if changed {
+            self.refresh_ring();
+        }
+        changed
+    }
+
+    fn take_message(&mut self, at: f64, message: &Message) -> bool {
         match message {
             Message::View(_) => {
                 self.frames += 1;
@@ -177,6 +273,14 @@ impl ViewState {
             Message::RoundStart(s) => {
                 for c in &s.changes {
                     self.happened(at, ring_change(c));
+                    let info = self.robots.entry(c.robot).or_default();
+                    info.rejoin_at = match c.kind {
+                        ChangeKind::Retire => None,
+                        ChangeKind::Rejoin => Some(c.at),
+                    };
+                }
+                for &r in &s.retired {
+                    self.robots.entry(r).or_default();
                 }
                 for (r, info) in self.robots.iter_mut() {
                     info.retired = s.retired.contains(r);
@@ -231,6 +335,14 @@ impl ViewState {
     /// A liveliness change of the experiment's key space. Returns whether
     /// the state changed.
     pub fn liveliness(&mut self, at: f64, keys: &KeySpace, key: &str, alive: bool) -> bool {
+        let changed = self.take_liveliness(at, keys, key, alive);
+        if changed {
+            self.refresh_ring();
+        }
+        changed
+    }
+
+    fn take_liveliness(&mut self, at: f64, keys: &KeySpace, key: &str, alive: bool) -> bool {
         if let Some(robot) = keys.robot_of(key) {
             let round = self.round.as_ref().map(|r| r.round);
             let info = self.robots.entry(robot).or_default();
@@ -258,6 +370,7 @@ impl ViewState {
             if !alive {
                 self.happened(at, "arena lost".into());
             } else if self.arena_seen {
+                self.arena_restarts += 1;
                 self.happened(at, "arena restarted".into());
             }
             self.arena_alive = alive;
@@ -351,5 +464,71 @@ mod tests {
         assert!(s.liveliness(0.0, &keys, &keys.alive_arena(), true));
         let texts: Vec<&str> = s.happenings.iter().map(|h| h.text.as_str()).collect();
         assert_eq!(&texts[1..], ["arena lost", "arena restarted"]);
+        assert_eq!(s.arena_restarts, 1, "the first token is the arena starting, not restarting");
+    }
+
+    fn start(round: u64, changes: Vec<RingChange>, retired: Vec<RobotId>) -> Message {
+        Message::RoundStart(RoundStart { round, robots: vec![0, 1, 2], steps: 10, step_seconds: 0.032, changes, retired })
+    }
+
+    fn ring(s: &ViewState) -> Vec<RingState> {
+        s.robots.values().map(|r| r.ring).collect()
+    }
+
+    /// The quick preset's particles dealt over its robots, and one robot
+    /// through loss, retirement, return and rejoining.
+    #[test]
+    fn the_ring_shows_who_hosts_which_particles_and_a_robot_lost_retired_and_back() {
+        let keys = KeySpace::new("v").unwrap();
+        let exp = crate::Experiment::preset("quick").unwrap();
+        let population = exp.learning.optimizer.pso.population as u32;
+        let mut s = ViewState::new(Mode::Live, "v", "here");
+        s.set_hosting(exp.learning.hosting(exp.robots), exp.robots);
+        assert_eq!(s.robots.len(), exp.robots, "every robot is listed before it is seen");
+        let mut all: Vec<u32> = s.robots.values().flat_map(|r| r.particles.clone()).collect();
+        all.sort_unstable();
+        assert_eq!(all, (0..population).collect::<Vec<_>>(), "each particle has one host");
+        for (&r, info) in &s.robots {
+            assert!(info.particles.iter().all(|&p| agent::optim::Group::owner(p, exp.robots) == r as usize));
+        }
+        assert!(!s.heard(), "knowing the experiment is not hearing it");
+        assert!(ring(&s).iter().all(|&r| r == RingState::NotThereYet));
+        for r in 0..exp.robots as RobotId {
+            s.liveliness(0.0, &keys, &keys.alive_robot(r), true);
+        }
+        assert!(ring(&s).iter().all(|&r| r == RingState::InRing));
+        s.liveliness(1.0, &keys, &keys.alive_robot(1), false);
+        assert_eq!(s.robots[&1].ring, RingState::Lost, "gone, not yet retired");
+        s.message(2.0, &start(3, vec![RingChange { robot: 1, kind: ChangeKind::Retire, at: 2 }], vec![1]));
+        assert_eq!(s.robots[&1].ring, RingState::Retired);
+        s.liveliness(3.0, &keys, &keys.alive_robot(1), true);
+        assert_eq!(s.robots[&1].ring, RingState::Rejoining, "back, still out of the ring");
+        s.message(4.0, &start(5, vec![RingChange { robot: 1, kind: ChangeKind::Rejoin, at: 4 }], vec![]));
+        s.message(4.0, &progress(1, 3, 0.1));
+        assert_eq!(s.robots[&1].ring, RingState::Rejoining, "in the ring from iteration 4, at 3 now");
+        assert_eq!(s.robots[&1].rejoin_at, Some(4));
+        s.message(5.0, &progress(1, 4, 0.1));
+        assert_eq!(s.robots[&1].ring, RingState::InRing);
+        assert_eq!(s.robots[&0].ring, RingState::InRing);
+    }
+
+    #[test]
+    fn robots_that_host_nothing_are_fixed_or_followers() {
+        let keys = KeySpace::new("v").unwrap();
+        let mut exp = crate::Experiment::preset("quick").unwrap();
+        exp.learning.learners = Some(2);
+        let mut s = ViewState::new(Mode::Live, "v", "here");
+        s.set_hosting(exp.learning.hosting(exp.robots), exp.robots);
+        for r in 0..exp.robots as RobotId {
+            s.liveliness(0.0, &keys, &keys.alive_robot(r), true);
+        }
+        assert!(s.robots[&3].particles.is_empty());
+        assert_eq!(s.robots[&3].ring, RingState::Fixed);
+        assert_eq!(s.robots[&1].ring, RingState::InRing);
+        let mut s = ViewState::new(Mode::Live, "v", "here");
+        s.set_hosting(Hosting::Coordinator { population: 8 }, 2);
+        s.liveliness(0.0, &keys, &keys.alive_robot(0), true);
+        assert_eq!(s.robots[&0].ring, RingState::Follower);
+        assert!(s.robots[&0].particles.is_empty());
     }
 }
