@@ -429,7 +429,10 @@ function drawRing(st) {
     g.fillText(st.hosting && st.hosting.coordinator ? "the coordinator holds the swarm" : "particles unknown", canvas.width / 2, canvas.height / 2);
     return;
   }
-  const cx = canvas.width / 2, cy = canvas.height / 2, radius = Math.min(cx, cy) - 18;
+  const cx = canvas.width / 2, cy = canvas.height / 2;
+  const dot = Math.max(4, Math.min(9, (Math.PI * (Math.min(cx, cy) - 24)) / n - 1));
+  // Room for the dots and their numbers inside the canvas.
+  const radius = Math.min(cx, cy) - dot - 16;
   const at = (p) => [cx + radius * Math.sin((2 * Math.PI * p) / n), cy - radius * Math.cos((2 * Math.PI * p) / n)];
   const inRing = (ring) => ring !== "retired" && ring !== "lost" && ring !== "rejoining";
   const members = [...h.keys()].sort((a, b) => a - b).filter((p) => inRing(h.get(p)[1]));
@@ -441,7 +444,6 @@ function drawRing(st) {
     g.closePath();
     g.stroke();
   }
-  const dot = Math.max(4, Math.min(9, (Math.PI * radius) / n - 1));
   for (const [p, [robot, ring]] of h) {
     const [x, y] = at(p);
     g.beginPath();
