@@ -132,7 +132,8 @@ fn robot_row(dom: &str, robot: u32) -> (String, String) {
     let at = dom.find(&marker).unwrap_or_else(|| panic!("the robots table has no row for robot {robot}:\n{dom}"));
     let row = &dom[at..at + dom[at..].find('>').expect("the row's tag closes")];
     let attribute = |name: &str| {
-        let start = row.find(&format!("{name}=\"")).unwrap_or_else(|| panic!("robot {robot}'s row has no {name}: {row}"));
+        let start =
+            row.find(&format!("{name}=\"")).unwrap_or_else(|| panic!("robot {robot}'s row has no {name}: {row}"));
         let value = &row[start + name.len() + 2..];
         value[..value.find('"').expect("the attribute closes")].to_string()
     };

@@ -6,7 +6,9 @@ use protocol::RobotId;
 use serde::{Deserialize, Serialize};
 
 use crate::controllers::{ControllerError, ControllerKind};
-use crate::optim::{Algorithm, CheckpointError, Group, ConfigError, DeliverError, FaultError, OptimizerConfig, TellError};
+use crate::optim::{
+    Algorithm, CheckpointError, ConfigError, DeliverError, FaultError, Group, OptimizerConfig, TellError,
+};
 
 /// Who the robots of a run are learning for.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]

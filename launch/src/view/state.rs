@@ -196,7 +196,9 @@ impl ViewState {
 
     /// Whether anything of the experiment has arrived.
     pub fn heard(&self) -> bool {
-        self.frames > 0 || self.arena_seen || self.round.is_some()
+        self.frames > 0
+            || self.arena_seen
+            || self.round.is_some()
             || self.robots.values().any(|r| r.seen || r.iteration.is_some())
     }
 
@@ -468,7 +470,14 @@ mod tests {
     }
 
     fn start(round: u64, changes: Vec<RingChange>, retired: Vec<RobotId>) -> Message {
-        Message::RoundStart(RoundStart { round, robots: vec![0, 1, 2], steps: 10, step_seconds: 0.032, changes, retired })
+        Message::RoundStart(RoundStart {
+            round,
+            robots: vec![0, 1, 2],
+            steps: 10,
+            step_seconds: 0.032,
+            changes,
+            retired,
+        })
     }
 
     fn ring(s: &ViewState) -> Vec<RingState> {
