@@ -90,6 +90,18 @@ impl MetricKind {
         }
     }
 
+    /// The global metric of the same flocking iteration (a global metric is
+    /// its own): what section 9.1.3 tests a heterogeneous team's solution
+    /// with. `None` for the metrics that have no global form (obstacle
+    /// avoidance).
+    pub fn global_counterpart(self) -> Option<MetricKind> {
+        match self {
+            MetricKind::FlockingLocal1 | MetricKind::FlockingGlobal1 => Some(MetricKind::FlockingGlobal1),
+            MetricKind::FlockingLocal2 | MetricKind::FlockingGlobal2 => Some(MetricKind::FlockingGlobal2),
+            MetricKind::ObstacleAvoidance | MetricKind::ObstacleAvoidanceForward | MetricKind::TwoFactor => None,
+        }
+    }
+
     /// Builds a local metric, empty. Fails if the configuration is invalid
     /// or the kind is global.
     pub fn build_local(self, config: &MetricConfig) -> Result<Box<dyn LocalMetric>, MetricError> {

@@ -10,14 +10,20 @@
 //! value is the mean of the robots' local fitness (or the round's global
 //! fitness for a global metric). The arena of these rounds is seeded from
 //! `Stream::Evaluation`, so the layouts differ from the learning run's.
+//!
+//! The final test (`[evaluation] test`, [`FinalTest`]) either copies the
+//! final best onto every robot (`copy`) or, for heterogeneous flocking,
+//! runs the team that was learnt with the global metric (`group`, section
+//! 9.1.3; [`lineup`]), for `test-seconds` (section 9.4: 60 s).
 
-use agent::optim::IterationRecord;
+use agent::optim::{Belief, IterationRecord};
+use agent::session::Team;
 use fitness::{LocalMetric, Scope};
-use protocol::{Stats, Stream, WheelCommand, derive_seed};
+use protocol::{ParticleState, Stats, Stream, WheelCommand, derive_seed};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{EngineError, Observer, arena_session};
-use crate::experiment::Experiment;
+use crate::experiment::{Experiment, FinalTest};
 use crate::shutdown::Shutdown;
 
 /// The result of evaluating one candidate a posteriori (not the arena's `GroundTruth`).
@@ -46,8 +52,10 @@ pub fn evaluation_arena(exp: &Experiment, salt: u64) -> Result<arena::session::A
     arena_session(exp, derive_seed(exp.seed, Stream::Evaluation, salt, 0))
 }
 
-/// Evaluates `params` `evaluations` times. `salt` separates the arena seeds
-/// of different candidates (use the iteration number).
+/// Evaluates `params` `evaluations` times, on every robot that learns (the
+/// others run their fixed controller), scored with the learning metric.
+/// `salt` separates the arena seeds of different candidates (use the
+/// iteration number).
 pub fn evaluate(
     exp: &Experiment,
     params: &[f64],
@@ -55,19 +63,96 @@ pub fn evaluate(
     salt: u64,
     observer: &mut dyn Observer,
 ) -> Result<Evaluated, EngineError> {
+    evaluate_lineup(exp, &copied(exp, params), evaluations, salt, observer)
+}
+
+/// `params` on every robot that learns, the fixed controller on the others
+/// (figure 8.5's control experiment).
+pub fn copied(exp: &Experiment, params: &[f64]) -> Vec<Vec<f64>> {
+    let learners = exp.learning.learning_robots(exp.robots);
+    let fixed = exp.learning.fixed_params.clone().unwrap_or_default();
+    (0..exp.robots).map(|r| if r < learners { params.to_vec() } else { fixed.clone() }).collect()
+}
+
+/// The final test's lineup: the parameters each robot runs, robot by robot.
+///
+/// With `test = "copy"`, or for a homogeneous team, the final best on every
+/// robot that learns. With `test = "group"` and a heterogeneous team
+/// (section 9.1.3), the best particle with "the other three particles of
+/// its group": particle p lives on robot p mod N (N the robots that learn)
+/// and each robot runs its particles in order, one per round, so the
+/// particles evaluated together, round after round, are those of the same
+/// rank p / N on every robot (a test checks it). Each member runs its
+/// personal best, the solution it holds at the end (`pool`, the run's final
+/// particles), on the robot that learnt it, the best particle the final
+/// best itself. A member without a personal best (retired by a fault that
+/// never came back, or a rank the population does not fill) runs the final
+/// best.
+pub fn lineup(exp: &Experiment, best: &Belief, pool: &[ParticleState]) -> Vec<Vec<f64>> {
+    let mut lineup = copied(exp, &best.params);
+    if exp.evaluation.test == FinalTest::Copy || exp.learning.team == Team::Homogeneous {
+        return lineup;
+    }
+    let learners = exp.learning.learning_robots(exp.robots);
+    let rank = best.id.particle as usize / learners.max(1);
+    for (robot, params) in lineup.iter_mut().enumerate().take(learners) {
+        let particle = (rank * learners + robot) as u32;
+        if particle == best.id.particle {
+            continue;
+        }
+        if let Some(b) = pool.iter().find(|s| s.particle == particle).and_then(|s| s.best.as_ref()) {
+            params.clone_from(&b.params);
+        }
+    }
+    lineup
+}
+
+/// The particles of the final best's group, robot by robot (see
+/// [`lineup`]); `None` when the test copies the best.
+pub fn group_of(exp: &Experiment, best: &Belief) -> Option<Vec<u32>> {
+    if exp.evaluation.test == FinalTest::Copy || exp.learning.team == Team::Homogeneous {
+        return None;
+    }
+    let learners = exp.learning.learning_robots(exp.robots).max(1);
+    let rank = best.id.particle as usize / learners;
+    Some((0..learners).map(|r| (rank * learners + r) as u32).collect())
+}
+
+/// The final test of `lineup` (robot by robot): `evaluations` rounds in
+/// [`Experiment::final_test`]'s arena and metric, salted [`FINAL_SALT`] (or
+/// `salt`). What a run's final best, its cross tests and a replay of its
+/// trajectories evaluate.
+pub fn final_test(
+    exp: &Experiment,
+    lineup: &[Vec<f64>],
+    evaluations: u32,
+    salt: u64,
+    observer: &mut dyn Observer,
+) -> Result<Evaluated, EngineError> {
+    evaluate_lineup(&exp.final_test(), lineup, evaluations, salt, observer)
+}
+
+/// Evaluates `lineup` (robot `r` runs `lineup[r]`) `evaluations` times,
+/// scored with `exp`'s metric: the mean of the learning robots' local
+/// metric, or the round's global metric.
+pub fn evaluate_lineup(
+    exp: &Experiment,
+    lineup: &[Vec<f64>],
+    evaluations: u32,
+    salt: u64,
+    observer: &mut dyn Observer,
+) -> Result<Evaluated, EngineError> {
     let mut arena = evaluation_arena(exp, salt)?;
     let robots: Vec<protocol::RobotId> = (0..exp.robots as protocol::RobotId).collect();
     let local = exp.learning.metric.scope() == Scope::Local;
-    // Figure 8.5's control experiment: the robots that do not learn run
-    // their fixed controller here too, and only the learners are scored.
+    // Figure 8.5's control experiment: only the learners are scored.
     let learners = exp.learning.learning_robots(exp.robots);
-    let fixed = exp.learning.fixed_params.clone().unwrap_or_default();
     let mut samples = Vec::with_capacity(evaluations as usize);
     for round in 0..evaluations as u64 {
         arena.start_round(round, &robots)?;
         let mut controllers = robots
             .iter()
-            .map(|&r| exp.learning.controller.build(if (r as usize) < learners { params } else { &fixed }))
+            .map(|&r| exp.learning.controller.build(lineup.get(r as usize).map_or(&[][..], Vec::as_slice)))
             .collect::<Result<Vec<_>, _>>()
             .map_err(agent::session::SessionError::from)?;
         let mut metrics: Vec<Box<dyn LocalMetric>> = if local {
@@ -186,6 +271,8 @@ pub fn rmse_over_runs(pairs: &[(f64, f64)]) -> Option<f64> {
 pub struct APosteriori {
     /// The final best as the algorithm believed it, and its truth.
     pub final_best: Option<(agent::optim::Belief, Evaluated)>,
+    /// What each robot ran in the final test ([`lineup`]).
+    pub lineup: Vec<Vec<f64>>,
     pub truths: Vec<IterationTruth>,
 }
 
@@ -197,19 +284,23 @@ pub enum Stage {
 }
 
 /// Runs the a posteriori evaluation of `history` (see [`APosteriori`]);
+/// `pool` is the run's final particles (a group test's team, [`lineup`]);
 /// `trace` sees the final best's evaluations (the trajectories). A stop
 /// request ends it between the ground truth of two iterations.
 pub fn a_posteriori(
     exp: &Experiment,
     history: &[IterationRecord],
+    pool: &[ParticleState],
     trace: &mut dyn Observer,
     shutdown: &Shutdown,
     mut progress: impl FnMut(Stage),
 ) -> Result<APosteriori, EngineError> {
+    let mut team = Vec::new();
     let final_best = match history.last() {
         Some(last) => {
             progress(Stage::FinalBest { evaluations: exp.evaluation.final_evaluations });
-            let truth = evaluate(exp, &last.best.params, exp.evaluation.final_evaluations, FINAL_SALT, trace)?;
+            team = lineup(exp, &last.best, pool);
+            let truth = final_test(exp, &team, exp.evaluation.final_evaluations, FINAL_SALT, trace)?;
             Some((last.best.clone(), truth))
         }
         None => None,
@@ -222,7 +313,7 @@ pub fn a_posteriori(
         }
         None => Vec::new(),
     };
-    Ok(APosteriori { final_best, truths })
+    Ok(APosteriori { final_best, lineup: team, truths })
 }
 
 #[cfg(test)]

@@ -67,11 +67,61 @@ pub struct EvaluationConfig {
     pub ground_truth_every: Option<u32>,
     /// Evaluations of each of those bests (100 in section 12.1).
     pub ground_truth_evaluations: u32,
+    /// What the final test runs and how it is scored (`copy`, the default,
+    /// or `group`, section 9.1.3); see [`FinalTest`].
+    #[serde(skip_serializing_if = "FinalTest::is_copy")]
+    pub test: FinalTest,
+    /// t_e of the final test and the cross tests, seconds [default: the
+    /// arena's evaluation-seconds]. Section 9.4 tests for 60 s what was
+    /// learnt with 45 s evaluations. The ground truth of `ground-truth-every`
+    /// keeps the learning t_e: it is compared with the estimates.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub test_seconds: Option<f64>,
 }
 
 impl Default for EvaluationConfig {
     fn default() -> Self {
-        Self { final_evaluations: 40, ground_truth_every: None, ground_truth_evaluations: 100 }
+        Self {
+            final_evaluations: 40,
+            ground_truth_every: None,
+            ground_truth_evaluations: 100,
+            test: FinalTest::Copy,
+            test_seconds: None,
+        }
+    }
+}
+
+/// What the final test (the a posteriori evaluation of the final best, and
+/// the cross tests) runs on each robot, and which metric scores it.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FinalTest {
+    /// The final best's parameters on every robot that learns, scored with
+    /// the learning metric (the mean of the robots' local metric, or the
+    /// round's global metric). What chapters 5-8, 11 and 12 test.
+    #[default]
+    Copy,
+    /// Section 9.1.3's test of heterogeneous flocking: "we find the particle
+    /// with the best local performance and test it together with the other
+    /// three particles of its group", scored with the global metric of the
+    /// learning metric's iteration (flocking-local-1 is tested with
+    /// flocking-global-1, as figures 9.4b and 9.12b are). The group is the
+    /// team that was learnt together (see `evaluate::lineup`). A
+    /// homogeneous team's group is the best on every robot, so it is tested
+    /// as with `copy`, with its global metric.
+    Group,
+}
+
+impl FinalTest {
+    fn is_copy(&self) -> bool {
+        *self == FinalTest::Copy
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FinalTest::Copy => "copy",
+            FinalTest::Group => "group",
+        }
     }
 }
 
@@ -98,6 +148,8 @@ pub enum ExperimentError {
     Learning { name: String, error: agent::session::SessionError },
     #[error("experiment '{name}', section [evaluation]: final-evaluations must be at least 1")]
     Evaluations { name: String },
+    #[error("experiment '{name}', section [evaluation]: {reason}")]
+    Test { name: String, reason: String },
     #[error("learning.init-from '{from}': {reason}")]
     InitFrom { from: String, reason: String },
 }
@@ -216,7 +268,53 @@ impl Experiment {
         if self.evaluation.final_evaluations == 0 {
             return Err(ExperimentError::Evaluations { name });
         }
+        self.validate_test().map_err(|reason| ExperimentError::Test { name, reason })
+    }
+
+    /// Checks `[evaluation]`'s `test` and `test-seconds` against the run.
+    fn validate_test(&self) -> Result<(), String> {
+        if let Some(t) = self.evaluation.test_seconds
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(format!("test-seconds is {t}, must be a positive number of seconds"));
+        }
+        if self.evaluation.test == FinalTest::Group {
+            let metric = self.learning.metric;
+            if metric.global_counterpart().is_none() {
+                return Err(format!(
+                    "test = \"group\" scores the team with the global metric of the learning metric, and '{metric}' \
+                     has none (only the flocking metrics do)"
+                ));
+            }
+            if self.learning.needs_coordinator() && self.learning.team == agent::session::Team::Heterogeneous {
+                return Err("test = \"group\" needs groups of particles evaluated together, which the centralised \
+                            ocbac algorithm does not form"
+                    .into());
+            }
+        }
         Ok(())
+    }
+
+    /// The experiment the final test runs in: the arena of `test-seconds`
+    /// and the metric of `test` (a group test's global metric). Not a
+    /// valid learning experiment (a heterogeneous team with a global
+    /// metric): only the a posteriori evaluation uses it.
+    pub fn final_test(&self) -> Experiment {
+        let mut e = self.clone();
+        if let Some(t) = self.evaluation.test_seconds {
+            e.arena.evaluation_seconds = t;
+        }
+        if self.evaluation.test == FinalTest::Group
+            && let Some(global) = self.learning.metric.global_counterpart()
+        {
+            e.learning.metric = global;
+        }
+        e
+    }
+
+    /// t_e of the final test, seconds.
+    pub fn test_seconds(&self) -> f64 {
+        self.evaluation.test_seconds.unwrap_or(self.arena.evaluation_seconds)
     }
 
     /// Evaluations and times of the run (equations 5.1 and 5.2, generalised
@@ -224,12 +322,15 @@ impl Experiment {
     ///
     /// A homogeneous team evaluates one candidate per round with every robot
     /// running it, so each evaluation is on the critical path and occupies
-    /// all N_rob robots for t_e.
+    /// all N_rob robots for t_e. With `repeats-per-sample = R` a sample is R
+    /// evaluations (section 9.1.1), so the counts are of evaluations of t_e,
+    /// R per sample, and the times R times longer.
     pub fn budget(&self) -> TimeBudget {
         // The particles are dealt over the robots that learn (figure 8.5's
         // control experiment has fewer learners than robots).
         let learners = self.learning.learning_robots(self.robots);
-        let b = TimeBudget::of(&self.learning.optimizer(), learners, self.arena.evaluation_seconds);
+        let b = TimeBudget::of(&self.learning.optimizer(), learners, self.arena.evaluation_seconds)
+            .with_repeats(self.learning.repeats_per_sample);
         match self.learning.team {
             agent::session::Team::Heterogeneous => b,
             agent::session::Team::Homogeneous => TimeBudget {
@@ -281,6 +382,35 @@ mod tests {
         let b = e.budget();
         assert_eq!(b.sequential_evaluations, b.evaluations);
         assert!((b.wall_clock_time - b.evaluations as f64 * 45.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn chapter_9_presets_evaluate_four_fold_and_test_as_the_thesis() {
+        // Table 9.1: t_e = 4 x 45 s; 7 particles per robot, pbest's 2 N_i - 1
+        // evaluations each, one after the other.
+        let het = Experiment::preset("table-9.1-heterogeneous").unwrap();
+        assert_eq!(het.learning.repeats_per_sample, 4);
+        assert_eq!(het.budget().wall_clock_time, 4.0 * 45.0 * 7.0 * 99.0);
+        assert_eq!(het.budget().evaluations, 4 * 28 * 99);
+        // Section 9.1.3: 20 x 45 s, the group; section 9.4: 100 x 60 s.
+        for name in ["table-9.1-heterogeneous", "table-9.1-homogeneous"] {
+            let e = Experiment::preset(name).unwrap();
+            assert_eq!((e.evaluation.final_evaluations, e.test_seconds()), (20, 45.0), "{name}");
+            assert_eq!(e.evaluation.test, FinalTest::Group);
+            assert_eq!(e.final_test().learning.metric, fitness::MetricKind::FlockingGlobal1);
+        }
+        for name in ["table-9.2-heterogeneous", "table-9.2-homogeneous"] {
+            let e = Experiment::preset(name).unwrap();
+            assert_eq!(e.learning.repeats_per_sample, 4);
+            assert_eq!((e.evaluation.final_evaluations, e.test_seconds()), (100, 60.0), "{name}");
+            assert_eq!(e.final_test().learning.metric, fitness::MetricKind::FlockingGlobal2);
+            assert_eq!(e.final_test().arena.evaluation_seconds, 60.0);
+        }
+        // Section 9.3.2: "an increase in the total evaluation time of
+        // approximately 7.4 times".
+        let second = Experiment::preset("table-9.2-heterogeneous").unwrap().budget().total_time;
+        let ratio = second / het.budget().total_time;
+        assert!((ratio - 7.4).abs() < 0.1, "{ratio}");
     }
 
     #[test]

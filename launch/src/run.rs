@@ -269,6 +269,14 @@ pub struct FinalBest {
     pub evaluated_mean: f64,
     pub evaluated_std: f64,
     pub evaluations: u32,
+    /// The final test (`[evaluation] test`): `copy` or `group`.
+    pub test: &'static str,
+    /// The metric that scored it, and its t_e.
+    pub test_metric: &'static str,
+    pub test_seconds: f64,
+    /// A group test's particles, robot by robot (section 9.1.3).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub group: Option<Vec<u32>>,
 }
 
 /// Runs the a posteriori evaluation and writes every result file.
@@ -284,14 +292,15 @@ pub fn finish_run(
     let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
     let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
     let bar = progress.bar().clone();
-    let evaluated = evaluate::a_posteriori(exp, &outcome.history, &mut trace, &Shutdown::new(), |stage| match stage {
-        evaluate::Stage::FinalBest { evaluations } => {
-            bar.set_message(format!("evaluating the final best {evaluations} times"))
-        }
-        evaluate::Stage::GroundTruth { done, of } => {
-            bar.set_message(format!("ground truth of iteration best {done}/{of}"))
-        }
-    })?;
+    let evaluated =
+        evaluate::a_posteriori(exp, &outcome.history, &outcome.pool, &mut trace, &Shutdown::new(), |stage| match stage {
+            evaluate::Stage::FinalBest { evaluations } => {
+                bar.set_message(format!("evaluating the final best {evaluations} times"))
+            }
+            evaluate::Stage::GroundTruth { done, of } => {
+                bar.set_message(format!("ground truth of iteration best {done}/{of}"))
+            }
+        })?;
     trace.finish().context("cannot write trajectories.csv")?;
     let truths = evaluated.truths;
     let final_best = evaluated.final_best.map(|(best, truth)| FinalBest {
@@ -302,6 +311,10 @@ pub fn finish_run(
         evaluated_mean: truth.mean(),
         evaluated_std: truth.std_dev(),
         evaluations: exp.evaluation.final_evaluations,
+        test: exp.evaluation.test.name(),
+        test_metric: exp.final_test().learning.metric.name(),
+        test_seconds: exp.test_seconds(),
+        group: evaluate::group_of(exp, &best),
     });
     if let Some(last) = outcome.history.last() {
         run.write_json(

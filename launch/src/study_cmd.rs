@@ -191,9 +191,12 @@ fn dry_run(study: &Study) -> anyhow::Result<()> {
         };
         let cross: u64 =
             study.spec.cross_tests.iter().map(|t| t.evaluations.unwrap_or(ev.final_evaluations) as u64).sum();
-        let after = ev.final_evaluations as u64 + truth_points * ev.ground_truth_evaluations as u64 + cross;
+        let tests = ev.final_evaluations as u64 + cross;
+        let truths = truth_points * ev.ground_truth_evaluations as u64;
+        let after = tests + truths;
         let h = (b.wall_clock_time * learning as f64 / b.evaluations.max(1) as f64
-            + after as f64 * e.arena.evaluation_seconds)
+            + tests as f64 * e.test_seconds()
+            + truths as f64 * e.arena.evaluation_seconds)
             / 3600.0;
         hours += h * study.spec.runs as f64;
         robot_hours += h * e.robots as f64 * study.spec.runs as f64;

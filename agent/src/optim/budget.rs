@@ -132,6 +132,21 @@ impl TimeBudget {
             wall_clock_time: t_e * sequential as f64,
         }
     }
+
+    /// The budget when every sample is the mean of `repeats` evaluations
+    /// (section 9.1.1's four-fold evaluation): each sample costs `repeats`
+    /// evaluations of t_e, one after the other on the same robots, so every
+    /// count and time is `repeats` times larger. Table 9.1 writes this as
+    /// the evaluation span: t_e = 4 x 45 s.
+    pub fn with_repeats(self, repeats: u32) -> Self {
+        let r = repeats.max(1) as u64;
+        Self {
+            evaluations: self.evaluations * r,
+            sequential_evaluations: self.sequential_evaluations * r,
+            total_time: self.total_time * r as f64,
+            wall_clock_time: self.wall_clock_time * r as f64,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -192,6 +207,23 @@ mod tests {
         assert_eq!(its, vec![Some(4000), Some(400), Some(2000), Some(400), Some(400)]);
         let c = OptimizerConfig::new(PsoConfig::table_10_2(), AlgorithmKind::OcbaC.thesis_default());
         assert_eq!(iterations_for_evaluations(&c, 239), None);
+    }
+
+    #[test]
+    fn table_9_1_four_fold_evaluation_is_4_x_45_s_per_sample() {
+        // Table 9.1: N_p = 28, N_i = 50, pbest, 4 robots, t_e = 4 x 45 s.
+        let mut c = OptimizerConfig::new(PsoConfig::table_11_1(), Algorithm::Pbest);
+        c.pso.population = 28;
+        c.pso.iterations = Some(50);
+        let once = TimeBudget::of(&c, 4, 45.0);
+        let four = once.with_repeats(4);
+        assert_eq!(once.evaluations, 28 * 99);
+        assert_eq!(four.evaluations, 4 * 28 * 99);
+        assert_eq!(four.sequential_evaluations, 4 * 7 * 99);
+        // Equation 5.2 with t_e = 180 s (one re-evaluation fewer for pbest).
+        assert_eq!(four.wall_clock_time, TimeBudget::of(&c, 4, 180.0).wall_clock_time);
+        assert_eq!(four.wall_clock_time, 180.0 * 7.0 * 99.0);
+        assert_eq!(once.with_repeats(1), once);
     }
 
     #[test]

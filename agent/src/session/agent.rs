@@ -10,6 +10,7 @@ use protocol::{
 };
 use serde::{Deserialize, Serialize};
 
+use super::repeats::Repeats;
 use super::{LearningConfig, SessionError};
 use crate::controllers::Controller;
 use crate::optim::{Group, IterationRecord, Request};
@@ -106,6 +107,8 @@ pub struct AgentSession {
     /// Brought back when the run was already over for the ring (the agreed
     /// iteration is past the last): nothing is left for its particles.
     late_for_good: bool,
+    /// The evaluations of samples not yet complete (`repeats-per-sample`).
+    repeats: Repeats,
 }
 
 impl AgentSession {
@@ -145,6 +148,7 @@ impl AgentSession {
             coordinator_done: false,
             in_swarm: true,
             late_for_good: false,
+            repeats: Repeats::new(config.repeats_per_sample),
         };
         session.neighbours = session.hosts_of_peers();
         Ok(session)
@@ -361,7 +365,8 @@ impl AgentSession {
                 }
                 _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
             },
-            Some(group) => match group.requests().into_iter().next().filter(|_| !self.late_for_good) {
+            // A sample part way through its repeats runs first.
+            Some(group) => match self.repeats.order(group.requests()).into_iter().next().filter(|_| !self.late_for_good) {
                 Some(request) => Job::Request(request),
                 None => {
                     let best = group.history().last().map(|r| r.best.clone());
@@ -433,7 +438,11 @@ impl AgentSession {
         let evaluation = match &job {
             Job::Request(request) => {
                 let group = self.group.as_mut().expect("requests come from the group");
-                group.tell(request, fitness)?;
+                // The report says what this round measured; the optimiser
+                // hears the sample once all its repeats are in.
+                if let Some(sample) = self.repeats.add(request, fitness) {
+                    group.tell(request, sample)?;
+                }
                 self.evaluations += 1;
                 Some(Evaluation { candidate: request.candidate, fitness })
             }

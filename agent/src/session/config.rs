@@ -36,6 +36,12 @@ pub struct LearningConfig {
     pub metric_config: MetricConfig,
     #[serde(default)]
     pub team: Team,
+    /// Section 9.1.1's four-fold evaluation (table 9.1's "t_e = 4 x 45 s"):
+    /// each sample the optimiser learns from is the mean of this many
+    /// evaluations of t_e, run in consecutive rounds by whoever tells the
+    /// optimiser, each re-placed (`session::repeats`). Default 1.
+    #[serde(default = "one_repeat", skip_serializing_if = "is_one_repeat")]
+    pub repeats_per_sample: u32,
     /// The optimiser; `pso.dimension` is set from the controller.
     #[serde(default)]
     pub optimizer: OptimizerConfig,
@@ -72,6 +78,14 @@ pub struct LearningConfig {
     pub fixed_params: Option<Vec<f64>>,
 }
 
+fn one_repeat() -> u32 {
+    1
+}
+
+fn is_one_repeat(n: &u32) -> bool {
+    *n == 1
+}
+
 /// Why a session cannot be built or cannot go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
@@ -97,6 +111,8 @@ pub enum SessionError {
     InitFromUnread { from: String },
     #[error("{reason}")]
     Learners { reason: String },
+    #[error("repeats-per-sample is {value}, must be at least 1")]
+    RepeatsPerSample { value: u32 },
     #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
     HomogeneousOcbaC,
     #[error("round {round} has no assignment for robot {robot}")]
@@ -188,6 +204,9 @@ impl LearningConfig {
         }
         self.optimizer().validate()?;
         self.metric_config.validate()?;
+        if self.repeats_per_sample == 0 {
+            return Err(SessionError::RepeatsPerSample { value: self.repeats_per_sample });
+        }
         if self.metric.scope() == Scope::Global && self.team == Team::Heterogeneous {
             return Err(SessionError::GlobalMetricNeedsHomogeneousTeam { metric: self.metric.name().to_string() });
         }

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use fitness::Scope;
 use protocol::{AgentHistory, Assignment, AssignmentEntry, Learner, RobotId, RoundEnd, RoundReport};
 
+use super::repeats::Repeats;
 use super::{LearningConfig, SessionError, Team};
 use crate::optim::{Belief, Group, IterationRecord, Request};
 
@@ -20,6 +21,8 @@ pub struct Coordinator {
     /// answers (`None` for filler).
     given: BTreeMap<RobotId, Option<Request>>,
     round: Option<u64>,
+    /// The evaluations of samples not yet complete (`repeats-per-sample`).
+    repeats: Repeats,
 }
 
 impl Coordinator {
@@ -27,12 +30,20 @@ impl Coordinator {
         config.validate()?;
         config.check_learnable()?;
         let group = Group::new(&config.optimizer(), seed, 0, 1)?;
-        Ok(Self { team: config.team, group, metric_scope: config.metric.scope(), given: BTreeMap::new(), round: None })
+        Ok(Self {
+            team: config.team,
+            group,
+            metric_scope: config.metric.scope(),
+            given: BTreeMap::new(),
+            round: None,
+            repeats: Repeats::new(config.repeats_per_sample),
+        })
     }
 
     /// What each of `robots` runs in `round`.
     pub fn assign(&mut self, round: u64, robots: &[RobotId]) -> Assignment {
-        let requests = self.group.requests();
+        // Samples part way through their repeats run first, on the same robots.
+        let requests = self.repeats.order(self.group.requests());
         self.given.clear();
         self.round = Some(round);
         let best = self.group.history().last().map(|r| r.best.clone());
@@ -81,15 +92,19 @@ impl Coordinator {
                         values.iter().sum::<f64>() / values.len() as f64
                     }
                 };
-                self.group.tell(&request, fitness)?;
+                if let Some(sample) = self.repeats.add(&request, fitness) {
+                    self.group.tell(&request, sample)?;
+                }
             }
             Team::Heterogeneous => {
                 for report in by_robot {
                     let (Some(Some(request)), Some(e)) = (self.given.get(&report.robot), report.evaluation) else {
                         continue;
                     };
-                    if e.candidate == request.candidate {
-                        self.group.tell(request, e.fitness)?;
+                    if e.candidate == request.candidate
+                        && let Some(sample) = self.repeats.add(request, e.fitness)
+                    {
+                        self.group.tell(request, sample)?;
                     }
                 }
             }

@@ -24,12 +24,14 @@
 //! [`SessionError`]), `agent` ([`AgentSession`] and what it runs),
 //! `coordinator` ([`Coordinator`]), `history` (the swarm's history from
 //! what the learners hand over: [`swarm_history`],
-//! [`swarm_history_with_dead`]).
+//! [`swarm_history_with_dead`]), `repeats` (section 9.1.1's four-fold
+//! evaluation: a sample is the mean of `repeats-per-sample` rounds).
 
 mod agent;
 mod config;
 mod coordinator;
 mod history;
+mod repeats;
 
 pub use agent::{AgentSession, FillerEvaluation, Job};
 pub use config::{LearningConfig, SessionError, Team};

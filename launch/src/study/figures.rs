@@ -213,6 +213,34 @@ fn draw_one(
                 plot::box_plot_with_points(&path, &t, &y, &boxes, &points).map_err(e)?;
             }
         }
+        PlotKind::Solutions => {
+            // A plot per cell: a box per run over its final test's
+            // evaluations, runs by seed (figures 9.4 and 9.12).
+            let mut files = Vec::new();
+            for c in &cells {
+                let mut runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
+                runs.sort_by_key(|r| r.key.seed);
+                let boxes: Vec<BoxStats> = runs
+                    .iter()
+                    .filter_map(|r| {
+                        let samples = r.final_truth.as_ref().map(|t| t.samples.clone()).unwrap_or_default();
+                        Describe::of(&samples).map(|d| box_stats(format!("{}", r.key.seed), &d))
+                    })
+                    .collect();
+                if boxes.is_empty() {
+                    continue;
+                }
+                let file = out.join(format!("{name}-c{:03}.png", c.index));
+                let label = table_label_in(study, c.index, &cells);
+                let n = runs.first().and_then(|r| r.final_truth.as_ref()).map_or(0, |t| t.samples.len());
+                let t = format!("{label}: the final test of each run's solution ({n} evaluations), by seed");
+                let t = spec.title.as_ref().map(|given| format!("{given}: {label}")).unwrap_or(t);
+                let y = spec.y_label.clone().unwrap_or_else(|| TRUTH.to_string());
+                plot::box_plot(&file, &t, &y, &boxes).map_err(e)?;
+                files.push(file);
+            }
+            return Ok(files);
+        }
         PlotKind::Sweep => {
             let x = spec.x.as_deref().ok_or("a sweep needs x")?;
             let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
@@ -252,7 +280,7 @@ fn draw_one(
                 let exp = study.experiment(best.key);
                 let rounds = if spec.kind == PlotKind::Trajectories { TRAJECTORY_ROUNDS } else { STEP_ROUNDS };
                 let mut replay = Replay::default();
-                evaluate::evaluate(&exp, &best.best_params, rounds, u64::MAX, &mut replay)
+                evaluate::final_test(&exp, &best.lineup(&exp), rounds, evaluate::FINAL_SALT, &mut replay)
                     .map_err(|e| e.to_string())?;
                 let file = out.join(format!("{name}-c{:03}.png", c.index));
                 let label = table_label_in(study, c.index, &cells);

@@ -80,6 +80,10 @@ studies![
     "fig-7.14",
     "table-8.4",
     "fig-8.5",
+    "fig-9.4",
+    "fig-9.4-small",
+    "fig-9.6",
+    "fig-9.12",
     "fig-10.4",
     "fig-10.6",
     "fig-10.8",
@@ -112,6 +116,11 @@ pub struct RunRecord {
     pub final_truth: Option<Evaluated>,
     /// The final best's parameters (to replay its trajectories).
     pub best_params: Vec<f64>,
+    /// What each robot ran in the final test, robot by robot, when that is
+    /// not the final best copied (a group test, section 9.1.3): the team to
+    /// replay.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lineup: Option<Vec<Vec<f64>>>,
     /// Per iteration: the estimate and, where measured, the ground truth.
     pub curve: Vec<CurvePoint>,
     /// The final best in each cross test, in the study's order.
@@ -128,6 +137,12 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
+    /// What each robot ran in the final test of `exp` (this run's
+    /// experiment): the recorded lineup, or the final best copied.
+    pub fn lineup(&self, exp: &crate::experiment::Experiment) -> Vec<Vec<f64>> {
+        self.lineup.clone().unwrap_or_else(|| evaluate::copied(exp, &self.best_params))
+    }
+
     /// The final best's ground truth mean.
     pub fn truth(&self) -> Option<f64> {
         self.final_truth.as_ref().map(|t| t.mean())
@@ -208,7 +223,8 @@ pub fn run_one(
         }
     };
     let outcome = engine::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
-    let post = evaluate::a_posteriori(&exp, &outcome.history, &mut Quiet, shutdown, |_| {}).map_err(fail)?;
+    let post =
+        evaluate::a_posteriori(&exp, &outcome.history, &outcome.pool, &mut Quiet, shutdown, |_| {}).map_err(fail)?;
     let truths: std::collections::BTreeMap<u32, &evaluate::IterationTruth> =
         post.truths.iter().map(|t| (t.iteration, t)).collect();
     let curve = outcome
@@ -224,9 +240,11 @@ pub fn run_one(
         })
         .collect();
     let cross = match &post.final_best {
-        Some((best, _)) => cross_tests(study, key, &best.params)?,
+        Some(_) => cross_tests(study, key, &post.lineup)?,
         None => Vec::new(),
     };
+    let lineup = (post.final_best.is_some() && exp.evaluation.test == crate::experiment::FinalTest::Group)
+        .then(|| post.lineup.clone());
     let (final_estimate, final_samples, best_params, final_truth) = match post.final_best {
         Some((best, truth)) => (Some(best.stats.mean), best.stats.count, best.params, Some(truth)),
         None => (None, 0, Vec::new(), None),
@@ -242,6 +260,7 @@ pub fn run_one(
         final_samples,
         final_truth,
         best_params,
+        lineup,
         curve,
         cross,
         first_iteration,
@@ -304,6 +323,7 @@ fn run_function(
             samples: vec![last.noise_free],
         }),
         best_params: Vec::new(),
+        lineup: None,
         curve,
         cross: Vec::new(),
         first_iteration: 0,
@@ -322,9 +342,10 @@ fn evaluate_set(
 ) -> Result<RunRecord, StudyRunError> {
     let cell = &study.cells[key.cell];
     let fail = |source| StudyRunError::Run { label: cell.label.clone(), seed: key.seed, source };
-    let truth =
-        evaluate::evaluate(exp, &params, exp.evaluation.final_evaluations, u64::MAX, &mut Quiet).map_err(fail)?;
-    let cross = cross_tests(study, key, &params)?;
+    let lineup = evaluate::copied(exp, &params);
+    let truth = evaluate::final_test(exp, &lineup, exp.evaluation.final_evaluations, evaluate::FINAL_SALT, &mut Quiet)
+        .map_err(fail)?;
+    let cross = cross_tests(study, key, &lineup)?;
     Ok(RunRecord {
         key,
         label: cell.label.clone(),
@@ -336,6 +357,7 @@ fn evaluate_set(
         final_samples: 0,
         final_truth: Some(truth),
         best_params: params,
+        lineup: None,
         curve: Vec::new(),
         cross,
         first_iteration: 0,
@@ -343,18 +365,17 @@ fn evaluate_set(
     })
 }
 
-/// The final best evaluated in each of the study's cross tests.
-fn cross_tests(study: &Study, key: RunKey, params: &[f64]) -> Result<Vec<CrossResult>, StudyRunError> {
+/// The final test's lineup (the final best, or its group) evaluated in each
+/// of the study's cross tests.
+fn cross_tests(study: &Study, key: RunKey, lineup: &[Vec<f64>]) -> Result<Vec<CrossResult>, StudyRunError> {
     let mut out = Vec::with_capacity(study.spec.cross_tests.len());
     for test in &study.spec.cross_tests {
         let e = study.cross_experiment(key, test)?;
-        let t =
-            evaluate::evaluate(&e, params, e.evaluation.final_evaluations, u64::MAX, &mut Quiet).map_err(|source| {
-                StudyRunError::Run {
-                    label: format!("{} (cross test {})", study.cells[key.cell].label, test.name),
-                    seed: key.seed,
-                    source,
-                }
+        let t = evaluate::final_test(&e, lineup, e.evaluation.final_evaluations, evaluate::FINAL_SALT, &mut Quiet)
+            .map_err(|source| StudyRunError::Run {
+                label: format!("{} (cross test {})", study.cells[key.cell].label, test.name),
+                seed: key.seed,
+                source,
             })?;
         out.push(CrossResult { name: test.name.clone(), mean: t.mean(), sd: t.std_dev(), samples: t.samples });
     }

@@ -214,6 +214,9 @@ pub enum PlotKind {
     Rmse,
     /// Final ground truth over a two-parameter grid, `x` and `y` (fig 7.14).
     Landscape,
+    /// A plot per cell with a box per run over its final test's
+    /// evaluations, runs by seed (figs 9.4, 9.12).
+    Solutions,
 }
 
 /// One figure of the thesis, for the report.

@@ -83,7 +83,7 @@ impl Replay {
         if rounds.is_empty() {
             return Err(ReplayError::Empty { path: traj_path });
         }
-        let mut arena = evaluation_arena(&exp, FINAL_SALT)
+        let mut arena = evaluation_arena(&exp.final_test(), FINAL_SALT)
             .map_err(|e| ReplayError::Read { path: exp_path.clone(), reason: e.to_string() })?;
         let everyone: Vec<RobotId> = (0..exp.robots as RobotId).collect();
         let mut out = Vec::with_capacity(rounds.len());
