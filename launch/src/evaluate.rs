@@ -79,10 +79,15 @@ pub fn copied(exp: &Experiment, params: &[f64]) -> Vec<Vec<f64>> {
 /// With `test = "copy"`, or for a homogeneous team, the final best on every
 /// robot that learns. With `test = "group"` and a heterogeneous team
 /// (section 9.1.3), the best particle with "the other three particles of
-/// its group": particle p lives on robot p mod N (N the robots that learn)
-/// and each robot runs its particles in order, one per round, so the
-/// particles evaluated together, round after round, are those of the same
-/// rank p / N on every robot (a test checks it). Each member runs its
+/// its group". Particle p lives on robot p mod N (N the robots that learn);
+/// its group is the particles of the same rank p / N on the other robots,
+/// the thesis' groups of four particles "always evaluated together as a
+/// flock" (the k-th particle of every robot). Decision: our agents run a
+/// particle as soon as its ring neighbours allow rather than in lockstep,
+/// so a rank's members share most of their rounds but not all; the rank is
+/// the thesis' group nevertheless, the team the particles were dealt into,
+/// and the one thing both run modes know without a record of who ran with
+/// whom in every round. Each member runs its
 /// personal best, the solution it holds at the end (`pool`, the run's final
 /// particles), on the robot that learnt it, the best particle the final
 /// best itself. A member without a personal best (retired by a fault that

@@ -91,7 +91,8 @@ fn ocbac_coordinator_distributed_equals_in_process() {
 
 /// Homogeneous flocking (table 9.1, shortened): a coordinator hands every
 /// robot the same candidate and the arena's global metric (eqs 9.1-9.3)
-/// scores the round.
+/// scores the round; each sample is the mean of four rounds (the preset's
+/// repeats-per-sample, section 9.1.1), as many rounds in both modes.
 #[test]
 fn homogeneous_flocking_with_the_global_metric_completes() {
     let exp = experiment("table-9.1-homogeneous", "test-flock-homogeneous", |e| {
@@ -102,13 +103,19 @@ fn homogeneous_flocking_with_the_global_metric_completes() {
     });
     assert!(exp.learning.needs_coordinator());
     assert_eq!(exp.learning.metric.scope(), fitness::Scope::Global);
+    assert_eq!(exp.learning.repeats_per_sample, 4);
     let run = distributed_equals_in_process(&exp, 17816);
+    // pbest: 4 particles x (2 x 2 - 1) samples of four rounds, run by
+    // each of the 4 robots.
+    assert_eq!(run.summary["evaluations"], 4 * 4 * 3 * 4, "{}", run.summary);
     let exits = run.summary["extra"]["exits"].as_array().unwrap();
     assert!(exits.iter().any(|e| e[0] == "coordinator"), "no coordinator ran: {exits:?}");
 }
 
 /// Heterogeneous flocking (table 9.1, shortened): every robot learns its own
-/// controller under the local metric (eqs 9.4, 9.2, 9.5).
+/// controller under the local metric (eqs 9.4, 9.2, 9.5), each sample the
+/// mean of four rounds, and the final test runs the best particle's group
+/// under the global metric (section 9.1.3), the same in both modes.
 #[test]
 fn heterogeneous_flocking_with_the_local_metric_completes() {
     let exp = experiment("table-9.1-heterogeneous", "test-flock-heterogeneous", |e| {
@@ -119,7 +126,12 @@ fn heterogeneous_flocking_with_the_local_metric_completes() {
     });
     assert!(!exp.learning.needs_coordinator());
     assert_eq!(exp.learning.metric.scope(), fitness::Scope::Local);
-    distributed_equals_in_process(&exp, 17817);
+    assert_eq!(exp.learning.repeats_per_sample, 4);
+    let run = distributed_equals_in_process(&exp, 17817);
+    let best = run.final_best();
+    assert_eq!(best["test"], "group", "{best}");
+    assert_eq!(best["test_metric"], "flocking-global-1", "{best}");
+    assert_eq!(best["group"].as_array().map(Vec::len), Some(4), "{best}");
 }
 
 /// The robots hosting ring neighbours of `robot`'s particles, from the
