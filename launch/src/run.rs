@@ -292,15 +292,21 @@ pub fn finish_run(
     let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
     let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
     let bar = progress.bar().clone();
-    let evaluated =
-        evaluate::a_posteriori(exp, &outcome.history, &outcome.pool, &mut trace, &Shutdown::new(), |stage| match stage {
+    let evaluated = evaluate::a_posteriori(
+        exp,
+        &outcome.history,
+        &outcome.pool,
+        &mut trace,
+        &Shutdown::new(),
+        |stage| match stage {
             evaluate::Stage::FinalBest { evaluations } => {
                 bar.set_message(format!("evaluating the final best {evaluations} times"))
             }
             evaluate::Stage::GroundTruth { done, of } => {
                 bar.set_message(format!("ground truth of iteration best {done}/{of}"))
             }
-        })?;
+        },
+    )?;
     trace.finish().context("cannot write trajectories.csv")?;
     let truths = evaluated.truths;
     let final_best = evaluated.final_best.map(|(best, truth)| FinalBest {

@@ -366,17 +366,19 @@ impl AgentSession {
                 _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
             },
             // A sample part way through its repeats runs first.
-            Some(group) => match self.repeats.order(group.requests()).into_iter().next().filter(|_| !self.late_for_good) {
-                Some(request) => Job::Request(request),
-                None => {
-                    let best = group.history().last().map(|r| r.best.clone());
-                    let dimension = self.config.controller.param_count();
-                    match best {
-                        Some(b) => Job::Filler { candidate: Some(b.id), params: b.params },
-                        None => Job::Filler { candidate: None, params: vec![0.0; dimension] },
+            Some(group) => {
+                match self.repeats.order(group.requests()).into_iter().next().filter(|_| !self.late_for_good) {
+                    Some(request) => Job::Request(request),
+                    None => {
+                        let best = group.history().last().map(|r| r.best.clone());
+                        let dimension = self.config.controller.param_count();
+                        match best {
+                            Some(b) => Job::Filler { candidate: Some(b.id), params: b.params },
+                            None => Job::Filler { candidate: None, params: vec![0.0; dimension] },
+                        }
                     }
                 }
-            },
+            }
         };
         self.prepared = Some((round, job));
         Ok(Ready {
