@@ -1,5 +1,6 @@
 //! The learning core of a robot: controllers that map sensor readings to
-//! wheel speeds, the optimisers that learn their parameters, the benchmark
+//! wheel speeds, the optimisers that learn their parameters, the Q-learners
+//! of chapter 8 (`qlearn`), the benchmark
 //! functions and the agent's side of a learning run (`session`). These are
 //! sans-IO: no sockets, no clocks, randomness only from seeded generators
 //! passed in. The exceptions are `node` (the agent process, over Zenoh) and
@@ -10,5 +11,6 @@ pub mod controllers;
 pub mod machine;
 pub mod node;
 pub mod optim;
+pub mod qlearn;
 pub mod session;
 pub mod store;

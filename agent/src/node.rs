@@ -117,7 +117,7 @@ pub async fn serve(args: AgentArgs, shutdown: impl Future<Output = ()>) -> Resul
             let session = match &saved {
                 Some(bytes) => {
                     let s = AgentSession::resume(robot, robots, seed, &learning, bytes)?;
-                    tracing::info!(robot, iterations = s.history().len(), "resuming from checkpoint");
+                    tracing::info!(robot, completed = s.completed(), "resuming from checkpoint");
                     s
                 }
                 None => AgentSession::new(robot, robots, seed, &learning)?,

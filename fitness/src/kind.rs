@@ -106,6 +106,19 @@ impl MetricKind {
         })
     }
 
+    /// The per-step reward of a Q-learner (section 8.2.2) for this metric:
+    /// the obstacle-avoidance metrics have one
+    /// ([`ObstacleAvoidance::reward`]), the flocking ones do not.
+    pub fn step_reward(self, config: &MetricConfig) -> Result<Option<ObstacleAvoidance>, MetricError> {
+        config.validate()?;
+        Ok(match self {
+            MetricKind::ObstacleAvoidance => Some(ObstacleAvoidance::floreano_mondada(config.speed_source())),
+            MetricKind::ObstacleAvoidanceForward => Some(ObstacleAvoidance::forward_only(config.speed_source())),
+            MetricKind::TwoFactor => Some(ObstacleAvoidance::two_factor(config.speed_source())),
+            _ => None,
+        })
+    }
+
     /// Builds a global metric, empty. Fails if the configuration is invalid
     /// or the kind is local.
     pub fn build_global(self, config: &MetricConfig) -> Result<Box<dyn GlobalMetric>, MetricError> {

@@ -178,6 +178,19 @@ impl ObstacleAvoidance {
         ObstacleFactors { speed: self.speed_sum / n, turn: self.turn_sum / n, proximity: self.proximity_sum / n }
     }
 
+    /// The per-step value of this metric as a reward (section 8.2.2: "The
+    /// reward signal used at each time step is the same as the fitness
+    /// function [...] given by Equation 8.1"): the reward of the action
+    /// taken over the step that ended when `reading` was taken. Its speeds
+    /// are that step's, the encoders' travel in `reading` (measured) or the
+    /// action's commanded speeds `previous_left`, `previous_right`
+    /// (commanded); its proximity is the reading's, where the action led.
+    /// The metric's own state is not touched.
+    pub fn reward(&self, reading: &SensorReading, previous_left: f64, previous_right: f64) -> f64 {
+        let (left, right) = self.speeds.speeds(reading, previous_left, previous_right);
+        self.step_value(left, right, max_proximity(&reading.ir)).0.clamp(0.0, 1.0)
+    }
+
     /// The per-step fitness for one (already clamped) command and proximity.
     fn step_value(&self, left: f64, right: f64, i_max: f64) -> (f64, f64, f64, f64) {
         let v = self.speed_factor.of(left, right);
@@ -243,6 +256,25 @@ mod tests {
     /// Full speed over a 32 ms step at 0.25 m/s.
     const FULL: f64 = 0.25 * 0.032;
     const M: SpeedSource = SpeedSource::Measured { step_distance: FULL };
+
+    #[test]
+    fn reward_is_the_per_step_value_of_the_previous_action() {
+        let m = ObstacleAvoidance::two_factor(M);
+        // Half a full step travelled by both wheels, nearest obstacle at 0.4:
+        // 0.5 x (1 - 0.4) = 0.3, whatever the previous command says.
+        let mut r = reading([0.0, 0.4, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        r.wheel_travel = [FULL / 2.0, FULL / 2.0];
+        assert!((m.reward(&r, 1.0, 1.0) - 0.3).abs() < 1e-12);
+        // Commanded: the previous command's speeds, here a turn on the spot
+        // (no turn factor in eq 8.1: only the speed factor, 0).
+        let c = ObstacleAvoidance::two_factor(C);
+        assert_eq!(c.reward(&r, 1.0, -1.0), 0.0);
+        assert!((c.reward(&r, 1.0, 0.5) - 0.75 * 0.6).abs() < 1e-12);
+        // The mean of the per-step rewards is the metric's value.
+        let mut acc = ObstacleAvoidance::two_factor(C);
+        acc.observe(&r, 1.0, 0.5);
+        assert!((acc.value() - c.reward(&r, 1.0, 0.5)).abs() < 1e-12);
+    }
 
     #[test]
     fn measured_speeds_come_from_the_encoders_not_the_command() {

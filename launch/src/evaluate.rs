@@ -67,7 +67,11 @@ pub fn evaluate(
         arena.start_round(round, &robots)?;
         let mut controllers = robots
             .iter()
-            .map(|&r| exp.learning.controller.build(if (r as usize) < learners { params } else { &fixed }))
+            .map(|&r| {
+                // A team of Q-learners' policies: each robot runs its own.
+                let own = exp.learning.controller.robot_params(params, r as usize);
+                exp.learning.controller.build(if (r as usize) < learners { own } else { &fixed })
+            })
             .collect::<Result<Vec<_>, _>>()
             .map_err(agent::session::SessionError::from)?;
         let mut metrics: Vec<Box<dyn LocalMetric>> = if local {

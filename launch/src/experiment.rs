@@ -124,6 +124,13 @@ pub const PRESETS: &[Preset] = &[
     Preset { name: "table-6.1", text: include_str!("../presets/table-6.1.toml") },
     Preset { name: "table-8.1", text: include_str!("../presets/table-8.1.toml") },
     Preset { name: "table-8.1-4-robots", text: include_str!("../presets/table-8.1-4-robots.toml") },
+    Preset { name: "table-8.4-q-table", text: include_str!("../presets/table-8.4-q-table.toml") },
+    Preset { name: "table-8.4-q-table-4-robots", text: include_str!("../presets/table-8.4-q-table-4-robots.toml") },
+    Preset { name: "table-8.4-q-network", text: include_str!("../presets/table-8.4-q-network.toml") },
+    Preset {
+        name: "table-8.4-q-network-4-robots",
+        text: include_str!("../presets/table-8.4-q-network-4-robots.toml"),
+    },
     Preset { name: "table-9.1-homogeneous", text: include_str!("../presets/table-9.1-homogeneous.toml") },
     Preset { name: "table-9.1-heterogeneous", text: include_str!("../presets/table-9.1-heterogeneous.toml") },
     Preset { name: "table-9.2-homogeneous", text: include_str!("../presets/table-9.2-homogeneous.toml") },
@@ -216,6 +223,18 @@ impl Experiment {
         if self.evaluation.final_evaluations == 0 {
             return Err(ExperimentError::Evaluations { name });
         }
+        if self.learning.learner.is_q() && self.evaluation.ground_truth_every.is_some_and(|k| k > 0) {
+            // A Q-learning history carries the policy at its end only.
+            return Err(ExperimentError::Learning {
+                name,
+                error: agent::session::SessionError::QLearner {
+                    learner: self.learning.learner.name(),
+                    reason: "evaluation.ground-truth-every needs a policy per iteration; a Q-learner hands over its \
+                             last only"
+                        .into(),
+                },
+            });
+        }
         Ok(())
     }
 
@@ -226,6 +245,18 @@ impl Experiment {
     /// running it, so each evaluation is on the critical path and occupies
     /// all N_rob robots for t_e.
     pub fn budget(&self) -> TimeBudget {
+        // A Q-learner (section 8.2.2): every robot learns for `seconds` of
+        // simulated time, one episode of t_e per round, all in parallel.
+        if let Ok(Some(q)) = self.learning.q_params() {
+            let t_e = self.arena.evaluation_seconds;
+            let episodes = (q.seconds / t_e - 1e-9).ceil().max(1.0) as u64;
+            return TimeBudget {
+                evaluations: episodes * self.robots as u64,
+                sequential_evaluations: episodes,
+                total_time: episodes as f64 * t_e * self.robots as f64,
+                wall_clock_time: episodes as f64 * t_e,
+            };
+        }
         // The particles are dealt over the robots that learn (figure 8.5's
         // control experiment has fewer learners than robots).
         let learners = self.learning.learning_robots(self.robots);

@@ -320,7 +320,11 @@ pub fn finish_run(
         experiment: &exp.name,
         seed: exp.seed,
         robots: exp.robots,
-        algorithm: exp.learning.optimizer.algorithm.kind().to_string(),
+        algorithm: if exp.learning.learner.is_q() {
+            exp.learning.learner.name().to_string()
+        } else {
+            exp.learning.optimizer.algorithm.kind().to_string()
+        },
         mode,
         iterations: outcome.history.len(),
         rounds: outcome.rounds,

@@ -44,12 +44,13 @@ pub struct Weights {
 
 impl Weights {
     /// Reads and checks a weights file: the parameter count must be the
-    /// controller's.
+    /// controller's (or a whole multiple of it: a team of Q-learners, one
+    /// policy per robot, `ControllerKind::robot_params`).
     pub fn load(path: &Path) -> Result<Weights, String> {
         let text = fs::read_to_string(path).map_err(|e| format!("cannot read weights file {}: {e}", path.display()))?;
         let w: Weights =
             serde_json::from_str(&text).map_err(|e| format!("weights file {} is not valid: {e}", path.display()))?;
-        w.controller.build(&w.params).map_err(|e| format!("weights file {}: {e}", path.display()))?;
+        w.controller.build_for(&w.params, 0).map_err(|e| format!("weights file {}: {e}", path.display()))?;
         Ok(w)
     }
 }

@@ -153,9 +153,9 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut controllers: Vec<Box<dyn Controller>> = (0..robots)
-        .map(|_| -> anyhow::Result<Box<dyn Controller>> {
+        .map(|robot| -> anyhow::Result<Box<dyn Controller>> {
             if let Some(w) = &weights {
-                return Ok(w.controller.build(&w.params)?);
+                return Ok(w.controller.build_for(&w.params, robot)?);
             }
             Ok(match args.controller {
                 ControllerKind::Braitenberg => Box::new(Braitenberg::default()),

@@ -17,7 +17,7 @@ use launch::Experiment;
 use launch::engine::{self, Quiet};
 use protocol::RobotId;
 use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
-use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run};
+use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, read_json, swarm_run};
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(90);
 
@@ -266,4 +266,40 @@ fn distributed_run_plays_the_same_rounds_as_in_process() {
     for key in ["rounds", "simulated_hours", "filler_evaluations"] {
         assert_eq!(distributed.summary[key], in_process.summary[key], "summary.json's {key}");
     }
+}
+
+/// A Q-learning experiment (section 8.2.2): `robots` robots each learning
+/// its own Q-function on board for `episodes` episodes of 2 s.
+fn tiny_q(name: &str, seed: u64, learner: agent::qlearn::LearnerKind, robots: usize, episodes: u32) -> Experiment {
+    let preset = match learner {
+        agent::qlearn::LearnerKind::QNetwork => "table-8.4-q-network",
+        _ => "table-8.4-q-table",
+    };
+    experiment(preset, name, |e| {
+        e.seed = seed;
+        e.set_robots(robots);
+        e.arena.evaluation_seconds = 2.0;
+        e.learning.q_learning.seconds = Some(2.0 * episodes as f64);
+        e.evaluation.final_evaluations = 3;
+    })
+}
+
+#[test]
+fn q_table_distributed_equals_in_process() {
+    let exp = tiny_q("test-eq-q-table", 8, agent::qlearn::LearnerKind::QTable, 3, 4);
+    let run = distributed_equals_in_process(&exp, 17971);
+    assert_eq!(run.iterations(), 4, "one history row per episode");
+    assert_eq!(run.summary["algorithm"], "q-table");
+    // Each robot hands over its own table: the final best is the team's.
+    let best = read_json(&run.dir.join("best.json"));
+    assert_eq!(best["params"].as_array().map(Vec::len), Some(3 * agent::qlearn::TABLE_PARAMS));
+}
+
+#[test]
+fn q_network_distributed_equals_in_process() {
+    let exp = tiny_q("test-eq-q-network", 9, agent::qlearn::LearnerKind::QNetwork, 2, 3);
+    let run = distributed_equals_in_process(&exp, 17972);
+    assert_eq!(run.iterations(), 3);
+    let best = read_json(&run.dir.join("best.json"));
+    assert_eq!(best["params"].as_array().map(Vec::len), Some(2 * agent::qlearn::NETWORK_PARAMS));
 }

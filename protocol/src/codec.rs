@@ -598,6 +598,7 @@ mod tests {
                         fitness: 0.5
                     }],
                     final_state,
+                    q_learning: None,
                 })),
         ]
     }

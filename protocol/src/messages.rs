@@ -63,6 +63,12 @@ pub const MAX_PARTICLES: usize = 1 << 16;
 /// environment's random cylinders are limited to 100 000).
 pub const MAX_OBSTACLES: usize = 200_000;
 
+/// Upper bound on the parameters of a Q-learner's policy (a Q-table has
+/// 512 x 25).
+pub const MAX_POLICY: usize = 1 << 16;
+/// Upper bound on the episodes a Q-learner's history holds.
+pub const MAX_EPISODES: usize = 1 << 22;
+
 /// Upper bound on candidates in one neighbourhood message.
 pub const MAX_CANDIDATES: usize = 4096;
 
@@ -374,6 +380,20 @@ pub struct AgentHistory {
     /// The final state of its particles, ascending by particle: what a
     /// later run can start from (section 5.7's simulate-and-transfer).
     pub final_state: Vec<ParticleState>,
+    /// A Q-learner's history (section 8.2.2; `None` for the optimisers): it
+    /// owns no particles and its `entries` are empty.
+    pub q_learning: Option<QHistory>,
+}
+
+/// What a Q-learner (section 8.2.2) hands over: its own learning, one
+/// robot's, with no particles and nothing shared.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct QHistory {
+    /// The mean reward (equation 8.1) of every completed episode, in order.
+    pub rewards: Vec<f64>,
+    /// The learnt Q-function as the parameters of its greedy policy (the
+    /// `q-table` or `q-network` controller).
+    pub policy: Vec<f64>,
 }
 
 /// A particle's state at the end of a run (section 5.7, figure 5.10: "the
@@ -685,6 +705,19 @@ impl Validate for AgentHistory {
         bounded("final_state", &self.final_state, MAX_PARTICLES)?;
         for s in &self.final_state {
             s.validate()?;
+        }
+        if let Some(q) = &self.q_learning {
+            bounded("q_learning.rewards", &q.rewards, MAX_EPISODES)?;
+            for &r in &q.rewards {
+                finite("q_learning.rewards", r)?;
+            }
+            if q.policy.is_empty() {
+                return Err(InvalidMessage::Empty { field: "q_learning.policy" });
+            }
+            bounded("q_learning.policy", &q.policy, MAX_POLICY)?;
+            for &p in &q.policy {
+                finite("q_learning.policy", p)?;
+            }
         }
         Ok(())
     }

@@ -29,6 +29,9 @@ pub enum Stream {
     Faults = 5,
     /// A posteriori evaluation of final candidates.
     Evaluation = 6,
+    /// Q-learning (section 8.2.2): a Q-network's initial weights and each
+    /// episode's Softmax action choices.
+    QLearning = 7,
 }
 
 /// SplitMix64 finaliser: a bijective mix of 64 bits.

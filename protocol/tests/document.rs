@@ -167,6 +167,7 @@ mod samples {
                         contributions: vec![Contribution { contributor: 0, stats: Stats::from_samples(&[0.5]) }],
                     }),
                 }],
+                q_learning: None,
             }),
             Message::RunEnd(RunEnd { rounds: 2, completed: true }),
             Message::View(ViewFrame {
@@ -265,6 +266,7 @@ fn the_document_lists_the_fields_of_every_structure_inside_them() {
         ("BestCandidate", serde_fields(&history.entries[0].best)),
         ("FillerRecord", serde_fields(&history.fillers[0])),
         ("RobotView", serde_fields(&samples::robot_view())),
+        ("QHistory", serde_fields(&QHistory { rewards: vec![0.5], policy: vec![0.1] })),
     ];
     for (ty, fields_in_code) in code {
         let row = rows.iter().find(|r| name(&r[0]) == ty).unwrap_or_else(|| panic!("docs/protocol.md lists no {ty}"));

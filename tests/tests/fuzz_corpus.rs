@@ -158,6 +158,7 @@ fn samples() -> Vec<Message> {
                     contributions: vec![Contribution { contributor: 1, stats: stats() }],
                 }),
             }],
+            q_learning: None,
         }),
         Message::History(AgentHistory {
             learner: Learner::Coordinator,
@@ -167,6 +168,17 @@ fn samples() -> Vec<Message> {
             entries: vec![],
             fillers: vec![],
             final_state: vec![],
+            q_learning: None,
+        }),
+        Message::History(AgentHistory {
+            learner: Learner::Robot(2),
+            owns_particles: false,
+            retired: false,
+            evaluations: 3,
+            entries: vec![],
+            fillers: vec![],
+            final_state: vec![],
+            q_learning: Some(QHistory { rewards: vec![0.1, 0.4, 0.35], policy: vec![0.2, -0.1, 0.05] }),
         }),
         Message::RunEnd(RunEnd { rounds: 30, completed: true }),
         Message::View(ViewFrame {

@@ -38,6 +38,15 @@ pub enum SpeedLevels {
 }
 
 impl SpeedLevels {
+    /// The levels, lowest first (the actions of section 8.2.2's Q-learners
+    /// are pairs of them).
+    pub fn values(self) -> &'static [f64] {
+        match self {
+            SpeedLevels::Five => &[-1.0, -0.5, 0.0, 0.5, 1.0],
+            SpeedLevels::Three => &[-1.0, 0.0, 1.0],
+        }
+    }
+
     /// Distance between neighbouring levels.
     fn spacing(self) -> f64 {
         match self {

@@ -14,6 +14,7 @@ use super::braitenberg::{Brait2a, Brait2b, Brait10, Brait20};
 use super::discrete::DiscreteBrait20;
 use super::flocking::{Flock26, Flock50};
 use super::potential_field::PotentialField;
+use super::qpolicy::{QNetworkGreedy, QTableGreedy};
 
 /// A learnable controller architecture of the thesis, named as the thesis
 /// names it (table 7.1, chapters 8 and 9). Configuration files and the CLI
@@ -47,6 +48,14 @@ pub enum ControllerKind {
     /// Section 11.5: the potential field baseline; its 3 gains are set by
     /// hand (`learning.params`), not learnt.
     PotentialField,
+    /// Section 8.2.2, first approach: the greedy policy of a Q-table
+    /// (512 binary states x 25 actions, 12800 parameters), what
+    /// `learner = "q-table"` learns.
+    QTable,
+    /// Section 8.2.2, second approach: the greedy policy of a Q-network
+    /// (9-18-9 sigmoid units, 351 weights), what `learner = "q-network"`
+    /// learns.
+    QNetwork,
 }
 
 /// Why a controller could not be built.
@@ -66,7 +75,7 @@ pub enum ControllerError {
 
 impl ControllerKind {
     /// Every kind, in the order of the thesis' chapters.
-    pub const ALL: [ControllerKind; 11] = [
+    pub const ALL: [ControllerKind; 13] = [
         ControllerKind::Brait2a,
         ControllerKind::Brait2b,
         ControllerKind::Brait10,
@@ -78,6 +87,8 @@ impl ControllerKind {
         ControllerKind::Flock26,
         ControllerKind::Flock50,
         ControllerKind::PotentialField,
+        ControllerKind::QTable,
+        ControllerKind::QNetwork,
     ];
 
     /// The name used in configuration files (the serde name).
@@ -94,6 +105,8 @@ impl ControllerKind {
             ControllerKind::Flock26 => "flock26",
             ControllerKind::Flock50 => "flock50",
             ControllerKind::PotentialField => "potential-field",
+            ControllerKind::QTable => "q-table",
+            ControllerKind::QNetwork => "q-network",
         }
     }
 
@@ -110,6 +123,8 @@ impl ControllerKind {
             ControllerKind::Flock26 => Flock26::PARAMS,
             ControllerKind::Flock50 => Flock50::PARAMS,
             ControllerKind::PotentialField => PotentialField::PARAMS,
+            ControllerKind::QTable => crate::qlearn::TABLE_PARAMS,
+            ControllerKind::QNetwork => crate::qlearn::NETWORK_PARAMS,
         }
     }
 
@@ -156,7 +171,35 @@ impl ControllerKind {
             ControllerKind::Flock26 => Box::new(Flock26::new(arr(params))),
             ControllerKind::Flock50 => Box::new(Flock50::new(arr(params))),
             ControllerKind::PotentialField => Box::new(PotentialField::new(arr(params))),
+            ControllerKind::QTable => {
+                Box::new(QTableGreedy { table: crate::qlearn::QTable::from_params(params).expect("length checked") })
+            }
+            ControllerKind::QNetwork => Box::new(QNetworkGreedy {
+                network: crate::qlearn::QNetwork::from_params(params).expect("length checked"),
+            }),
         })
+    }
+
+    /// The parameters robot `robot` runs out of `params`: all of them, or,
+    /// when `params` holds several whole parameter vectors one after the
+    /// other, the `robot`-th (modulo their number). A Q-learning run with
+    /// several robots hands over such a team: each robot learnt its own
+    /// policy, and its final evaluation runs each robot's own. A length
+    /// that is not a whole multiple is returned as it is, for
+    /// [`build`](Self::build) to refuse.
+    pub fn robot_params(self, params: &[f64], robot: usize) -> &[f64] {
+        let n = self.param_count();
+        if n == 0 || params.len() <= n || params.len() % n != 0 {
+            return params;
+        }
+        let k = robot % (params.len() / n);
+        &params[k * n..(k + 1) * n]
+    }
+
+    /// Builds robot `robot`'s controller out of `params` (see
+    /// [`robot_params`](Self::robot_params)).
+    pub fn build_for(&self, params: &[f64], robot: usize) -> Result<Box<dyn Controller>, ControllerError> {
+        self.build(self.robot_params(params, robot))
     }
 }
 
@@ -199,6 +242,8 @@ mod tests {
             ("flock26", 26),
             ("flock50", 50),
             ("potential-field", 3),
+            ("q-table", 12800),
+            ("q-network", 351),
         ];
         assert_eq!(expected.len(), ControllerKind::ALL.len());
         for (name, count) in expected {
@@ -279,11 +324,13 @@ mod tests {
         #[test]
         fn speeds_in_range_and_reset_restores_the_initial_state(
             kind_index in 0..ControllerKind::ALL.len(),
-            weights in proptest::collection::vec(-50.0..50.0f64, 50),
+            weights in proptest::collection::vec(-50.0..50.0f64, 351),
             readings in proptest::collection::vec(arb_reading(), 1..8),
         ) {
             let kind = ControllerKind::ALL[kind_index];
-            let params = &weights[..kind.param_count()];
+            // The q-table's 12800 parameters repeat the drawn ones.
+            let params: Vec<f64> = weights.iter().copied().cycle().take(kind.param_count()).collect();
+            let params = &params[..];
             let mut used = kind.build(params).unwrap();
             let first: Vec<_> = readings.iter().map(|r| used.step(r)).collect();
             for s in &first {

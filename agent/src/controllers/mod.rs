@@ -11,7 +11,9 @@
 //! * [`ann`]: ann20 and ann24 (equations 7.6, 4.5 / 7.7);
 //! * [`flocking`]: flock26 and flock50 (equations 9.8-9.9, section 9.3.1);
 //! * [`potential_field`]: the hand-tuned baseline of section 11.5, a kind
-//!   with parameters that are set, not learnt ([`ControllerKind::learnable`]).
+//!   with parameters that are set, not learnt ([`ControllerKind::learnable`]);
+//! * [`qpolicy`]: the greedy policies of the Q-learners of section 8.2.2
+//!   (`q-table`, `q-network`), whose parameters are the learnt Q-function.
 //!
 //! Shared pieces live in one place each: the neuron and sigmoid (equations
 //! 3.5, 3.6) in [`neuron`], the IR sensor grouping (figures 7.1, 7.4) in
@@ -29,6 +31,7 @@ pub mod ir_groups;
 pub mod kind;
 pub mod neuron;
 pub mod potential_field;
+pub mod qpolicy;
 pub mod rab_sectors;
 
 pub use kind::{ControllerError, ControllerKind};

@@ -87,7 +87,7 @@ pub struct AgentMachine {
 
 impl AgentMachine {
     pub fn new(session: AgentSession, options: AgentOptions) -> Self {
-        let checkpointed = session.history().len();
+        let checkpointed = session.completed();
         Self {
             session,
             options,
@@ -373,7 +373,7 @@ impl AgentMachine {
                 self.session.receive(report)?;
             }
         }
-        let iterations = self.session.history().len();
+        let iterations = self.session.completed();
         if iterations > self.checkpointed {
             if let Some(bytes) = self.session.checkpoint() {
                 self.actions.push_back(Action::Checkpoint(bytes));

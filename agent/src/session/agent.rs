@@ -3,16 +3,18 @@
 //! re-evaluations it runs while it has nothing to evaluate
 //! ([`FillerEvaluation`]).
 
-use fitness::{LocalMetric, Scope};
+use fitness::{LocalMetric, ObstacleAvoidance, Scope};
 use protocol::{
     AgentHistory, Assignment, AssignmentEntry, CandidateId, ChangeKind, Evaluation, FillerRecord, Learner,
-    NeighbourUpdate, Progress, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, WheelCommand,
+    NeighbourUpdate, Progress, QHistory, Ready, RobotId, RoundEnd, RoundReport, RoundStart, SensorReading, Stream,
+    WheelCommand, WheelSpeeds, rng_for,
 };
 use serde::{Deserialize, Serialize};
 
 use super::{LearningConfig, SessionError};
 use crate::controllers::Controller;
 use crate::optim::{Group, IterationRecord, Request};
+use crate::qlearn::{Episode, QLearner};
 
 /// What a robot runs in a round.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,6 +31,10 @@ pub enum Job {
     /// A robot that does not learn runs its fixed controller (figure 8.5's
     /// control experiment, `learning.learners`).
     Fixed { params: Vec<f64> },
+    /// A Q-learner's episode (section 8.2.2): one evaluation span of
+    /// learning, or, once its learning time is used up (`learn` false),
+    /// of its frozen greedy policy, which is not counted.
+    Episode { learn: bool },
 }
 
 impl Job {
@@ -38,6 +44,7 @@ impl Job {
             Job::Assigned { params, .. } => params,
             Job::Filler { params, .. } => params,
             Job::Fixed { params } => params,
+            Job::Episode { .. } => &[],
         }
     }
 }
@@ -50,13 +57,30 @@ struct Stepper {
     metric: Option<Box<dyn LocalMetric>>,
     /// Nothing to run (no candidate yet): the wheels stay still.
     idle: bool,
+    /// A Q-learner's episode in progress (instead of `controller`).
+    learning: Option<Learning>,
+}
+
+/// A Q-learner's episode as it answers readings: the episode, the per-step
+/// reward of the previous action, the length of the round.
+struct Learning {
+    episode: Episode,
+    reward: ObstacleAvoidance,
+    previous: Option<WheelSpeeds>,
+    seconds: f64,
 }
 
 impl Stepper {
     /// The wheel command answering one reading.
     fn command(&mut self, reading: &SensorReading) -> WheelCommand {
-        let speeds = match self.controller.as_mut() {
-            Some(c) if !self.idle => c.step(reading),
+        let speeds = match (self.learning.as_mut(), self.controller.as_mut()) {
+            (Some(l), _) => {
+                let reward = l.previous.map(|p| l.reward.reward(reading, p.left, p.right));
+                let speeds = l.episode.step(reading, reward);
+                l.previous = Some(speeds);
+                speeds
+            }
+            (None, Some(c)) if !self.idle => c.step(reading),
             _ => Default::default(),
         };
         if let Some(m) = self.metric.as_mut() {
@@ -76,10 +100,20 @@ pub struct FillerEvaluation {
     pub fitness: f64,
 }
 
+/// A robot's Q-learner (section 8.2.2) between episodes, with the reward
+/// its episodes learn from.
+struct QAgent {
+    learner: QLearner,
+    reward: ObstacleAvoidance,
+}
+
 /// One robot's agent in a learning run.
 pub struct AgentSession {
     robot: RobotId,
     robots: usize,
+    seed: u64,
+    /// A Q-learner instead of particles (`learning.learner`).
+    q: Option<QAgent>,
     /// The robots that learn, 0..learners: the particles are dealt over
     /// them (all robots unless `learning.learners` says fewer).
     learners: usize,
@@ -119,7 +153,15 @@ impl AgentSession {
         let optimizer = config.optimizer();
         let learners = config.learning_robots(robots);
         let fixed = (robot as usize >= learners).then(|| config.fixed_params.clone().unwrap_or_default());
-        let group = if config.needs_coordinator() || fixed.is_some() {
+        let q = match config.q_params()? {
+            Some(params) => {
+                let reward = config.metric.step_reward(&config.metric_config)?.expect("validated: a per-step reward");
+                let mut init = rng_for(seed, Stream::QLearning, robot as u64, u64::MAX);
+                Some(QAgent { learner: QLearner::new(params, &mut init), reward })
+            }
+            None => None,
+        };
+        let group = if config.needs_coordinator() || fixed.is_some() || q.is_some() {
             None
         } else {
             Some(Group::new(&optimizer, seed, robot as usize, learners)?)
@@ -131,6 +173,8 @@ impl AgentSession {
         let mut session = Self {
             robot,
             robots,
+            seed,
+            q,
             learners,
             fixed,
             config: config.clone(),
@@ -138,7 +182,7 @@ impl AgentSession {
             neighbours: Vec::new(),
             assignment: None,
             prepared: None,
-            stepper: Stepper { robot, controller: None, metric, idle: false },
+            stepper: Stepper { robot, controller: None, metric, idle: false, learning: None },
             evaluations: 0,
             fillers: Vec::new(),
             rounds: 0,
@@ -162,6 +206,11 @@ impl AgentSession {
         checkpoint: &[u8],
     ) -> Result<Self, SessionError> {
         let mut session = Self::new(robot, robots, seed, config)?;
+        if let Some(q) = session.q.as_mut() {
+            q.learner = QLearner::restore_for(checkpoint, &q.learner.params, robot as u64, seed)
+                .map_err(|source| SessionError::Checkpoint { robot, source })?;
+            session.evaluations = q.learner.episodes();
+        }
         if session.group.is_some() {
             let group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, session.learners)
                 .map_err(|source| SessionError::Checkpoint { robot, source })?;
@@ -175,9 +224,28 @@ impl AgentSession {
 
     /// The state a restarted agent resumes from ([`resume`](Self::resume)):
     /// its particles (`None` for a follower, which holds nothing). Taken
-    /// between rounds; written after every completed iteration.
+    /// between rounds; written after every completed iteration (a
+    /// Q-learner's: its learner, after every completed episode).
     pub fn checkpoint(&self) -> Option<Vec<u8>> {
+        if let Some(q) = &self.q {
+            return Some(q.learner.checkpoint(self.robot as u64, self.seed));
+        }
         self.group.as_ref().map(Group::checkpoint)
+    }
+
+    /// How much this agent has completed that a checkpoint would keep:
+    /// iterations of its particles, or a Q-learner's episodes (the agent's
+    /// machine checkpoints when it grows).
+    pub fn completed(&self) -> usize {
+        match &self.q {
+            Some(q) => q.learner.episodes() as usize,
+            None => self.history().len(),
+        }
+    }
+
+    /// The robot's Q-learner (`None` for the optimisers), for inspection.
+    pub fn q_learner(&self) -> Option<&QLearner> {
+        self.q.as_ref().map(|q| &q.learner)
     }
 
     /// Robots hosting the particles this agent's particles still need.
@@ -313,6 +381,7 @@ impl AgentSession {
     /// it counts; what was prepared runs again when a round starts.
     pub fn abort(&mut self) {
         self.stepper.controller = None;
+        self.stepper.learning = None;
     }
 
     pub fn robot(&self) -> RobotId {
@@ -327,7 +396,7 @@ impl AgentSession {
 
     /// Whether this agent follows a coordinator instead of owning particles.
     pub fn is_follower(&self) -> bool {
-        self.group.is_none() && self.fixed.is_none()
+        self.group.is_none() && self.fixed.is_none() && self.q.is_none()
     }
 
     /// Robots whose reports this agent needs before it can prepare the next
@@ -350,6 +419,7 @@ impl AgentSession {
     /// gives the ring changes it proposes (see [`proposals`](Self::proposals)).
     pub fn prepare(&mut self, round: u64, alive: &std::collections::BTreeSet<RobotId>) -> Result<Ready, SessionError> {
         let job = match &self.group {
+            None if self.q.is_some() => Job::Episode { learn: !self.done() },
             None if self.fixed.is_some() => Job::Fixed { params: self.fixed.clone().expect("checked") },
             None => match self.assignment.take() {
                 // Nothing to run yet: the robot stands still.
@@ -391,15 +461,34 @@ impl AgentSession {
         let Some((_, job)) = self.prepared.as_ref().filter(|(r, _)| *r == start.round) else {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: start.round });
         };
-        let params = match job {
-            Job::Filler { candidate: None, params } => params.clone(),
-            other => other.params().to_vec(),
-        };
-        let idle = matches!(job, Job::Filler { candidate: None, .. });
-        let mut controller = self.config.controller.build(&params)?;
-        controller.reset();
-        self.stepper.controller = Some(controller);
-        self.stepper.idle = idle;
+        if let (Job::Episode { learn }, Some(q)) = (job, &self.q) {
+            self.stepper.idle = false;
+            if *learn {
+                // Each episode's action choices: (seed, robot, episode).
+                let rng = rng_for(self.seed, Stream::QLearning, self.robot as u64, q.learner.episodes());
+                self.stepper.learning = Some(Learning {
+                    episode: q.learner.episode(rng),
+                    reward: q.reward.clone(),
+                    previous: None,
+                    seconds: start.steps as f64 * start.step_seconds,
+                });
+                self.stepper.controller = None;
+            } else {
+                self.stepper.learning = None;
+                self.stepper.controller = Some(self.config.controller.build(&q.learner.q.params())?);
+            }
+        } else {
+            let params = match job {
+                Job::Filler { candidate: None, params } => params.clone(),
+                other => other.params().to_vec(),
+            };
+            let idle = matches!(job, Job::Filler { candidate: None, .. });
+            let mut controller = self.config.controller.build(&params)?;
+            controller.reset();
+            self.stepper.controller = Some(controller);
+            self.stepper.idle = idle;
+            self.stepper.learning = None;
+        }
         if let Some(m) = self.stepper.metric.as_mut() {
             m.reset();
         }
@@ -418,11 +507,13 @@ impl AgentSession {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: end.round });
         };
         self.stepper.controller = None;
+        let learning = self.stepper.learning.take();
         self.rounds += 1;
         if !end.robots.contains(&self.robot) {
             // The arena stopped this robot during the round (a missed command
             // deadline): the evaluation is incomplete and is never counted.
-            // A request stays pending and runs again in a later round.
+            // A request stays pending and runs again in a later round; a
+            // Q-learner's episode is dropped with what it learnt.
             let updates = self.take_updates();
             return Ok(RoundReport { robot: self.robot, round, evaluation: None, updates, done: self.done() });
         }
@@ -445,7 +536,15 @@ impl AgentSession {
                 self.fillers.push(FillerEvaluation { round, candidate: *candidate, fitness });
                 None
             }
-            Job::Filler { candidate: None, .. } | Job::Fixed { .. } => None,
+            Job::Episode { learn: true } => {
+                let q = self.q.as_mut().expect("episodes are a Q-learner's");
+                let l = learning.expect("a learning episode was begun");
+                let serial = q.learner.episodes() as u32;
+                q.learner = l.episode.end(fitness, l.seconds);
+                self.evaluations += 1;
+                Some(Evaluation { candidate: CandidateId { particle: self.robot as u32, serial }, fitness })
+            }
+            Job::Filler { candidate: None, .. } | Job::Fixed { .. } | Job::Episode { learn: false } => None,
         };
         let updates = self.take_updates();
         Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
@@ -476,6 +575,9 @@ impl AgentSession {
     /// Every particle of this agent has finished (a follower is done when its
     /// coordinator's last assignment said so).
     pub fn done(&self) -> bool {
+        if let Some(q) = &self.q {
+            return q.learner.done();
+        }
         match &self.group {
             Some(_) if self.late_for_good => true,
             Some(g) => g.done(),
@@ -502,6 +604,16 @@ impl AgentSession {
 
     /// What the launcher shows about this agent.
     pub fn progress(&self, round: u64) -> Progress {
+        if let Some(q) = &self.q {
+            return Progress {
+                robot: self.robot,
+                round,
+                iteration: q.learner.episodes() as u32,
+                evaluations: self.evaluations,
+                best_estimate: q.learner.rewards.last().copied().unwrap_or(0.0),
+                best_samples: q.learner.episodes().min(1),
+            };
+        }
         let last = self.history().last();
         Progress {
             robot: self.robot,
@@ -532,6 +644,10 @@ impl AgentSession {
                 .map(|f| FillerRecord { round: f.round, candidate: f.candidate, fitness: f.fitness })
                 .collect(),
             final_state: self.group.as_ref().map(Group::final_state).unwrap_or_default(),
+            q_learning: self
+                .q
+                .as_ref()
+                .map(|q| QHistory { rewards: q.learner.rewards.clone(), policy: q.learner.q.params() }),
         }
     }
 }

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::controllers::{ControllerError, ControllerKind};
 use crate::optim::{Algorithm, CheckpointError, ConfigError, DeliverError, FaultError, OptimizerConfig, TellError};
+use crate::qlearn::{LearnerKind, QConfigError, QLearningConfig, QParams};
 
 /// Who the robots of a run are learning for.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -26,6 +27,17 @@ pub enum Team {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
 pub struct LearningConfig {
+    /// Who learns: the optimisers (`"pso"`, the default: PSO and its
+    /// variants, `optimizer`) or one of section 8.2.2's on-board
+    /// Q-learners (`"q-table"`, `"q-network"`, `q-learning`), each robot
+    /// its own policy with no communication. A Q-learner learns the
+    /// controller of its name (the greedy policy of its Q-function).
+    #[serde(default, skip_serializing_if = "is_pso")]
+    pub learner: LearnerKind,
+    /// The Q-learner's run length and parameters (defaults: tables 8.2 and
+    /// 8.3).
+    #[serde(default, skip_serializing_if = "is_default_q")]
+    pub q_learning: QLearningConfig,
     /// The controller whose parameters are learnt; its parameter count is the
     /// dimension D of the search space.
     pub controller: ControllerKind,
@@ -72,6 +84,14 @@ pub struct LearningConfig {
     pub fixed_params: Option<Vec<f64>>,
 }
 
+fn is_pso(l: &LearnerKind) -> bool {
+    *l == LearnerKind::Pso
+}
+
+fn is_default_q(q: &QLearningConfig) -> bool {
+    *q == QLearningConfig::default()
+}
+
 /// Why a session cannot be built or cannot go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SessionError {
@@ -97,6 +117,10 @@ pub enum SessionError {
     InitFromUnread { from: String },
     #[error("{reason}")]
     Learners { reason: String },
+    #[error(transparent)]
+    QConfig(#[from] QConfigError),
+    #[error("learner '{learner}': {reason}")]
+    QLearner { learner: &'static str, reason: String },
     #[error("the centralised ocbac algorithm cannot run a homogeneous team")]
     HomogeneousOcbaC,
     #[error("round {round} has no assignment for robot {robot}")]
@@ -181,10 +205,78 @@ impl LearningConfig {
         Ok(())
     }
 
+    /// The Q-learner's resolved parameters (`None` for the optimisers).
+    pub fn q_params(&self) -> Result<Option<QParams>, SessionError> {
+        if !self.learner.is_q() {
+            return Ok(None);
+        }
+        Ok(Some(QParams::of(self.learner, &self.q_learning)?))
+    }
+
+    /// The controller a Q-learner learns (the greedy policy of its kind).
+    pub fn q_controller(learner: LearnerKind) -> Option<ControllerKind> {
+        match learner {
+            LearnerKind::Pso => None,
+            LearnerKind::QTable => Some(ControllerKind::QTable),
+            LearnerKind::QNetwork => Some(ControllerKind::QNetwork),
+        }
+    }
+
+    /// What a Q-learner needs: its own controller, a local obstacle metric
+    /// with a per-step reward (equation 8.1), every robot learning for
+    /// itself; and what the optimisers cannot learn (a Q-function's
+    /// policy, beyond a message's parameter limit).
+    fn validate_q(&self) -> Result<(), SessionError> {
+        let name = self.learner.name();
+        let refuse = |reason: String| Err(SessionError::QLearner { learner: name, reason });
+        match Self::q_controller(self.learner) {
+            None if matches!(self.controller, ControllerKind::QTable | ControllerKind::QNetwork) => {
+                if self.params.is_none() {
+                    return Err(SessionError::QLearner {
+                        learner: "pso",
+                        reason: format!(
+                            "controller '{}' is a Q-learner's policy: set learner = \"{}\" to learn it",
+                            self.controller, self.controller
+                        ),
+                    });
+                }
+                Ok(())
+            }
+            None => Ok(()),
+            Some(kind) => {
+                if self.controller != kind {
+                    return refuse(format!("it learns controller '{kind}', but controller is '{}'", self.controller));
+                }
+                self.q_params()?;
+                if self.metric.step_reward(&self.metric_config)?.is_none() {
+                    return refuse(format!(
+                        "metric '{}' has no per-step reward (use an obstacle-avoidance metric: two-factor is eq 8.1)",
+                        self.metric
+                    ));
+                }
+                if self.team != Team::Heterogeneous {
+                    return refuse("each robot learns its own policy: team must be heterogeneous".into());
+                }
+                if self.learners.is_some() || self.fixed_params.is_some() {
+                    return refuse("learners and fixed-params are for the optimisers".into());
+                }
+                if self.init_from.is_some() || self.initial_pool.is_some() {
+                    return refuse("init-from starts from a pool of particles, which a Q-learner has not".into());
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// Checks the combination; errors name what does not fit.
     pub fn validate(&self) -> Result<(), SessionError> {
         if let Some(p) = &self.params {
             self.controller.build(p)?;
+        }
+        self.validate_q()?;
+        if self.learner.is_q() {
+            self.metric_config.validate()?;
+            return Ok(());
         }
         self.optimizer().validate()?;
         self.metric_config.validate()?;

@@ -116,6 +116,7 @@ impl Coordinator {
             entries: self.history().iter().map(IterationRecord::to_entry).collect(),
             fillers: Vec::new(),
             final_state: self.group.final_state(),
+            q_learning: None,
         }
     }
 }

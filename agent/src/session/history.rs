@@ -3,12 +3,15 @@
 
 use protocol::AgentHistory;
 
-use crate::optim::IterationRecord;
+use crate::optim::{Belief, IterationRecord};
 
 /// The swarm's history from what every learner handed over: the
 /// coordinator's if there is one, else the merge of the agents' that own
 /// particles (the same rule as the in-process engine).
 pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
+    if histories.iter().any(|h| h.q_learning.is_some()) {
+        return q_history(histories, &[]);
+    }
     if let Some(c) = histories.iter().find(|h| h.is_coordinator()) {
         return c.entries.iter().map(IterationRecord::from_entry).collect();
     }
@@ -25,6 +28,9 @@ pub fn swarm_history(histories: &[AgentHistory]) -> Vec<IterationRecord> {
 /// of `merge_with_retired`, as the in-process engine applies it); so are
 /// the histories of agents whose particles ended out of the ring.
 pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
+    if histories.iter().chain(dead).any(|h| h.q_learning.is_some()) {
+        return q_history(histories, dead);
+    }
     if histories.iter().any(|h| h.is_coordinator()) || (dead.is_empty() && !histories.iter().any(|h| h.retired)) {
         return swarm_history(histories);
     }
@@ -42,4 +48,46 @@ pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]
     let live: Vec<&[IterationRecord]> = live.iter().map(Vec::as_slice).collect();
     let gone: Vec<&[IterationRecord]> = gone.iter().map(Vec::as_slice).collect();
     crate::optim::merge_with_retired(&live, &gone)
+}
+
+/// The history of a Q-learning run (section 8.2.2), from the robots' own
+/// learners: record t is episode t. Its belief's statistics are the
+/// robots' mean rewards in episode t merged (their mean over robots, what
+/// figures 8.6b and 8.7b show: "the average performance of the 4
+/// robots"), its evaluations the episodes completed so far by all robots.
+/// Only the last record carries parameters: every robot's policy, in robot
+/// order (the team the final evaluation runs, each robot its own,
+/// `ControllerKind::robot_params`); a table per episode would be 100 kB.
+///
+/// Records run to the end of the shortest live learner's curve (to the
+/// longest dead one's when none is live); a dead agent (`dead`: its last
+/// checkpoint) adds its episodes while it has them, and its last policy.
+pub fn q_history(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
+    let mut by_robot: std::collections::BTreeMap<protocol::RobotId, (&protocol::QHistory, bool)> =
+        std::collections::BTreeMap::new();
+    for (h, live) in histories.iter().map(|h| (h, true)).chain(dead.iter().map(|h| (h, false))) {
+        if let (Some(robot), Some(q)) = (h.robot(), &h.q_learning) {
+            by_robot.entry(robot).or_insert((q, live));
+        }
+    }
+    let live_len = by_robot.values().filter(|(_, live)| *live).map(|(q, _)| q.rewards.len()).min();
+    let len = live_len.unwrap_or_else(|| by_robot.values().map(|(q, _)| q.rewards.len()).max().unwrap_or(0));
+    let mut out = Vec::with_capacity(len);
+    let mut evaluations = 0u64;
+    for t in 0..len {
+        let rewards: Vec<f64> = by_robot.values().filter_map(|(q, _)| q.rewards.get(t).copied()).collect();
+        evaluations += rewards.len() as u64;
+        let params = if t + 1 == len { by_robot.values().flat_map(|(q, _)| q.policy.clone()).collect() } else { Vec::new() };
+        out.push(IterationRecord {
+            iteration: t as u32,
+            evaluations,
+            best: Belief {
+                id: protocol::CandidateId { particle: 0, serial: t as u32 },
+                params,
+                stats: protocol::Stats::from_samples(&rewards),
+            },
+            skipped: false,
+        });
+    }
+    out
 }

@@ -34,4 +34,4 @@ mod history;
 pub use agent::{AgentSession, FillerEvaluation, Job};
 pub use config::{LearningConfig, SessionError, Team};
 pub use coordinator::Coordinator;
-pub use history::{swarm_history, swarm_history_with_dead};
+pub use history::{q_history, swarm_history, swarm_history_with_dead};

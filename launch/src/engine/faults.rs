@@ -69,7 +69,7 @@ impl Engine<'_> {
                     let (session, held) = match self.checkpoints.get(&r) {
                         Some(bytes) => {
                             let s = AgentSession::resume(r, self.exp.robots, self.exp.seed, &self.exp.learning, bytes)?;
-                            let held = s.history().len() as u32;
+                            let held = s.completed() as u32;
                             (s, Some(held))
                         }
                         None => (AgentSession::new(r, self.exp.robots, self.exp.seed, &self.exp.learning)?, None),

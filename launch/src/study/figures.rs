@@ -154,18 +154,18 @@ fn draw_one(
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
                 let label = table_label_in(study, c.index, &cells);
-                let by_evaluations = spec.x.as_deref() == Some("evaluations");
+                let axis = CurveX::of(spec.x.as_deref());
                 // `measure`: only the ground truth ("truth") or only the
                 // estimate ("estimate"); both by default.
                 let only = spec.measure.as_deref();
                 // `log-y`: the mean and sd over runs of log10 of the values.
                 let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
                 let estimate =
-                    if only == Some("truth") { None } else { band(&runs, by_evaluations, |p| Some(scale(p.estimate))) };
+                    if only == Some("truth") { None } else { band(&runs, axis, |p| Some(scale(p.estimate))) };
                 let truth = if only == Some("estimate") {
                     None
                 } else {
-                    band(&runs, by_evaluations, |p| p.truth_mean.map(scale))
+                    band(&runs, axis, |p| p.truth_mean.map(scale))
                 };
                 let both = truth.is_some();
                 if let Some((x, mean, sd)) = estimate {
@@ -184,7 +184,11 @@ fn draw_one(
             plot::learning_curves(
                 &path,
                 &title(spec, study, "best per iteration, mean ± sd over runs"),
-                if spec.x.as_deref() == Some("evaluations") { "evaluations" } else { "iteration" },
+                match CurveX::of(spec.x.as_deref()) {
+                    CurveX::Iteration => "iteration",
+                    CurveX::Evaluations => "evaluations",
+                    CurveX::Seconds => "simulated time (s)",
+                },
                 spec.y_label.as_deref().unwrap_or("fitness of the iteration's best"),
                 &bands,
             )
@@ -408,18 +412,46 @@ fn box_stats(label: String, d: &Describe) -> BoxStats {
 /// every run has it at; x is the iteration (from 1) or, with
 /// `by_evaluations`, the mean evaluations used by then (to compare
 /// algorithms with different iteration counts on one budget, figure 11.6).
+/// What a learning curve's x axis shows (`x` of a curves plot).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum CurveX {
+    Iteration,
+    /// The evaluations used so far.
+    Evaluations,
+    /// The simulated learning time so far, seconds: the run's simulated
+    /// time in proportion to the evaluations used (each round is t_e). It
+    /// lines Q-learning's episodes (figures 8.6, 8.7) up with PSO's
+    /// iterations (figure 8.4, "the horizontal axis was converted from
+    /// iterations to evaluation time in seconds").
+    Seconds,
+}
+
+impl CurveX {
+    fn of(x: Option<&str>) -> Self {
+        match x {
+            Some("evaluations") => CurveX::Evaluations,
+            Some("seconds") => CurveX::Seconds,
+            _ => CurveX::Iteration,
+        }
+    }
+}
+
 fn band(
     runs: &[&RunRecord],
-    by_evaluations: bool,
+    axis: CurveX,
     value: impl Fn(&super::CurvePoint) -> Option<f64>,
 ) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
     let mut by_iteration: BTreeMap<u32, (Vec<f64>, f64)> = BTreeMap::new();
     for r in runs {
+        let total = r.curve.last().map_or(0, |p| p.evaluations).max(1) as f64;
         for p in &r.curve {
             if let Some(v) = value(p) {
                 let entry = by_iteration.entry(p.iteration).or_default();
                 entry.0.push(v);
-                entry.1 += p.evaluations as f64;
+                entry.1 += match axis {
+                    CurveX::Seconds => p.evaluations as f64 / total * r.simulated_seconds,
+                    _ => p.evaluations as f64,
+                };
             }
         }
     }
@@ -429,7 +461,10 @@ fn band(
             continue;
         }
         let d = Describe::of(&values)?;
-        x.push(if by_evaluations { evaluations / values.len() as f64 } else { i as f64 + 1.0 });
+        x.push(match axis {
+            CurveX::Iteration => i as f64 + 1.0,
+            CurveX::Evaluations | CurveX::Seconds => evaluations / values.len() as f64,
+        });
         mean.push(d.mean);
         sd.push(d.sd);
     }

@@ -79,6 +79,7 @@ studies![
     "fig-7.10-small",
     "fig-7.14",
     "table-8.4",
+    "table-8.4-q",
     "fig-8.5",
     "fig-10.4",
     "fig-10.6",

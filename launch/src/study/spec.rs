@@ -143,7 +143,8 @@ pub struct PlotSpec {
     pub kind: PlotKind,
     /// The swept parameter (sweep, landscape), by TOML path; for curves,
     /// "evaluations" puts the evaluations used on the x axis instead of the
-    /// iteration.
+    /// iteration, "seconds" the simulated learning time (figures 8.4, 8.6,
+    /// 8.7).
     #[serde(default)]
     pub x: Option<String>,
     /// The second swept parameter (landscape).
