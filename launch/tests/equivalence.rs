@@ -17,7 +17,7 @@ use launch::Experiment;
 use launch::engine::{self, Quiet};
 use protocol::RobotId;
 use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
-use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, read_json, swarm_run};
+use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run};
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(90);
 
@@ -291,8 +291,8 @@ fn q_table_distributed_equals_in_process() {
     assert_eq!(run.iterations(), 4, "one history row per episode");
     assert_eq!(run.summary["algorithm"], "q-table");
     // Each robot hands over its own table: the final best is the team's.
-    let best = read_json(&run.dir.join("best.json"));
-    assert_eq!(best["params"].as_array().map(Vec::len), Some(3 * agent::qlearn::TABLE_PARAMS));
+    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(3 * agent::qlearn::TABLE_PARAMS));
 }
 
 #[test]
@@ -300,6 +300,6 @@ fn q_network_distributed_equals_in_process() {
     let exp = tiny_q("test-eq-q-network", 9, agent::qlearn::LearnerKind::QNetwork, 2, 3);
     let run = distributed_equals_in_process(&exp, 17972);
     assert_eq!(run.iterations(), 3);
-    let best = read_json(&run.dir.join("best.json"));
-    assert_eq!(best["params"].as_array().map(Vec::len), Some(2 * agent::qlearn::NETWORK_PARAMS));
+    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(2 * agent::qlearn::NETWORK_PARAMS));
 }

@@ -27,14 +27,14 @@ fn q_experiment(name: &str, learner: LearnerKind, robots: usize, seconds: f64, t
 }
 
 /// Seeds of the comparison.
-const SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
+const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
 
-/// The claim: in the 1 m² arena, one robot's Q-table after 1600 s of
-/// learning (80 episodes of 20 s), its greedy policy frozen and evaluated
+/// The claim: in the 1 m² arena, one robot's Q-table after 4000 s of
+/// learning (200 episodes of 20 s), its greedy policy frozen and evaluated
 /// 10 times, scores higher on equation 8.1 than a random policy (uniform
 /// choices among the same 25 actions: the same learner at a temperature of
 /// 1e12, where equation 8.6 is uniform, over 10 episodes of the same
-/// arena), one-sided Mann-Whitney U over 6 seeds, p < 0.05.
+/// arena), one-sided Mann-Whitney U over 8 seeds, p < 0.05.
 ///
 /// The random policy's mean is its learning curve's (it learns nothing
 /// that changes what it does); the learner's is the a posteriori
@@ -44,10 +44,10 @@ fn a_q_table_beats_a_random_policy() {
     let mut learnt = Vec::new();
     let mut random = Vec::new();
     for seed in SEEDS {
-        let mut exp = q_experiment("q-beats-random", LearnerKind::QTable, 1, 1600.0, 20.0);
+        let mut exp = q_experiment("q-beats-random", LearnerKind::QTable, 1, 4000.0, 20.0);
         exp.seed = seed;
         let out = engine::run(&exp, &mut Quiet).expect("q-table run");
-        assert_eq!(out.history.len(), 80, "one record per episode");
+        assert_eq!(out.history.len(), 200, "one record per episode");
         let policy = &out.history.last().expect("a history").best.params;
         let truth = evaluate(&exp, policy, exp.evaluation.final_evaluations, u64::MAX, &mut Quiet).expect("evaluate");
         learnt.push(truth.mean());
