@@ -92,8 +92,8 @@ impl std::error::Error for DecodeFailure {}
 pub enum CheckpointError {
     #[error("checkpoint of {len} bytes is shorter than its {HEADER_LEN} byte header")]
     TooShort { len: usize },
-    #[error("checkpoint starts with {found:?}, not the magic \"SWCK\"")]
-    BadMagic { found: [u8; 4] },
+    #[error("checkpoint starts with {found:?}, not the magic \"{}\"", String::from_utf8_lossy(.expected))]
+    BadMagic { found: [u8; 4], expected: [u8; 4] },
     #[error("checkpoint format version {found} is not supported (this build reads version {supported})")]
     UnsupportedVersion { found: u16, supported: u16 },
     #[error("checkpoint body is {actual} bytes, its header says {declared} (torn or padded write)")]
@@ -121,51 +121,67 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
     bytes.iter().fold(OFFSET, |h, &b| (h ^ b as u64).wrapping_mul(PRIME))
 }
 
+/// `value` as a checkpoint file: the header of the [module](self) with
+/// `magic` and `version`, then the body (bincode 2, standard
+/// configuration). The one place a checkpoint's bytes are made (the
+/// optimisers' groups, the Q-learners).
+pub fn seal<T: Serialize>(magic: [u8; 4], version: u16, value: &T) -> Vec<u8> {
+    let body = bincode::serde::encode_to_vec(value, bincode::config::standard())
+        .expect("a checkpoint is plain data with sized collections and always encodes");
+    let mut out = Vec::with_capacity(HEADER_LEN + body.len());
+    out.extend_from_slice(&magic);
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(&fnv1a64(&body).to_le_bytes());
+    out.extend_from_slice(&body);
+    out
+}
+
+/// The value a [`seal`]ed checkpoint of `magic` and `version` holds; every
+/// kind of damage is an error (the caller checks the value's own
+/// invariants).
+pub fn unseal<T: serde::de::DeserializeOwned>(magic: [u8; 4], version: u16, bytes: &[u8]) -> Result<T, CheckpointError> {
+    if bytes.len() < HEADER_LEN {
+        return Err(CheckpointError::TooShort { len: bytes.len() });
+    }
+    let (header, body) = bytes.split_at(HEADER_LEN);
+    let found: [u8; 4] = header[0..4].try_into().expect("4 bytes");
+    if found != magic {
+        return Err(CheckpointError::BadMagic { found, expected: magic });
+    }
+    let found_version = u16::from_le_bytes(header[4..6].try_into().expect("2 bytes"));
+    if found_version != version {
+        return Err(CheckpointError::UnsupportedVersion { found: found_version, supported: version });
+    }
+    let declared = u64::from_le_bytes(header[6..14].try_into().expect("8 bytes"));
+    if declared != body.len() as u64 {
+        return Err(CheckpointError::Length { declared, actual: body.len() as u64 });
+    }
+    let stored = u64::from_le_bytes(header[14..22].try_into().expect("8 bytes"));
+    let computed = fnv1a64(body);
+    if stored != computed {
+        return Err(CheckpointError::Checksum { stored, computed });
+    }
+    let (value, used): (T, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
+        .map_err(|e| CheckpointError::Decode(DecodeFailure(std::sync::Arc::new(e))))?;
+    if used != body.len() {
+        return Err(CheckpointError::TrailingBytes { extra: body.len() - used });
+    }
+    Ok(value)
+}
+
 impl Group {
     /// The group's whole state as bytes (see the [module](self) for the
     /// format). The same state always gives the same bytes.
     pub fn checkpoint(&self) -> Vec<u8> {
-        let body = bincode::serde::encode_to_vec(self, bincode::config::standard())
-            .expect("a group is plain data with sized collections and always encodes");
-        let mut out = Vec::with_capacity(HEADER_LEN + body.len());
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(body.len() as u64).to_le_bytes());
-        out.extend_from_slice(&fnv1a64(&body).to_le_bytes());
-        out.extend_from_slice(&body);
-        out
+        seal(MAGIC, FORMAT_VERSION, self)
     }
 
     /// The group a [`checkpoint`](Self::checkpoint) holds. Every kind of
     /// damage is an error; a group is returned only if the bytes are a
     /// checkpoint of this format and its state is consistent.
     pub fn restore(bytes: &[u8]) -> Result<Group, CheckpointError> {
-        if bytes.len() < HEADER_LEN {
-            return Err(CheckpointError::TooShort { len: bytes.len() });
-        }
-        let (header, body) = bytes.split_at(HEADER_LEN);
-        let magic: [u8; 4] = header[0..4].try_into().expect("4 bytes");
-        if magic != MAGIC {
-            return Err(CheckpointError::BadMagic { found: magic });
-        }
-        let version = u16::from_le_bytes(header[4..6].try_into().expect("2 bytes"));
-        if version != FORMAT_VERSION {
-            return Err(CheckpointError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
-        }
-        let declared = u64::from_le_bytes(header[6..14].try_into().expect("8 bytes"));
-        if declared != body.len() as u64 {
-            return Err(CheckpointError::Length { declared, actual: body.len() as u64 });
-        }
-        let stored = u64::from_le_bytes(header[14..22].try_into().expect("8 bytes"));
-        let computed = fnv1a64(body);
-        if stored != computed {
-            return Err(CheckpointError::Checksum { stored, computed });
-        }
-        let (group, used): (Group, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| CheckpointError::Decode(DecodeFailure(std::sync::Arc::new(e))))?;
-        if used != body.len() {
-            return Err(CheckpointError::TrailingBytes { extra: body.len() - used });
-        }
+        let group: Group = unseal(MAGIC, FORMAT_VERSION, bytes)?;
         group.check().map_err(|e| CheckpointError::Inconsistent(e.0))?;
         Ok(group)
     }

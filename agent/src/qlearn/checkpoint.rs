@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{QFunction, QLearner, QParams};
-use crate::optim::checkpoint::{CheckpointError, DecodeFailure, HEADER_LEN, fnv1a64};
+use crate::optim::checkpoint::{CheckpointError, seal, unseal};
 
 /// The first four bytes of a Q-learner's checkpoint.
 pub const MAGIC: [u8; 4] = *b"SWQL";
@@ -25,47 +25,13 @@ struct Body {
 impl QLearner {
     /// This learner, robot `robot`'s in a run seeded `seed`, as bytes.
     pub fn checkpoint(&self, robot: u64, seed: u64) -> Vec<u8> {
-        let body = Body { robot, seed, learner: self.clone() };
-        let body = bincode::serde::encode_to_vec(&body, bincode::config::standard())
-            .expect("a learner is plain data and always encodes");
-        let mut out = Vec::with_capacity(HEADER_LEN + body.len());
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(body.len() as u64).to_le_bytes());
-        out.extend_from_slice(&fnv1a64(&body).to_le_bytes());
-        out.extend_from_slice(&body);
-        out
+        seal(MAGIC, FORMAT_VERSION, &Body { robot, seed, learner: self.clone() })
     }
 
     /// The learner a [`checkpoint`](Self::checkpoint) of robot `robot` in a
     /// run seeded `seed` with `params` holds.
     pub fn restore_for(bytes: &[u8], params: &QParams, robot: u64, seed: u64) -> Result<QLearner, CheckpointError> {
-        if bytes.len() < HEADER_LEN {
-            return Err(CheckpointError::TooShort { len: bytes.len() });
-        }
-        let (header, body) = bytes.split_at(HEADER_LEN);
-        let magic: [u8; 4] = header[0..4].try_into().expect("4 bytes");
-        if magic != MAGIC {
-            return Err(CheckpointError::BadMagic { found: magic });
-        }
-        let version = u16::from_le_bytes(header[4..6].try_into().expect("2 bytes"));
-        if version != FORMAT_VERSION {
-            return Err(CheckpointError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
-        }
-        let declared = u64::from_le_bytes(header[6..14].try_into().expect("8 bytes"));
-        if declared != body.len() as u64 {
-            return Err(CheckpointError::Length { declared, actual: body.len() as u64 });
-        }
-        let stored = u64::from_le_bytes(header[14..22].try_into().expect("8 bytes"));
-        let computed = fnv1a64(body);
-        if stored != computed {
-            return Err(CheckpointError::Checksum { stored, computed });
-        }
-        let (decoded, used): (Body, usize) = bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| CheckpointError::Decode(DecodeFailure(std::sync::Arc::new(e))))?;
-        if used != body.len() {
-            return Err(CheckpointError::TrailingBytes { extra: body.len() - used });
-        }
+        let decoded: Body = unseal(MAGIC, FORMAT_VERSION, bytes)?;
         if decoded.robot != robot {
             return Err(CheckpointError::WrongRobot {
                 found_robot: decoded.robot as usize,
@@ -113,7 +79,7 @@ mod tests {
             assert!(matches!(QLearner::restore_for(&bytes, &params, 2, 5), Err(CheckpointError::WrongSeed { .. })));
             let other = QParams { seconds: 1.0, ..params };
             assert_eq!(QLearner::restore_for(&bytes, &other, 2, 4), Err(CheckpointError::WrongConfig));
-            for i in [0, 5, HEADER_LEN + 3, bytes.len() - 1] {
+            for i in [0, 5, crate::optim::checkpoint::HEADER_LEN + 3, bytes.len() - 1] {
                 let mut bad = bytes.clone();
                 bad[i] ^= 0x40;
                 assert!(QLearner::restore_for(&bad, &params, 2, 4).is_err(), "byte {i}");
