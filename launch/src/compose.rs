@@ -243,7 +243,7 @@ pub fn document(exp: &Experiment, spec: &Spec) -> String {
         exp.name,
         exp.seed,
         exp.robots,
-        exp.learning.optimizer.algorithm.kind(),
+        exp.learning.algorithm_name(),
         spec.run_dir.display()
     ));
     out.push_str("version: \"2.4\"\nservices:\n");

@@ -127,10 +127,7 @@ pub const PRESETS: &[Preset] = &[
     Preset { name: "table-8.4-q-table", text: include_str!("../presets/table-8.4-q-table.toml") },
     Preset { name: "table-8.4-q-table-4-robots", text: include_str!("../presets/table-8.4-q-table-4-robots.toml") },
     Preset { name: "table-8.4-q-network", text: include_str!("../presets/table-8.4-q-network.toml") },
-    Preset {
-        name: "table-8.4-q-network-4-robots",
-        text: include_str!("../presets/table-8.4-q-network-4-robots.toml"),
-    },
+    Preset { name: "table-8.4-q-network-4-robots", text: include_str!("../presets/table-8.4-q-network-4-robots.toml") },
     Preset { name: "table-9.1-homogeneous", text: include_str!("../presets/table-9.1-homogeneous.toml") },
     Preset { name: "table-9.1-heterogeneous", text: include_str!("../presets/table-9.1-heterogeneous.toml") },
     Preset { name: "table-9.2-homogeneous", text: include_str!("../presets/table-9.2-homogeneous.toml") },

@@ -320,11 +320,7 @@ pub fn finish_run(
         experiment: &exp.name,
         seed: exp.seed,
         robots: exp.robots,
-        algorithm: if exp.learning.learner.is_q() {
-            exp.learning.learner.name().to_string()
-        } else {
-            exp.learning.optimizer.algorithm.kind().to_string()
-        },
+        algorithm: exp.learning.algorithm_name(),
         mode,
         iterations: outcome.history.len(),
         rounds: outcome.rounds,
@@ -424,7 +420,7 @@ pub fn list_presets() -> anyhow::Result<()> {
             "{:<24} {:>6} {:>6} {:>8} {:>9.1} {:>8.1}  {}",
             p.name,
             e.robots,
-            e.learning.optimizer.algorithm.kind().to_string(),
+            e.learning.algorithm_name(),
             b.evaluations,
             b.total_time / 3600.0,
             b.wall_clock_time / 3600.0,

@@ -140,7 +140,11 @@ pub fn seal<T: Serialize>(magic: [u8; 4], version: u16, value: &T) -> Vec<u8> {
 /// The value a [`seal`]ed checkpoint of `magic` and `version` holds; every
 /// kind of damage is an error (the caller checks the value's own
 /// invariants).
-pub fn unseal<T: serde::de::DeserializeOwned>(magic: [u8; 4], version: u16, bytes: &[u8]) -> Result<T, CheckpointError> {
+pub fn unseal<T: serde::de::DeserializeOwned>(
+    magic: [u8; 4],
+    version: u16,
+    bytes: &[u8],
+) -> Result<T, CheckpointError> {
     if bytes.len() < HEADER_LEN {
         return Err(CheckpointError::TooShort { len: bytes.len() });
     }

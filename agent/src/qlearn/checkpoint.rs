@@ -92,9 +92,6 @@ mod tests {
         let mut forged = net.clone();
         forged.params = QParams { kind: LearnerKind::QTable, ..QParams::TABLE_8_3 };
         let bytes = forged.checkpoint(0, 4);
-        assert!(matches!(
-            QLearner::restore_for(&bytes, &forged.params, 0, 4),
-            Err(CheckpointError::Inconsistent(_))
-        ));
+        assert!(matches!(QLearner::restore_for(&bytes, &forged.params, 0, 4), Err(CheckpointError::Inconsistent(_))));
     }
 }

@@ -69,7 +69,7 @@ use serde::{Deserialize, Serialize};
 
 pub use checkpoint::MAGIC as CHECKPOINT_MAGIC;
 pub use network::{HIDDEN, NETWORK_PARAMS, QNetwork};
-pub use table::{STATES, TABLE_PARAMS, QTable, binary_state};
+pub use table::{QTable, STATES, TABLE_PARAMS, binary_state};
 
 use crate::controllers::discrete::SpeedLevels;
 
@@ -505,8 +505,14 @@ mod tests {
         let p = QParams::of(LearnerKind::QTable, &c).unwrap();
         assert_eq!((p.seconds, p.gamma, p.alpha), (400.0, 0.9, QParams::TABLE_8_2.alpha));
         let bad = QLearningConfig { gamma: Some(1.0), ..Default::default() };
-        assert_eq!(QParams::of(LearnerKind::QTable, &bad).unwrap_err().to_string(), "q-learning.gamma must be in [0, 1), got 1");
-        let bad = QLearningConfig { temperature: Some(Decay { initial: 1.0, divisor: 0.5, floor: 0.0 }), ..Default::default() };
+        assert_eq!(
+            QParams::of(LearnerKind::QTable, &bad).unwrap_err().to_string(),
+            "q-learning.gamma must be in [0, 1), got 1"
+        );
+        let bad = QLearningConfig {
+            temperature: Some(Decay { initial: 1.0, divisor: 0.5, floor: 0.0 }),
+            ..Default::default()
+        };
         assert_eq!(
             QParams::of(LearnerKind::QTable, &bad).unwrap_err().to_string(),
             "q-learning.temperature: divisor must be at least 1, got 0.5"

@@ -146,11 +146,8 @@ mod tests {
     #[test]
     fn backpropagation_matches_finite_differences() {
         let loss = |n: &QNetwork, x: &[f64; 9], a: usize, y: f64| 0.5 * (y - n.forward(x)[a]).powi(2);
-        let cases: [([f64; 9], usize, f64); 3] = [
-            ([0.0, 0.1, 0.9, 0.3, 0.0, 0.0, 0.5, 1.0, 0.2], 4, 0.9),
-            ([1.0; 9], 0, 0.05),
-            ([0.0; 9], 8, 0.6),
-        ];
+        let cases: [([f64; 9], usize, f64); 3] =
+            [([0.0, 0.1, 0.9, 0.3, 0.0, 0.0, 0.5, 1.0, 0.2], 4, 0.9), ([1.0; 9], 0, 0.05), ([0.0; 9], 8, 0.6)];
         for (seed, (x, a, y)) in cases.into_iter().enumerate() {
             let n = net(seed as u64 + 10);
             let g = n.gradient(&x, a, y);

@@ -76,7 +76,12 @@ mod tests {
     fn update_matches_a_hand_computed_sequence() {
         let mut t = QTable::zeros();
         let max = |t: &QTable, s: usize| t.values(s).iter().copied().fold(f64::MIN, f64::max);
-        let steps = [(0, 3, 0.6, 5, 1.0, 0.6), (5, 7, 0.2, 0, 0.5, 0.25), (0, 3, 1.0, 5, 0.5, 0.8625), (5, 7, 0.0, 0, 0.3, 0.304375)];
+        let steps = [
+            (0, 3, 0.6, 5, 1.0, 0.6),
+            (5, 7, 0.2, 0, 0.5, 0.25),
+            (0, 3, 1.0, 5, 0.5, 0.8625),
+            (5, 7, 0.0, 0, 0.3, 0.304375),
+        ];
         for (s, a, r, next, alpha, want) in steps {
             let next_max = max(&t, next);
             t.update(s, a, r, next_max, alpha, 0.5);

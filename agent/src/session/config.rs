@@ -205,6 +205,12 @@ impl LearningConfig {
         Ok(())
     }
 
+    /// Who learns, by name: the Q-learner's (`q-table`, `q-network`) or the
+    /// optimiser's algorithm (`pbest`, `ocbad`, ...).
+    pub fn algorithm_name(&self) -> String {
+        if self.learner.is_q() { self.learner.name().to_string() } else { self.optimizer.algorithm.kind().to_string() }
+    }
+
     /// The Q-learner's resolved parameters (`None` for the optimisers).
     pub fn q_params(&self) -> Result<Option<QParams>, SessionError> {
         if !self.learner.is_q() {

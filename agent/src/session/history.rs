@@ -77,7 +77,8 @@ pub fn q_history(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<Itera
     for t in 0..len {
         let rewards: Vec<f64> = by_robot.values().filter_map(|(q, _)| q.rewards.get(t).copied()).collect();
         evaluations += rewards.len() as u64;
-        let params = if t + 1 == len { by_robot.values().flat_map(|(q, _)| q.policy.clone()).collect() } else { Vec::new() };
+        let params =
+            if t + 1 == len { by_robot.values().flat_map(|(q, _)| q.policy.clone()).collect() } else { Vec::new() };
         out.push(IterationRecord {
             iteration: t as u32,
             evaluations,

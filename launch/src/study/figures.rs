@@ -162,11 +162,8 @@ fn draw_one(
                 let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
                 let estimate =
                     if only == Some("truth") { None } else { band(&runs, axis, |p| Some(scale(p.estimate))) };
-                let truth = if only == Some("estimate") {
-                    None
-                } else {
-                    band(&runs, axis, |p| p.truth_mean.map(scale))
-                };
+                let truth =
+                    if only == Some("estimate") { None } else { band(&runs, axis, |p| p.truth_mean.map(scale)) };
                 let both = truth.is_some();
                 if let Some((x, mean, sd)) = estimate {
                     bands.push(Band {
