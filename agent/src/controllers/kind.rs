@@ -189,7 +189,7 @@ impl ControllerKind {
     /// [`build`](Self::build) to refuse.
     pub fn robot_params(self, params: &[f64], robot: usize) -> &[f64] {
         let n = self.param_count();
-        if n == 0 || params.len() <= n || params.len() % n != 0 {
+        if n == 0 || params.len() <= n || !params.len().is_multiple_of(n) {
             return params;
         }
         let k = robot % (params.len() / n);

@@ -152,12 +152,12 @@ mod tests {
             let n = net(seed as u64 + 10);
             let g = n.gradient(&x, a, y);
             let h = 1e-6;
-            for i in 0..NETWORK_PARAMS {
+            for (i, analytic) in g.iter().enumerate() {
                 let (mut up, mut down) = (n.clone(), n.clone());
                 up.w[i] += h;
                 down.w[i] -= h;
                 let numeric = (loss(&up, &x, a, y) - loss(&down, &x, a, y)) / (2.0 * h);
-                assert!((numeric - g[i]).abs() < 1e-8, "weight {i}: analytic {}, numeric {numeric}", g[i]);
+                assert!((numeric - analytic).abs() < 1e-8, "weight {i}: analytic {analytic}, numeric {numeric}");
             }
         }
     }
