@@ -67,11 +67,16 @@ pub fn evaluate(
 }
 
 /// `params` on every robot that learns, the fixed controller on the others
-/// (figure 8.5's control experiment).
+/// (figure 8.5's control experiment). A team of Q-learners' policies holds
+/// every robot's own one after the other: each robot runs its own
+/// (`ControllerKind::robot_params`).
 pub fn copied(exp: &Experiment, params: &[f64]) -> Vec<Vec<f64>> {
     let learners = exp.learning.learning_robots(exp.robots);
     let fixed = exp.learning.fixed_params.clone().unwrap_or_default();
-    (0..exp.robots).map(|r| if r < learners { params.to_vec() } else { fixed.clone() }).collect()
+    let controller = exp.learning.controller;
+    (0..exp.robots)
+        .map(|r| if r < learners { controller.robot_params(params, r).to_vec() } else { fixed.clone() })
+        .collect()
 }
 
 /// The final test's lineup: the parameters each robot runs, robot by robot.

@@ -279,3 +279,39 @@ fn distributed_run_plays_the_same_rounds_as_in_process() {
         assert_eq!(distributed.summary[key], in_process.summary[key], "summary.json's {key}");
     }
 }
+
+/// A Q-learning experiment (section 8.2.2): `robots` robots each learning
+/// its own Q-function on board for `episodes` episodes of 2 s.
+fn tiny_q(name: &str, seed: u64, learner: agent::qlearn::LearnerKind, robots: usize, episodes: u32) -> Experiment {
+    let preset = match learner {
+        agent::qlearn::LearnerKind::QNetwork => "table-8.4-q-network",
+        _ => "table-8.4-q-table",
+    };
+    experiment(preset, name, |e| {
+        e.seed = seed;
+        e.set_robots(robots);
+        e.arena.evaluation_seconds = 2.0;
+        e.learning.q_learning.seconds = Some(2.0 * episodes as f64);
+        e.evaluation.final_evaluations = 3;
+    })
+}
+
+#[test]
+fn q_table_distributed_equals_in_process() {
+    let exp = tiny_q("test-eq-q-table", 8, agent::qlearn::LearnerKind::QTable, 3, 4);
+    let run = distributed_equals_in_process(&exp, 17971);
+    assert_eq!(run.iterations(), 4, "one history row per episode");
+    assert_eq!(run.summary["algorithm"], "q-table");
+    // Each robot hands over its own table: the final best is the team's.
+    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(3 * agent::qlearn::TABLE_PARAMS));
+}
+
+#[test]
+fn q_network_distributed_equals_in_process() {
+    let exp = tiny_q("test-eq-q-network", 9, agent::qlearn::LearnerKind::QNetwork, 2, 3);
+    let run = distributed_equals_in_process(&exp, 17972);
+    assert_eq!(run.iterations(), 3);
+    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(2 * agent::qlearn::NETWORK_PARAMS));
+}

@@ -36,4 +36,4 @@ mod repeats;
 pub use agent::{AgentSession, FillerEvaluation, Job};
 pub use config::{Hosting, LearningConfig, SessionError, Team};
 pub use coordinator::Coordinator;
-pub use history::{swarm_history, swarm_history_with_dead};
+pub use history::{q_history, swarm_history, swarm_history_with_dead};
