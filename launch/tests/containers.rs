@@ -569,8 +569,11 @@ fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_sec
     let arena = project.container("arena");
     project.docker(&["network", "disconnect", &network, &arena]);
     let cut = Instant::now();
-    // Nobody is killed: every role gives up on its own.
-    let exits = project.exits(Duration::from_millis(LEASE_MS + 3 * GIVE_UP_MS));
+    // Nobody is killed: every role gives up on its own. The arena's way out
+    // is the longest: the lease to see the agents gone, its join timeout
+    // waiting for a Ready, then its join timeout again for them to come
+    // back (measured 25-32 s); the bound leaves room for a loaded machine.
+    let exits = project.exits(Duration::from_millis(LEASE_MS + 6 * GIVE_UP_MS));
     eprintln!("every container exited {:.1} s after the cut", cut.elapsed().as_secs_f64());
     for r in 0..exp.robots {
         let service = format!("agent-{r}");
@@ -593,7 +596,7 @@ fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_sec
     assert_eq!(histories(&run).len(), exp.robots, "every agent handed over its history");
     for (r, n) in held.iter().enumerate() {
         let log = project.log_of(&format!("agent-{r}"));
-        let resumed = lines_with(&log, &["resuming from checkpoint", &format!("iterations={n}")]);
+        let resumed = lines_with(&log, &["resuming from checkpoint", &format!("completed={n}")]);
         assert!(!resumed.is_empty(), "agent {r} resumed from its checkpoint of {n} iterations:\n{log}");
     }
     // What the agents held is the start of the final history: the run went
