@@ -24,6 +24,7 @@ studies=(
   "table-8.4 100"
   "fig-8.5 100"
   "fig-10.4 20"
+  "fig-10.6 20"
   "fig-10.8 20"
   "potential-field-tuning 10"
   "fig-11.4 20"

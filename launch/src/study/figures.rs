@@ -267,8 +267,8 @@ fn draw_one(
             plot::sweep(
                 &path,
                 &title(spec, study, "final performance, mean ± sd"),
-                &axis_label(x),
-                TRUTH,
+                &spec.x_label.clone().unwrap_or_else(|| axis_label(x)),
+                spec.y_label.as_deref().unwrap_or(TRUTH),
                 &series,
                 spec.log_x,
             )
