@@ -19,7 +19,7 @@ use tokio::time::Instant;
 pub use crate::machine::Ending;
 use crate::machine::{Action, AgentFailure, AgentMachine, AgentOptions, CoordinatorMachine, Input, Learner};
 use crate::session::{AgentSession, Coordinator, LearningConfig, SessionError};
-use crate::store::{checkpoint_path, read_checkpoint, write_atomic};
+use crate::store::{checkpoint_path, read_checkpoint, resume_path, write_atomic};
 
 /// Command line of the agent process.
 #[derive(clap::Args, Debug, Clone)]
@@ -114,20 +114,59 @@ pub async fn serve(args: AgentArgs, shutdown: impl Future<Output = ()>) -> Resul
                 }
                 None => None,
             };
-            let session = match &saved {
-                Some(bytes) => {
+            let resumed = match &args.checkpoint_dir {
+                Some(dir) => take_resume_point(dir, robot, robots, seed, &learning)?,
+                None => None,
+            };
+            let (session, round) = match (resumed, &saved) {
+                (Some((s, round)), _) => {
+                    tracing::info!(robot, round, completed = s.completed(), "resuming from resume point, in the ring");
+                    (s, round)
+                }
+                (None, Some(bytes)) => {
                     let s = AgentSession::resume(robot, robots, seed, &learning, bytes)?;
                     tracing::info!(robot, completed = s.completed(), "resuming from checkpoint");
-                    s
+                    (s, 0)
                 }
-                None => AgentSession::new(robot, robots, seed, &learning)?,
+                (None, None) => (AgentSession::new(robot, robots, seed, &learning)?, 0),
             };
-            serve_agent(&bus, AgentMachine::new(session, args.options()), path, shutdown).await
+            let machine = AgentMachine::at_round(session, args.options(), round);
+            let resume = args.checkpoint_dir.as_ref().map(|d| resume_path(d, robot));
+            serve_agent(&bus, machine, path, resume, shutdown).await
         }
     };
     tokio::time::sleep(LINGER).await;
     bus.close().await;
     ending
+}
+
+/// The session and round of robot `robot`'s resume point in `dir`, if it
+/// left one, which is removed once read (a later crash resumes from the
+/// checkpoint, the safe way). One that cannot be used is set aside as
+/// `.resume.bad`, with a warning naming why, and the checkpoint is used.
+fn take_resume_point(
+    dir: &std::path::Path,
+    robot: RobotId,
+    robots: usize,
+    seed: u64,
+    learning: &LearningConfig,
+) -> Result<Option<(AgentSession, u64)>, AgentProcessError> {
+    let path = resume_path(dir, robot);
+    let Some(bytes) =
+        read_checkpoint(&path).map_err(|source| AgentProcessError::Checkpoint { path: path.clone(), source })?
+    else {
+        return Ok(None);
+    };
+    let resumed = AgentSession::resume_at(robot, robots, seed, learning, &bytes);
+    let gone = match &resumed {
+        Ok(_) => std::fs::remove_file(&path),
+        Err(e) => {
+            tracing::warn!(path = %path.display(), "cannot resume from the resume point, using the checkpoint: {e}");
+            std::fs::rename(&path, path.with_extension("resume.bad"))
+        }
+    };
+    gone.map_err(|source| AgentProcessError::Checkpoint { path: path.clone(), source })?;
+    Ok(resumed.ok())
 }
 
 /// A learner's publishers, one per key it speaks on.
@@ -161,6 +200,7 @@ async fn serve_agent(
     bus: &Bus,
     machine: AgentMachine,
     checkpoint: Option<PathBuf>,
+    resume: Option<PathBuf>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Ending, AgentProcessError> {
     let keys = bus.keys().clone();
@@ -200,7 +240,7 @@ async fn serve_agent(
         assign: None,
         history: bus.publisher(keys.history(robot), Qos::Round).await?,
     };
-    let shell = Shell { bus, origin, publishers, checkpoint };
+    let shell = Shell { bus, origin, publishers, checkpoint, resume };
     // The reports it needs are subscribed to before the token says it is here.
     machine.lock().expect("machine lock").start(origin.elapsed());
     let actions = drain(&machine);
@@ -234,7 +274,7 @@ async fn serve_coordinator(
         history: bus.publisher(keys.coordinator_history(), Qos::Round).await?,
     };
     let _token = bus.token(keys.alive_coordinator()).await?;
-    let shell = Shell { bus, origin: Instant::now(), publishers, checkpoint: None };
+    let shell = Shell { bus, origin: Instant::now(), publishers, checkpoint: None, resume: None };
     let machine = Arc::new(Mutex::new(machine));
     machine.lock().expect("machine lock").start(shell.origin.elapsed());
     shell.drive(&machine, &mut events, &mut subscriptions, shutdown).await
@@ -253,6 +293,8 @@ struct Shell<'a> {
     publishers: Publishers,
     /// Where this agent's checkpoint goes (none: it keeps none).
     checkpoint: Option<PathBuf>,
+    /// Where its resume point goes, when it gives up on the arena.
+    resume: Option<PathBuf>,
 }
 
 impl Shell<'_> {
@@ -274,6 +316,13 @@ impl Shell<'_> {
                     if let Some(path) = &self.checkpoint {
                         write_atomic(path, &bytes)
                             .map_err(|source| AgentProcessError::Checkpoint { path: path.clone(), source })?;
+                    }
+                }
+                Action::ResumePoint(bytes) => {
+                    if let Some(path) = &self.resume {
+                        write_atomic(path, &bytes)
+                            .map_err(|source| AgentProcessError::Checkpoint { path: path.clone(), source })?;
+                        tracing::info!(path = %path.display(), "left a resume point");
                     }
                 }
                 Action::Finished(result) => return Ok(Some(result?)),

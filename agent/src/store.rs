@@ -36,6 +36,12 @@ pub fn checkpoint_path(dir: &Path, robot: RobotId) -> PathBuf {
     dir.join(format!("robot-{robot}.ckpt"))
 }
 
+/// Where robot `robot`'s agent leaves its resume point in `dir` (when it
+/// gives up on the arena between rounds; see `crate::session`'s `resume`).
+pub fn resume_path(dir: &Path, robot: RobotId) -> PathBuf {
+    dir.join(format!("robot-{robot}.resume"))
+}
+
 /// The bytes of a checkpoint file, `None` when there is none.
 pub fn read_checkpoint(path: &Path) -> io::Result<Option<Vec<u8>>> {
     match fs::read(path) {

@@ -255,3 +255,83 @@ fn the_coordinator_assigns_once_every_agent_is_up_and_learns_from_the_reports() 
     assert_eq!(next.round, 1);
     assert_ne!(next.entries[0].candidate, a.entries[0].candidate, "the first candidate was scored");
 }
+
+/// The resume point of `m` when it gives up at `now`, and the failure.
+fn give_up(m: &mut AgentMachine, now: Duration) -> Vec<u8> {
+    m.handle_timeout(now);
+    let after = actions(m);
+    assert!(matches!(after.last(), Some(Action::Finished(Err(_)))), "it gave up: {after:?}");
+    after
+        .into_iter()
+        .find_map(|a| if let Action::ResumePoint(b) = a { Some(b) } else { None })
+        .expect("between rounds, it leaves a resume point")
+}
+
+#[test]
+fn agents_that_gave_up_on_a_lost_arena_resume_from_their_resume_points_exactly_where_they_stopped() {
+    let options = AgentOptions { give_up: 500 * MS, ..AgentOptions::default() };
+    let config = learning("");
+    let make = |robot| AgentMachine::new(AgentSession::new(robot, ROBOTS, 9, &config).unwrap(), options);
+    // `cut` loses its arena in round 2 and gives up; `twin` never does.
+    let (mut cut, mut twin) = ([make(0), make(1)], [make(0), make(1)]);
+    for m in cut.iter_mut().chain(twin.iter_mut()) {
+        let _ = up(m);
+    }
+    let round_of = |ms: &mut [AgentMachine; 2], round: u64| {
+        let reports: Vec<RoundReport> =
+            (0..2).map(|r| report_in(&play(&mut ms[r], r as RobotId, round)).expect("reports")).collect();
+        for r in 0..2 {
+            ms[r].handle(3 * MS, Input::Message(Message::Report(reports[1 - r].clone())));
+            assert_eq!(ready_in(&actions(&mut ms[r])).expect("ready for the next round").round, round + 1);
+        }
+    };
+    for round in 0..2 {
+        round_of(&mut cut, round);
+        round_of(&mut twin, round);
+    }
+    // Round 2 starts, the arena goes mid-round, nobody hears anything more.
+    let mut points = Vec::new();
+    for (r, m) in cut.iter_mut().enumerate() {
+        m.handle(4 * MS, start(2));
+        assert!(m.answer_reading(4 * MS, &reading(r as RobotId, 2, 0)).is_some());
+        m.handle(5 * MS, Input::ArenaGone);
+        assert!(ready_in(&actions(m)).is_none());
+        points.push(give_up(m, 5 * MS + options.give_up));
+    }
+    // Every agent starts again from its resume point: in the ring, at round 2.
+    let mut back: Vec<AgentMachine> = points
+        .iter()
+        .enumerate()
+        .map(|(r, bytes)| {
+            let (session, round) = AgentSession::resume_at(r as RobotId, ROBOTS, 9, &config, bytes).expect("resumes");
+            assert_eq!(round, 2);
+            AgentMachine::at_round(session, options, round)
+        })
+        .collect();
+    for m in back.iter_mut() {
+        m.start(Duration::ZERO);
+        for r in 0..ROBOTS as RobotId {
+            m.handle(Duration::ZERO, Input::RobotUp(r));
+        }
+        m.handle(Duration::ZERO, Input::ArenaUp);
+        let ready = ready_in(&actions(m)).expect("Ready");
+        assert_eq!((ready.round, ready.joining), (2, false), "in the ring, at the abandoned round");
+    }
+    let mut back: [AgentMachine; 2] = back.try_into().ok().expect("two");
+    for round in 2..6 {
+        round_of(&mut back, round);
+        round_of(&mut twin, round);
+    }
+    for r in 0..2 {
+        assert_eq!(back[r].session().history(), twin[r].session().history(), "robot {r}");
+        assert_eq!(back[r].session().checkpoint(), twin[r].session().checkpoint(), "robot {r}");
+        assert_eq!(back[r].session().final_history(), twin[r].session().final_history(), "robot {r}");
+    }
+    assert!(back[0].session().history().len() >= 2, "iterations completed after the resume");
+    // A resume point is its robot's and its run's only.
+    assert!(AgentSession::resume_at(1, ROBOTS, 9, &config, &points[0]).is_err(), "another robot's");
+    assert!(AgentSession::resume_at(0, ROBOTS, 10, &config, &points[0]).is_err(), "another seed's");
+    let mut torn = points[0].clone();
+    torn.truncate(torn.len() - 1);
+    assert!(AgentSession::resume_at(0, ROBOTS, 9, &config, &torn).is_err(), "a torn one");
+}

@@ -39,8 +39,11 @@ use crate::membership::Membership;
 use crate::session::{ArenaSession, Pacing};
 
 /// How long a resuming arena lets the running agents' Ready arrive before
-/// it decides the round.
-pub const SETTLE: Duration = Duration::from_millis(300);
+/// it decides the round (it decides at once when every robot's agent is up
+/// and has spoken). Long enough for agents that start with it (every role
+/// restarted at once: their client sessions retry the connection about once
+/// a second), short beside a round.
+pub const SETTLE: Duration = Duration::from_secs(2);
 
 /// How long the arena waits before it looks again when no agent was ready.
 pub const RETRY: Duration = Duration::from_millis(100);
@@ -471,12 +474,13 @@ impl ArenaMachine {
                 "starting without every agent: the missing ones can join later"
             );
         }
-        for r in 0..self.robots as RobotId {
-            self.membership.missing(r);
-        }
         self.round = self.membership.latest_round().unwrap_or(0);
         if self.round > 0 {
             tracing::info!(round = self.round, "resuming a running experiment");
+            self.membership.adopt_retired(self.round);
+        }
+        for r in 0..self.robots as RobotId {
+            self.membership.missing(r);
         }
         self.phase = Phase::Barrier { until: now + self.options.round_timeout };
         true

@@ -30,6 +30,15 @@
 //!   whose Ready is for round `r`; a live agent whose Ready is for an earlier
 //!   round (it was behind, e.g. when a restarted arena resumed at the
 //!   largest round it heard) sits the round out and catches up.
+//! * An arena that starts in a running experiment (restarted, or new after
+//!   every role gave up and came back from its resume point) **adopts the
+//!   retirements** the agents at the round it resumes at hold
+//!   (`Ready::retired`): they are retired here too, not announced again.
+//!   Only those agents count: they are the most recent view of the ring,
+//!   and one further behind may have resumed from a point older than the
+//!   swarm. An agent that says it is in the ring but is among them (it gave
+//!   up while the others went on without it) finds itself in `retired`,
+//!   says joining, and is brought back as any joiner.
 //! * The run is over when every participant is done.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -116,6 +125,22 @@ impl Membership {
         self.ready.values().filter(|r| !r.joining).map(|r| r.round).max()
     }
 
+    /// Takes over the retirements the agents ready for `round` hold (see
+    /// the module doc): an arena resuming a running experiment at `round`
+    /// calls it once, before it counts the missing robots.
+    pub fn adopt_retired(&mut self, round: u64) {
+        let held: BTreeSet<RobotId> = self
+            .ready
+            .values()
+            .filter(|r| !r.joining && r.round == round)
+            .flat_map(|r| r.retired.iter().copied())
+            .collect();
+        for robot in held {
+            self.lost.remove(&robot);
+            self.retired.insert(robot);
+        }
+    }
+
     /// Whether every live agent has said Ready (for `round`, an earlier one,
     /// or joining): the barrier is complete.
     pub fn complete(&self) -> bool {
@@ -195,11 +220,11 @@ mod tests {
     use super::*;
 
     fn ready(robot: RobotId, round: u64, frontier: u32) -> Ready {
-        Ready { robot, round, done: false, frontier, joining: false, proposals: Vec::new() }
+        Ready { robot, round, done: false, frontier, joining: false, proposals: Vec::new(), retired: Vec::new() }
     }
 
     fn joining(robot: RobotId, frontier: u32) -> Ready {
-        Ready { robot, round: 0, done: false, frontier, joining: true, proposals: Vec::new() }
+        Ready { robot, round: 0, done: false, frontier, joining: true, proposals: Vec::new(), retired: Vec::new() }
     }
 
     fn with(robots: &[RobotId]) -> Membership {
@@ -302,6 +327,33 @@ mod tests {
         let plan = m.plan(13, m.complete());
         // Back after the iteration its retirement took effect at.
         assert_eq!(plan.changes, vec![RingChange { robot: 1, kind: ChangeKind::Rejoin, at: 5 }]);
+    }
+
+    #[test]
+    fn a_resuming_arena_adopts_the_retirements_of_the_agents_at_its_round_only() {
+        let holding = |robot, round, retired: Vec<RobotId>| Ready { retired, ..ready(robot, round, 5) };
+        let mut m = with(&[0, 1, 2, 3, 4]);
+        // Robot 4 is dead and was retired by the old arena; robot 2 gave up
+        // long ago (its resume point is old) and still thinks robot 3 is out.
+        m.gone(4);
+        for r in [0, 1, 3] {
+            m.ready(holding(r, 20, vec![2, 4]));
+        }
+        m.ready(holding(2, 8, vec![3]));
+        assert_eq!(m.latest_round(), Some(20));
+        m.adopt_retired(20);
+        let plan = m.plan(20, m.complete());
+        assert_eq!(plan.participants, vec![0, 1, 3]);
+        assert!(plan.changes.is_empty(), "nobody is retired twice: {:?}", plan.changes);
+        assert_eq!(plan.retired, vec![2, 4], "robot 2 learns it is out; robot 3 stays in");
+        // Told so, robot 2 says joining and is brought back.
+        for r in [0, 1, 3] {
+            m.ready(holding(r, 21, vec![2, 4]));
+        }
+        m.ready(joining(2, 3));
+        let plan = m.plan(21, m.complete());
+        assert_eq!(plan.changes.iter().map(|c| (c.robot, c.kind)).collect::<Vec<_>>(), vec![(2, ChangeKind::Rejoin)]);
+        assert_eq!(plan.retired, vec![4]);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::future::Future;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use fitness::{MetricConfig, MetricKind, Scope};
+use fitness::{MetricConfig, MetricKind};
 use net::{Bus, Event, Events, Liveliness, Mode, Pub, Qos, ZenohArgs};
 use protocol::{KeySpace, Message, RobotId};
 use serde::Deserialize;
@@ -121,11 +121,12 @@ pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Resul
             PacingArg::RealTime => Pacing::RealTime,
         };
     }
-    let global = match view.learning.metric.scope() {
-        Scope::Global => Some(view.learning.metric.build_global(&view.learning.metric_config)?),
-        Scope::Local => None,
-    };
-    let session = ArenaSession::new(&view.arena, robots, seed, global)?;
+    let session = ArenaSession::new(
+        &view.arena,
+        robots,
+        seed,
+        view.learning.metric.build_arena_global(&view.learning.metric_config)?,
+    )?;
     let machine = ArenaMachine::new(session, robots, args.options(view.arena.pacing));
     let bus = Bus::open(&args.zenoh, Mode::Router, keys.clone()).await?;
     let mut events = Events::new();

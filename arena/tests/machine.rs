@@ -22,7 +22,15 @@ fn machine(robots: usize, options: ArenaOptions) -> ArenaMachine {
 }
 
 fn ready(robot: RobotId, round: u64) -> Input {
-    Input::Message(Message::Ready(Ready { robot, round, done: false, frontier: 0, joining: false, proposals: vec![] }))
+    Input::Message(Message::Ready(Ready {
+        robot,
+        round,
+        done: false,
+        frontier: 0,
+        joining: false,
+        proposals: vec![],
+        retired: vec![],
+    }))
 }
 
 fn command(reading: &SensorReading) -> Input {
@@ -152,7 +160,7 @@ fn an_agent_lost_mid_step_stops_its_robot_and_is_retired_at_the_next_barrier() {
 }
 
 fn ready_of(robot: RobotId, round: u64) -> Ready {
-    Ready { robot, round, done: false, frontier: 0, joining: false, proposals: vec![] }
+    Ready { robot, round, done: false, frontier: 0, joining: false, proposals: vec![], retired: vec![] }
 }
 
 #[test]
@@ -314,4 +322,25 @@ fn real_time_pacing_holds_each_step_to_its_period() {
     assert_eq!(m.deadline(), Some(period));
     m.handle_timeout(period);
     assert_eq!(readings(&sent(&mut m))[0].step, 1);
+}
+
+#[test]
+fn a_new_arena_resumes_agents_back_from_their_resume_points_with_no_ring_change() {
+    // Every role gave up and was started again: agents 0 and 1 come back at
+    // round 9 (one of them over a second later, as a client retrying its
+    // connection does), holding robot 2 (dead) as retired.
+    let mut m = machine(3, ArenaOptions::default());
+    let holding = |robot| Input::Message(Message::Ready(Ready { retired: vec![2], ..ready_of(robot, 9) }));
+    m.start(Duration::ZERO);
+    m.handle(Duration::ZERO, Input::AgentUp(0));
+    m.handle(MS, holding(0));
+    assert!(sent(&mut m).is_empty(), "settling");
+    m.handle(1200 * MS, Input::AgentUp(1));
+    m.handle(1201 * MS, holding(1));
+    assert!(sent(&mut m).is_empty(), "robot 2 may still come");
+    m.handle_timeout(MS + SETTLE);
+    let start = round_start(&sent(&mut m)).expect("round 9 starts");
+    assert_eq!((start.round, start.robots.clone()), (9, vec![0, 1]));
+    assert!(start.changes.is_empty(), "robot 2 was retired before: {:?}", start.changes);
+    assert_eq!(start.retired, vec![2]);
 }

@@ -102,6 +102,23 @@ impl MetricKind {
         }
     }
 
+    /// The global metric an arena measures every round
+    /// (`RoundEnd::global_fitness`) for a run that learns with this one:
+    /// itself when it is global; for a local one with a global form (the
+    /// flocking metrics, [`global_counterpart`](Self::global_counterpart)),
+    /// that form, so that heterogeneous learning is also seen with the
+    /// global metric, as figures 9.3b and 9.11b show it; none for obstacle
+    /// avoidance. Measuring it draws nothing random and changes no
+    /// decision. The one rule both arenas (the process and the in-process
+    /// engine) follow.
+    pub fn build_arena_global(self, config: &MetricConfig) -> Result<Option<Box<dyn GlobalMetric>>, MetricError> {
+        let global = match self.scope() {
+            Scope::Global => Some(self),
+            Scope::Local => self.global_counterpart(),
+        };
+        global.map(|g| g.build_global(config)).transpose()
+    }
+
     /// Builds a local metric, empty. Fails if the configuration is invalid
     /// or the kind is global.
     pub fn build_local(self, config: &MetricConfig) -> Result<Box<dyn LocalMetric>, MetricError> {

@@ -51,6 +51,23 @@ pub fn check_checkpoint(bytes: &[u8]) {
 }
 
 #[cfg(not(no_file_decoders))]
+/// A resume point as an agent reads it when every role restarts (robot 1
+/// of the quick preset): resume the session in the ring, then leave a
+/// resume point again, which resumes the same.
+pub fn check_resume_point(bytes: &[u8]) {
+    let exp = experiment();
+    if let Ok((session, round)) = agent::session::AgentSession::resume_at(1, exp.robots, exp.seed, &exp.learning, bytes)
+    {
+        let again = session.resume_point(round).expect("a resumed session is in the ring and holds particles");
+        let (back, r) = agent::session::AgentSession::resume_at(1, exp.robots, exp.seed, &exp.learning, &again)
+            .expect("a resume point it wrote resumes");
+        assert_eq!(r, round, "a resume point changed its round");
+        assert_eq!(back.checkpoint(), session.checkpoint(), "a resume point changed its state");
+        let _ = session.final_history();
+    }
+}
+
+#[cfg(not(no_file_decoders))]
 /// A checkpoint whose header is right for `body` (magic, version, length,
 /// hash): the fuzzer's bytes reach the body's decoder and the consistency
 /// checks, past the checksum that random bytes never pass.

@@ -312,7 +312,7 @@ impl Launcher<'_> {
                 Target::Robot(r) => {
                     let held = checkpoint_history(self.exp, &self.system.checkpoints, r)?;
                     self.system.start_agent(r)?;
-                    held.map(|h| h.entries.len() as u32)
+                    held.map(|h| h.completed() as u32)
                 }
             };
             progress.bar().println(format!("fault: restarted {target}"));

@@ -32,6 +32,11 @@ pub struct RunOutcome {
     /// that never came back has none.
     #[serde(default)]
     pub pool: Vec<ParticleState>,
+    /// Per history record: its best's global metric while learning, where
+    /// the arena measured one (`agent::session::global_curve`; figures
+    /// 9.3b, 9.11b).
+    #[serde(default)]
+    pub global: Vec<Option<f64>>,
 }
 
 impl RunOutcome {
@@ -84,7 +89,8 @@ pub fn assemble(
                 .map(move |f| (robot, FillerEvaluation { round: f.round, candidate: f.candidate, fitness: f.fitness }))
         })
         .collect();
-    RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults, pool: pool(histories, dead) }
+    let global = agent::session::global_curve(&history, histories, dead);
+    RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults, pool: pool(histories, dead), global }
 }
 
 /// The swarm's final particles: each particle's state from the learner that

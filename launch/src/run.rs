@@ -344,7 +344,10 @@ pub fn finish_run(
             },
         )?;
     }
-    run.write("history.csv", history_csv(&outcome.history, &progress.iteration_times, &truths).as_bytes())?;
+    run.write(
+        "history.csv",
+        history_csv(&outcome.history, &progress.iteration_times, &truths, &outcome.global).as_bytes(),
+    )?;
     run.write_json("pool.json", &outcome.pool_file(exp))?;
     let summary = Summary {
         experiment: &exp.name,

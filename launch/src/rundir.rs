@@ -4,7 +4,7 @@
 //! | file | content |
 //! |---|---|
 //! | `experiment.toml` | the exact experiment that ran (presets resolved) |
-//! | `history.csv` | per iteration: evaluations, wall-clock, estimated best, its samples, ground truth where measured |
+//! | `history.csv` | per iteration: evaluations, wall-clock, estimated best, its samples, ground truth where measured, its global metric while learning where measured |
 //! | `summary.json` | totals, the final best and its a posteriori evaluation, RMSE |
 //! | `best.json` | the final best controller's weights (`swarm sim --weights`) |
 //! | `trajectories.csv` | the final evaluations, one row per robot and control step |
@@ -96,8 +96,14 @@ impl PoolFile {
     }
 }
 
-/// The history of a run as CSV text.
-pub fn history_csv(history: &[IterationRecord], wall_clock: &[f64], truths: &[IterationTruth]) -> String {
+/// The history of a run as CSV text; `global`: per record, its best's
+/// global metric while learning, where measured (`RunOutcome::global`).
+pub fn history_csv(
+    history: &[IterationRecord],
+    wall_clock: &[f64],
+    truths: &[IterationTruth],
+    global: &[Option<f64>],
+) -> String {
     let by_iteration: BTreeMap<u32, &IterationTruth> = truths.iter().map(|t| (t.iteration, t)).collect();
     let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record([
@@ -110,6 +116,7 @@ pub fn history_csv(history: &[IterationRecord], wall_clock: &[f64], truths: &[It
         "samples",
         "truth_mean",
         "truth_std",
+        "global_while_learning",
     ])
     .expect("in memory");
     for (i, r) in history.iter().enumerate() {
@@ -124,6 +131,7 @@ pub fn history_csv(history: &[IterationRecord], wall_clock: &[f64], truths: &[It
             r.best.stats.count.to_string(),
             t.map(|t| t.truth_mean.to_string()).unwrap_or_default(),
             t.map(|t| t.truth_std.to_string()).unwrap_or_default(),
+            global.get(i).copied().flatten().map(|g| g.to_string()).unwrap_or_default(),
         ])
         .expect("in memory");
     }

@@ -580,6 +580,9 @@ fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_sec
         assert_eq!(exits[&service], 1, "{service} ended with its give-up error\n{}", project.logs());
         let log = project.log_of(&service);
         assert!(!lines_with(&log, &["giving up"]).is_empty(), "{service} said why it stopped:\n{log}");
+        assert!(!lines_with(&log, &["left a resume point"]).is_empty(), "{service} kept its whole state:\n{log}");
+        let point = agent::store::resume_path(&project.run_dir.join("checkpoints"), r as protocol::RobotId);
+        assert!(point.exists(), "{} is on the volume", point.display());
     }
     assert_eq!(exits.len(), 2 + exp.robots, "{exits:?}");
     assert!(!project.run_dir.join("summary.json").exists(), "a run cut off has no results yet");
@@ -596,18 +599,22 @@ fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_sec
     assert_eq!(histories(&run).len(), exp.robots, "every agent handed over its history");
     for (r, n) in held.iter().enumerate() {
         let log = project.log_of(&format!("agent-{r}"));
-        let resumed = lines_with(&log, &["resuming from checkpoint", &format!("completed={n}")]);
-        assert!(!resumed.is_empty(), "agent {r} resumed from its checkpoint of {n} iterations:\n{log}");
+        let resumed = lines_with(&log, &["resuming from resume point, in the ring"]);
+        assert!(!resumed.is_empty(), "agent {r} resumed from its resume point:\n{log}");
+        let at: usize = resumed[0]
+            .split("completed=")
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("no completed=N in {}", resumed[0]));
+        assert!(at >= *n, "agent {r}: its resume point holds at least its checkpoint ({at} >= {n})");
+        let point = agent::store::resume_path(&project.run_dir.join("checkpoints"), r as protocol::RobotId);
+        assert!(!point.exists(), "{} was used once and removed", point.display());
     }
-    // What the agents held is the start of the final history: the run went
-    // on from their checkpoints (equal to the in-process run's up to the
-    // cut). From there it differs: the new arena starts its rounds at 0
-    // and announces every robot retired and back, so the agents
-    // fast-forward past iterations they never evaluated (see
-    // docs/containers.md, "Faults").
+    let arena = project.log_of("arena");
+    assert!(lines_with(&arena, &["ring change"]).is_empty(), "nobody left the ring or came back:\n{arena}");
+    // The agents came back where they stopped, in the ring, and the new
+    // arena resumed at their round: the run is the one without the fault.
     let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);
-    let kept = held.iter().copied().min().expect("robots");
-    for row in 0..=kept {
-        assert_eq!(run.history[row], in_process.history[row], "history row {row}: the iterations held before the cut");
-    }
+    assert_same_learning(&run, &in_process);
 }

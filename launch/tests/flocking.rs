@@ -230,3 +230,46 @@ fn the_group_test_and_its_options_are_checked() {
     assert_eq!(four.budget().evaluations, 4 * one.budget().evaluations);
     assert_eq!(four.budget().wall_clock_time, 4.0 * one.budget().wall_clock_time);
 }
+
+/// Every round's global metric, and who ran which candidate in it.
+#[derive(Default)]
+struct Globals(Vec<(u64, Option<f64>, Vec<CandidateId>)>);
+
+impl Observer for Globals {
+    fn round(&mut self, s: &RoundSummary<'_>) -> bool {
+        let candidates = s.reports.iter().filter_map(|r| r.evaluation.map(|e| e.candidate)).collect();
+        self.0.push((s.round, s.end.global_fitness, candidates));
+        true
+    }
+}
+
+/// Figures 9.3b and 9.11b: heterogeneous learning with the local metric is
+/// also measured with the global one. The arena measures the global form
+/// of the local metric every round, and each record's best gets the mean
+/// of the global values of the rounds its candidate ran in; a metric with
+/// no global form (obstacle avoidance) gets none.
+#[test]
+fn heterogeneous_learning_is_also_measured_with_the_global_metric() {
+    let exp = heterogeneous();
+    let mut rounds = Globals::default();
+    let outcome = engine::run(&exp, &mut rounds).expect("run");
+    assert!(rounds.0.iter().all(|(_, g, _)| g.is_some()), "the arena measured the global metric every round");
+    assert_eq!(outcome.global.len(), outcome.history.len());
+    for (r, global) in outcome.history.iter().zip(&outcome.global) {
+        let values: Vec<f64> =
+            rounds.0.iter().filter(|(_, _, c)| c.contains(&r.best.id)).filter_map(|(_, g, _)| *g).collect();
+        let expected = (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64);
+        assert_eq!(*global, expected, "iteration {}", r.iteration);
+    }
+    assert!(outcome.global.iter().all(Option::is_some), "every best was evaluated: {:?}", outcome.global);
+    let local: Vec<f64> = outcome.history.iter().map(|r| r.best.stats.mean).collect();
+    assert_ne!(outcome.global.iter().map(|g| g.unwrap()).collect::<Vec<_>>(), local, "two metrics, two curves");
+
+    let avoid = experiment("quick", "test-no-global", |e| {
+        e.learning.optimizer.pso.iterations = Some(2);
+        e.arena.evaluation_seconds = 1.0;
+        e.evaluation.final_evaluations = 1;
+    });
+    let outcome = engine::run(&avoid, &mut Quiet).expect("run");
+    assert!(outcome.global.iter().all(Option::is_none), "obstacle avoidance has no global form");
+}

@@ -91,7 +91,15 @@ fn sample_for(keys: &KeySpace, key: &str) -> Message {
     } else if key.ends_with("/command") {
         Message::Command(WheelCommand { robot, round: 1, step: 2, speeds: WheelSpeeds { left: 0.5, right: -0.5 } })
     } else if key.ends_with("/ready") {
-        Message::Ready(Ready { robot, round: 1, done: false, frontier: 1, joining: false, proposals: vec![] })
+        Message::Ready(Ready {
+            robot,
+            round: 1,
+            done: false,
+            frontier: 1,
+            joining: false,
+            proposals: vec![],
+            retired: vec![],
+        })
     } else if key.ends_with("/report") {
         Message::Report(RoundReport { robot, round: 1, evaluation: None, updates: vec![], done: false })
     } else if key.ends_with("round/start") {

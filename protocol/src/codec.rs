@@ -512,9 +512,10 @@ mod tests {
                 any::<bool>(),
                 any::<u32>(),
                 any::<bool>(),
-                prop::collection::vec((any::<u16>(), any::<u32>()), 0..3)
+                prop::collection::vec((any::<u16>(), any::<u32>()), 0..3),
+                prop::collection::vec(any::<u16>(), 0..3)
             )
-                .prop_map(|(robot, round, done, frontier, joining, ps)| Message::Ready(Ready {
+                .prop_map(|(robot, round, done, frontier, joining, ps, retired)| Message::Ready(Ready {
                     robot,
                     round,
                     done,
@@ -524,6 +525,7 @@ mod tests {
                         .into_iter()
                         .map(|(robot, at)| RingChange { robot, kind: ChangeKind::Retire, at })
                         .collect(),
+                    retired,
                 })),
             (
                 any::<u16>(),
@@ -596,6 +598,11 @@ mod tests {
                         round: 3,
                         candidate: CandidateId { particle: 0, serial: 1 },
                         fitness: 0.5
+                    }],
+                    globals: vec![FillerRecord {
+                        round: 4,
+                        candidate: CandidateId { particle: 1, serial: 2 },
+                        fitness: 0.25
                     }],
                     final_state,
                     q_learning: None,

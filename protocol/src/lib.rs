@@ -22,11 +22,13 @@ pub use messages::*;
 pub use seed::{SimRng, Stream, derive_seed, rng_for};
 pub use stats::Stats;
 
-/// Version of the wire format. Bumped on every incompatible change (5:
+/// Version of the wire format. Bumped on every incompatible change (6:
+/// `Ready` carries the robots its agent holds as retired, `AgentHistory`
+/// the global metric of its rounds; 5:
 /// `AgentHistory` carries a Q-learner's episodes and policy; 4:
 /// `AgentHistory` carries its particles' final state, and the view
 /// stream's `ViewFrame` and `ArenaLayout`; 3:
 /// `AgentHistory` names its `Learner`, an `AssignmentEntry`'s candidate is
 /// optional; 2: ring changes in `RoundStart`, proposals in `Ready`); a frame
 /// of another version is rejected, never guessed at.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;

@@ -262,6 +262,13 @@ pub struct Ready {
     /// than of the frontiers, so the ring closes as early as the particles
     /// next to the change allow.
     pub proposals: Vec<RingChange>,
+    /// The robots whose particles this agent holds as retired, ascending.
+    /// An arena that starts in a running experiment (restarted, or a new
+    /// one after every role gave up) adopts them at its first barrier, so
+    /// that it retires nobody twice and tells an agent that resumed from an
+    /// old resume point, while the swarm went on without it, that it is
+    /// out of the ring (`arena::membership`).
+    pub retired: Vec<RobotId>,
 }
 
 /// One evaluation a robot ran in a round, as the agent measured it.
@@ -377,6 +384,12 @@ pub struct AgentHistory {
     pub evaluations: u64,
     pub entries: Vec<HistoryEntry>,
     pub fillers: Vec<FillerRecord>,
+    /// The global metric of each round this learner's robot evaluated a
+    /// candidate in, while learning with a local metric (`fitness` is the
+    /// round's global value): what figures 9.3b and 9.11b plot beside the
+    /// local one for heterogeneous learning. Empty when the arena measures
+    /// no global metric. A restarted agent's starts at its restart.
+    pub globals: Vec<FillerRecord>,
     /// The final state of its particles, ascending by particle: what a
     /// later run can start from (section 5.7's simulate-and-transfer).
     pub final_state: Vec<ParticleState>,
@@ -577,6 +590,15 @@ impl AgentHistory {
         self.learner == Learner::Coordinator
     }
 
+    /// How much learning it holds: its iterations, or a Q-learner's
+    /// episodes.
+    pub fn completed(&self) -> usize {
+        match &self.q_learning {
+            Some(q) => q.rewards.len(),
+            None => self.entries.len(),
+        }
+    }
+
     /// The robot whose agent sent it (`None`: the coordinator).
     pub fn robot(&self) -> Option<RobotId> {
         match self.learner {
@@ -702,6 +724,10 @@ impl Validate for AgentHistory {
         for f in &self.fillers {
             finite("fillers.fitness", f.fitness)?;
         }
+        bounded("globals", &self.globals, MAX_EPISODES)?;
+        for g in &self.globals {
+            finite("globals.fitness", g.fitness)?;
+        }
         bounded("final_state", &self.final_state, MAX_PARTICLES)?;
         for s in &self.final_state {
             s.validate()?;
@@ -808,7 +834,10 @@ impl Validate for Message {
             Message::Neighbour(m) => m.validate(),
             Message::RoundStart(m) => m.validate(),
             Message::RoundEnd(m) => m.validate(),
-            Message::Ready(m) => bounded("proposals", &m.proposals, 2 * MAX_ROBOTS),
+            Message::Ready(m) => {
+                bounded("proposals", &m.proposals, 2 * MAX_ROBOTS)?;
+                bounded("retired", &m.retired, MAX_ROBOTS)
+            }
             Message::Control(_) | Message::RunEnd(_) => Ok(()),
             Message::History(m) => m.validate(),
             Message::Report(m) => m.validate(),

@@ -129,6 +129,7 @@ mod samples {
                 frontier: 2,
                 joining: false,
                 proposals: vec![change],
+                retired: vec![1],
             }),
             Message::Report(RoundReport {
                 robot: 0,
@@ -158,6 +159,7 @@ mod samples {
                 evaluations: 3,
                 entries: vec![HistoryEntry { iteration: 0, evaluations: 3, best, skipped: false }],
                 fillers: vec![FillerRecord { round: 1, candidate: candidate(), fitness: 0.5 }],
+                globals: vec![FillerRecord { round: 1, candidate: candidate(), fitness: 0.25 }],
                 final_state: vec![ParticleState {
                     particle: 0,
                     position: vec![0.5],

@@ -103,7 +103,15 @@ fn samples() -> Vec<Message> {
         }),
         Message::RoundEnd(RoundEnd { round: 7, robots: vec![0, 1, 3], global_fitness: Some(0.4) }),
         Message::RoundEnd(RoundEnd { round: 8, robots: vec![], global_fitness: None }),
-        Message::Ready(Ready { robot: 1, round: 8, done: false, frontier: 3, joining: true, proposals: vec![change] }),
+        Message::Ready(Ready {
+            robot: 1,
+            round: 8,
+            done: false,
+            frontier: 3,
+            joining: true,
+            proposals: vec![change],
+            retired: vec![2],
+        }),
         Message::Report(RoundReport {
             robot: 1,
             round: 7,
@@ -149,6 +157,7 @@ fn samples() -> Vec<Message> {
                 skipped: false,
             }],
             fillers: vec![FillerRecord { round: 2, candidate: CandidateId { particle: 1, serial: 0 }, fitness: 0.3 }],
+            globals: vec![FillerRecord { round: 1, candidate: CandidateId { particle: 1, serial: 0 }, fitness: 0.6 }],
             final_state: vec![ParticleState {
                 particle: 1,
                 position: vec![0.2, 0.3],
@@ -167,6 +176,7 @@ fn samples() -> Vec<Message> {
             evaluations: 0,
             entries: vec![],
             fillers: vec![],
+            globals: vec![],
             final_state: vec![],
             q_learning: None,
         }),
@@ -177,6 +187,7 @@ fn samples() -> Vec<Message> {
             evaluations: 3,
             entries: vec![],
             fillers: vec![],
+            globals: vec![],
             final_state: vec![],
             q_learning: Some(QHistory { rewards: vec![0.1, 0.4, 0.35], policy: vec![0.2, -0.1, 0.05] }),
         }),
@@ -226,6 +237,7 @@ fn seeds() -> Vec<(String, String, Vec<u8>)> {
         let body = checkpoint[agent::optim::checkpoint::HEADER_LEN..].to_vec();
         out.push(("checkpoint".into(), format!("seed-robot-{robot}"), checkpoint));
         out.push(("checkpoint_body".into(), format!("seed-robot-{robot}"), body));
+        out.push(("resume_point".into(), format!("seed-robot-{robot}"), session.resume_point(7).unwrap()));
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     for (target, dir) in [("experiment_toml", "launch/presets"), ("arena_toml", "arena/presets")] {
@@ -245,6 +257,7 @@ fn replay(target: &str, bytes: &[u8]) {
         "decode" => checks::check_frame(bytes),
         "checkpoint" => checks::check_checkpoint(bytes),
         "checkpoint_body" => checks::check_checkpoint(&checks::with_header(bytes)),
+        "resume_point" => checks::check_resume_point(bytes),
         "experiment_toml" => checks::check_experiment(bytes),
         "arena_toml" => checks::check_arena(bytes),
         other => {
@@ -270,7 +283,7 @@ fn every_seed_goes_through_its_decoder() {
             replayed += 1;
         }
     }
-    assert_eq!(targets, KINDS.len() + 5, "a corpus directory per fuzz target");
+    assert_eq!(targets, KINDS.len() + 6, "a corpus directory per fuzz target");
     assert!(replayed >= 40, "only {replayed} seeds");
 }
 
@@ -290,6 +303,8 @@ fn the_committed_seeds_are_current_and_accepted() {
     let exp = launch::Experiment::preset("quick").unwrap();
     let bytes = std::fs::read(corpus().join("checkpoint/seed-robot-1")).unwrap();
     assert!(agent::session::AgentSession::resume(1, exp.robots, exp.seed, &exp.learning, &bytes).is_ok());
+    let bytes = std::fs::read(corpus().join("resume_point/seed-robot-1")).unwrap();
+    assert!(agent::session::AgentSession::resume_at(1, exp.robots, exp.seed, &exp.learning, &bytes).is_ok());
 }
 
 #[test]

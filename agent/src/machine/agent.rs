@@ -87,13 +87,19 @@ pub struct AgentMachine {
 
 impl AgentMachine {
     pub fn new(session: AgentSession, options: AgentOptions) -> Self {
+        Self::at_round(session, options, 0)
+    }
+
+    /// A machine whose agent comes back at round `round`: the one its
+    /// resume point names (`AgentSession::resume_at`).
+    pub fn at_round(session: AgentSession, options: AgentOptions, round: u64) -> Self {
         let checkpointed = session.completed();
         Self {
             session,
             options,
             mail: Mailbox::default(),
             phase: Phase::Idle,
-            round: 0,
+            round,
             ready: None,
             taking_part: false,
             assigned: None,
@@ -158,6 +164,13 @@ impl AgentMachine {
         }
         let give_up = self.phase.wait().is_some_and(|w| self.options.gives_up(w, self.mail.last_input, now));
         if give_up {
+            // Between rounds, with nothing in flight: the whole state can be
+            // kept, so that restarting every role resumes exactly here.
+            if matches!(self.phase, Phase::Arena { .. } | Phase::ArenaBack | Phase::Start { .. })
+                && let Some(bytes) = self.session.resume_point(self.round)
+            {
+                self.actions.push_back(Action::ResumePoint(bytes));
+            }
             let failure = AgentFailure::GaveUp { what: self.phase.waits_for(), waited: self.options.give_up };
             return self.fail(failure);
         }

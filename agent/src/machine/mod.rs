@@ -93,6 +93,10 @@ pub enum Action {
     Listen(RobotId),
     /// Write this checkpoint (atomically) where a restart will find it.
     Checkpoint(Vec<u8>),
+    /// Write this resume point (atomically) where a restart will find it:
+    /// the agent gives up on the arena between rounds (`crate::session`'s
+    /// `resume` module). Comes just before `Finished`.
+    ResumePoint(Vec<u8>),
     /// The run is over for this learner (its history was sent).
     Finished(Result<Ending, AgentFailure>),
 }

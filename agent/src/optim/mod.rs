@@ -99,7 +99,7 @@ pub struct EvalKey {
 /// One evaluation the optimiser wants: run candidate `candidate` (parameters
 /// `params`) once and [`tell`](Group::tell) the fitness. A candidate that
 /// must be sampled n times appears in n requests with consecutive keys.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Request {
     pub key: EvalKey,
     pub candidate: CandidateId,

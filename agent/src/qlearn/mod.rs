@@ -229,6 +229,22 @@ impl QParams {
         Ok(p)
     }
 
+    /// The episodes (of `episodes` learnt) whose mean reward is the
+    /// thesis' final performance of a Q-learner (section 8.2.2): "the
+    /// average of the rewards during the last 200 episodes" of the
+    /// q-table's 1000, and for the q-network "the evaluation phase goes from
+    /// episode 1000 to 1500", the episodes after alpha is 0. So: from
+    /// `alpha_zero_after` when the run goes past it, else the last fifth
+    /// (200 of 1000, and in proportion for a shorter or longer run); never
+    /// empty when something was learnt.
+    pub fn evaluation_episodes(&self, episodes: usize) -> std::ops::Range<usize> {
+        let start = match self.alpha_zero_after {
+            Some(n) if (n as usize) < episodes => n as usize,
+            _ => episodes - episodes / 5,
+        };
+        start.min(episodes.saturating_sub(1))..episodes
+    }
+
     /// The learning rate at step `k` of episode `episode` (from 0).
     pub fn alpha_at(&self, k: u64, episode: u64) -> f64 {
         match self.alpha_zero_after {
@@ -493,6 +509,18 @@ mod tests {
         // T = 20 / 1.000007^k: 20 / e^(781250 ln 1.000007) = 0.084 at 25000 s.
         assert!((n.temperature.at(781_250) - 0.0843).abs() < 1e-3, "{}", n.temperature.at(781_250));
         assert!(n.temperature.at(u64::MAX) >= 0.0);
+    }
+
+    #[test]
+    fn the_final_performance_spans_the_thesis_evaluation_episodes() {
+        // Section 8.2.2: the last 200 of the q-table's 1000 episodes; the
+        // q-network's episodes 1000 to 1500 (alpha = 0).
+        assert_eq!(QParams::TABLE_8_2.evaluation_episodes(1000), 800..1000);
+        assert_eq!(QParams::TABLE_8_3.evaluation_episodes(1500), 1000..1500);
+        // A shorter q-network run never reaches alpha = 0: its last fifth.
+        assert_eq!(QParams::TABLE_8_3.evaluation_episodes(500), 400..500);
+        assert_eq!(QParams::TABLE_8_2.evaluation_episodes(3), 2..3, "never empty");
+        assert!(QParams::TABLE_8_2.evaluation_episodes(0).is_empty());
     }
 
     #[test]

@@ -12,8 +12,10 @@ use protocol::{
 use serde::{Deserialize, Serialize};
 
 use super::repeats::Repeats;
+use super::resume::ResumePoint;
 use super::{LearningConfig, SessionError};
 use crate::controllers::Controller;
+use crate::optim::checkpoint::CheckpointError;
 use crate::optim::{Group, IterationRecord, Request};
 use crate::qlearn::{Episode, QLearner};
 
@@ -132,6 +134,9 @@ pub struct AgentSession {
     stepper: Stepper,
     evaluations: u64,
     fillers: Vec<FillerEvaluation>,
+    /// The round's global metric for each evaluation of a local-metric
+    /// learner, where the arena measures one (`AgentHistory::globals`).
+    globals: Vec<FillerEvaluation>,
     rounds: u64,
     coordinator_done: bool,
     /// Whether this robot's particles are in the ring. `false` for an agent
@@ -188,6 +193,7 @@ impl AgentSession {
             stepper: Stepper { robot, controller: None, metric, idle: false, learning: None },
             evaluations: 0,
             fillers: Vec::new(),
+            globals: Vec::new(),
             rounds: 0,
             coordinator_done: false,
             in_swarm: true,
@@ -224,6 +230,63 @@ impl AgentSession {
         }
         session.in_swarm = false;
         Ok(session)
+    }
+
+    /// The resume point of an agent that stops on its own between rounds,
+    /// at round `round` (see `super::resume`): `None` out of the ring, and
+    /// for a follower or a fixed robot, which hold nothing.
+    pub fn resume_point(&self, round: u64) -> Option<Vec<u8>> {
+        if !self.in_swarm || self.late_for_good {
+            return None;
+        }
+        let state = self.checkpoint()?;
+        let point = ResumePoint {
+            robot: self.robot,
+            seed: self.seed,
+            round,
+            state,
+            evaluations: self.evaluations,
+            fillers: self.fillers.clone(),
+            globals: self.globals.clone(),
+            repeats: self.repeats.clone(),
+        };
+        Some(point.to_bytes())
+    }
+
+    /// The agent of robot `robot` started again from its resume point (the
+    /// bytes [`resume_point`](Self::resume_point) gave): in the ring, as it
+    /// was, and the round it says Ready for. A resume point of another
+    /// robot, seed or configuration is refused.
+    pub fn resume_at(
+        robot: RobotId,
+        robots: usize,
+        seed: u64,
+        config: &LearningConfig,
+        bytes: &[u8],
+    ) -> Result<(Self, u64), SessionError> {
+        let checkpoint = |source| SessionError::Checkpoint { robot, source };
+        let point = ResumePoint::from_bytes(bytes).map_err(checkpoint)?;
+        if point.robot != robot {
+            return Err(checkpoint(CheckpointError::WrongRobot {
+                found_robot: point.robot as usize,
+                found_robots: robots,
+                robot: robot as usize,
+                robots,
+            }));
+        }
+        if point.seed != seed {
+            return Err(checkpoint(CheckpointError::WrongSeed { found: point.seed, expected: seed }));
+        }
+        let mut session = Self::resume(robot, robots, seed, config, &point.state)?;
+        if point.repeats.per_sample() != session.repeats.per_sample() {
+            return Err(checkpoint(CheckpointError::WrongConfig));
+        }
+        session.evaluations = point.evaluations;
+        session.fillers = point.fillers;
+        session.globals = point.globals;
+        session.repeats = point.repeats;
+        session.in_swarm = true;
+        Ok((session, point.round))
     }
 
     /// The state a restarted agent resumes from ([`resume`](Self::resume)):
@@ -284,6 +347,23 @@ impl AgentSession {
     /// run their history counts frozen, as a dead agent's.
     pub fn out_of_ring(&self) -> bool {
         self.group.is_some() && (!self.in_swarm || self.late_for_good)
+    }
+
+    /// The robots whose particles this agent holds as retired, ascending
+    /// (`Ready::retired`): empty out of the ring (its view is out of date
+    /// until it is brought back), for followers and for ocbaC.
+    pub fn retired_robots(&self) -> Vec<RobotId> {
+        let Some(group) = self.group.as_ref().filter(|g| !g.is_central() && self.in_swarm) else {
+            return Vec::new();
+        };
+        let retired = group.retired();
+        (0..self.learners as RobotId)
+            .filter(|&r| r != self.robot)
+            .filter(|&r| {
+                let particles = self.particles_of(r);
+                !particles.is_empty() && particles.iter().all(|p| retired.contains(p))
+            })
+            .collect()
     }
 
     /// Whether this robot's particles are in the ring (see
@@ -458,6 +538,7 @@ impl AgentSession {
             frontier: self.frontier(),
             joining: !self.in_swarm,
             proposals: self.proposals(alive),
+            retired: self.retired_robots(),
         })
     }
 
@@ -557,6 +638,9 @@ impl AgentSession {
             }
             Job::Filler { candidate: None, .. } | Job::Fixed { .. } | Job::Episode { learn: false } => None,
         };
+        if let (Some(e), Some(_), Some(global)) = (&evaluation, &self.stepper.metric, end.global_fitness) {
+            self.globals.push(FillerEvaluation { round, candidate: e.candidate, fitness: global });
+        }
         let updates = self.take_updates();
         Ok(RoundReport { robot: self.robot, round, evaluation, updates, done: self.done() })
     }
@@ -653,6 +737,11 @@ impl AgentSession {
                 .fillers
                 .iter()
                 .map(|f| FillerRecord { round: f.round, candidate: f.candidate, fitness: f.fitness })
+                .collect(),
+            globals: self
+                .globals
+                .iter()
+                .map(|g| FillerRecord { round: g.round, candidate: g.candidate, fitness: g.fitness })
                 .collect(),
             final_state: self.group.as_ref().map(Group::final_state).unwrap_or_default(),
             q_learning: self

@@ -130,6 +130,8 @@ impl Coordinator {
             evaluations: self.history().last().map_or(0, |r| r.evaluations),
             entries: self.history().iter().map(IterationRecord::to_entry).collect(),
             fillers: Vec::new(),
+            // A coordinator's team learns with the global metric itself.
+            globals: Vec::new(),
             final_state: self.group.final_state(),
             q_learning: None,
         }

@@ -50,6 +50,41 @@ pub fn swarm_history_with_dead(histories: &[AgentHistory], dead: &[AgentHistory]
     crate::optim::merge_with_retired(&live, &gone)
 }
 
+/// The global metric of each record's best (figures 9.3b and 9.11b: the
+/// progress of a heterogeneous team's learning "measured using the global
+/// metric" beside the local one it learns with): the mean of the global
+/// values of the rounds its candidate was evaluated in
+/// (`AgentHistory::globals`, from every learner, live or dead). `None`
+/// for a record whose best was never evaluated with a global metric
+/// measured; all `None` for runs that measure none (and Q-learning, whose
+/// records are episodes).
+///
+/// Decision: every round the candidate ran in counts, as every sample
+/// counts in its local estimate; the thesis says only that the curve is
+/// "the best solution found at each iteration".
+pub fn global_curve(
+    history: &[IterationRecord],
+    histories: &[AgentHistory],
+    dead: &[AgentHistory],
+) -> Vec<Option<f64>> {
+    let mut by_candidate: std::collections::BTreeMap<protocol::CandidateId, (f64, usize)> =
+        std::collections::BTreeMap::new();
+    let learners = histories.iter().chain(dead).filter(|h| h.q_learning.is_none());
+    // A dead agent's checkpoint and its restarted process may both hold a
+    // round: count each (robot, round) once.
+    let mut seen = std::collections::BTreeSet::new();
+    for h in learners {
+        for g in &h.globals {
+            if seen.insert((h.robot(), g.round)) {
+                let e = by_candidate.entry(g.candidate).or_insert((0.0, 0));
+                e.0 += g.fitness;
+                e.1 += 1;
+            }
+        }
+    }
+    history.iter().map(|r| by_candidate.get(&r.best.id).map(|(sum, n)| sum / *n as f64)).collect()
+}
+
 /// The history of a Q-learning run (section 8.2.2), from the robots' own
 /// learners: record t is episode t. Its belief's statistics are the
 /// robots' mean rewards in episode t merged (their mean over robots, what

@@ -25,15 +25,17 @@
 //! `coordinator` ([`Coordinator`]), `history` (the swarm's history from
 //! what the learners hand over: [`swarm_history`],
 //! [`swarm_history_with_dead`]), `repeats` (section 9.1.1's four-fold
-//! evaluation: a sample is the mean of `repeats-per-sample` rounds).
+//! evaluation: a sample is the mean of `repeats-per-sample` rounds), `resume`
+//! (the resume point an agent leaves when it gives up on the arena).
 
 mod agent;
 mod config;
 mod coordinator;
 mod history;
 mod repeats;
+mod resume;
 
 pub use agent::{AgentSession, FillerEvaluation, Job};
 pub use config::{Hosting, LearningConfig, SessionError, Team};
 pub use coordinator::Coordinator;
-pub use history::{q_history, swarm_history, swarm_history_with_dead};
+pub use history::{global_curve, q_history, swarm_history, swarm_history_with_dead};

@@ -18,15 +18,17 @@
 //! deadline, a lost agent) is simply run again, like any evaluation, and the
 //! repeats already measured stay. Partial samples are not checkpointed: an
 //! agent restarted from its checkpoint (taken at a completed iteration)
-//! measures them again.
+//! measures them again. A resume point (`super::resume`) keeps them.
 
 use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
 
 use crate::optim::{EvalKey, Request};
 
 /// Partial samples: the evaluations measured so far of each request that
 /// still needs more.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct Repeats {
     per_sample: u32,
     partial: BTreeMap<EvalKey, (Request, Vec<f64>)>,
@@ -35,6 +37,11 @@ pub(crate) struct Repeats {
 impl Repeats {
     pub(crate) fn new(per_sample: u32) -> Self {
         Self { per_sample: per_sample.max(1), partial: BTreeMap::new() }
+    }
+
+    /// `R`, the evaluations a sample is the mean of.
+    pub(crate) fn per_sample(&self) -> u32 {
+        self.per_sample
     }
 
     /// Adds one evaluation of `request`. Returns the sample, the mean of its

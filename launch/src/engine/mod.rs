@@ -26,7 +26,6 @@ use agent::session::{AgentSession, Coordinator, SessionError};
 use arena::ArenaError;
 use arena::machine::{self as am, ArenaFailure, ArenaMachine, ArenaOptions, NoWatch};
 use arena::session::ArenaSession;
-use fitness::Scope;
 use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, WheelCommand};
 
 use crate::experiment::Experiment;
@@ -66,11 +65,12 @@ pub enum EngineError {
 
 /// Builds the arena's side of a run.
 pub fn arena_session(exp: &Experiment, seed: u64) -> Result<ArenaSession, EngineError> {
-    let global = match exp.learning.metric.scope() {
-        Scope::Global => Some(exp.learning.metric.build_global(&exp.learning.metric_config)?),
-        Scope::Local => None,
-    };
-    Ok(ArenaSession::new(&exp.arena, exp.robots, seed, global)?)
+    Ok(ArenaSession::new(
+        &exp.arena,
+        exp.robots,
+        seed,
+        exp.learning.metric.build_arena_global(&exp.learning.metric_config)?,
+    )?)
 }
 
 /// Runs a whole learning experiment in this process.
@@ -552,6 +552,8 @@ impl<'e> Engine<'e> {
                     self.checkpoints.insert(r, bytes);
                 }
                 (learner::Action::Listen(_) | learner::Action::Checkpoint(_), Learner::Coordinator) => {}
+                // Nobody gives up in process: there is no clock to run out.
+                (learner::Action::ResumePoint(_), _) => {}
                 (learner::Action::Finished(Ok(_)), _) => {}
                 (learner::Action::Finished(Err(source)), Learner::Robot(robot)) => {
                     return Err(EngineError::AgentFailed { robot, source });

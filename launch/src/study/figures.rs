@@ -155,16 +155,17 @@ fn draw_one(
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
                 let label = table_label_in(study, c.index, &cells);
                 let axis = CurveX::of(spec.x.as_deref());
-                // `measure`: only the ground truth ("truth") or only the
-                // estimate ("estimate"); both by default.
+                // `measure`: only the ground truth ("truth"), only the
+                // estimate ("estimate") or only the global metric while
+                // learning ("global"); all there are by default.
                 let only = spec.measure.as_deref();
                 // `log-y`: the mean and sd over runs of log10 of the values.
                 let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
-                let estimate =
-                    if only == Some("truth") { None } else { band(&runs, axis, |p| Some(scale(p.estimate))) };
-                let truth =
-                    if only == Some("estimate") { None } else { band(&runs, axis, |p| p.truth_mean.map(scale)) };
-                let both = truth.is_some();
+                let shown = |m: &str| only.is_none_or(|o| o == m);
+                let estimate = if shown("estimate") { band(&runs, axis, |p| Some(scale(p.estimate))) } else { None };
+                let truth = if shown("truth") { band(&runs, axis, |p| p.truth_mean.map(scale)) } else { None };
+                let global = if shown("global") { band(&runs, axis, |p| p.global.map(scale)) } else { None };
+                let both = truth.is_some() || global.is_some();
                 if let Some((x, mean, sd)) = estimate {
                     bands.push(Band {
                         label: if both { format!("{label}: estimate") } else { label.clone() },
@@ -174,7 +175,11 @@ fn draw_one(
                     });
                 }
                 if let Some((x, mean, sd)) = truth {
-                    let label = if only == Some("truth") { label } else { format!("{label}: ground truth") };
+                    let label = if only == Some("truth") { label.clone() } else { format!("{label}: ground truth") };
+                    bands.push(Band { label, x, mean, sd });
+                }
+                if let Some((x, mean, sd)) = global {
+                    let label = if only == Some("global") { label } else { format!("{label}: global metric") };
                     bands.push(Band { label, x, mean, sd });
                 }
             }
@@ -400,6 +405,7 @@ fn values_of(records: &[RunRecord], cell: usize, spec: &PlotSpec) -> Vec<f64> {
     match (spec.measure.as_deref().filter(|m| *m != "truth"), spec.per) {
         (None, Per::Run) => mine.filter_map(|r| r.truth()).collect(),
         (None, Per::Evaluation) => mine.flat_map(|r| r.final_truth.iter().flat_map(|t| t.samples.clone())).collect(),
+        (Some("learning"), _) => mine.filter_map(|r| r.learning).collect(),
         (Some(m), per) => mine
             .filter_map(|r| r.cross.iter().find(|c| c.name == m))
             .flat_map(|c| if per == Per::Run { vec![c.mean] } else { c.samples.clone() })
@@ -411,6 +417,7 @@ fn values_of(records: &[RunRecord], cell: usize, spec: &PlotSpec) -> Vec<f64> {
 fn measure_label(spec: &PlotSpec) -> String {
     match spec.measure.as_deref().filter(|m| *m != "truth") {
         None => TRUTH.to_string(),
+        Some("learning") => "mean reward per episode while learning (evaluation episodes)".to_string(),
         Some(m) => format!("fitness of the final best in {m}"),
     }
 }

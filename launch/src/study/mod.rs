@@ -126,6 +126,13 @@ pub struct RunRecord {
     pub curve: Vec<CurvePoint>,
     /// The final best in each cross test, in the study's order.
     pub cross: Vec<CrossResult>,
+    /// A Q-learner's final performance as the thesis measures it (measure
+    /// `learning`): the mean reward per episode, over the robots, of its
+    /// evaluation episodes while it learns (`QParams::evaluation_episodes`:
+    /// the q-table's last 200 of 1000, the q-network's 1000 to 1500).
+    /// `None` for the optimisers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learning: Option<f64>,
     /// The iteration this run's curve starts at: 0, or for a run that
     /// started from another's particles (`init-from`) where that run's
     /// curve ended, so that the hybrid run of figure 5.10 reads on.
@@ -159,6 +166,10 @@ pub struct CurvePoint {
     pub samples: u64,
     pub truth_mean: Option<f64>,
     pub truth_sd: Option<f64>,
+    /// The best's global metric while learning, where the arena measured
+    /// one (`RunOutcome::global`: a heterogeneous flocking team's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub global: Option<f64>,
 }
 
 /// A final best evaluated in another setting.
@@ -231,13 +242,15 @@ pub fn run_one(
     let curve = outcome
         .history
         .iter()
-        .map(|r| CurvePoint {
+        .zip(outcome.global.iter().copied().chain(std::iter::repeat(None)))
+        .map(|(r, global)| CurvePoint {
             iteration: first_iteration + r.iteration,
             evaluations: r.evaluations,
             estimate: r.best.stats.mean,
             samples: r.best.stats.count,
             truth_mean: truths.get(&r.iteration).map(|t| t.truth_mean),
             truth_sd: truths.get(&r.iteration).map(|t| t.truth_std),
+            global,
         })
         .collect();
     let cross = match &post.final_best {
@@ -246,6 +259,11 @@ pub fn run_one(
     };
     let lineup = (post.final_best.is_some() && exp.evaluation.test == crate::experiment::FinalTest::Group)
         .then(|| post.lineup.clone());
+    let learning = exp.learning.q_params().ok().flatten().and_then(|q| {
+        let span = q.evaluation_episodes(outcome.history.len());
+        let rewards: Vec<f64> = outcome.history[span].iter().map(|r| r.best.stats.mean).collect();
+        (!rewards.is_empty()).then(|| rewards.iter().sum::<f64>() / rewards.len() as f64)
+    });
     let (final_estimate, final_samples, best_params, final_truth) = match post.final_best {
         Some((best, truth)) => (Some(best.stats.mean), best.stats.count, best.params, Some(truth)),
         None => (None, 0, Vec::new(), None),
@@ -264,6 +282,7 @@ pub fn run_one(
         lineup,
         curve,
         cross,
+        learning,
         first_iteration,
         pool: study.is_source(key.cell).then(|| outcome.pool_file(&exp)),
     })
@@ -308,6 +327,7 @@ fn run_function(
             samples: p.samples,
             truth_mean: Some(p.noise_free),
             truth_sd: Some(0.0),
+            global: None,
         })
         .collect();
     Ok(RunRecord {
@@ -327,6 +347,7 @@ fn run_function(
         lineup: None,
         curve,
         cross: Vec::new(),
+        learning: None,
         first_iteration: 0,
         pool: None,
     })
@@ -361,6 +382,7 @@ fn evaluate_set(
         lineup: None,
         curve: Vec::new(),
         cross,
+        learning: None,
         first_iteration: 0,
         pool: None,
     })

@@ -124,12 +124,18 @@ fn write_study(
     }
     // The cells.
     let cross: Vec<&str> = s.cross_tests.iter().map(|t| t.name.as_str()).collect();
+    // Q-learners: their final performance while learning, as the thesis
+    // measures it (`RunRecord::learning`).
+    let learning = summaries.iter().any(|c| c.learning.is_some());
     let _ = write!(out, "| cell | n | truth mean ± sd | median [q1, q3] | estimate | RMSE |");
+    if learning {
+        let _ = write!(out, " learning mean ± sd |");
+    }
     for c in &cross {
         let _ = write!(out, " in {c} |");
     }
     let _ = writeln!(out);
-    let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len()));
+    let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len() + learning as usize));
     // A large grid (a landscape) shows its best and worst cells; the whole
     // table is the directory's summary.csv.
     let shown: Vec<&CellSummary> = if summaries.len() > MAX_CELLS {
@@ -154,6 +160,10 @@ fn write_study(
         let est = c.estimate.map(|e| format!("{} ± {}", f3(e.mean), f3(e.sd))).unwrap_or_else(|| "-".into());
         let rmse = c.rmse.map(f3).unwrap_or_else(|| "-".into());
         let _ = write!(out, "| {} | {} | {truth} | {quart} | {est} | {rmse} |", table_label(study, c.cell), c.n);
+        if learning {
+            let v = c.learning.map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());
+            let _ = write!(out, " {v} |");
+        }
         for name in &cross {
             let v = c.cross.get(*name).map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());
             let _ = write!(out, " {v} |");
@@ -360,6 +370,7 @@ fn measure_of(c: &CellSummary, measure: &str) -> Option<f64> {
         "truth" => c.truth.map(|d| d.mean),
         "rmse" => c.rmse,
         "estimate" => c.estimate.map(|d| d.mean),
+        "learning" => c.learning.map(|d| d.mean),
         other => c.cross.get(other).map(|d| d.mean),
     }
 }

@@ -169,8 +169,10 @@ pub struct PlotSpec {
     #[serde(default)]
     pub title: Option<String>,
     /// What a box or sweep plot shows: "truth" (the final best's ground
-    /// truth, the default) or a cross test's name; for curves, "truth" or
-    /// "estimate" draws only that one (both by default).
+    /// truth, the default), "learning" (a Q-learner's mean reward while
+    /// learning) or a cross test's name; for curves, "truth", "estimate"
+    /// or "global" (the best's global metric while learning) draws only
+    /// that one (all there are by default).
     #[serde(default)]
     pub measure: Option<String>,
     /// Box plots: one value per run (its a posteriori mean, the default) or
@@ -452,14 +454,15 @@ impl Study {
             }
             if let Some(m) = &plot.measure
                 && m != "truth"
-                && !(plot.kind == PlotKind::Curves && m == "estimate")
+                && !(plot.kind == PlotKind::Curves && (m == "estimate" || m == "global"))
+                && !(matches!(plot.kind, PlotKind::Box | PlotKind::Sweep) && m == "learning")
                 && !spec.cross_tests.iter().any(|t| &t.name == m)
             {
                 return Err(StudyError::Plot {
                     origin: o(),
                     index,
                     kind: plot.kind,
-                    needs: "a measure that is truth or a cross test's name",
+                    needs: "a measure that is truth, learning (box and sweep) or a cross test's name",
                 });
             }
             if plot.kind == PlotKind::Landscape && plot.y.is_none() {

@@ -23,6 +23,9 @@ pub struct CellSummary {
     pub rmse: Option<f64>,
     /// Each cross test's means over runs, by name.
     pub cross: BTreeMap<String, Describe>,
+    /// The Q-learners' final performance while learning (measure
+    /// `learning`, `RunRecord::learning`).
+    pub learning: Option<Describe>,
     /// Wall seconds per run.
     pub wall: Option<Describe>,
 }
@@ -47,6 +50,7 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
                 }
             }
             let wall: Vec<f64> = mine.iter().map(|r| r.wall_seconds).collect();
+            let learning: Vec<f64> = mine.iter().filter_map(|r| r.learning).collect();
             CellSummary {
                 cell: cell.index,
                 label: cell.label.clone(),
@@ -55,6 +59,7 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
                 estimate: Describe::of(&estimates),
                 rmse: rmse_over_runs(&pairs),
                 cross,
+                learning: Describe::of(&learning),
                 wall: Describe::of(&wall),
             }
         })
@@ -95,6 +100,7 @@ pub fn runs_csv(study: &Study, records: &[RunRecord]) -> String {
             "iteration_rmse",
             "wall_seconds",
             "simulated_hours",
+            "learning",
         ]
         .map(String::from),
     );
@@ -124,6 +130,7 @@ pub fn runs_csv(study: &Study, records: &[RunRecord]) -> String {
             opt(rmse_over_runs(&measured)),
             format!("{:.3}", r.wall_seconds),
             format!("{:.4}", r.simulated_seconds / 3600.0),
+            opt(r.learning),
         ]);
         for t in &study.spec.cross_tests {
             let c = r.cross.iter().find(|c| c.name == t.name);
@@ -189,6 +196,8 @@ pub fn summary_csv(study: &Study, summaries: &[CellSummary]) -> String {
             "estimate_sd",
             "rmse",
             "wall_seconds_mean",
+            "learning_mean",
+            "learning_sd",
         ]
         .map(String::from),
     );
@@ -215,6 +224,8 @@ pub fn summary_csv(study: &Study, summaries: &[CellSummary]) -> String {
             opt(s.estimate.map(|d| d.sd)),
             opt(s.rmse),
             opt(s.wall.map(|d| d.mean)),
+            opt(s.learning.map(|d| d.mean)),
+            opt(s.learning.map(|d| d.sd)),
         ]);
         for c in &study.spec.cross_tests {
             let d = s.cross.get(&c.name);
