@@ -25,6 +25,7 @@ studies=(
   "fig-8.5 100"
   "table-8.4-q 20"
   "fig-9.4-small 3"
+  "fig-9.6 5"
   "fig-10.4 20"
   "fig-10.6 20"
   "fig-10.8 20"

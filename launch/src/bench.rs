@@ -1,30 +1,35 @@
 //! `swarm bench`: what the transport costs, what the distributed lockstep
 //! loop costs on top of it, and what the same experiments cost in one
-//! process, measured in one run on this machine.
+//! process, measured in one run on this machine (issue 15).
 //!
-//! 1. **Round trip.** A router session (as the arena is) publishes a real
-//!    `SensorReading` frame on a robot's reading key with the step QoS
-//!    (express, real-time priority, blocking) and a client session (as an
-//!    agent is) answers each with a `WheelCommand` on the robot's command
-//!    key (in its receive callback, as the agents answer), both through
-//!    `net` and `protocol::codec`: once with both
-//!    sessions in this process, once with the client in another process
-//!    (`swarm bench --pong ENDPOINT`, hidden). The cross-process round trip
-//!    is the yardstick of everything else: a lockstep step can be no
-//!    cheaper than one reading out and one command back.
-//! 2. **Distributed loop.** Short experiments built from the `quick` preset
-//!    with 1, 4 and 8 robots, run through the same code as `swarm run`
-//!    (arena and agent processes over Zenoh on loopback). The cost of a
-//!    control step is the wall time of the learning phase (first round
-//!    start to run end, seen by the launcher: process start-up and the a
-//!    posteriori evaluation excluded) over rounds x steps per round. Its
-//!    ratio to the round trip is given twice: to the main measurement, and
-//!    to a shorter one taken just before the run (on a shared machine the
-//!    load, and with it the round trip, changes within a minute).
-//! 3. **In-process.** The same experiments through `launch::engine::run`.
-//! 4. **Memory.** The peak resident set of every process.
-//! 5. **`--table-11-3`.** The 25 simulated hours of table-11.3-ocbad, both
-//!    ways (minutes; off by default).
+//! 1. **The floor.** A plain two-process ping-pong of 120 bytes over
+//!    loopback TCP and over a Unix socket, no Zenoh, blocking on the socket
+//!    as our processes do (`bench_floor`): the machine's own round trip,
+//!    which on a virtual machine is mostly the cost of waking a sleeping
+//!    process. Every figure below is also given as a ratio to it.
+//! 2. **Zenoh round trip.** A router session (as the arena is) publishes a
+//!    real `SensorReading` frame on a robot's reading key with the step QoS
+//!    and a client session (as an agent is) answers each with a
+//!    `WheelCommand` in its receive callback, through `net` and
+//!    `protocol::codec`: once with both sessions in this process, then with
+//!    the client in another process (`swarm bench --pong ENDPOINT`, hidden)
+//!    over each link of `--transports` (`launch::transport`).
+//!    The floors and round trips are measured twice: idle, and with a
+//!    process spinning on a core (`--spin`), since a busy core changes the
+//!    wake-up cost tenfold.
+//! 3. **Distributed loop.** Short experiments built from the `quick` preset
+//!    with 1, 4 and 8 robots (`--agents`), run through the same code as
+//!    `swarm run` (arena and agent processes over Zenoh), once per link.
+//!    The cost of a control step is the wall time of the learning phase
+//!    (first round start to run end, seen by the launcher: process start-up
+//!    and the a posteriori evaluation excluded) over rounds x steps per
+//!    round; its CPU time and context switches are those of every process
+//!    (`getrusage` of this one and its reaped children, start-up included).
+//! 4. **In-process.** The same experiments through `launch::engine::run`.
+//! 5. **Memory.** The peak resident set of every process.
+//! 6. **`--table-11-3`.** The 25 simulated hours of table-11.3-ocbad, both
+//!    ways (minutes; off by default), the distributed run over the link
+//!    `auto` picks.
 //!
 //! Results: a Markdown table on stdout, the figures as JSON with `--json`.
 
@@ -43,8 +48,10 @@ use net::{Bus, Mode, Qos, Received, ZenohArgs};
 use protocol::{KeySpace, Message, RobotId, SensorReading, WheelCommand, WheelSpeeds};
 use serde::Serialize;
 
+use crate::bench_floor::{self, Load, Socket, Spinner, Usage};
 use crate::distributed::{self, Timing};
 use crate::run::RunProgress;
+use launch::transport::Transport;
 
 /// Command line of `swarm bench`.
 #[derive(clap::Args, Debug, Clone)]
@@ -76,10 +83,22 @@ pub struct BenchArgs {
     /// instead of in a temporary directory that is removed at the end.
     #[arg(long, value_name = "DIR")]
     pub keep: Option<PathBuf>,
+    /// Zenoh links measured (round trips and loops), comma separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = Transport::CHOICES.to_vec())]
+    pub transports: Vec<Transport>,
     /// Internal: be the client side of the cross-process round trip,
     /// answering pings from the router at ENDPOINT.
     #[arg(long, hide = true, value_name = "ENDPOINT")]
     pub pong: Option<String>,
+    /// Internal: the pong uses Zenoh's low-latency transport.
+    #[arg(long, hide = true)]
+    pub pong_low_latency: bool,
+    /// Internal: answer raw frames at ADDR (`tcp/...` or `unix/PATH`).
+    #[arg(long, hide = true, value_name = "ADDR")]
+    pub raw_pong: Option<String>,
+    /// Internal: burn a core until killed.
+    #[arg(long, hide = true)]
+    pub spin: bool,
     /// Internal: the experiment (key prefix) of the round trip.
     #[arg(long, hide = true, default_value = "bench-rtt")]
     pub pong_experiment: String,
@@ -104,8 +123,14 @@ pub struct Report {
 /// Latency of one reading out and one command back.
 #[derive(Serialize, Debug, Clone)]
 pub struct RoundTrip {
-    /// "in-process" (both sessions here) or "cross-process".
+    /// "raw tcp" / "raw unix" (the floor: no Zenoh), "zenoh in-process"
+    /// (both sessions here, TCP) or "zenoh" (the client in another process).
     pub kind: &'static str,
+    /// The Zenoh link (none for the raw floors).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transport: Option<Transport>,
+    /// Whether the other core was kept busy.
+    pub load: Load,
     pub samples: usize,
     /// Encoded frame sizes, bytes: the reading (ping) and the command (pong).
     pub ping_bytes: usize,
@@ -116,6 +141,13 @@ pub struct RoundTrip {
     pub p90_us: f64,
     pub p99_us: f64,
     pub max_us: f64,
+    /// CPU time of every process per round trip (user + system), us; the
+    /// pong process's start-up included.
+    pub cpu_us: f64,
+    /// Context switches of every process per round trip.
+    pub context_switches: f64,
+    /// p50 over the raw TCP floor's p50 under the same load.
+    pub over_floor: f64,
 }
 
 /// Cost of one control step of a learning run.
@@ -123,6 +155,9 @@ pub struct RoundTrip {
 pub struct LoopFigure {
     /// "distributed" or "in-process".
     pub mode: &'static str,
+    /// The Zenoh link (distributed only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transport: Option<Transport>,
     pub agents: usize,
     pub population: usize,
     pub rounds: u64,
@@ -134,8 +169,18 @@ pub struct LoopFigure {
     pub startup_seconds: f64,
     /// learning_seconds / (rounds x steps_per_round), microseconds.
     pub per_step_us: f64,
-    /// per_step_us over the cross-process round trip's p50.
+    /// per_step_us over the cross-process round trip's p50 (of the same
+    /// link when distributed, of the default TCP one in-process).
     pub per_step_over_rtt: f64,
+    /// per_step_us over the raw TCP floor's p50 (idle).
+    pub per_step_over_floor: f64,
+    /// CPU time of every process per step (user + system), us: start-up
+    /// included for the processes of a distributed run.
+    pub cpu_us_per_step: f64,
+    /// CPU time per step and agent, us.
+    pub cpu_us_per_agent_step: f64,
+    /// Context switches of every process per step.
+    pub context_switches_per_step: f64,
     /// p50 of a shorter cross-process round trip measured just before this
     /// run (distributed only): on a shared machine the load changes within
     /// a minute, and this ratio compares figures taken under the same load.
@@ -162,6 +207,8 @@ pub struct LoopFigure {
 pub struct LongRun {
     pub experiment: String,
     pub mode: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transport: Option<Transport>,
     pub rounds: u64,
     pub simulated_hours: f64,
     /// Learning phase only, s.
@@ -171,13 +218,22 @@ pub struct LongRun {
     pub real_time_factor: f64,
     /// The target total wall time, s.
     pub target_seconds: f64,
+    /// Control steps x the idle raw TCP floor, s: the wall time no
+    /// distributed run can beat (distributed only).
+    pub steps_times_floor_seconds: f64,
     pub peak_rss_kb: BTreeMap<String, u64>,
 }
 
 /// `swarm bench`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if let Some(endpoint) = &args.pong {
-        return pong_process(endpoint, &args.pong_experiment);
+        return pong_process(endpoint, &args.pong_experiment, args.pong_low_latency);
+    }
+    if let Some(address) = &args.raw_pong {
+        return bench_floor::raw_pong(address);
+    }
+    if args.spin {
+        bench_floor::spin();
     }
     let (round_trips, agents, evaluation_seconds, iterations) = if args.quick {
         (300, vec![1, 2], 1.0, 1)
@@ -189,6 +245,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(&bad) = agents.iter().find(|&&n| n == 0 || n > protocol::MAX_ROBOTS) {
         bail!("--agents has {bad}, each must be between 1 and {}", protocol::MAX_ROBOTS);
+    }
+    if let Some(auto) = args.transports.iter().find(|t| **t == Transport::Auto) {
+        bail!("--transports has {}, name the links to measure (auto is {})", auto.name(), Transport::SAME_HOST.name());
     }
     let (work, temporary) = match &args.keep {
         Some(dir) => (dir.clone(), false),
@@ -216,8 +275,11 @@ fn measure(
     iterations: u32,
     work: &Path,
 ) -> anyhow::Result<Report> {
+    let transports = &args.transports;
     let multi = MultiProgress::new();
-    let parts = 2 + 2 * agents.len() as u64 + if args.table_11_3 { 2 } else { 0 };
+    let per_load = 3 + transports.len() as u64;
+    let parts =
+        2 * per_load + agents.len() as u64 * (1 + transports.len() as u64) + if args.table_11_3 { 2 } else { 0 };
     let overall = multi.add(ProgressBar::new(parts));
     overall.set_style(
         ProgressStyle::with_template("bench [{bar:20}] {pos}/{len} {msg} ({elapsed})")
@@ -225,29 +287,64 @@ fn measure(
             .progress_chars("=> "),
     );
 
-    overall.set_message("round trip, in-process");
-    let in_process = round_trip_in_process(round_trips, &overall)?;
-    overall.inc(1);
-    overall.set_message("round trip, cross-process");
-    let cross = round_trip_cross_process(round_trips, work, &overall)?;
-    overall.inc(1);
-    let rtt = cross.p50_us;
+    // Round trips: the raw floors, then Zenoh over each link, idle and with
+    // the other core busy.
+    let mut trips = Vec::new();
+    for load in [Load::Idle, Load::OtherCoreBusy] {
+        let spinner = Spinner::start(load)?;
+        let mut row = |kind, transport, (times, usage): (Vec<f64>, Usage), sizes: (usize, usize)| {
+            let mut t = RoundTrip::of(kind, times, sizes.0, sizes.1);
+            (t.transport, t.load, t.cpu_us, t.context_switches) = (transport, load, usage.cpu_us, usage.switches);
+            trips.push(t);
+            overall.inc(1);
+        };
+        let floor = (bench_floor::FLOOR_BYTES, bench_floor::FLOOR_BYTES);
+        overall.set_message(format!("raw tcp round trip, {}", load.name()));
+        row("raw tcp", None, bench_floor::raw_ping(Socket::Tcp, round_trips, work)?, floor);
+        overall.set_message(format!("raw unix round trip, {}", load.name()));
+        row("raw unix", None, bench_floor::raw_ping(Socket::Unix, round_trips, work)?, floor);
+        let sizes = frame_sizes()?;
+        overall.set_message(format!("zenoh round trip in-process, {}", load.name()));
+        row("zenoh in-process", Some(Transport::Tcp), round_trip_in_process(round_trips, &overall)?, sizes);
+        for &t in transports {
+            overall.set_message(format!("zenoh round trip {}, {}", t.name(), load.name()));
+            row("zenoh", Some(t), round_trip_cross_process(t, round_trips, work, &overall)?, sizes);
+        }
+        drop(spinner);
+    }
+    let floor_of = |trips: &[RoundTrip], load: Load| {
+        trips.iter().find(|t| t.kind == "raw tcp" && t.load == load).map_or(f64::NAN, |t| t.p50_us)
+    };
+    let floors: Vec<f64> = trips.iter().map(|t| floor_of(&trips, t.load)).collect();
+    for (t, floor) in trips.iter_mut().zip(floors) {
+        t.over_floor = t.p50_us / floor;
+    }
+    let floor = floor_of(&trips, Load::Idle);
+    let rtt_of = |t: Transport| {
+        trips.iter().find(|r| r.kind == "zenoh" && r.load == Load::Idle && r.transport == Some(t)).map(|r| r.p50_us)
+    };
 
     let mut loops = Vec::new();
     for &n in agents {
         let exp = loop_experiment(n, evaluation_seconds, iterations)?;
         overall.set_message(format!("in-process, {n} agents"));
-        let (inproc, outcome_in) = in_process_loop(&exp, rtt)?;
+        let (mut inproc, outcome_in) = in_process_loop(&exp, rtt_of(Transport::Tcp).unwrap_or(f64::NAN))?;
+        inproc.per_step_over_floor = inproc.per_step_us / floor;
         overall.inc(1);
-        overall.set_message("round trip, cross-process");
-        let nearby = round_trip_cross_process((round_trips / 5).max(100), work, &overall)?.p50_us;
-        overall.set_message(format!("distributed, {n} agents"));
-        let (mut dist, outcome_dist) = distributed_loop(&exp, rtt, work, &multi, false)?;
-        dist.nearby_rtt_p50_us = Some(nearby);
-        dist.per_step_over_nearby_rtt = Some(dist.per_step_us / nearby);
-        dist.same_history_as_in_process = Some(same_history(&outcome_in, &outcome_dist));
-        overall.inc(1);
-        loops.push(dist);
+        for &t in transports {
+            overall.set_message(format!("round trip {} before the loop", t.name()));
+            let nearby =
+                RoundTrip::of("", round_trip_cross_process(t, (round_trips / 5).max(100), work, &overall)?.0, 0, 0);
+            overall.set_message(format!("distributed, {n} agents, {}", t.name()));
+            let rtt = rtt_of(t).unwrap_or(f64::NAN);
+            let (mut dist, outcome_dist) = distributed_loop(&exp, t, rtt, work, &multi, false)?;
+            dist.per_step_over_floor = dist.per_step_us / floor;
+            dist.nearby_rtt_p50_us = Some(nearby.p50_us);
+            dist.per_step_over_nearby_rtt = Some(dist.per_step_us / nearby.p50_us);
+            dist.same_history_as_in_process = Some(same_history(&outcome_in, &outcome_dist));
+            overall.inc(1);
+            loops.push(dist);
+        }
         loops.push(inproc);
     }
 
@@ -265,27 +362,32 @@ fn measure(
         table_11_3.push(LongRun {
             experiment: exp.name.clone(),
             mode: "in-process",
+            transport: None,
             rounds: outcome.rounds,
             simulated_hours: outcome.simulated_seconds / 3600.0,
             learning_seconds: wall,
             total_seconds: wall,
             real_time_factor: outcome.simulated_seconds / wall,
             target_seconds: 10.0,
+            steps_times_floor_seconds: 0.0,
             peak_rss_kb: BTreeMap::new(),
         });
         overall.set_message("table-11.3-ocbad, distributed");
-        let (outcome, timing, memory) = distributed_run(&exp, work, &multi, true)?;
+        let (outcome, timing, memory) = distributed_run(&exp, Transport::SAME_HOST, work, &multi, true)?;
         overall.inc(1);
         let learning = timing.learning_seconds();
+        let steps = outcome.rounds as f64 * exp.arena.steps_per_round() as f64;
         table_11_3.push(LongRun {
             experiment: exp.name.clone(),
             mode: "distributed",
+            transport: Some(Transport::SAME_HOST),
             rounds: outcome.rounds,
             simulated_hours: outcome.simulated_seconds / 3600.0,
             learning_seconds: learning,
             total_seconds: timing.run_end,
             real_time_factor: outcome.simulated_seconds / learning,
             target_seconds: 300.0,
+            steps_times_floor_seconds: steps * floor / 1e6,
             peak_rss_kb: memory,
         });
     }
@@ -293,7 +395,7 @@ fn measure(
     Ok(Report {
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         profile: if cfg!(debug_assertions) { "debug" } else { "release" },
-        round_trips: vec![in_process, cross],
+        round_trips: trips,
         loops,
         table_11_3,
         bench_peak_rss_kb: distributed::peak_rss_kb(std::process::id()),
@@ -325,13 +427,20 @@ fn same_history(a: &RunOutcome, b: &RunOutcome) -> bool {
 
 fn in_process_loop(exp: &Experiment, rtt_us: f64) -> anyhow::Result<(LoopFigure, RunOutcome)> {
     let mut progress = RunProgress::new(exp, true);
-    let t0 = Instant::now();
+    let (t0, before) = (Instant::now(), Usage::now());
     let outcome = engine::run(exp, &mut progress).with_context(|| format!("{} in-process failed", exp.name))?;
     let wall = t0.elapsed().as_secs_f64();
     let steps = exp.arena.steps_per_round();
-    let per_step_us = wall * 1e6 / (outcome.rounds as f64 * steps as f64);
+    let all_steps = outcome.rounds as f64 * steps as f64;
+    let usage = Usage::now().per(before, all_steps);
+    let per_step_us = wall * 1e6 / all_steps;
     let figure = LoopFigure {
         mode: "in-process",
+        transport: None,
+        per_step_over_floor: f64::NAN,
+        cpu_us_per_step: usage.cpu_us,
+        cpu_us_per_agent_step: usage.cpu_us / exp.robots as f64,
+        context_switches_per_step: usage.switches,
         agents: exp.robots,
         population: exp.learning.optimizer.pso.population,
         rounds: outcome.rounds,
@@ -352,17 +461,26 @@ fn in_process_loop(exp: &Experiment, rtt_us: f64) -> anyhow::Result<(LoopFigure,
 
 fn distributed_loop(
     exp: &Experiment,
+    transport: Transport,
     rtt_us: f64,
     work: &Path,
     multi: &MultiProgress,
     visible: bool,
 ) -> anyhow::Result<(LoopFigure, RunOutcome)> {
-    let (outcome, timing, memory) = distributed_run(exp, work, multi, visible)?;
+    let before = Usage::now();
+    let (outcome, timing, memory) = distributed_run(exp, transport, work, multi, visible)?;
     let learning = timing.learning_seconds();
     let steps = exp.arena.steps_per_round();
-    let per_step_us = learning * 1e6 / (outcome.rounds as f64 * steps as f64);
+    let all_steps = outcome.rounds as f64 * steps as f64;
+    let usage = Usage::now().per(before, all_steps);
+    let per_step_us = learning * 1e6 / all_steps;
     let figure = LoopFigure {
         mode: "distributed",
+        transport: Some(transport),
+        per_step_over_floor: f64::NAN,
+        cpu_us_per_step: usage.cpu_us,
+        cpu_us_per_agent_step: usage.cpu_us / exp.robots as f64,
+        context_switches_per_step: usage.switches,
         agents: exp.robots,
         population: exp.learning.optimizer.pso.population,
         rounds: outcome.rounds,
@@ -384,18 +502,20 @@ fn distributed_loop(
 /// One distributed learning run in a fresh directory under `work`.
 fn distributed_run(
     exp: &Experiment,
+    transport: Transport,
     work: &Path,
     multi: &MultiProgress,
     visible: bool,
 ) -> anyhow::Result<(RunOutcome, Timing, BTreeMap<String, u64>)> {
-    let dir = work.join(format!("{}-distributed", exp.name));
+    let dir = work.join(format!("{}-distributed-{}", exp.name, transport.name()));
     let run = RunDir::create(&dir).with_context(|| format!("cannot use run directory {}", dir.display()))?;
     run.write("experiment.toml", exp.to_toml().as_bytes())?;
     let mut progress = RunProgress::new(exp, !visible);
     if visible {
         multi.add(progress.bar().clone());
     }
-    let result = distributed::run_experiment(exp, run.path(), &mut progress, &distributed::Launch::default());
+    let launch = distributed::Launch { transport, ..Default::default() };
+    let result = distributed::run_experiment(exp, run.path(), &mut progress, &launch);
     progress.finish();
     let (outcome, extra) = result.with_context(|| format!("{} distributed failed", exp.name))?;
     if !extra.completed {
@@ -435,12 +555,12 @@ fn shell_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?)
 }
 
-fn router_args(endpoint: &str) -> ZenohArgs {
-    ZenohArgs { listen: vec![endpoint.to_string()], ..Default::default() }
+fn router_args(endpoint: &str, low_latency: bool) -> ZenohArgs {
+    ZenohArgs { listen: vec![endpoint.to_string()], low_latency, ..Default::default() }
 }
 
-fn client_args(endpoint: &str) -> ZenohArgs {
-    ZenohArgs { connect: vec![endpoint.to_string()], connect_timeout_ms: 20_000, ..Default::default() }
+fn client_args(endpoint: &str, low_latency: bool) -> ZenohArgs {
+    ZenohArgs { connect: vec![endpoint.to_string()], connect_timeout_ms: 20_000, low_latency, ..Default::default() }
 }
 
 /// Answers every reading on robot 0's key with a command on its command key,
@@ -478,11 +598,12 @@ async fn pong(bus: &Bus, idle: Duration) -> anyhow::Result<u64> {
 
 /// `swarm bench --pong ENDPOINT`: the client process of the cross-process
 /// round trip.
-fn pong_process(endpoint: &str, experiment: &str) -> anyhow::Result<()> {
+fn pong_process(endpoint: &str, experiment: &str, low_latency: bool) -> anyhow::Result<()> {
     let keys = KeySpace::new(experiment)?;
     shell_runtime()?.block_on(async {
-        let bus =
-            Bus::open(&client_args(endpoint), Mode::Client, keys).await.context("the pong cannot reach the router")?;
+        let bus = Bus::open(&client_args(endpoint, low_latency), Mode::Client, keys)
+            .await
+            .context("the pong cannot reach the router")?;
         pong(&bus, Duration::from_secs(20)).await?;
         bus.close().await;
         Ok(())
@@ -492,13 +613,11 @@ fn pong_process(endpoint: &str, experiment: &str) -> anyhow::Result<()> {
 /// Sends `warmup + samples` readings one at a time from the router session
 /// and times each until its command comes back. The first ping is repeated
 /// until the other side answers (it may still be connecting).
-async fn ping(bus: &Bus, samples: usize, bar: &ProgressBar, label: &str) -> anyhow::Result<RoundTrip> {
+async fn ping(bus: &Bus, samples: usize, bar: &ProgressBar, label: &str) -> anyhow::Result<Vec<f64>> {
     let keys = bus.keys().clone();
     let out = bus.publisher(keys.reading(0), Qos::Step).await?;
     let back = bus.subscribe(keys.command(0)).await?;
     let mut reading = sample_reading()?;
-    let ping_bytes = protocol::encode(&Message::Reading(reading.clone())).len();
-    let pong_bytes = protocol::encode(&Message::Command(command_for(&reading))).len();
 
     // Handshake: until a command for step 0 comes back.
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -538,7 +657,14 @@ async fn ping(bus: &Bus, samples: usize, bar: &ProgressBar, label: &str) -> anyh
             bar.set_message(format!("round trip, {label} ({i}/{})", warmup + samples));
         }
     }
-    Ok(RoundTrip::of("", times, ping_bytes, pong_bytes))
+    Ok(times)
+}
+
+/// The encoded sizes of a reading (ping) and a command (pong), bytes.
+fn frame_sizes() -> anyhow::Result<(usize, usize)> {
+    let reading = sample_reading()?;
+    let ping = protocol::encode(&Message::Reading(reading.clone())).len();
+    Ok((ping, protocol::encode(&Message::Command(command_for(&reading))).len()))
 }
 
 impl RoundTrip {
@@ -547,6 +673,11 @@ impl RoundTrip {
         let mean = times.iter().sum::<f64>() / times.len() as f64;
         RoundTrip {
             kind,
+            transport: None,
+            load: Load::Idle,
+            cpu_us: 0.0,
+            context_switches: 0.0,
+            over_floor: f64::NAN,
             samples: times.len(),
             ping_bytes,
             pong_bytes,
@@ -566,48 +697,64 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
-fn round_trip_in_process(samples: usize, bar: &ProgressBar) -> anyhow::Result<RoundTrip> {
+/// Both sessions in this process, default TCP: what Zenoh costs without a
+/// process boundary.
+fn round_trip_in_process(samples: usize, bar: &ProgressBar) -> anyhow::Result<(Vec<f64>, Usage)> {
     let endpoint = format!("tcp/127.0.0.1:{}", distributed::free_port()?);
     let keys = KeySpace::new("bench-rtt-local")?;
     shell_runtime()?.block_on(async {
-        let router = Bus::open(&router_args(&endpoint), Mode::Router, keys.clone()).await?;
-        let client = Bus::open(&client_args(&endpoint), Mode::Client, keys).await?;
+        let router = Bus::open(&router_args(&endpoint, false), Mode::Router, keys.clone()).await?;
+        let client = Bus::open(&client_args(&endpoint, false), Mode::Client, keys).await?;
         let answering = client.clone();
         let ponger = tokio::spawn(async move { pong(&answering, Duration::from_secs(20)).await });
+        let before = Usage::now();
         let result = ping(&router, samples, bar, "in-process").await;
+        let usage = Usage::now().per(before, samples as f64);
         ponger.abort();
         client.close().await;
         router.close().await;
-        let mut rtt = result?;
-        rtt.kind = "in-process";
-        Ok(rtt)
+        Ok((result?, usage))
     })
 }
 
-fn round_trip_cross_process(samples: usize, work: &Path, bar: &ProgressBar) -> anyhow::Result<RoundTrip> {
-    let endpoint = format!("tcp/127.0.0.1:{}", distributed::free_port()?);
+/// The router here, the pong in another process, over `transport`.
+fn round_trip_cross_process(
+    transport: Transport,
+    samples: usize,
+    work: &Path,
+    bar: &ProgressBar,
+) -> anyhow::Result<(Vec<f64>, Usage)> {
+    let link = transport.link(distributed::free_port()?, false);
+    let low_latency = transport.low_latency();
     let experiment = "bench-rtt";
     let keys = KeySpace::new(experiment)?;
     let exe = std::env::current_exe().context("cannot find the swarm executable")?;
     let log = work.join("pong.log");
     let log_file = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
-    shell_runtime()?.block_on(async {
-        let router = Bus::open(&router_args(&endpoint), Mode::Router, keys).await?;
-        let mut child = tokio::process::Command::new(&exe)
-            .args(["bench", "--pong", &endpoint, "--pong-experiment", experiment])
+    let result = shell_runtime()?.block_on(async {
+        let router = Bus::open(&router_args(&link.endpoint, low_latency), Mode::Router, keys).await?;
+        let before = Usage::now();
+        let mut command = tokio::process::Command::new(&exe);
+        command.args(["bench", "--pong", &link.endpoint, "--pong-experiment", experiment]);
+        if low_latency {
+            command.arg("--pong-low-latency");
+        }
+        let mut child = command
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::from(log_file))
             .kill_on_drop(true)
             .spawn()
             .context("cannot start the pong process")?;
-        let result = ping(&router, samples, bar, "cross-process").await;
+        let result = ping(&router, samples, bar, transport.name()).await;
         let _ = child.kill().await;
+        let usage = Usage::now().per(before, samples as f64);
         router.close().await;
-        let mut rtt = result.with_context(|| format!("cross-process round trip (pong log: {})", log.display()))?;
-        rtt.kind = "cross-process";
-        Ok(rtt)
-    })
+        let times = result.with_context(|| format!("{} round trip (pong log: {})", transport.name(), log.display()))?;
+        Ok((times, usage))
+    });
+    link.clean_up();
+    result
 }
 
 // ---------------------------------------------------------------------------
@@ -616,33 +763,37 @@ fn round_trip_cross_process(samples: usize, work: &Path, bar: &ProgressBar) -> a
 fn markdown(r: &Report) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let rtt = r.round_trips.iter().find(|t| t.kind == "cross-process").map(|t| t.p50_us).unwrap_or(f64::NAN);
+    let name = |t: &Option<Transport>| t.map_or("-", |t| t.name());
     let _ = writeln!(s, "## swarm bench ({} build, {} CPUs)\n", r.profile, r.cpus);
     let _ = writeln!(
         s,
-        "| round trip (reading out, command back) | frames | p50 us | p90 us | p99 us | p50 / cross-process p50 |"
+        "| round trip (reading out, command back) | link | load | frames | p50 us | p90 us | p99 us | p50 / raw tcp p50 | CPU us | context switches |"
     );
-    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---|---|---|---:|---:|---:|---:|---:|---:|");
     for t in &r.round_trips {
         let _ = writeln!(
             s,
-            "| {} ({} samples) | {} B -> {} B | {:.1} | {:.1} | {:.1} | {:.2} |",
+            "| {} ({} samples) | {} | {} | {} B -> {} B | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} |",
             t.kind,
             t.samples,
+            name(&t.transport),
+            t.load.name(),
             t.ping_bytes,
             t.pong_bytes,
             t.p50_us,
             t.p90_us,
             t.p99_us,
-            t.p50_us / rtt
+            t.over_floor,
+            t.cpu_us,
+            t.context_switches,
         );
     }
     let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "| learning loop | agents | rounds x steps | learning s | start-up s | per step us | per step / RTT | per step / RTT just before | stepping share | real-time factor | peak RSS kB (arena / max agent / all) | same history |"
+        "| learning loop | link | agents | rounds x steps | learning s | start-up s | per step us | per step / RTT | per step / floor | per step / RTT just before | CPU us per step | CPU us per agent-step | context switches per step | stepping share | real-time factor | peak RSS kB (arena / max agent / all) | same history |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|");
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|");
     for l in &r.loops {
         let memory = if l.peak_rss_kb.is_empty() {
             "-".to_string()
@@ -654,8 +805,9 @@ fn markdown(r: &Report) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} x {} | {:.3} | {:.2} | {:.1} | {:.2} | {} | {} | {:.0} | {} | {} |",
+            "| {} | {} | {} | {} x {} | {:.3} | {:.2} | {:.1} | {:.2} | {:.2} | {} | {:.1} | {:.1} | {:.1} | {} | {:.0} | {} | {} |",
             l.mode,
+            name(&l.transport),
             l.agents,
             l.rounds,
             l.steps_per_round,
@@ -663,47 +815,65 @@ fn markdown(r: &Report) -> String {
             l.startup_seconds,
             l.per_step_us,
             l.per_step_over_rtt,
+            l.per_step_over_floor,
             match (l.per_step_over_nearby_rtt, l.nearby_rtt_p50_us) {
                 (Some(r), Some(t)) => format!("{r:.2} ({t:.0} us)"),
                 _ => "-".into(),
             },
+            l.cpu_us_per_step,
+            l.cpu_us_per_agent_step,
+            l.context_switches_per_step,
             l.stepping_share.map(|v| format!("{:.0}%", v * 100.0)).unwrap_or_else(|| "-".into()),
             l.real_time_factor,
             memory,
             l.same_history_as_in_process.map(|b| if b { "yes" } else { "NO" }).unwrap_or("-"),
         );
     }
-    if let Some(l) = r.loops.iter().find(|l| l.mode == "distributed" && l.agents == 4) {
-        let met = |r: f64| if r <= 1.5 { "met" } else { "NOT met" };
-        let _ = write!(
+    let met = |ratio: f64, target: f64| if ratio <= target { "met" } else { "NOT met" };
+    let best = r
+        .round_trips
+        .iter()
+        .filter(|t| t.kind == "zenoh" && t.load == Load::Idle)
+        .min_by(|a, b| a.p50_us.total_cmp(&b.p50_us));
+    if let Some(t) = best {
+        let _ = writeln!(
             s,
-            "\nTarget, distributed step with 4 agents <= 1.5 x RTT: {:.2} x, {}",
-            l.per_step_over_rtt,
-            met(l.per_step_over_rtt)
+            "\nTarget, Zenoh round trip under the best link ({}) <= 1.3 x the raw floor (idle): {:.2} x, {}.",
+            name(&t.transport),
+            t.over_floor,
+            met(t.over_floor, 1.3)
         );
-        if let Some(r) = l.per_step_over_nearby_rtt {
-            let _ = write!(s, "; against the RTT measured just before: {r:.2} x, {}", met(r));
-        }
-        let _ = writeln!(s, ".");
+    }
+    for l in r.loops.iter().filter(|l| l.mode == "distributed" && l.agents == 4) {
+        let _ = writeln!(
+            s,
+            "Target, distributed step with 4 agents ({}) <= 1.5 x the raw floor: {:.2} x, {}; {:.2} x its own RTT.",
+            name(&l.transport),
+            l.per_step_over_floor,
+            met(l.per_step_over_floor, 1.5),
+            l.per_step_over_rtt,
+        );
     }
     if !r.table_11_3.is_empty() {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "| preset | mode | rounds | simulated h | learning s | total s | real-time factor | target | |"
+            "| preset | mode | link | rounds | simulated h | learning s | total s | steps x floor s | real-time factor | target | |"
         );
-        let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|");
+        let _ = writeln!(s, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|");
         for l in &r.table_11_3 {
             let met = if l.total_seconds < l.target_seconds { "met" } else { "NOT met" };
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | < {:.0} s | {met} |",
+                "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | < {:.0} s | {met} |",
                 l.experiment,
                 l.mode,
+                name(&l.transport),
                 l.rounds,
                 l.simulated_hours,
                 l.learning_seconds,
                 l.total_seconds,
+                l.steps_times_floor_seconds,
                 l.real_time_factor,
                 l.target_seconds
             );

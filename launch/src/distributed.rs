@@ -27,6 +27,7 @@ use launch::secure::{Credentials, Neighbours, Subject};
 use launch::shutdown::Shutdown;
 use launch::system::System;
 pub use launch::system::{free_port, peak_rss_kb};
+use launch::transport::{Link, Transport};
 
 /// Facts of a distributed run beyond its outcome (`summary.json`'s `extra`).
 #[derive(Serialize)]
@@ -81,12 +82,19 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    let transport = args.transport.resolve(tls.is_some())?;
     let _viewer = match &args.view {
-        Some(listen) => Some(Viewer::start(&exp, run.path(), port, listen, &progress)?),
+        Some(listen) => Some(Viewer::start(&exp, run.path(), &transport.link(port, false), listen, &progress)?),
         None => None,
     };
-    let launch =
-        Launch { port: Some(port), plan, lease_ms: args.experiment.lease_ms, shutdown: Shutdown::on_ctrl_c(), tls };
+    let launch = Launch {
+        port: Some(port),
+        plan,
+        lease_ms: args.experiment.lease_ms,
+        shutdown: Shutdown::on_ctrl_c(),
+        tls,
+        transport,
+    };
     let (outcome, extra) = run_experiment(&exp, run.path(), &mut progress, &launch)?;
     finish_run(&exp, &run, &outcome, &progress, "distributed", serde_json::to_value(extra)?)
 }
@@ -100,12 +108,12 @@ struct Viewer {
 const VIEWER_STARTS: Duration = Duration::from_secs(10);
 
 impl Viewer {
-    /// Starts `swarm view` on `listen` for the run whose router is on
-    /// `port` and prints its address; its output goes to `logs/viewer.log`.
+    /// Starts `swarm view` on `listen` for the run whose router is at
+    /// `link` and prints its address; its output goes to `logs/viewer.log`.
     fn start(
         exp: &Experiment,
         run_dir: &Path,
-        port: u16,
+        link: &Link,
         listen: &str,
         progress: &RunProgress,
     ) -> anyhow::Result<Viewer> {
@@ -116,15 +124,7 @@ impl Viewer {
         let exe = std::env::current_exe().context("cannot find the swarm executable")?;
         let mut command = std::process::Command::new(exe);
         command
-            .args([
-                "view",
-                "--connect",
-                &format!("tcp/127.0.0.1:{port}"),
-                "--experiment",
-                &exp.name,
-                "--listen",
-                listen,
-            ])
+            .args(["view", "--connect", &link.endpoint, "--experiment", &exp.name, "--listen", listen])
             .arg("--config")
             .arg(run_dir.join("experiment.toml"))
             .stdin(std::process::Stdio::null())
@@ -169,6 +169,9 @@ pub struct Launch {
     /// Secures the run (TLS with mutual authentication, each role with its
     /// certificate, the router with its access control) when given.
     pub tls: Option<Credentials>,
+    /// The Zenoh link between the processes (`auto`: the fastest correct
+    /// one, `launch::transport`).
+    pub transport: Transport,
 }
 
 /// Runs the learning phase of `exp` distributed (arena, agents and
@@ -442,20 +445,22 @@ async fn drive(
     progress: &mut RunProgress,
     launch: &Launch,
 ) -> anyhow::Result<(RunOutcome, RunFacts)> {
-    let Launch { port, plan, lease_ms, shutdown, tls } = launch;
+    let Launch { port, plan, lease_ms, shutdown, tls, transport } = launch;
     let tls = tls.as_ref();
     let port = match *port {
         Some(p) => p,
         None => free_port()?,
     };
+    let link = transport.resolve(tls.is_some())?.link(port, tls.is_some());
     let keys = KeySpace::new(&exp.name)?;
     let origin = Instant::now();
     let exe = std::env::current_exe().context("cannot find the swarm executable")?;
-    let mut system = System::start(&exe, exp, run_dir, port, &[], plan.kills_arena(), *lease_ms, tls)?;
-    system.wait_for_arena(port, ARENA_LISTENS).await?;
+    let mut system = System::start(&exe, exp, run_dir, &link, &[], plan.kills_arena(), *lease_ms, tls)?;
+    system.wait_for_arena(ARENA_LISTENS).await?;
     let mut zenoh = ZenohArgs {
         connect: vec![system.endpoint.clone()],
         connect_timeout_ms: CONNECT_TIMEOUT_MS,
+        low_latency: link.transport.low_latency(),
         ..Default::default()
     };
     if let Some(tls) = tls {
@@ -509,6 +514,7 @@ async fn drive(
     let (starts, ends) = (starts.take(), ends.take());
     let Launcher { schedule, system, .. } = launcher;
     bus.close().await;
+    link.clean_up();
     let seconds = simulated_seconds(exp, run_end.rounds);
     let outcome = assemble(&histories, &dead, run_end.rounds, seconds, schedule.into_events());
     if shutdown.requested() {

@@ -19,6 +19,7 @@ pub mod simulate;
 pub mod statistics;
 pub mod study;
 pub mod system;
+pub mod transport;
 pub mod view;
 
 pub use engine::{RunOutcome, run as run_in_process};

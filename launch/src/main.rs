@@ -5,6 +5,7 @@
 //! wrong.
 
 mod bench;
+mod bench_floor;
 mod bench_fn;
 mod certs_cmd;
 mod collect;
@@ -85,10 +86,7 @@ fn router(args: RouterArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    net::init_process();
     let cli = Cli::parse();
     // A command that only prints ends quietly when its reader goes away
     // (`swarm study --list | head`), as Unix tools do. The networked ones

@@ -73,6 +73,12 @@ pub struct RunArgs {
     /// Loopback port of the arena's router (distributed runs) [default: a free one].
     #[arg(long)]
     pub port: Option<u16>,
+    /// The Zenoh link between the processes of a distributed run: `auto`
+    /// is the fastest that carries every experiment (a Unix socket; TLS
+    /// over TCP for `--secure`). The low-latency ones carry no message
+    /// over 64 KB (a Q-table's history is larger).
+    #[arg(long, value_enum, default_value_t = launch::transport::Transport::Auto)]
+    pub transport: launch::transport::Transport,
     /// SIGKILL robot ROBOT's agent (or `arena`) once the swarm reaches
     /// iteration ITERATION (repeatable).
     #[arg(long = "kill", value_name = "ROBOT@ITERATION")]

@@ -16,6 +16,7 @@ use tokio::time::Instant;
 use crate::experiment::Experiment;
 use crate::faults::Target;
 use crate::secure::{Credentials, Subject};
+use crate::transport::Link;
 
 /// How long a router of its own gets to listen.
 const ROUTER_LISTENS: Duration = Duration::from_secs(20);
@@ -127,6 +128,8 @@ pub struct System {
     /// Processes killed on purpose (reaped), with their peak memory.
     pub killed: Vec<Spawned>,
     pub endpoint: String,
+    /// How the roles reach the router.
+    pub link: Link,
     pub exe: PathBuf,
     pub config: PathBuf,
     pub logs: PathBuf,
@@ -161,19 +164,20 @@ impl System {
         exe: &Path,
         exp: &Experiment,
         run_dir: &Path,
-        port: u16,
+        link: &Link,
         arena_extra: &[String],
         own_router: bool,
         lease_ms: Option<u64>,
         tls: Option<&Credentials>,
     ) -> anyhow::Result<System> {
-        let common: Vec<String> = lease_ms.map(|ms| vec!["--lease-ms".to_string(), ms.to_string()]).unwrap_or_default();
+        let mut common: Vec<String> =
+            lease_ms.map(|ms| vec!["--lease-ms".to_string(), ms.to_string()]).unwrap_or_default();
+        common.extend(link.role_args());
         let exe = exe.to_path_buf();
         let config = run_dir.join("experiment.toml");
         let logs = run_dir.join("logs");
         std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-        let scheme = if tls.is_some() { "tls" } else { "tcp" };
-        let endpoint = format!("{scheme}/127.0.0.1:{port}");
+        let endpoint = link.endpoint.clone();
         let mut extra = Vec::new();
         let mut router = None;
         if own_router {
@@ -208,6 +212,7 @@ impl System {
             router,
             killed: Vec::new(),
             endpoint,
+            link: link.clone(),
             exe,
             config,
             checkpoints: run_dir.join("checkpoints"),
@@ -220,12 +225,12 @@ impl System {
         };
         if own_router {
             // The arena connects as a client: the router must be up first.
-            let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
             let deadline = std::time::Instant::now() + ROUTER_LISTENS;
-            while std::net::TcpStream::connect_timeout(&address, CONNECT_PROBE).is_err() {
+            while !link.accepts(CONNECT_PROBE) {
                 if std::time::Instant::now() >= deadline {
                     bail!(
-                        "the router did not listen on {address} within {ROUTER_LISTENS:?}; see {}",
+                        "the router did not listen on {} within {ROUTER_LISTENS:?}; see {}",
+                        link.endpoint,
                         system.logs.display()
                     );
                 }
@@ -297,14 +302,13 @@ impl System {
         Ok(())
     }
 
-    /// Waits until the arena accepts connections on `port` (so that clients
+    /// Waits until the arena accepts connections on its link (so that clients
     /// connect at their first attempt instead of retrying a second later),
     /// failing if the arena exits or `timeout` passes.
-    pub async fn wait_for_arena(&mut self, port: u16, timeout: Duration) -> anyhow::Result<()> {
-        let address = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    pub async fn wait_for_arena(&mut self, timeout: Duration) -> anyhow::Result<()> {
         let deadline = Instant::now() + timeout;
         loop {
-            if std::net::TcpStream::connect_timeout(&address, CONNECT_PROBE).is_ok() {
+            if self.link.accepts(CONNECT_PROBE) {
                 return Ok(());
             }
             if let Some(failure) = self.failed() {
@@ -312,7 +316,8 @@ impl System {
             }
             if Instant::now() >= deadline {
                 bail!(
-                    "the arena did not listen on {address} within {timeout:?}; see the logs in {}",
+                    "the arena did not listen on {} within {timeout:?}; see the logs in {}",
+                    self.link.endpoint,
                     self.logs.display()
                 );
             }

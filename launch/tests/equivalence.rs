@@ -17,7 +17,7 @@ use launch::Experiment;
 use launch::engine::{self, Quiet};
 use protocol::RobotId;
 use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
-use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run};
+use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
 
 const RUN_TIMEOUT: Duration = Duration::from_secs(90);
 
@@ -63,6 +63,35 @@ fn distributed_equals_in_process(exp: &Experiment, port: u16) -> RunResult {
         in_process.elapsed.as_secs_f64()
     );
     distributed
+}
+
+/// Every link the launcher can pick (`--transport`, `auto` among them)
+/// learns what the in-process run learns: the transport changes the cost
+/// of a message, never which messages arrive or in what order.
+#[test]
+fn every_transport_learns_the_same_as_in_process() {
+    use launch::transport::Transport;
+    let exp = tiny("test-eq-transport", 6, AlgorithmKind::Pbest);
+    let dir = TempDir::new(&exp.name);
+    let in_process = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
+    for (i, transport) in Transport::CHOICES.into_iter().enumerate() {
+        let out = dir.path().join(transport.name());
+        std::fs::create_dir_all(&out).expect("a directory per transport");
+        let port = 17830 + i as u16;
+        let run = swarm_run_full(
+            &exp,
+            Mode::Distributed { port },
+            &out,
+            RUN_TIMEOUT,
+            &[],
+            &["--transport", transport.name()],
+        );
+        let endpoint = run.summary["extra"]["endpoint"].as_str().unwrap_or_default().to_string();
+        let unix = matches!(transport, Transport::Unix | Transport::UnixLowLatency);
+        assert_eq!(endpoint.starts_with("unixsock-stream/"), unix, "{}: endpoint {endpoint}", transport.name());
+        assert_eq!(run.summary["extra"]["completed"], true, "{}", transport.name());
+        assert_same_learning(&run, &in_process);
+    }
 }
 
 #[test]

@@ -359,7 +359,9 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
         let learning = state(http).is_some_and(|s| s["run_end"].is_null());
         (stopped, reader, learning)
     });
-    let distributed = swarm_run_full(&exp, Mode::Distributed { port }, dir.path(), RUN_TIMEOUT, &[], &["--view", http]);
+    // TCP: the second viewer connects to the run's router by its port.
+    let args = ["--view", http, "--transport", "tcp"];
+    let distributed = swarm_run_full(&exp, Mode::Distributed { port }, dir.path(), RUN_TIMEOUT, &[], &args);
     let (mut stopped, _reader, learning) = staller.join().expect("the staller");
     assert!(learning, "the viewer was stopped after the run's learning ended: make the run longer");
     stopped.signal(libc::SIGCONT);

@@ -125,6 +125,14 @@ pub struct ZenohArgs {
     /// e.g. the one `swarm certs` writes).
     #[arg(long, value_name = "FILE")]
     pub access_control: Option<PathBuf>,
+    /// Zenoh's low-latency unicast transport: a message is written to the
+    /// socket by the thread that sends it (no batching pipeline, one thread
+    /// hand-off fewer each way) and QoS is off (priorities are not used;
+    /// every publication blocks until written, whatever its congestion
+    /// control). Both ends of a link must ask for it, or they fall back to
+    /// the default transport; the launcher gives it to every role at once.
+    #[arg(long)]
+    pub low_latency: bool,
 }
 
 /// What went wrong on the network.
@@ -142,6 +150,50 @@ pub enum NetError {
     Put { key: String, source: zenoh::Error },
     #[error("subscription on '{key}' closed")]
     Closed { key: String },
+    #[error(
+        "message on '{key}' is {bytes} bytes, more than the {max} zenoh's low-latency transport carries (it does not \
+         fragment); use a link without --low-latency (swarm run --transport unix or tcp)"
+    )]
+    TooLarge { key: String, bytes: usize, max: usize },
+}
+
+/// The largest frame a publisher sends over the low-latency transport: it
+/// writes each message as one batch and does not fragment, and a batch is
+/// at most 65,535 bytes (zenoh's `batch_size`) including the message's
+/// headers and key, which this leaves room for.
+pub const LOW_LATENCY_MAX_FRAME: usize = 65_535 - 1_024;
+
+/// The tracing filter of every process when `RUST_LOG` is not set:
+/// warnings and errors, without the warning zenoh's Unix-socket link gives
+/// for every client connection (a client socket has no path; zenoh names
+/// it with a UUID and goes on).
+pub const LOG_FILTER: &str = "warn,zenoh_link_unixsock_stream=error";
+
+/// Zenoh's runtimes for every process when `ZENOH_RUNTIME` is not set:
+/// the receive and accept runtimes hand their work over to the
+/// application runtime, which gets two workers. A message then reaches a
+/// subscriber's callback with one thread hand-off fewer; measured by
+/// `swarm bench` (ARCHITECTURE.md, "Transport"), a Unix-socket round trip
+/// takes a third less time and CPU, a step of 16 agents 38 % less time.
+/// Two workers, not one: a callback that publishes with `.wait()` (the
+/// agents answer readings so) blocks the worker it runs on, and with a
+/// single worker nothing would read the socket meanwhile (the deadlock of
+/// an earlier attempt).
+pub const RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
+
+/// What every process does first: `ZENOH_RUNTIME` defaults to
+/// [`RUNTIME`] (children inherit it), and logs go to standard error
+/// through [`LOG_FILTER`] unless `RUST_LOG` says otherwise. Call it at the
+/// top of `main`, before any thread starts.
+pub fn init_process() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // SAFETY: called first in main, while the process has one thread.
+        unsafe { std::env::set_var("ZENOH_RUNTIME", RUNTIME) };
+    }
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| LOG_FILTER.into()))
+        .with_writer(std::io::stderr)
+        .init();
 }
 
 impl ZenohArgs {
@@ -176,6 +228,12 @@ impl ZenohArgs {
         }
         if let Some(ms) = self.lease_ms {
             set("transport/link/tx/lease", ms.to_string())?;
+        }
+        if self.low_latency {
+            // Zenoh refuses low latency with QoS on ('qos' and 'lowlatency'
+            // options are incompatible).
+            set("transport/unicast/lowlatency", "true".into())?;
+            set("transport/unicast/qos/enabled", "false".into())?;
         }
         if let (Some(ca), Some(cert), Some(key)) = (&self.tls_ca, &self.tls_cert, &self.tls_key) {
             let path = |p: &PathBuf| format!("{:?}", p.display().to_string());
@@ -251,6 +309,8 @@ pub struct Bus {
     session: zenoh::Session,
     keys: KeySpace,
     rejects: Arc<Rejects>,
+    /// The largest frame a publisher may send (low latency only).
+    max_frame: Option<usize>,
 }
 
 impl Bus {
@@ -264,7 +324,8 @@ impl Bus {
             source: e,
         })?;
         let rejects = Rejects { counter: RejectCounter::new(), origin: std::time::Instant::now() };
-        Ok(Bus { session, keys, rejects: Arc::new(rejects) })
+        let max_frame = args.low_latency.then_some(LOW_LATENCY_MAX_FRAME);
+        Ok(Bus { session, keys, rejects: Arc::new(rejects), max_frame })
     }
 
     pub fn keys(&self) -> &KeySpace {
@@ -300,7 +361,7 @@ impl Bus {
             .express(express)
             .await
             .map_err(|e| NetError::Declare { what: "publisher", key: key.clone(), source: e })?;
-        Ok(Pub { key, publisher })
+        Ok(Pub { key, publisher, max_frame: self.max_frame })
     }
 
     /// Subscribes to a key expression (wildcards allowed).
@@ -404,23 +465,31 @@ impl Bus {
 pub struct Pub {
     key: String,
     publisher: zenoh::pubsub::Publisher<'static>,
+    /// The largest frame it may send (the low-latency transport's limit).
+    max_frame: Option<usize>,
 }
 
 impl Pub {
     pub async fn send(&self, message: &Message) -> Result<(), NetError> {
-        self.publisher
-            .put(protocol::encode(message))
-            .await
-            .map_err(|e| NetError::Put { key: self.key.clone(), source: e })
+        self.publisher.put(self.frame(message)?).await.map_err(|e| NetError::Put { key: self.key.clone(), source: e })
     }
 
     /// Sends from synchronous code (a [`Bus::subscribe_with`] handler),
     /// without an async runtime.
     pub fn send_now(&self, message: &Message) -> Result<(), NetError> {
-        self.publisher
-            .put(protocol::encode(message))
-            .wait()
-            .map_err(|e| NetError::Put { key: self.key.clone(), source: e })
+        self.publisher.put(self.frame(message)?).wait().map_err(|e| NetError::Put { key: self.key.clone(), source: e })
+    }
+
+    /// The encoded message, refused if the link cannot carry it (zenoh
+    /// would drop it with a log line only).
+    fn frame(&self, message: &Message) -> Result<Vec<u8>, NetError> {
+        let frame = protocol::encode(message);
+        match self.max_frame {
+            Some(max) if frame.len() > max => {
+                Err(NetError::TooLarge { key: self.key.clone(), bytes: frame.len(), max })
+            }
+            _ => Ok(frame),
+        }
     }
 
     /// Whether any subscriber matches this publisher now (the slow-joiner
@@ -663,6 +732,72 @@ mod tests {
         assert_eq!(change, Some(Liveliness::Gone(keys.alive_robot(1))));
         client.close().await;
         router.close().await;
+    }
+
+    /// A layout message whose frame is exactly `bytes` long.
+    fn frame_of(bytes: usize) -> Message {
+        let layout = |n: usize| {
+            Message::Layout(protocol::ArenaLayout {
+                round: 0,
+                name: "x".repeat(n),
+                interior: None,
+                obstacles: Vec::new(),
+                robot_radius: 0.05,
+            })
+        };
+        let base = protocol::encode(&layout(0)).len();
+        let mut n = bytes - base;
+        while protocol::encode(&layout(n)).len() > bytes {
+            n -= 1;
+        }
+        let m = layout(n);
+        assert_eq!(protocol::encode(&m).len(), bytes);
+        m
+    }
+
+    /// Zenoh's low-latency transport over a Unix socket (what `swarm run`
+    /// picks on one host when asked) carries a frame of the largest size
+    /// the publisher allows, in order with small ones, and a publisher
+    /// refuses a larger frame with an error naming its key and size instead
+    /// of zenoh dropping it with a log line.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn low_latency_over_a_unix_socket_carries_frames_up_to_its_limit() {
+        let path = std::env::temp_dir().join(format!("net-test-{}.sock", std::process::id()));
+        let endpoint = format!("unixsock-stream/{}", path.display());
+        let keys = KeySpace::new("net-ll").unwrap();
+        let router_args = ZenohArgs { listen: vec![endpoint.clone()], low_latency: true, ..Default::default() };
+        let client_args = ZenohArgs { connect: vec![endpoint], low_latency: true, ..Default::default() };
+        let router = Bus::open(&router_args, Mode::Router, keys.clone()).await.unwrap();
+        let client = Bus::open(&client_args, Mode::Client, keys.clone()).await.unwrap();
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<usize>();
+        let _raw = router
+            .session()
+            .declare_subscriber(keys.view_layout())
+            .callback(move |s| {
+                let _ = tx.send(s.payload().len());
+            })
+            .await
+            .unwrap();
+        let publisher = client.publisher(keys.view_layout(), Qos::Round).await.unwrap();
+        let t0 = tokio::time::Instant::now();
+        while !publisher.has_subscribers().await {
+            assert!(t0.elapsed() < Duration::from_secs(5), "subscriber never matched");
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        let sizes = [100, LOW_LATENCY_MAX_FRAME, 200];
+        for &n in &sizes {
+            publisher.send(&frame_of(n)).await.unwrap();
+        }
+        for &n in &sizes {
+            let got = tokio::time::timeout(Duration::from_secs(5), rx.recv()).await.expect("a frame in time");
+            assert_eq!(got, Some(n));
+        }
+        let e = publisher.send(&frame_of(LOW_LATENCY_MAX_FRAME + 1)).await.unwrap_err();
+        assert!(matches!(e, NetError::TooLarge { bytes, .. } if bytes == LOW_LATENCY_MAX_FRAME + 1), "{e}");
+        assert!(e.to_string().contains(&keys.view_layout()), "{e}");
+        client.close().await;
+        router.close().await;
+        let _ = std::fs::remove_file(&path);
     }
 
     #[test]

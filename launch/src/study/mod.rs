@@ -85,6 +85,7 @@ studies![
     "fig-9.4-small",
     "fig-9.6",
     "fig-9.12",
+    "fig-9.12-small",
     "fig-10.4",
     "fig-10.6",
     "fig-10.8",
