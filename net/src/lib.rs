@@ -169,27 +169,12 @@ pub const LOW_LATENCY_MAX_FRAME: usize = 65_535 - 1_024;
 /// it with a UUID and goes on).
 pub const LOG_FILTER: &str = "warn,zenoh_link_unixsock_stream=error";
 
-/// Zenoh's runtimes for every process when `ZENOH_RUNTIME` is not set:
-/// the receive and accept runtimes hand their work over to the
-/// application runtime, which gets two workers. A message then reaches a
-/// subscriber's callback with one thread hand-off fewer; measured by
-/// `swarm bench` (ARCHITECTURE.md, "Transport"), a Unix-socket round trip
-/// takes a third less time and CPU, a step of 16 agents 38 % less time.
-/// Two workers, not one: a callback that publishes with `.wait()` (the
-/// agents answer readings so) blocks the worker it runs on, and with a
-/// single worker nothing would read the socket meanwhile (the deadlock of
-/// an earlier attempt).
-pub const RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
-
-/// What every process does first: `ZENOH_RUNTIME` defaults to
-/// [`RUNTIME`] (children inherit it), and logs go to standard error
-/// through [`LOG_FILTER`] unless `RUST_LOG` says otherwise. Call it at the
-/// top of `main`, before any thread starts.
+/// What every process does first: logs go to standard error through
+/// [`LOG_FILTER`] unless `RUST_LOG` says otherwise. Zenoh's runtimes stay
+/// its defaults unless `ZENOH_RUNTIME` sets them: the handover setting
+/// that `swarm bench` measured fastest breaks the flood test's
+/// bit-identical history (ARCHITECTURE.md, "Transport").
 pub fn init_process() {
-    if std::env::var_os("ZENOH_RUNTIME").is_none() {
-        // SAFETY: called first in main, while the process has one thread.
-        unsafe { std::env::set_var("ZENOH_RUNTIME", RUNTIME) };
-    }
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| LOG_FILTER.into()))
         .with_writer(std::io::stderr)
