@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates REPRODUCTION.md and its plots from scratch: every study with
-# the runs per cell the committed report used (about 4 hours on two cores; `--runs` of each is what the report used),
+# the runs per cell the committed report used (about 4.5 hours on two cores; `--runs` of each is what the report used),
 # then the report. Usage: docs/reproduction/regenerate.sh [STUDIES_DIR]
 # (default: studies/). Run it from the repository's root after
 # `cargo build --release`; a study already done in STUDIES_DIR is skipped,
@@ -26,6 +26,7 @@ studies=(
   "table-8.4-q 20"
   "fig-9.4-small 3"
   "fig-9.6 5"
+  "fig-9.12-small 3"
   "fig-10.4 20"
   "fig-10.6 20"
   "fig-10.8 20"
