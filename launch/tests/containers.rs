@@ -525,7 +525,13 @@ fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
     let mut project = Project::new(&exp, &[]);
     project.up();
     project.wait_for_file("checkpoints/robot-0.ckpt", RUN);
-    project.docker(&["restart", "--time", "0", &project.container("arena")]);
+    // A crash, then a start: SIGKILL, so the arena says nothing on the way
+    // out. (`docker restart --time 0` sends SIGTERM first, and an arena that
+    // handles it in time ends the run as stopped, which the agents obey by
+    // exiting: that raced, and failed in one of two suite runs on 21 December 2026.)
+    let arena = project.container("arena");
+    project.docker(&["kill", &arena]);
+    project.docker(&["start", &arena]);
     let exits = project.exits(RUN);
     project.all_exited_cleanly(&exits, &[]);
     let compose = project.result();
