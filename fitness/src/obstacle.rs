@@ -228,18 +228,9 @@ impl LocalMetric for ObstacleAvoidance {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::Pose;
 
     fn reading(ir: [f64; IR_SENSORS]) -> SensorReading {
-        SensorReading {
-            robot: 0,
-            round: 0,
-            step: 0,
-            ir,
-            wheel_travel: [0.0; 2],
-            odometry: Pose::default(),
-            rab: vec![],
-        }
+        SensorReading { ir, ..Default::default() }
     }
 
     /// Runs `metric` over `steps` identical steps.

@@ -96,8 +96,10 @@ pub struct RabObservation {
 }
 
 /// What one robot senses at one control step. Sent by the arena on the
-/// robot's own key; contains nothing a real robot could not measure.
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+/// robot's own key; contains nothing a real robot could not measure. The
+/// default is robot 0 at the first step of round 0 with nothing in range,
+/// which tests complete with `..Default::default()`.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct SensorReading {
     pub robot: RobotId,
     /// Evaluation round this step belongs to.

@@ -153,18 +153,9 @@ impl Controller for Brait20 {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use protocol::Pose;
 
     pub(crate) fn reading(ir: [f64; 9]) -> SensorReading {
-        SensorReading {
-            robot: 0,
-            round: 0,
-            step: 0,
-            ir,
-            wheel_travel: [0.0; 2],
-            odometry: Pose::default(),
-            rab: vec![],
-        }
+        SensorReading { ir, ..Default::default() }
     }
 
     fn assert_speeds(got: WheelSpeeds, left: f64, right: f64) {

@@ -614,15 +614,7 @@ mod tests {
     }
 
     fn reading(ir: [f64; IR_SENSORS]) -> SensorReading {
-        SensorReading {
-            robot: 0,
-            round: 0,
-            step: 0,
-            ir,
-            wheel_travel: [0.0; 2],
-            odometry: protocol::Pose::default(),
-            rab: vec![],
-        }
+        SensorReading { ir, ..Default::default() }
     }
 
     #[test]
