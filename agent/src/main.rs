@@ -12,6 +12,6 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    net::init_process();
+    net::init_process_with(Some(net::CLIENT_RUNTIME));
     agent::node::main(Cli::parse().args)
 }

@@ -86,8 +86,13 @@ fn router(args: RouterArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    net::init_process();
     let cli = Cli::parse();
+    // An agent, and the bench's stand-in for one, routes nothing: it gets
+    // the client runtime (net::CLIENT_RUNTIME); every other command keeps
+    // zenoh's defaults.
+    let client =
+        matches!(&cli.command, Command::Agent(_)) || matches!(&cli.command, Command::Bench(a) if a.pong.is_some());
+    net::init_process_with(client.then_some(net::CLIENT_RUNTIME));
     // A command that only prints ends quietly when its reader goes away
     // (`swarm study --list | head`), as Unix tools do. The networked ones
     // keep Rust's ignored SIGPIPE, so that a closed socket is an error to

@@ -20,6 +20,7 @@ use protocol::{
     AgentHistory, DecodeError, KeySpace, Message, PROTOCOL_VERSION, RejectCounts, RejectReason, RobotId, SimRng,
 };
 use rand::{Rng, SeedableRng};
+use support::process::Proc;
 use support::roles::{Roles, loopback};
 use support::runs::{TempDir, experiment};
 use tokio::time::Instant;
@@ -243,6 +244,17 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
     while round(&heard).is_none() {
         assert!(Instant::now() < deadline, "no round was reported\n{}", roles.logs());
         tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+
+    // Agents run zenoh's receive path on the application runtime
+    // (net::CLIENT_RUNTIME: no `rx-` threads of their own); the arena, the
+    // router, keeps zenoh's receive threads, without which this flood's
+    // 16 MB frames stall its other links (ARCHITECTURE.md, "Transport").
+    let zenoh_rx = |p: &Proc| p.thread_names().iter().filter(|n| n.starts_with("rx-")).count();
+    assert!(zenoh_rx(&roles.arena) > 0, "the arena has no zenoh rx threads: {:?}", roles.arena.thread_names());
+    for agent in &roles.learners {
+        assert_eq!(zenoh_rx(agent), 0, "{} has zenoh rx threads: {:?}", agent.name, agent.thread_names());
+        assert!(agent.thread_names().iter().any(|n| n.starts_with("app-")), "{} runs no zenoh app thread", agent.name);
     }
 
     // The flood, from a session of its own, blocking so that none is dropped.

@@ -170,11 +170,41 @@ pub const LOW_LATENCY_MAX_FRAME: usize = 65_535 - 1_024;
 pub const LOG_FILTER: &str = "warn,zenoh_link_unixsock_stream=error";
 
 /// What every process does first: logs go to standard error through
-/// [`LOG_FILTER`] unless `RUST_LOG` says otherwise. Zenoh's runtimes stay
-/// its defaults unless `ZENOH_RUNTIME` sets them: the handover setting
-/// that `swarm bench` measured fastest breaks the flood test's
-/// bit-identical history (ARCHITECTURE.md, "Transport").
+/// [`LOG_FILTER`] unless `RUST_LOG` says otherwise, and zenoh's runtimes
+/// are its defaults unless `ZENOH_RUNTIME` sets them. For the arena and
+/// every command but an agent: the router must keep them (see
+/// [`CLIENT_RUNTIME`]).
 pub fn init_process() {
+    init_process_with(None)
+}
+
+/// Zenoh's runtime settings for a process that routes nothing (an agent):
+/// its receive and accept tasks handed over to the application runtime,
+/// which gets two workers so that a callback blocking on a publication
+/// cannot stall the only one. The router (the arena) keeps zenoh's
+/// defaults: forwarding a large message with blocking congestion control
+/// waits on the receiving thread, which handed over would hold back every
+/// other link (ARCHITECTURE.md, "Transport").
+pub const CLIENT_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
+
+/// [`init_process`], with `runtime` as zenoh's runtime settings unless
+/// `ZENOH_RUNTIME` already names some (`ZENOH_RUNTIME='()'` restores
+/// zenoh's defaults). Call it first in `main`, before any thread starts.
+pub fn init_process_with(runtime: Option<&str>) {
+    if let Some(runtime) = runtime
+        && std::env::var_os(ZENOH_RUNTIME_ENV).is_none()
+    {
+        // SAFETY: called first in `main`, while the process has one thread,
+        // so nothing reads the environment concurrently.
+        unsafe { std::env::set_var(ZENOH_RUNTIME_ENV, runtime) };
+    }
+    init_tracing();
+}
+
+/// The environment variable zenoh reads its runtime settings from.
+const ZENOH_RUNTIME_ENV: &str = "ZENOH_RUNTIME";
+
+fn init_tracing() {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| LOG_FILTER.into()))
         .with_writer(std::io::stderr)

@@ -64,6 +64,22 @@ impl Proc {
         Proc { name, child: Some(child), log: log.to_path_buf(), started: Instant::now() }
     }
 
+    /// The names of the child's threads now (Linux: `/proc/PID/task`), or
+    /// none once it has exited.
+    pub fn thread_names(&self) -> Vec<String> {
+        let Some(child) = &self.child else { return Vec::new() };
+        let tasks = format!("/proc/{}/task", child.id());
+        let mut names: Vec<String> = std::fs::read_dir(tasks)
+            .map(|dir| {
+                dir.filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
+                    .map(|n| n.trim().to_string())
+                    .collect()
+            })
+            .unwrap_or_default();
+        names.sort();
+        names
+    }
+
     /// What the child wrote so far.
     pub fn log(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
