@@ -512,6 +512,10 @@ impl ArenaMachine {
             self.round = latest;
         }
         let complete = self.membership.complete();
+        if !complete {
+            let silent: Vec<RobotId> = self.membership.silent().collect();
+            tracing::warn!(round = self.round, ?silent, "the Ready barrier timed out: the round starts without them");
+        }
         let plan = self.membership.plan(self.round, complete);
         // The run is over when every learner is done, or (with a
         // coordinator) when its assignment says so.

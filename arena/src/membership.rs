@@ -144,7 +144,12 @@ impl Membership {
     /// Whether every live agent has said Ready (for `round`, an earlier one,
     /// or joining): the barrier is complete.
     pub fn complete(&self) -> bool {
-        !self.alive.is_empty() && self.alive.iter().all(|r| self.ready.contains_key(r))
+        !self.alive.is_empty() && self.silent().next().is_none()
+    }
+
+    /// The live agents that have not said Ready since the last round started.
+    pub fn silent(&self) -> impl Iterator<Item = RobotId> + '_ {
+        self.alive.iter().copied().filter(|r| !self.ready.contains_key(r))
     }
 
     /// Whether a robot is in the swarm: alive, neither lost nor retired.
@@ -293,6 +298,7 @@ mod tests {
         m.gone(1);
         m.ready(ready(0, 4, 2));
         assert!(!m.complete());
+        assert_eq!(m.silent().collect::<Vec<_>>(), vec![2], "the live agent that has not spoken");
         let plan = m.plan(4, m.complete());
         assert_eq!(plan.participants, vec![0]);
         assert!(plan.changes.is_empty(), "robot 2's frontier is unknown");

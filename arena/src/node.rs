@@ -3,27 +3,19 @@
 //! of this crate that touches the network or the clock; every protocol
 //! decision is the machine's (`crate::machine`, `docs/protocol.md`).
 //!
-//! Two threads feed the machine, which sits behind one lock: zenoh's
-//! receive thread hands it the robots' commands and carries out at once
-//! what they lead to (the next step's readings, mostly), and the main loop
-//! everything else and the deadlines (ARCHITECTURE.md, "The step path runs
-//! in zenoh's receive callbacks").
-//!
 //! The `arena` binary and `swarm arena` both call [`main`].
 
 use std::future::Future;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use fitness::{MetricConfig, MetricKind};
 use net::{Bus, Event, Events, Liveliness, Mode, Pub, Qos, ZenohArgs};
-use protocol::{KeySpace, Message, RobotId, WheelCommand};
+use protocol::{KeySpace, Message, RobotId};
 use serde::Deserialize;
-use tokio::sync::Notify;
 use tokio::time::Instant;
 
-use crate::machine::{Action, ArenaFailure, ArenaMachine, ArenaOptions, Input, NoWatch};
+use crate::machine::{Action, ArenaFailure, ArenaMachine, ArenaOptions, Input};
 use crate::session::{ArenaConfig, ArenaSession, Pacing};
 use crate::view::ViewStream;
 
@@ -137,38 +129,21 @@ pub async fn serve(args: ArenaArgs, shutdown: impl Future<Output = ()>) -> Resul
     )?;
     let machine = ArenaMachine::new(session, robots, args.options(view.arena.pacing));
     let bus = Bus::open(&args.zenoh, Mode::Router, keys.clone()).await?;
-    let publishers = Publishers::declare(&bus, robots).await?;
-    let shell = Arc::new(Shell {
-        core: Mutex::new(Core { machine, view: ViewStream::new(args.view_fps), later: None, looks_at: None }),
-        publishers,
-        origin: Instant::now(),
-        nudge: Notify::new(),
-    });
     let mut events = Events::new();
-    // Commands are taken in zenoh's receive thread, where they arrive: the
-    // step they complete is played and its readings sent from there, which
-    // saves a step the hand-off to the main loop (issue 15).
-    let commands = {
-        let shell = shell.clone();
-        bus.subscribe_with(keys.all_commands(), move |received| {
-            if let Message::Command(c) = received.message {
-                shell.command(c);
-            }
-        })
-        .await?
-    };
     let _subscriptions = [
-        commands,
         bus.subscribe_into(keys.all_ready(), &events).await?,
+        bus.subscribe_into(keys.all_commands(), &events).await?,
         bus.subscribe_into(keys.assign(), &events).await?,
         bus.subscribe_into(keys.control(), &events).await?,
     ];
     let _live = bus.watch_into(keys.all_alive_robots(), &events).await?;
+    let publishers = Publishers::declare(&bus, robots).await?;
     // Declared after the subscriptions: an agent that sees it can speak.
     let _token = bus.token(keys.alive_arena()).await?;
     tracing::info!(experiment = %keys.prefix(), robots, "arena up");
     let linger = Duration::from_millis(args.linger_ms);
-    let result = shell.drive(&keys, &mut events, linger, shutdown).await;
+    let view = ViewStream::new(args.view_fps);
+    let result = drive(machine, view, &keys, &mut events, &publishers, linger, shutdown).await;
     bus.close().await;
     result
 }
@@ -201,9 +176,7 @@ impl Publishers {
         })
     }
 
-    /// Publishes from synchronous code: the receive callback, or the main
-    /// loop with the machine locked (the two never publish at once).
-    fn send(&self, message: &Message) -> Result<(), net::NetError> {
+    async fn send(&self, message: &Message) -> Result<(), ArenaProcessError> {
         let publisher = match message {
             Message::Reading(r) => &self.readings[r.robot as usize],
             Message::RoundStart(_) => &self.round_start,
@@ -213,161 +186,67 @@ impl Publishers {
             Message::Layout(_) => &self.view_layout,
             other => unreachable!("the arena machine does not send {other:?}"),
         };
-        publisher.send_now(message)
+        Ok(publisher.send(message).await?)
     }
 }
 
-/// What the receive callback and the main loop share, behind one lock.
-struct Core {
-    machine: ArenaMachine,
-    view: ViewStream,
-    /// How the run ended, when the callback saw it end (the main loop
-    /// lingers and returns it): the machine's result, or a failed publish.
-    later: Option<Result<u64, ArenaProcessError>>,
-    /// The deadline the main loop sleeps until, if it sleeps: the callback
-    /// wakes it when the machine's deadline comes before it.
-    looks_at: Option<Duration>,
-}
-
-impl Core {
-    /// Carries out the machine's actions, in order, at `now`. The end of
-    /// the run is kept in `later` for the main loop.
-    fn carry_out(&mut self, publishers: &Publishers, now: Duration) {
-        while let Some(action) = self.machine.poll() {
-            let sent = match action {
-                Action::Send(message) => publishers.send(&message),
-                Action::SendReadings => self.send_readings(publishers, now),
-                Action::Finished(result) => {
-                    self.later.get_or_insert(result.map_err(ArenaProcessError::from));
-                    continue;
-                }
-            };
-            if let Err(e) = sent {
-                self.later.get_or_insert(Err(e.into()));
-            }
-        }
-    }
-
-    fn send_readings(&mut self, publishers: &Publishers, now: Duration) -> Result<(), net::NetError> {
-        for reading in self.machine.readings() {
-            publishers.send(&Message::Reading(reading.clone()))?;
-        }
-        // After the readings, so that a step never waits for its picture.
-        let (layout, frame) = self.view.poll(now, self.machine.session());
-        for message in [layout.map(Message::Layout), frame.map(Message::View)].into_iter().flatten() {
-            publishers.send(&message)?;
-        }
-        Ok(())
-    }
-
-    /// Whether the main loop must look now: the run ended, or the machine
-    /// waits for a time before the one the main loop sleeps until.
-    fn main_loop_must_look(&self) -> bool {
-        self.later.is_some()
-            || match (self.machine.deadline(), self.looks_at) {
-                (Some(due), Some(looks_at)) => due < looks_at,
-                (Some(_), None) => true,
-                (None, _) => false,
-            }
-    }
-}
-
-/// The arena's driver: moves events into the machine and its actions onto
-/// the network. No protocol decision is made here.
-struct Shell {
-    core: Mutex<Core>,
-    publishers: Publishers,
-    origin: Instant,
-    /// Wakes the main loop (a permit is kept when it is not waiting).
-    nudge: Notify,
-}
-
-impl Shell {
-    fn now(&self) -> Duration {
-        self.origin.elapsed()
-    }
-
-    fn lock(&self) -> std::sync::MutexGuard<'_, Core> {
-        self.core.lock().expect("arena lock")
-    }
-
-    /// A robot's command, in zenoh's receive thread.
-    fn command(&self, command: WheelCommand) {
-        let now = self.now();
-        let mut core = self.lock();
-        core.machine.command(now, command, &mut NoWatch);
-        core.carry_out(&self.publishers, now);
-        let look = core.main_loop_must_look();
-        drop(core);
-        if look {
-            self.nudge.notify_one();
-        }
-    }
-
-    /// The main loop: every input but the commands, and the deadlines,
-    /// until the run is over.
-    async fn drive(
-        &self,
-        keys: &KeySpace,
-        events: &mut Events,
-        linger: Duration,
-        shutdown: impl Future<Output = ()>,
-    ) -> Result<u64, ArenaProcessError> {
-        let mut shutdown = std::pin::pin!(shutdown);
-        let mut stopping = false;
-        {
-            let now = self.now();
-            let mut core = self.lock();
-            core.machine.start(now);
-        }
-        loop {
-            let next = {
-                let now = self.now();
-                let mut core = self.lock();
-                core.carry_out(&self.publishers, now);
-                match core.later.take() {
-                    Some(result) => Err(result),
-                    None => {
-                        let deadline = core.machine.deadline();
-                        core.looks_at = Some(deadline.unwrap_or(now + NO_DEADLINE));
-                        Ok(deadline)
+/// Moves events into the machine and its actions onto the network until
+/// the run is over. No protocol decision is made here.
+async fn drive(
+    mut machine: ArenaMachine,
+    mut view: ViewStream,
+    keys: &KeySpace,
+    events: &mut Events,
+    publishers: &Publishers,
+    linger: Duration,
+    shutdown: impl Future<Output = ()>,
+) -> Result<u64, ArenaProcessError> {
+    let origin = Instant::now();
+    let now = || origin.elapsed();
+    let mut shutdown = std::pin::pin!(shutdown);
+    let mut stopping = false;
+    machine.start(now());
+    loop {
+        while let Some(action) = machine.poll() {
+            match action {
+                Action::Send(message) => publishers.send(&message).await?,
+                Action::SendReadings => {
+                    for reading in machine.readings() {
+                        publishers.send(&Message::Reading(reading.clone())).await?;
+                    }
+                    // After the readings, so that a step never waits for its picture.
+                    let (layout, frame) = view.poll(now(), machine.session());
+                    for message in [layout.map(Message::Layout), frame.map(Message::View)].into_iter().flatten() {
+                        publishers.send(&message).await?;
                     }
                 }
-            };
-            let deadline = match next {
-                Ok(deadline) => deadline,
-                Err(result) => {
+                Action::Finished(result) => {
                     // Its last messages leave, and the router carries the others'.
                     tokio::time::sleep(linger).await;
-                    return result;
+                    return Ok(result?);
                 }
-            };
-            // Far enough to mean "no deadline", near enough to add to an Instant.
-            let deadline = deadline.map_or(self.origin + self.now() + NO_DEADLINE, |d| self.origin + d);
-            let event = tokio::select! {
-                event = events.next_before(deadline) => event,
-                () = self.nudge.notified() => continue,
-                () = &mut shutdown, if !stopping => {
-                    stopping = true;
-                    let now = self.now();
-                    self.lock().machine.handle(now, Input::Stop);
-                    continue;
-                }
-            };
-            let now = self.now();
-            let mut core = self.lock();
-            core.looks_at = None;
-            match event {
-                None => core.machine.handle_timeout(now),
-                Some(Event::Message(received)) => core.machine.handle(now, Input::Message(received.message)),
-                Some(Event::Live(change)) => {
-                    let input = match change {
-                        Liveliness::Alive(k) => keys.robot_of(&k).map(Input::AgentUp),
-                        Liveliness::Gone(k) => keys.robot_of(&k).map(Input::AgentGone),
-                    };
-                    if let Some(input) = input {
-                        core.machine.handle(now, input);
-                    }
+            }
+        }
+        // Far enough to mean "no deadline", near enough to add to an Instant.
+        let deadline = machine.deadline().map_or(origin + now() + NO_DEADLINE, |d| origin + d);
+        let event = tokio::select! {
+            event = events.next_before(deadline) => event,
+            () = &mut shutdown, if !stopping => {
+                stopping = true;
+                machine.handle(now(), Input::Stop);
+                continue;
+            }
+        };
+        match event {
+            None => machine.handle_timeout(now()),
+            Some(Event::Message(received)) => machine.handle(now(), Input::Message(received.message)),
+            Some(Event::Live(change)) => {
+                let input = match change {
+                    Liveliness::Alive(k) => keys.robot_of(&k).map(Input::AgentUp),
+                    Liveliness::Gone(k) => keys.robot_of(&k).map(Input::AgentGone),
+                };
+                if let Some(input) = input {
+                    machine.handle(now(), input);
                 }
             }
         }

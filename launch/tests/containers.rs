@@ -53,7 +53,8 @@ fn docker() -> Option<MutexGuard<'static, ()>> {
         }
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/build-image.sh");
         let mut cmd = Command::new(&script);
-        cmd.arg("--binary").arg(swarm_exe()).args(["--tag", IMAGE]);
+        // Symbols kept: a hung role's stacks (`Project::stacks`) name its functions.
+        cmd.arg("--binary").arg(swarm_exe()).args(["--tag", IMAGE, "--no-strip"]);
         let out = run_command("deploy/build-image.sh", cmd, dir.path(), COMMAND)?;
         eprintln!("{}", out.trim());
         Ok(())
@@ -211,14 +212,32 @@ impl Project {
                 return states.into_iter().map(|(s, (_, code))| (s, code)).collect();
             }
             if Instant::now() >= deadline {
-                panic!(
-                    "still running after {timeout:?}: {:?}\n{}",
-                    states.iter().filter(|(_, (r, _))| *r).map(|(s, _)| s).collect::<Vec<_>>(),
-                    self.logs()
-                );
+                let running: Vec<&String> = states.iter().filter(|(_, (r, _))| *r).map(|(s, _)| s).collect();
+                panic!("still running after {timeout:?}: {running:?}\n{}\n{}", self.logs(), self.stacks(&running));
             }
             std::thread::sleep(Duration::from_millis(500));
         }
+    }
+
+    /// Every thread's stack in each of `services`' main process, read from
+    /// the host by gdb when it is installed: what a role that hangs was
+    /// waiting for (its log says only what it last did).
+    fn stacks(&self, services: &[&String]) -> String {
+        if Command::new("gdb").arg("--version").output().is_err() {
+            return "(no gdb here to show the hung roles' stacks)".to_string();
+        }
+        let mut out = String::new();
+        for service in services {
+            let mut inspect = Command::new("docker");
+            inspect.args(["inspect", "--format", "{{.State.Pid}}", &self.container(service)]);
+            let stacks = run_command("docker inspect", inspect, self.dir.path(), COMMAND).and_then(|pid| {
+                let mut gdb = Command::new("gdb");
+                gdb.args(["-batch", "-ex", "thread apply all bt 40", "-p", pid.trim()]);
+                run_command("gdb", gdb, self.dir.path(), Duration::from_secs(60))
+            });
+            out.push_str(&format!("===== the threads of {service}\n{}\n", stacks.unwrap_or_else(|e| e)));
+        }
+        out
     }
 
     /// Waits until `file` exists in the run directory.
@@ -256,7 +275,7 @@ impl Project {
             "logs",
             "--no-color",
             "--tail",
-            "15",
+            "40",
         ]);
         run_command("docker-compose logs", cmd, self.dir.path(), COMMAND).unwrap_or_else(|e| e)
     }
@@ -617,8 +636,16 @@ fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_sec
         let point = agent::store::resume_path(&project.run_dir.join("checkpoints"), r as protocol::RobotId);
         assert!(!point.exists(), "{} was used once and removed", point.display());
     }
+    // The first arena may have seen some agents go before the others and
+    // retired them in a round nobody heard of; the second one starts from
+    // the agents' resume points, where nobody left.
     let arena = project.log_of("arena");
-    assert!(lines_with(&arena, &["ring change"]).is_empty(), "nobody left the ring or came back:\n{arena}");
+    let second_up = project.up_at.expect("brought up");
+    let changes: Vec<&str> = lines_with(&arena, &["ring change"])
+        .into_iter()
+        .filter(|l| log_time_ms(l).is_some_and(|t| t >= second_up))
+        .collect();
+    assert!(changes.is_empty(), "nobody left the ring or came back:\n{arena}");
     // The agents came back where they stopped, in the ring, and the new
     // arena resumed at their round: the run is the one without the fault.
     let in_process = swarm_run(&exp, Mode::InProcess, project.dir.path(), RUN);

@@ -246,27 +246,14 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
 
-    // Agents run zenoh's receive and transmit paths on the application
-    // runtime (net::CLIENT_RUNTIME: no `rx-` or `tx-` threads of their
-    // own); the arena, the router, keeps zenoh's receive threads, without
-    // which this flood's 16 MB frames stall its other links
-    // (ARCHITECTURE.md, "Transport").
-    let zenoh_threads = |p: &Proc, prefix: &str| p.thread_names().iter().filter(|n| n.starts_with(prefix)).count();
-    assert!(
-        zenoh_threads(&roles.arena, "rx-") > 0,
-        "the arena has no zenoh rx threads: {:?}",
-        roles.arena.thread_names()
-    );
+    // Agents run zenoh's receive path on the application runtime
+    // (net::CLIENT_RUNTIME: no `rx-` threads of their own); the arena, the
+    // router, keeps zenoh's receive threads, without which this flood's
+    // 16 MB frames stall its other links (ARCHITECTURE.md, "Transport").
+    let zenoh_rx = |p: &Proc| p.thread_names().iter().filter(|n| n.starts_with("rx-")).count();
+    assert!(zenoh_rx(&roles.arena) > 0, "the arena has no zenoh rx threads: {:?}", roles.arena.thread_names());
     for agent in &roles.learners {
-        for prefix in ["rx-", "tx-"] {
-            assert_eq!(
-                zenoh_threads(agent, prefix),
-                0,
-                "{} has zenoh {prefix} threads: {:?}",
-                agent.name,
-                agent.thread_names()
-            );
-        }
+        assert_eq!(zenoh_rx(agent), 0, "{} has zenoh rx threads: {:?}", agent.name, agent.thread_names());
         assert!(agent.thread_names().iter().any(|n| n.starts_with("app-")), "{} runs no zenoh app thread", agent.name);
     }
 

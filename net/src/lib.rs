@@ -179,17 +179,13 @@ pub fn init_process() {
 }
 
 /// Zenoh's runtime settings for a process that routes nothing (an agent):
-/// its receive, transmit and accept tasks handed over to the application
-/// runtime, so that a reading's callback and the send of its command run
-/// on one worker without waking another thread. That runtime gets two
-/// workers so that a callback blocking on a publication cannot stall the
-/// only one (the transmit task that makes room runs on the other). The
-/// router (the arena) keeps zenoh's defaults: forwarding a large message
-/// with blocking congestion control waits on the receiving thread, which
-/// handed over would hold back every other link (ARCHITECTURE.md,
-/// "Transport").
-pub const CLIENT_RUNTIME: &str =
-    "(rx: (handover: app), acc: (handover: app), tx: (handover: app), app: (worker_threads: 2))";
+/// its receive and accept tasks handed over to the application runtime,
+/// which gets two workers so that a callback blocking on a publication
+/// cannot stall the only one. The router (the arena) keeps zenoh's
+/// defaults: forwarding a large message with blocking congestion control
+/// waits on the receiving thread, which handed over would hold back every
+/// other link (ARCHITECTURE.md, "Transport").
+pub const CLIENT_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
 
 /// [`init_process`], with `runtime` as zenoh's runtime settings unless
 /// `ZENOH_RUNTIME` already names some (`ZENOH_RUNTIME='()'` restores

@@ -283,10 +283,18 @@ impl AgentMachine {
                     }
                 }
                 Phase::Reports { expected, since } => {
-                    let all_in = self.mail.reports_in(self.round, &expected);
+                    let missing = self.mail.missing_reports(self.round, &expected);
                     let late = now >= since + self.options.wait_timeout;
-                    if !(all_in || late || self.mail.ending.is_some()) {
+                    if !(missing.is_empty() || late || self.mail.ending.is_some()) {
                         return Ok(());
+                    }
+                    if !missing.is_empty() && self.mail.ending.is_none() {
+                        tracing::warn!(
+                            robot = self.robot(),
+                            round = self.round,
+                            ?missing,
+                            "neighbours' reports did not come in time: learning without them"
+                        );
                     }
                     self.learn()?;
                     if let Some(ending) = self.mail.ending {

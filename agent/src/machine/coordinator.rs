@@ -144,9 +144,16 @@ impl CoordinatorMachine {
                     }
                 }
                 CoordinatorPhase::Reports { end, since } => {
-                    let all_in = self.mail.reports_in(self.round, &end.robots);
-                    if !(all_in || now >= since + self.options.wait_timeout || self.mail.ending.is_some()) {
+                    let missing = self.mail.missing_reports(self.round, &end.robots);
+                    if !(missing.is_empty() || now >= since + self.options.wait_timeout || self.mail.ending.is_some()) {
                         return;
+                    }
+                    if !missing.is_empty() && self.mail.ending.is_none() {
+                        tracing::warn!(
+                            round = self.round,
+                            ?missing,
+                            "reports did not come in time: going on without them"
+                        );
                     }
                     let reports: Vec<RoundReport> =
                         self.mail.reports.remove(&self.round).unwrap_or_default().into_values().collect();

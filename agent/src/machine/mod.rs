@@ -205,10 +205,15 @@ impl Mailbox {
         }
     }
 
-    /// Whether every robot of `expected` that is alive reported `round`.
-    pub(crate) fn reports_in(&self, round: u64, expected: &[RobotId]) -> bool {
+    /// The live robots among `expected` whose report of `round` has not
+    /// come (a gone one sends none).
+    pub(crate) fn missing_reports(&self, round: u64, expected: &[RobotId]) -> Vec<RobotId> {
         let reports = self.reports.get(&round);
-        expected.iter().all(|n| !self.alive.contains(n) || reports.is_some_and(|r| r.contains_key(n)))
+        expected
+            .iter()
+            .copied()
+            .filter(|n| self.alive.contains(n) && !reports.is_some_and(|r| r.contains_key(n)))
+            .collect()
     }
 
     pub(crate) fn forget_before(&mut self, round: u64) {
