@@ -90,8 +90,11 @@ fn main() -> std::process::ExitCode {
     // An agent, and the bench's stand-in for one, routes nothing: it gets
     // the client runtime (net::CLIENT_RUNTIME); every other command keeps
     // zenoh's defaults.
-    let client =
-        matches!(&cli.command, Command::Agent(_)) || matches!(&cli.command, Command::Bench(a) if a.pong.is_some());
+    let client = match &cli.command {
+        Command::Agent(_) => true,
+        Command::Bench(a) => a.pong.is_some(),
+        _ => false,
+    };
     net::init_process_with(client.then_some(net::CLIENT_RUNTIME));
     // A command that only prints ends quietly when its reader goes away
     // (`swarm study --list | head`), as Unix tools do. The networked ones
