@@ -20,7 +20,9 @@ use support::runs::{Mode, TempDir, assert_same_learning, experiment, swarm_run, 
 
 /// The longest any one wait of these tests lasts.
 const WAIT: Duration = Duration::from_secs(30);
-const RUN_TIMEOUT: Duration = Duration::from_secs(180);
+/// A whole watched run on a slow machine (CI has played them at 2.5 times
+/// real time).
+const RUN_TIMEOUT: Duration = Duration::from_secs(300);
 
 /// The Chromium of this machine, or `None` (outside CI) to skip.
 fn chromium() -> Option<PathBuf> {
@@ -38,19 +40,32 @@ fn chromium() -> Option<PathBuf> {
 }
 
 /// Chromium's DOM of `url` once the page has had `settle_ms` to take in
-/// what arrives (the page's `?settle=` holds the load event).
-fn dump_dom(chromium: &Path, dir: &Path, url: &str, settle_ms: u64) -> String {
+/// what arrives, or (with `iteration`) as soon as the swarm is in that
+/// iteration: the page's `?settle=` holds the load event, however fast
+/// or slow this machine plays the run.
+fn dump_dom(chromium: &Path, dir: &Path, url: &str, settle_ms: u64, iteration: Option<u32>) -> String {
     let profile = dir.join(format!("chromium-profile-{settle_ms}-{}", url.len()));
     let mut cmd = std::process::Command::new(chromium);
     cmd.args(["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--dump-dom"])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("{url}?settle={settle_ms}"));
+        .arg(format!("--user-data-dir={}", profile.display()));
+    match iteration {
+        Some(i) => cmd.arg(format!("{url}?settle={settle_ms}&iteration={i}")),
+        None => cmd.arg(format!("{url}?settle={settle_ms}")),
+    };
     let log = dir.join(format!("chromium-{settle_ms}.log"));
     let mut proc = Proc::spawn("chromium", cmd, &log);
     let exit = proc.wait(Duration::from_millis(settle_ms) + WAIT);
     assert!(exit.status.success(), "chromium failed: {}", tail(&exit.log, 20));
     exit.log
 }
+
+/// The longest a page waits for an iteration: a slow machine's (CI's
+/// 2 cores run these tests side by side at about 1.7 times real time).
+const SETTLE_AT_MOST_MS: u64 = 240_000;
+
+/// The iteration the fault tests read their page at: well past the
+/// fault at iteration 2 and the ring's answer to it.
+const READ_AT: u32 = 5;
 
 /// The text of the element with id `id` in `dom`.
 fn counter(dom: &str, id: &str) -> String {
@@ -149,7 +164,7 @@ fn robot_row(dom: &str, robot: u32) -> (String, String) {
 fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
     let Some(chromium) = chromium() else { return };
     let dir = TempDir::new("view-live");
-    let exp = watched("test-view-live", 30);
+    let exp = watched("test-view-live", READ_AT + 3);
     let config = support::runs::write_experiment(dir.path(), &exp);
     let (port, http) = (17951, "127.0.0.1:18951");
     let mut cmd = swarm(["run", "--quiet", "--config"]);
@@ -158,12 +173,13 @@ fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
     let mut run = Proc::spawn("swarm run --view", cmd, &dir.path().join("run.log"));
     wait_for_log(&run, &format!("viewer:       http://{http}/"), WAIT);
     wait_for_state(http, WAIT, "a frame", |s| s["frames"].as_u64() > Some(0));
-    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 8_000);
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), SETTLE_AT_MOST_MS, Some(READ_AT));
     assert!(number(&dom, "frames-received") > 10, "frames arrived:\n{dom}");
     assert!(number(&dom, "frames-drawn") > 10, "frames were drawn:\n{dom}");
     assert_eq!(number(&dom, "robots-drawn"), 4, "every robot is drawn (the lost one stands still)");
     let (first, now) = (number(&dom, "iteration-first"), number(&dom, "iteration"));
     assert!(now > first, "the iteration advanced while the page was open: {first} -> {now}");
+    assert!(now >= i64::from(READ_AT), "the page was read at iteration {READ_AT}, not when its time was up: {now}");
     assert_eq!(counter(&dom, "lost-robots"), "1", "robot 1 was killed at iteration 2");
     assert!(dom.contains("robot 1 lost"), "the page lists the loss");
     assert!(dom.contains("robot 1's particles retire from iteration"), "the page lists the ring change");
@@ -195,7 +211,7 @@ fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
 fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
     let Some(chromium) = chromium() else { return };
     let dir = TempDir::new("view-arena");
-    let exp = watched("test-view-arena", 14);
+    let exp = watched("test-view-arena", READ_AT + 3);
     let config = support::runs::write_experiment(dir.path(), &exp);
     let (port, http) = (17958, "127.0.0.1:18958");
     let mut cmd = swarm(["run", "--quiet", "--config"]);
@@ -210,7 +226,7 @@ fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
     assert_eq!(before["arena_restarts"], 0, "the page opens before the arena is killed: make the kill later");
     let page = {
         let (chromium, dir, url) = (chromium.clone(), dir.path().to_path_buf(), format!("http://{http}/"));
-        std::thread::spawn(move || dump_dom(&chromium, &dir, &url, SEEN_RESTART_MS))
+        std::thread::spawn(move || dump_dom(&chromium, &dir, &url, SETTLE_AT_MOST_MS, Some(READ_AT)))
     };
     let restarted = wait_for_state(http, RUN_TIMEOUT, "the arena restarted", |s| s["arena_restarts"] == 1);
     let frames_then = restarted["frames"].as_u64().unwrap();
@@ -228,10 +244,6 @@ fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
     let log = std::fs::read_to_string(dir.path().join("run/logs/viewer.log")).unwrap_or_default();
     assert!(log.contains("the arena is gone"), "the viewer said so on its terminal too: {log}");
 }
-
-/// How long the arena-restart test's page stays open: past the kill at
-/// iteration 2, the restart and a few seconds of the second arena's frames.
-const SEEN_RESTART_MS: u64 = 20_000;
 
 /// `swarm view RUN_DIR` replays a finished run in Chromium; a directory
 /// without trajectories says what is missing.
@@ -263,7 +275,7 @@ fn the_replay_page_draws_a_finished_run_and_a_bad_directory_says_what_is_missing
         wait_for_log(&p, &format!("viewer: http://{http}/"), WAIT);
         p
     };
-    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_500);
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_500, None);
     assert_eq!(counter(&dom, "mode"), "replay");
     // Every step of the final evaluations.
     let steps = i64::from(exp.arena.steps_per_round() * exp.evaluation.final_evaluations);
@@ -306,7 +318,7 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
     let took = wait_for_log(&wrong_name, "nothing of experiment 'nobody-here' arrived", WAIT);
     assert!(took < Duration::from_secs(15), "took {took:?}");
     if let Some(chromium) = chromium() {
-        let dom = dump_dom(&chromium, dir.path(), &format!("http://{http2}/"), 500);
+        let dom = dump_dom(&chromium, dir.path(), &format!("http://{http2}/"), 500, None);
         assert!(dom.contains("class=\"status error\""), "the page shows an error:\n{dom}");
         assert!(counter(&dom, "status").contains("is the name right"), "{}", counter(&dom, "status"));
     }
@@ -382,7 +394,7 @@ fn swarm_sim_view_shows_the_simulation() {
     let cmd = swarm(["sim", "--arena", "cylinders-2m:5", "--robots", "3", "--seconds", "2", "--view", http]);
     let sim = Proc::spawn("swarm sim --view", cmd, &dir.path().join("sim.log"));
     wait_for_log(&sim, &format!("viewer: http://{http}/"), WAIT);
-    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_000);
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 1_000, None);
     assert_eq!(counter(&dom, "mode"), "replay");
     assert_eq!(number(&dom, "frames-received"), (2.0f64 / arena::robot::CONTROL_STEP).round() as i64, "{dom}");
     assert_eq!(number(&dom, "robots-drawn"), 3);

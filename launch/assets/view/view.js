@@ -530,11 +530,13 @@ $("slider").oninput = (e) => {
 
 // A headless browser takes its --dump-dom or --screenshot at the load
 // event: `?settle=MS` holds it for MS milliseconds (an image the server
-// answers late), so that the page shows what arrived by then.
+// answers late), so that the page shows what arrived by then;
+// `&iteration=N` ends the hold sooner, once the swarm is in iteration N.
 const params = new URLSearchParams(location.search);
 if (params.has("settle")) {
   const hold = new Image();
-  hold.src = "/settle?ms=" + encodeURIComponent(params.get("settle"));
+  hold.src = "/settle?ms=" + encodeURIComponent(params.get("settle")) +
+    (params.has("iteration") ? "&iteration=" + encodeURIComponent(params.get("iteration")) : "");
   hold.style.display = "none";
   document.body.appendChild(hold);
 }

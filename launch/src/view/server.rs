@@ -31,8 +31,13 @@ const STYLE: &str = include_str!("../../assets/view/view.css");
 /// some (about a second of frames).
 const PAGE_BACKLOG: usize = 32;
 
-/// The longest `/settle` holds a request.
-const MAX_SETTLE: Duration = Duration::from_secs(60);
+/// The longest `/settle` holds a request: long enough for a slow machine
+/// to reach an iteration a few minutes away, short enough that a page
+/// asked for an iteration the run never reaches still loads.
+const MAX_SETTLE: Duration = Duration::from_secs(300);
+
+/// How often `/settle?iteration=` looks at the state.
+const SETTLE_POLL: Duration = Duration::from_millis(50);
 
 /// One server-sent event, ready to go.
 #[derive(Clone, Debug)]
@@ -152,13 +157,71 @@ async fn replay_json(State(hub): State<Arc<Hub>>) -> Response {
 #[derive(serde::Deserialize)]
 struct SettleQuery {
     ms: Option<u64>,
+    /// Answer as soon as the swarm is in this iteration (or the run has
+    /// ended), before `ms` is up.
+    iteration: Option<u32>,
 }
 
-/// Answers after `ms` milliseconds (at most a minute): the page asks for it
-/// when its address says `?settle=MS`, which holds its load event, so that
-/// a headless browser's `--dump-dom` or `--screenshot` (taken at load)
-/// shows the page after that long.
-async fn settle(Query(q): Query<SettleQuery>) -> StatusCode {
-    tokio::time::sleep(Duration::from_millis(q.ms.unwrap_or(0)).min(MAX_SETTLE)).await;
+/// Answers after `ms` milliseconds (at most [`MAX_SETTLE`]), or sooner
+/// once the swarm's iteration (the learning curve's, the least of the
+/// robots') is `iteration` or the run has ended. The page asks for it
+/// when its address says `?settle=MS` (and `&iteration=N`), which holds
+/// its load event, so that a headless browser's `--dump-dom` or
+/// `--screenshot` (taken at load) shows the page after that long, or at
+/// that point of the run however fast the machine plays it.
+async fn settle(State(hub): State<Arc<Hub>>, Query(q): Query<SettleQuery>) -> StatusCode {
+    let deadline = tokio::time::Instant::now() + Duration::from_millis(q.ms.unwrap_or(0)).min(MAX_SETTLE);
+    let Some(iteration) = q.iteration else {
+        tokio::time::sleep_until(deadline).await;
+        return StatusCode::NO_CONTENT;
+    };
+    let reached = |s: &ViewState| s.run_end.is_some() || s.curve.last().is_some_and(|p| p.iteration >= iteration);
+    while !hub.read(reached) {
+        let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        tokio::time::sleep(SETTLE_POLL.min(left)).await;
+    }
     StatusCode::NO_CONTENT
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::view::state::{CurvePoint, Mode};
+
+    fn at(iteration: u32) -> CurvePoint {
+        CurvePoint { iteration, evaluations: 0, best: 0.0, samples: 1, truth: None }
+    }
+
+    /// `/settle?iteration=N` answers when the swarm gets to N, long before
+    /// its `ms`, and without it only when `ms` is up.
+    #[tokio::test]
+    async fn settle_answers_at_the_iteration_or_when_its_time_is_up() {
+        let hub = Hub::new(ViewState::new(Mode::Live, "e", "s"), None);
+        hub.update(|s| {
+            s.curve.push(at(2));
+            true
+        });
+        let later = hub.clone();
+        tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            later.update(|s| {
+                s.curve.push(at(3));
+                true
+            });
+        });
+        let started = tokio::time::Instant::now();
+        let query = SettleQuery { ms: Some(120_000), iteration: Some(3) };
+        let answer = tokio::time::timeout(Duration::from_secs(20), settle(State(hub.clone()), Query(query))).await;
+        assert_eq!(answer.expect("settle answers once iteration 3 is there"), StatusCode::NO_CONTENT);
+        assert!(started.elapsed() >= Duration::from_millis(100), "not before iteration 3: {:?}", started.elapsed());
+
+        let started = tokio::time::Instant::now();
+        let query = SettleQuery { ms: Some(300), iteration: Some(9) };
+        let answer = tokio::time::timeout(Duration::from_secs(20), settle(State(hub), Query(query))).await;
+        assert_eq!(answer.expect("settle answers when its time is up"), StatusCode::NO_CONTENT);
+        assert!(started.elapsed() >= Duration::from_millis(300), "held for its ms: {:?}", started.elapsed());
+    }
 }
