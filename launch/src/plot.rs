@@ -1149,12 +1149,19 @@ impl CategoryLabels {
     }
 }
 
-/// Splits a text into lines no wider than `room` pixels, at spaces (a long word stays whole).
+/// Splits a text into lines no wider than `room` pixels, at spaces; a word
+/// too wide for a line is split after its `=` ("environment=" over
+/// "mixed-cylinders,"), and a part still too wide stays whole.
 fn wrap(text: &str, room: i32, size: f64) -> Vec<String> {
     let mut lines: Vec<String> = Vec::new();
     for paragraph in text.split('\n') {
         let mut line = String::new();
-        for word in paragraph.split_whitespace() {
+        let words = paragraph.split_whitespace().flat_map(|word| {
+            let parts: Vec<&str> =
+                if text_width(word, size) > room { word.split_inclusive('=').collect() } else { vec![word] };
+            parts
+        });
+        for word in words {
             let candidate = if line.is_empty() { word.to_string() } else { format!("{line} {word}") };
             if text_width(&candidate, size) <= room || line.is_empty() {
                 line = candidate;
@@ -1215,7 +1222,15 @@ fn category_axes(lo: f64, hi: f64, plot_h: f64) -> (Axis, u32) {
     (y, area)
 }
 
+/// Room under a box for its label: a plot of many boxes is wider than
+/// [`WIDTH`] rather than crowding their labels into each other.
+const BOX_SLOT: u32 = 100;
+
 impl Figure for BoxFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        (WIDTH.max(140 + BOX_SLOT * self.boxes.len() as u32), HEIGHT)
+    }
+
     fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
         let area = titled(root, self.title)?;
         let (w, h) = area.dim_in_pixel();
@@ -1849,6 +1864,27 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    /// Twelve boxes with two-axis labels (fig 7.10's): the figure widens
+    /// to give each label its slot, and a label word too wide for a line
+    /// breaks after its `=`.
+    #[test]
+    fn many_boxes_widen_the_figure_and_long_label_words_break_after_their_equals() {
+        let dir = Scratch::new();
+        let path = dir.file("twelve.png");
+        let twelve: Vec<BoxStats> = (0..12)
+            .map(|i| BoxStats {
+                label: format!("environment=mixed-cylinders, controller=c{i}"),
+                ..boxes().swap_remove(i % 3)
+            })
+            .collect();
+        box_plot(&path, "Twelve", "fitness", &twelve).unwrap();
+        assert_drawn(&path, (140 + BOX_SLOT * 12, HEIGHT), 0, 15_000);
+        // Measured in the embedded font, which drawing has registered.
+        let lines = wrap("environment=mixed-cylinders, controller=ann24", 92, 12.0);
+        assert_eq!(lines, ["environment=", "mixed-cylinders,", "controller=ann24"]);
+        assert_eq!(wrap("robots=4, full", 92, 12.0), ["robots=4, full"], "what fits stays whole");
     }
 
     #[test]
