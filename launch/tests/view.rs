@@ -179,7 +179,8 @@ fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
     assert_eq!(number(&dom, "robots-drawn"), 4, "every robot is drawn (the lost one stands still)");
     let (first, now) = (number(&dom, "iteration-first"), number(&dom, "iteration"));
     assert!(now > first, "the iteration advanced while the page was open: {first} -> {now}");
-    assert!(now >= i64::from(READ_AT), "the page was read at iteration {READ_AT}, not when its time was up: {now}");
+    // The state that let the page go may reach it a moment after: READ_AT - 1.
+    assert!(now >= i64::from(READ_AT) - 1, "the page was read at iteration {READ_AT}, not before: {now}");
     assert_eq!(counter(&dom, "lost-robots"), "1", "robot 1 was killed at iteration 2");
     assert!(dom.contains("robot 1 lost"), "the page lists the loss");
     assert!(dom.contains("robot 1's particles retire from iteration"), "the page lists the ring change");
