@@ -16,7 +16,7 @@ studies=(
   "fig-5.2-ni-small 2"
   "fig-5.3-small 2"
   "table-5.2-small 5"
-  "fig-5.4-small 2"
+  "fig-5.4-small 5"
   "fig-5.10 20"
   "fig-6.4-small 5"
   "fig-7.10-small 10"
