@@ -7,6 +7,10 @@
 //! of U) for small samples without ties, otherwise the normal approximation
 //! with tie correction and continuity correction, as scipy's
 //! `mannwhitneyu` computes them (the tests check both against it).
+//!
+//! The two-sample Kolmogorov-Smirnov test ([`ks_two_sample`]) asks whether
+//! two samples come from one distribution (the world model's fixtures,
+//! `launch/tests/world_model.rs`).
 
 use serde::{Deserialize, Serialize};
 
@@ -151,6 +155,68 @@ fn erfc(x: f64) -> f64 {
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
+/// A two-sample Kolmogorov-Smirnov test: the largest distance between the
+/// two empirical distribution functions, and its two-sided p value.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct KolmogorovSmirnov {
+    /// D = sup_x |F_a(x) - F_b(x)|.
+    pub d: f64,
+    /// The asymptotic two-sided p value (Kolmogorov's distribution with
+    /// Stephens' small-sample correction); 1 for an empty sample.
+    pub p: f64,
+}
+
+/// The two-sample Kolmogorov-Smirnov test of `a` against `b` (NaN values
+/// are left out). p = Q_KS((sqrt(n_e) + 0.12 + 0.11 / sqrt(n_e)) D) with
+/// n_e = n_a n_b / (n_a + n_b) (Numerical Recipes, section 14.3), within
+/// 0.005 of scipy's `ks_2samp(method="asymp")` on the tests' samples.
+pub fn ks_two_sample(a: &[f64], b: &[f64]) -> KolmogorovSmirnov {
+    let sorted = |v: &[f64]| {
+        let mut v: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let (a, b) = (sorted(a), sorted(b));
+    let (na, nb) = (a.len(), b.len());
+    if na == 0 || nb == 0 {
+        return KolmogorovSmirnov { d: 0.0, p: 1.0 };
+    }
+    let (mut i, mut j, mut d) = (0, 0, 0.0f64);
+    while i < na && j < nb {
+        let x = a[i].min(b[j]);
+        while i < na && a[i] <= x {
+            i += 1;
+        }
+        while j < nb && b[j] <= x {
+            j += 1;
+        }
+        d = d.max((i as f64 / na as f64 - j as f64 / nb as f64).abs());
+    }
+    let ne = (na * nb) as f64 / (na + nb) as f64;
+    let root = ne.sqrt();
+    KolmogorovSmirnov { d, p: kolmogorov_sf((root + 0.12 + 0.11 / root) * d) }
+}
+
+/// Upper tail of Kolmogorov's distribution, Q_KS(lambda) = 2 sum_{k>=1}
+/// (-1)^(k-1) exp(-2 k^2 lambda^2) (1 for lambda near 0, where the series
+/// converges too slowly and the value is 1 to 1e-12 anyway).
+pub fn kolmogorov_sf(lambda: f64) -> f64 {
+    if lambda < 0.2 {
+        return 1.0;
+    }
+    let mut sum = 0.0;
+    let mut sign = 1.0;
+    for k in 1..=100 {
+        let term = sign * (-2.0 * (k * k) as f64 * lambda * lambda).exp();
+        sum += term;
+        if term.abs() < 1e-16 * sum.abs().max(1e-300) {
+            break;
+        }
+        sign = -sign;
+    }
+    (2.0 * sum).clamp(0.0, 1.0)
+}
+
 /// The Mann-Whitney U test of `a` against `b`. Empty samples give p = 1.
 pub fn mann_whitney(a: &[f64], b: &[f64]) -> MannWhitney {
     let (n1, n2) = (a.len(), b.len());
@@ -286,6 +352,27 @@ mod tests {
         let same = mann_whitney(&low, &low);
         assert!(same.p_greater > 0.4 && same.p_greater < 0.6, "{same:?}");
         assert!(same.p_two_sided > 0.9, "{same:?}");
+    }
+
+    /// Reference: scipy 1.17 `kstwobign.sf` and `ks_2samp(a, b,
+    /// method="asymp")` for the samples below.
+    #[test]
+    fn kolmogorov_smirnov_agrees_with_scipy() {
+        assert!(close(kolmogorov_sf(1.36), 0.049_485_876_755_377_876, 1e-9));
+        assert!(close(kolmogorov_sf(0.5), 0.963_945_243_664_875_1, 1e-9));
+        let a: Vec<f64> = (0..20).map(|i| 0.1 * i as f64).collect();
+        let b: Vec<f64> = (0..25).map(|i| 0.1 * i as f64 + 0.35).collect();
+        let ks = ks_two_sample(&a, &b);
+        assert!(close(ks.d, 0.36, 1e-12), "{ks:?}");
+        assert!((ks.p - 0.087_899_630_592_962_02).abs() < 0.005, "{ks:?}");
+        let same = ks_two_sample(&a, &a);
+        assert_eq!((same.d, same.p), (0.0, 1.0));
+        // Far apart: D = 1 and a p value that rejects.
+        let far: Vec<f64> = a.iter().map(|x| x + 10.0).collect();
+        let ks = ks_two_sample(&a, &far);
+        assert_eq!(ks.d, 1.0);
+        assert!(ks.p < 1e-6, "{ks:?}");
+        assert_eq!(ks_two_sample(&[], &a).p, 1.0);
     }
 
     /// Reference: numpy 1.x `np.percentile(v, [25, 50, 75])` and

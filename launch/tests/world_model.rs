@@ -1,0 +1,197 @@
+//! The world's model is the one the studies were run on: a faster world
+//! (sensing, stepping, contacts) may change how it computes, not what it
+//! computes. Checked against a fixture recorded from the world before it was
+//! made faster (`tests/fixtures/world-model.json`):
+//!
+//! * a fixed controller's trajectories (the potential field, 4 robots, every
+//!   noise source on, 1,000 control steps in each of three arenas) differ from
+//!   the recorded ones by floating-point rounding at most
+//!   ([`TRAJECTORY_BOUND`]);
+//! * the fitness of 1,000 evaluations (equation 4.1, 30 s, 4 robots) of three
+//!   controllers (a learnt brait20, a learnt ann24, the tuned potential field)
+//!   in three arenas (square-1m, cylinders-2m:15, corridor) is distributed as
+//!   the recorded one: a two-sample Kolmogorov-Smirnov test per cell, p >
+//!   0.05, and the same mean to within [`MEAN_BOUND`].
+//!
+//! A change that is meant to change the model (new physics, other noise)
+//! records the fixture anew, and says so in its commit:
+//! `SWARM_WRITE_FIXTURES=1 cargo test --release -p launch --test world_model`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use agent::controllers::ControllerKind;
+use agent::controllers::potential_field::PotentialField;
+use arena::{Environment, World, WorldConfig};
+use launch::Experiment;
+use launch::engine::Quiet;
+use launch::statistics::ks_two_sample;
+use serde::{Deserialize, Serialize};
+
+/// The arenas of the fixture.
+const ARENAS: [&str; 3] = ["square-1m", "cylinders-2m:15", "corridor"];
+
+/// Evaluations per (controller, arena) cell.
+const EVALUATIONS: u32 = 1000;
+
+/// Control steps of each recorded trajectory, and how often a pose is kept.
+const TRAJECTORY_STEPS: usize = 1000;
+const TRAJECTORY_EVERY: usize = 10;
+
+/// Largest distance, metres (and angle, radians), between a recorded pose
+/// and today's over 1,000 steps: rounding, amplified by a thousand steps of
+/// contacts and closed-loop control, stays orders of magnitude below a
+/// millimetre; a changed model moves robots by centimetres.
+const TRAJECTORY_BOUND: f64 = 1e-6;
+
+/// Largest difference between the recorded mean fitness of a cell and
+/// today's: a tenth of the smallest sd over runs the studies report (0.02).
+const MEAN_BOUND: f64 = 0.002;
+
+/// What the fixture records.
+#[derive(Serialize, Deserialize, Debug)]
+struct Fixture {
+    /// How it was made (commit and command), for a reader.
+    made: String,
+    /// The controllers' parameters, by controller name: learnt ones are
+    /// fixed here so that the fixture does not depend on learning.
+    controllers: BTreeMap<String, Vec<f64>>,
+    /// Per "controller/arena": the fitness of each evaluation.
+    samples: BTreeMap<String, Vec<f64>>,
+    /// Per arena: the potential field's poses, every [`TRAJECTORY_EVERY`]
+    /// steps, robot by robot, as (x, y, theta).
+    trajectories: BTreeMap<String, Vec<[f64; 3]>>,
+}
+
+fn fixture_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/world-model.json")
+}
+
+fn writing() -> bool {
+    std::env::var_os("SWARM_WRITE_FIXTURES").is_some()
+}
+
+fn read_fixture() -> Fixture {
+    let text = std::fs::read_to_string(fixture_path()).expect("read tests/fixtures/world-model.json");
+    serde_json::from_str(&text).expect("parse the world-model fixture")
+}
+
+/// The experiment a cell evaluates: `controller` on 4 robots in `arena`,
+/// 30 s evaluations scored with equation 4.1.
+fn experiment(controller: &str, arena: &str) -> Experiment {
+    let text = format!(
+        r#"name = "world-model"
+seed = 1
+robots = 4
+
+[arena]
+environment = "{arena}"
+evaluation-seconds = 30.0
+
+[learning]
+controller = "{controller}"
+metric = "obstacle-avoidance"
+team = "heterogeneous"
+
+[learning.optimizer.pso]
+population = 8
+iterations = 1
+
+[learning.optimizer.algorithm]
+kind = "pbest"
+"#
+    );
+    Experiment::from_toml(&text, "world-model").expect("a valid experiment")
+}
+
+/// The fitness of `EVALUATIONS` evaluations of `params` in `arena`.
+fn samples(controller: &str, params: &[f64], arena: &str) -> Vec<f64> {
+    let exp = experiment(controller, arena);
+    launch::evaluate::evaluate(&exp, params, EVALUATIONS, 0, &mut Quiet).expect("evaluate").samples
+}
+
+/// The potential field's poses in `arena`, every `TRAJECTORY_EVERY` steps.
+fn trajectory(arena: &str) -> Vec<[f64; 3]> {
+    let env = Environment::preset(arena).expect("a preset arena");
+    let mut world = World::new(WorldConfig::new(env, 4), 7).expect("a world");
+    let mut controllers: Vec<_> =
+        (0..4).map(|_| ControllerKind::PotentialField.build(&PotentialField::TUNED).expect("a controller")).collect();
+    let mut poses = Vec::new();
+    for step in 1..=TRAJECTORY_STEPS {
+        launch::simulate::run(&mut world, &mut controllers, 1, &mut []);
+        if step % TRAJECTORY_EVERY == 0 {
+            poses.extend(world.truth().robots.iter().map(|r| [r.pose.x, r.pose.y, r.pose.theta]));
+        }
+    }
+    poses
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn a_fixed_controller_drives_the_recorded_trajectories() {
+    if writing() {
+        return; // the fitness test below writes the whole fixture
+    }
+    let fixture = read_fixture();
+    for arena in ARENAS {
+        let recorded = &fixture.trajectories[arena];
+        let today = trajectory(arena);
+        assert_eq!(today.len(), recorded.len(), "{arena}: poses recorded");
+        let worst = today
+            .iter()
+            .zip(recorded)
+            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        eprintln!("{arena}: largest pose difference {worst:.3e}");
+        assert!(worst <= TRAJECTORY_BOUND, "{arena}: a pose moved by {worst:e} from the recorded trajectory");
+        // The robots did move: a trajectory that stands still proves nothing.
+        let first = &today[..4];
+        let last = &today[today.len() - 4..];
+        let moved = first.iter().zip(last).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
+        assert!(moved > 0.1, "{arena}: the robots moved only {moved} m");
+    }
+}
+
+#[test]
+fn fitness_distributions_match_the_recorded_ones() {
+    let recorded = (!writing()).then(read_fixture);
+    let controllers: BTreeMap<String, Vec<f64>> = match &recorded {
+        Some(f) => f.controllers.clone(),
+        None => {
+            // The learnt parameters are kept from the fixture being replaced.
+            let mut c = read_fixture().controllers;
+            c.insert("potential-field".into(), PotentialField::TUNED.to_vec());
+            c
+        }
+    };
+    assert_eq!(controllers.len(), 3, "brait20, ann24 and the potential field");
+    let mut all = BTreeMap::new();
+    for (controller, params) in &controllers {
+        for arena in ARENAS {
+            let key = format!("{controller}/{arena}");
+            let today = samples(controller, params, arena);
+            assert_eq!(today.len(), EVALUATIONS as usize);
+            if let Some(f) = &recorded {
+                let before = &f.samples[&key];
+                let ks = ks_two_sample(&today, before);
+                let (m0, m1) = (mean(before), mean(&today));
+                eprintln!("{key}: mean {m0:.4} recorded, {m1:.4} today; KS D = {:.4}, p = {:.3}", ks.d, ks.p);
+                assert!(ks.p > 0.05, "{key}: fitness distribution changed (KS D = {}, p = {})", ks.d, ks.p);
+                assert!((m0 - m1).abs() <= MEAN_BOUND, "{key}: mean fitness moved from {m0} to {m1}");
+            }
+            all.insert(key, today);
+        }
+    }
+    if writing() {
+        let fixture = Fixture {
+            made: std::env::var("SWARM_FIXTURE_NOTE").unwrap_or_else(|_| "recorded by world_model.rs".into()),
+            controllers,
+            samples: all,
+            trajectories: ARENAS.iter().map(|a| (a.to_string(), trajectory(a))).collect(),
+        };
+        std::fs::write(fixture_path(), serde_json::to_string(&fixture).expect("json") + "\n").expect("write fixture");
+    }
+}
