@@ -1,11 +1,11 @@
 //! The fixed shapes of a world (cylinders, and walls and rectangles as
-//! oriented boxes) and the two questions asked of them: where does a ray hit
-//! (parry2d's per-shape ray casts), and how deep does a disc penetrate
-//! (closed form, used by the contact solver and by placement).
-
-use parry2d::math::{Point, Vector};
-use parry2d::query::{Ray, RayCast};
-use parry2d::shape::{Ball, Cuboid};
+//! oriented boxes) and the two questions asked of them: where does a ray hit,
+//! and how deep does a disc penetrate. Both in closed form: a ray against a
+//! disc solves the quadratic, a ray against a box clips it by the box's two
+//! slabs (the same arithmetic, operation for operation, as parry2d 0.25's
+//! `Ball` and `Cuboid` casts, which the world used before, so results are
+//! bit for bit the same); a disc against a box clamps its centre into the
+//! box.
 
 /// An axis-aligned bounding box: min x, min y, max x, max y.
 pub type Aabb = [f64; 4];
@@ -13,8 +13,18 @@ pub type Aabb = [f64; 4];
 /// A fixed obstacle: a cylinder, or a box (walls and rectangles).
 #[derive(Clone, Debug)]
 pub(crate) enum Shape {
-    Circle { centre: [f64; 2], ball: Ball },
-    Box { centre: [f64; 2], cos: f64, sin: f64, cuboid: Cuboid },
+    Circle {
+        centre: [f64; 2],
+        radius: f64,
+    },
+    /// A box of half extents `half` along its own axes, rotated so that its
+    /// first axis is (`cos`, `sin`).
+    Box {
+        centre: [f64; 2],
+        cos: f64,
+        sin: f64,
+        half: [f64; 2],
+    },
 }
 
 /// How a disc penetrates a shape: push the disc `depth` metres along the
@@ -27,13 +37,13 @@ pub(crate) struct Penetration {
 
 impl Shape {
     pub fn circle(centre: [f64; 2], radius: f64) -> Shape {
-        Shape::Circle { centre, ball: Ball::new(radius) }
+        Shape::Circle { centre, radius }
     }
 
     /// A box of half extents `half` centred on `centre`, rotated by `angle`.
     pub fn rectangle(centre: [f64; 2], half: [f64; 2], angle: f64) -> Shape {
         let (sin, cos) = angle.sin_cos();
-        Shape::Box { centre, cos, sin, cuboid: Cuboid::new(Vector::new(half[0], half[1])) }
+        Shape::Box { centre, cos, sin, half }
     }
 
     /// A wall of `thickness` from `a` to `b` (a box whose long axis is the
@@ -54,18 +64,17 @@ impl Shape {
     /// Radius of a circle around [`centre`](Self::centre) containing the shape.
     pub fn bounding_radius(&self) -> f64 {
         match self {
-            Shape::Circle { ball, .. } => ball.radius,
-            Shape::Box { cuboid, .. } => cuboid.half_extents.norm(),
+            Shape::Circle { radius, .. } => *radius,
+            Shape::Box { half, .. } => norm(half[0], half[1]),
         }
     }
 
     pub fn aabb(&self) -> Aabb {
         let [x, y] = self.centre();
         let (hx, hy) = match self {
-            Shape::Circle { ball, .. } => (ball.radius, ball.radius),
-            Shape::Box { cos, sin, cuboid, .. } => {
-                let h = cuboid.half_extents;
-                (cos.abs() * h.x + sin.abs() * h.y, sin.abs() * h.x + cos.abs() * h.y)
+            Shape::Circle { radius, .. } => (*radius, *radius),
+            Shape::Box { cos, sin, half, .. } => {
+                (cos.abs() * half[0] + sin.abs() * half[1], sin.abs() * half[0] + cos.abs() * half[1])
             }
         };
         [x - hx, y - hy, x + hx, y + hy]
@@ -74,20 +83,19 @@ impl Shape {
     /// Area of the shape's footprint, m^2.
     pub fn area(&self) -> f64 {
         match self {
-            Shape::Circle { ball, .. } => std::f64::consts::PI * ball.radius * ball.radius,
-            Shape::Box { cuboid, .. } => 4.0 * cuboid.half_extents.x * cuboid.half_extents.y,
+            Shape::Circle { radius, .. } => std::f64::consts::PI * radius * radius,
+            Shape::Box { half, .. } => 4.0 * half[0] * half[1],
         }
     }
 
     /// Distance from `p` to the shape, 0 inside it.
     pub fn distance_to(&self, p: [f64; 2]) -> f64 {
         match self {
-            Shape::Circle { centre, ball } => (norm(p[0] - centre[0], p[1] - centre[1]) - ball.radius).max(0.0),
-            Shape::Box { centre, cos, sin, cuboid } => {
+            Shape::Circle { centre, radius } => (norm(p[0] - centre[0], p[1] - centre[1]) - radius).max(0.0),
+            Shape::Box { centre, cos, sin, half } => {
                 let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
                 let (px, py) = (cos * dx + sin * dy, -sin * dx + cos * dy);
-                let h = cuboid.half_extents;
-                norm((px.abs() - h.x).max(0.0), (py.abs() - h.y).max(0.0))
+                norm((px.abs() - half[0]).max(0.0), (py.abs() - half[1]).max(0.0))
             }
         }
     }
@@ -97,18 +105,14 @@ impl Shape {
     /// (a sensor pressed into an obstacle touches it).
     pub fn cast_ray(&self, origin: [f64; 2], dir: [f64; 2], max: f64) -> Option<f64> {
         match self {
-            Shape::Circle { centre, ball } => {
-                let ray =
-                    Ray::new(Point::new(origin[0] - centre[0], origin[1] - centre[1]), Vector::new(dir[0], dir[1]));
-                ball.cast_local_ray(&ray, max, true)
+            Shape::Circle { centre, radius } => {
+                ray_disc([origin[0] - centre[0], origin[1] - centre[1]], dir, *radius, max)
             }
-            Shape::Box { centre, cos, sin, cuboid } => {
+            Shape::Box { centre, cos, sin, half } => {
                 let (dx, dy) = (origin[0] - centre[0], origin[1] - centre[1]);
-                let ray = Ray::new(
-                    Point::new(cos * dx + sin * dy, -sin * dx + cos * dy),
-                    Vector::new(cos * dir[0] + sin * dir[1], -sin * dir[0] + cos * dir[1]),
-                );
-                cuboid.cast_local_ray(&ray, max, true)
+                let o = [cos * dx + sin * dy, -sin * dx + cos * dy];
+                let d = [cos * dir[0] + sin * dir[1], -sin * dir[0] + cos * dir[1]];
+                ray_box(o, d, *half, max)
             }
         }
     }
@@ -117,15 +121,21 @@ impl Shape {
     /// when they do not overlap by more than `tolerance`.
     pub fn penetration(&self, c: [f64; 2], radius: f64, tolerance: f64) -> Option<Penetration> {
         match self {
-            Shape::Circle { centre, ball } => disc_penetration(c, radius, *centre, ball.radius, tolerance),
-            Shape::Box { centre, cos, sin, cuboid } => {
+            Shape::Circle { centre, radius: r } => disc_penetration(c, radius, *centre, *r, tolerance),
+            Shape::Box { centre, cos, sin, half } => {
                 let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
-                let (px, py) = (cos * dx + sin * dy, -sin * dx + cos * dy);
-                let h = cuboid.half_extents;
-                let (qx, qy) = (px.clamp(-h.x, h.x), py.clamp(-h.y, h.y));
+                // An unrotated box (the bounding walls) needs no rotation:
+                // the rotation by (1, 0) gives (dx, dy) exactly.
+                let (px, py) =
+                    if *sin == 0.0 && *cos == 1.0 { (dx, dy) } else { (cos * dx + sin * dy, -sin * dx + cos * dy) };
+                let h = *half;
+                if px.abs() - h[0] >= radius - tolerance || py.abs() - h[1] >= radius - tolerance {
+                    return None; // farther than `radius` along an axis of the box
+                }
+                let (qx, qy) = (px.clamp(-h[0], h[0]), py.clamp(-h[1], h[1]));
                 let (lx, ly, depth) = if qx == px && qy == py {
                     // Centre inside the box: leave through the nearest face.
-                    let (ex, ey) = (h.x - px.abs(), h.y - py.abs());
+                    let (ex, ey) = (h[0] - px.abs(), h[1] - py.abs());
                     if ex < ey {
                         (px.signum_or_one(), 0.0, ex + radius)
                     } else {
@@ -144,6 +154,67 @@ impl Shape {
             }
         }
     }
+}
+
+/// Where a ray from `p` (relative to a disc's centre) along `dir` first
+/// meets the disc of `radius`, if within `max`; 0 from inside. Parry2d's
+/// `ray_toi_with_ball` (solid), operation for operation.
+#[inline]
+pub(crate) fn ray_disc(p: [f64; 2], dir: [f64; 2], radius: f64, max: f64) -> Option<f64> {
+    let a = dir[0] * dir[0] + dir[1] * dir[1];
+    let b = p[0] * dir[0] + p[1] * dir[1];
+    let c = (p[0] * p[0] + p[1] * p[1]) - radius * radius;
+    ray_disc_with(a, b, c, max)
+}
+
+/// [`ray_disc`] from its three coefficients: `a` = |dir|^2, `b` = p . dir,
+/// `c` = |p|^2 - radius^2 (callers that cast several rays at one disc
+/// compute `c` once).
+#[inline]
+pub(crate) fn ray_disc_with(a: f64, b: f64, c: f64, max: f64) -> Option<f64> {
+    if a == 0.0 {
+        return (c <= 0.0 && 0.0 <= max).then_some(0.0);
+    }
+    if c > 0.0 && b > 0.0 {
+        return None;
+    }
+    let delta = b * b - a * c;
+    if delta < 0.0 {
+        return None;
+    }
+    let t = (-b - delta.sqrt()) / a;
+    let t = if t <= 0.0 { 0.0 } else { t };
+    (t <= max).then_some(t)
+}
+
+/// Where a ray from `o` along `d` (both in a box's frame) first meets the
+/// box of half extents `half`, if within `max`; 0 from inside. Parry2d's
+/// `Aabb::cast_local_ray` (solid), operation for operation: the slab test.
+#[inline]
+pub(crate) fn ray_box(o: [f64; 2], d: [f64; 2], half: [f64; 2], max: f64) -> Option<f64> {
+    let mut tmin: f64 = 0.0;
+    let mut tmax: f64 = max;
+    for i in 0..2 {
+        let (lo, hi) = (-half[i], half[i]);
+        if d[i] == 0.0 {
+            if o[i] < lo || o[i] > hi {
+                return None;
+            }
+        } else {
+            let denom = 1.0 / d[i];
+            let mut near = (lo - o[i]) * denom;
+            let mut far = (hi - o[i]) * denom;
+            if near > far {
+                std::mem::swap(&mut near, &mut far);
+            }
+            tmin = tmin.max(near);
+            tmax = tmax.min(far);
+            if tmin > tmax {
+                return None;
+            }
+        }
+    }
+    Some(tmin)
 }
 
 /// Length of (x, y). Plain `sqrt(x^2 + y^2)`: `f64::hypot` guards against

@@ -19,6 +19,8 @@ use crate::geometry::Aabb;
 pub(crate) struct StaticGrid {
     origin: [f64; 2],
     cell: f64,
+    /// 1 / `cell`.
+    inverse_cell: f64,
     nx: usize,
     ny: usize,
     starts: Vec<u32>,
@@ -30,7 +32,7 @@ impl StaticGrid {
     /// [`near`](Self::near) returns every shape within `reach` of a point.
     pub fn new(aabbs: &[Aabb], reach: f64, cell: f64) -> StaticGrid {
         if aabbs.is_empty() {
-            return StaticGrid { cell, starts: vec![0], ..StaticGrid::default() };
+            return StaticGrid { cell, inverse_cell: 1.0 / cell, starts: vec![0], ..StaticGrid::default() };
         }
         let mut lo = [f64::INFINITY; 2];
         let mut hi = [f64::NEG_INFINITY; 2];
@@ -40,7 +42,15 @@ impl StaticGrid {
         }
         let nx = (((hi[0] - lo[0]) / cell).ceil() as usize).max(1);
         let ny = (((hi[1] - lo[1]) / cell).ceil() as usize).max(1);
-        let mut grid = StaticGrid { origin: lo, cell, nx, ny, starts: vec![0; nx * ny + 1], items: Vec::new() };
+        let mut grid = StaticGrid {
+            origin: lo,
+            cell,
+            inverse_cell: 1.0 / cell,
+            nx,
+            ny,
+            starts: vec![0; nx * ny + 1],
+            items: Vec::new(),
+        };
         // Two passes: count per cell, then fill.
         let ranges: Vec<_> = aabbs.iter().map(|b| grid.cell_range(b, reach)).collect();
         for &(x0, x1, y0, y1) in &ranges {
@@ -75,14 +85,21 @@ impl StaticGrid {
 
     /// Indices of the shapes whose bounding box is within the grid's reach of
     /// `p` (and possibly a few more, up to one cell diagonal further).
+    #[inline]
     pub fn near(&self, p: [f64; 2]) -> &[u32] {
-        let fx = (p[0] - self.origin[0]) / self.cell;
-        let fy = (p[1] - self.origin[1]) / self.cell;
+        // A point that rounding puts in a neighbouring cell is still within
+        // a hair of it, and the reach its shapes were registered with has
+        // that hair to spare (the world adds 1e-6).
+        let fx = (p[0] - self.origin[0]) * self.inverse_cell;
+        let fy = (p[1] - self.origin[1]) * self.inverse_cell;
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
             return &[];
         }
         let c = fy as usize * self.nx + fx as usize;
-        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
+        match (self.starts.get(c), self.starts.get(c + 1)) {
+            (Some(&a), Some(&b)) => self.items.get(a as usize..b as usize).unwrap_or(&[]),
+            _ => &[],
+        }
     }
 }
 

@@ -78,31 +78,100 @@ pub fn clamp_command(value: f64) -> f64 {
     if value.is_nan() { 0.0 } else { value.clamp(-1.0, 1.0) }
 }
 
-/// sin(x) / x, accurate near 0.
-fn sinc(x: f64) -> f64 {
-    if x.abs() < 1e-4 { 1.0 - x * x / 6.0 } else { x.sin() / x }
-}
-
 /// Differential-drive kinematics: the pose after the left and right wheels
 /// roll `left` and `right` metres with constant speeds. Exact for constant
 /// wheel speeds (the axle midpoint follows a circular arc, or a straight line
 /// when the wheels travel equally), so the result does not depend on how a
-/// step is cut into sub-steps.
+/// step is cut into sub-steps. [`integrate_heading`] is the same for a pose
+/// whose heading's sine and cosine are known.
 pub fn integrate(pose: Pose, left: f64, right: f64, wheel_base: f64) -> Pose {
+    integrate_heading(pose, Heading::of(pose.theta), left, right, wheel_base).0
+}
+
+/// A robot's heading as its sine and cosine, kept beside the angle so that
+/// the hot path needs no trigonometric call: advanced by the exact rotation
+/// of each turn ([`integrate_heading`]), renormalised every time, and set
+/// from the angle itself ([`Heading::of`]) wherever a pose is placed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Heading {
+    pub sin: f64,
+    pub cos: f64,
+}
+
+impl Heading {
+    /// The heading of angle `theta`.
+    pub fn of(theta: f64) -> Heading {
+        let (sin, cos) = theta.sin_cos();
+        Heading { sin, cos }
+    }
+
+    /// This heading turned by the angle whose sine and cosine are `by`.
+    #[inline]
+    fn rotated(self, by: Heading) -> Heading {
+        Heading { sin: self.sin * by.cos + self.cos * by.sin, cos: self.cos * by.cos - self.sin * by.sin }
+    }
+}
+
+impl Default for Heading {
+    fn default() -> Self {
+        Heading { sin: 0.0, cos: 1.0 }
+    }
+}
+
+/// Largest angle, radians, for which [`small_sin_cos`] uses its
+/// polynomials: there the first term they leave out is below 1e-17 of the
+/// result. A sub-step turns a robot by at most about 0.11 rad.
+const SMALL_ANGLE: f64 = 0.25;
+
+/// sin(x) / x and cos(x): Taylor polynomials up to |x| = [`SMALL_ANGLE`]
+/// (the same values as the library's functions, to rounding), the library's
+/// functions beyond.
+#[inline]
+fn small_sinc_cos(x: f64) -> (f64, f64) {
+    if x.abs() > SMALL_ANGLE {
+        return (x.sin() / x, x.cos());
+    }
+    let x2 = x * x;
+    let sinc = 1.0
+        - x2 / 6.0
+            * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (1.0 - x2 / 110.0 * (1.0 - x2 / 156.0)))));
+    let cos = 1.0
+        - x2 / 2.0
+            * (1.0
+                - x2 / 12.0
+                    * (1.0
+                        - x2 / 30.0 * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0 * (1.0 - x2 / 132.0 * (1.0 - x2 / 182.0))))));
+    (sinc, cos)
+}
+
+/// [`integrate`] for a pose whose heading's sine and cosine are known:
+/// the same arc, and the new heading's sine and cosine, with no
+/// trigonometric call for the turns a step makes.
+#[inline]
+pub fn integrate_heading(pose: Pose, heading: Heading, left: f64, right: f64, wheel_base: f64) -> (Pose, Heading) {
     let distance = 0.5 * (left + right);
     let turn = (right - left) / wheel_base;
     let half = 0.5 * turn;
-    // Chord of the arc: length distance * sinc(turn / 2), direction the mean
-    // of the initial and final headings.
-    let chord = distance * sinc(half);
-    let (s, c) = (pose.theta + half).sin_cos();
-    Pose { x: pose.x + chord * c, y: pose.y + chord * s, theta: wrap_angle(pose.theta + turn) }
+    let (sinc, cos) = small_sinc_cos(half);
+    let by = Heading { sin: half * sinc, cos };
+    let mid = heading.rotated(by);
+    let chord = distance * sinc;
+    let end = mid.rotated(by);
+    // One Newton step back onto the unit circle: rounding cannot build up.
+    let k = 1.5 - 0.5 * (end.sin * end.sin + end.cos * end.cos);
+    let end = Heading { sin: end.sin * k, cos: end.cos * k };
+    (Pose { x: pose.x + chord * mid.cos, y: pose.y + chord * mid.sin, theta: wrap_angle(pose.theta + turn) }, end)
 }
 
 /// Centre of the collision body of a robot at `pose`.
 pub fn body_centre(pose: &Pose) -> [f64; 2] {
-    let (s, c) = pose.theta.sin_cos();
-    [pose.x + BODY_OFFSET * c, pose.y + BODY_OFFSET * s]
+    body_centre_at(pose, Heading::of(pose.theta))
+}
+
+/// [`body_centre`] for a pose whose heading is known.
+#[inline]
+pub fn body_centre_at(pose: &Pose, heading: Heading) -> [f64; 2] {
+    [pose.x + BODY_OFFSET * heading.cos, pose.y + BODY_OFFSET * heading.sin]
 }
 
 /// `pose` expressed in the frame of `origin` (where the robot started): the

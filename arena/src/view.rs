@@ -124,14 +124,10 @@ pub fn layout_of(environment: &Environment, truth: &GroundTruth) -> ArenaLayout 
         .fixed_shapes()
         .iter()
         .map(|s| match s {
-            Shape::Circle { centre, ball } => Obstacle::Circle { x: centre[0], y: centre[1], radius: ball.radius },
-            Shape::Box { centre, cos, sin, cuboid } => Obstacle::Box {
-                x: centre[0],
-                y: centre[1],
-                half_x: cuboid.half_extents.x,
-                half_y: cuboid.half_extents.y,
-                angle: sin.atan2(*cos),
-            },
+            Shape::Circle { centre, radius } => Obstacle::Circle { x: centre[0], y: centre[1], radius: *radius },
+            Shape::Box { centre, cos, sin, half } => {
+                Obstacle::Box { x: centre[0], y: centre[1], half_x: half[0], half_y: half[1], angle: sin.atan2(*cos) }
+            }
         })
         .collect();
     obstacles.extend(truth.cylinders.iter().map(|c| Obstacle::Circle { x: c.x, y: c.y, radius: c.radius }));

@@ -26,10 +26,10 @@ use crate::motor::{MotorConfig, MotorModel, Motors};
 use crate::noise::{NoiseConfig, SLIP_TRUNCATION};
 use crate::placement::{self, Cylinder};
 use crate::robot::{
-    BODY_OFFSET, BODY_RADIUS, CONTROL_STEP, MAX_SUBSTEP_TRAVEL, MAX_WHEEL_SPEED, WHEEL_BASE, body_centre,
-    clamp_command, integrate, wrap_angle,
+    BODY_OFFSET, BODY_RADIUS, CONTROL_STEP, Heading, MAX_SUBSTEP_TRAVEL, MAX_WHEEL_SPEED, WHEEL_BASE, body_centre_at,
+    clamp_command, integrate_heading, wrap_angle,
 };
-use crate::sensors::ir::{self, IR_RAY_LENGTH, RAYS_PER_SENSOR, Rig};
+use crate::sensors::ir::{self, Rig, Target};
 use crate::sensors::odometry::{Encoders, Odometry};
 use crate::sensors::range_and_bearing as rab;
 
@@ -227,13 +227,30 @@ pub struct World {
     kept: Option<Vec<Cylinder>>,
     /// Fixed shapes and this round's cylinders.
     shapes: Vec<Shape>,
-    grid: StaticGrid,
+    /// The shapes an IR ray of a robot at a point can reach.
+    ir_grid: StaticGrid,
+    /// The shapes a robot at a point can touch within a sub-step: fewer
+    /// than the IR grid's, so that contacts test only what is close.
+    contact_grid: StaticGrid,
     robot_grid: RobotGrid,
-    robot_grid_valid: bool,
+    /// Whether `bodies` and `near` hold for the current positions.
+    neighbours_valid: bool,
     robot_cell: f64,
+    /// The robots with a body, in id order: every robot's candidate
+    /// neighbours when there are at most [`ALL_PAIRS_MAX`] robots.
+    bodies: Vec<u32>,
+    /// With more robots, robot i's candidates (itself among them) are
+    /// `near[near_start[i]..near_start[i + 1]]`, from the robot grid: found
+    /// once per control step, they hold for the step's sub-steps and for the
+    /// readings after it (the grid's cell allows for a step's motion).
+    near: Vec<u32>,
+    near_start: Vec<u32>,
     truth: GroundTruth,
     /// Body centres, kept in step with the poses.
     centres: Vec<[f64; 2]>,
+    /// Each robot's heading as a sine and cosine, kept in step with the
+    /// poses (so that a step needs no trigonometric call).
+    headings: Vec<Heading>,
     robots: Vec<RobotState>,
     readings: Vec<Option<SensorReading>>,
     rab: Option<Vec<Vec<RabObservation>>>,
@@ -241,9 +258,9 @@ pub struct World {
     /// Each robot's ground travel (left, right) in each sub-step of the
     /// current step, robot-major (motor models with dynamics).
     substep_travel: Vec<[f64; 2]>,
-    /// Reused buffers: candidate robots and shapes of a query.
-    scratch: Vec<u32>,
-    scratch_shapes: Vec<u32>,
+    /// Reused buffer: the shapes and robot bodies a robot's IR rays can
+    /// reach this step, in its frame.
+    scratch_targets: Vec<Target>,
 }
 
 impl World {
@@ -277,19 +294,23 @@ impl World {
             fixed,
             kept,
             shapes: vec![],
-            grid: StaticGrid::default(),
+            ir_grid: StaticGrid::default(),
+            contact_grid: StaticGrid::default(),
             robot_grid: RobotGrid::default(),
-            robot_grid_valid: false,
+            neighbours_valid: false,
             robot_cell,
+            bodies: Vec::with_capacity(n),
+            near: Vec::new(),
+            near_start: Vec::with_capacity(n + 1),
             truth: GroundTruth { round: 0, step: 0, time: 0.0, robots: vec![], cylinders: vec![] },
             centres: vec![[0.0; 2]; n],
+            headings: vec![Heading::default(); n],
             robots: (0..n).map(|i| RobotState::new(seed, i, 0)).collect(),
             readings: vec![None; n],
             rab: None,
             rig: Rig::new(),
             substep_travel: vec![[0.0; 2]; n * substeps],
-            scratch: Vec::new(),
-            scratch_shapes: Vec::new(),
+            scratch_targets: Vec::new(),
             config,
             seed,
         };
@@ -351,11 +372,12 @@ impl World {
         )?;
         self.shapes = self.fixed.clone();
         self.shapes.extend(layout.cylinders.iter().map(|c| Shape::circle([c.x, c.y], c.radius)));
-        // Every shape an IR ray or a contact of a robot at a point can touch.
+        // Every shape an IR ray of a robot at a point can reach, and every
+        // shape its body can touch in a sub-step.
         let contact_reach = BODY_OFFSET + BODY_RADIUS + contacts::CONTACT_MARGIN + MAX_SUBSTEP_TRAVEL + self.max_push;
-        let reach = self.rig.reach.max(contact_reach) + 1e-6;
         let aabbs: Vec<_> = self.shapes.iter().map(Shape::aabb).collect();
-        self.grid = StaticGrid::new(&aabbs, reach, STATIC_CELL);
+        self.ir_grid = StaticGrid::new(&aabbs, self.rig.reach + 1e-6, STATIC_CELL);
+        self.contact_grid = StaticGrid::new(&aabbs, contact_reach + 1e-6, STATIC_CELL);
         for (i, (truth, pose)) in self.truth.robots.iter_mut().zip(&layout.poses).enumerate() {
             if let Some(pose) = pose {
                 truth.pose = *pose;
@@ -366,7 +388,8 @@ impl World {
             truth.in_contact = false;
             truth.contact_steps = 0;
             truth.collisions = 0;
-            self.centres[i] = body_centre(&truth.pose);
+            self.headings[i] = Heading::of(truth.pose.theta);
+            self.centres[i] = body_centre_at(&truth.pose, self.headings[i]);
             self.robots[i] = RobotState::new(self.seed, i, round);
         }
         self.truth.round = round;
@@ -374,7 +397,7 @@ impl World {
         self.truth.time = 0.0;
         self.truth.cylinders = layout.cylinders;
         self.invalidate();
-        self.robot_grid_valid = false;
+        self.neighbours_valid = false;
         Ok(())
     }
 
@@ -388,7 +411,7 @@ impl World {
     pub fn set_robot_status(&mut self, robot: usize, status: RobotStatus) {
         self.truth.robots[robot].status = status;
         self.invalidate();
-        self.robot_grid_valid = false;
+        self.neighbours_valid = false;
     }
 
     /// Forgets this step's readings (after anything that changes them).
@@ -401,31 +424,42 @@ impl World {
         self.truth.robots[robot].status != RobotStatus::Removed
     }
 
-    fn ensure_robot_grid(&mut self) {
-        if !self.robot_grid_valid {
-            if self.config.robots > ALL_PAIRS_MAX {
-                let centres = &self.centres;
-                let robots = &self.truth.robots;
-                self.robot_grid.rebuild(
-                    self.robot_cell,
-                    (0..centres.len()).map(|i| {
-                        (robots[i].status != RobotStatus::Removed).then(|| [robots[i].pose.x, robots[i].pose.y])
-                    }),
-                );
-            }
-            self.robot_grid_valid = true;
+    /// Finds every robot's candidate neighbours for the current positions,
+    /// unless they are known.
+    fn ensure_neighbours(&mut self) {
+        if self.neighbours_valid {
+            return;
         }
+        let robots = &self.truth.robots;
+        self.bodies.clear();
+        self.bodies.extend((0..robots.len() as u32).filter(|&j| robots[j as usize].status != RobotStatus::Removed));
+        if self.config.robots > ALL_PAIRS_MAX {
+            self.robot_grid.rebuild(
+                self.robot_cell,
+                robots.iter().map(|r| (r.status != RobotStatus::Removed).then_some([r.pose.x, r.pose.y])),
+            );
+            self.near.clear();
+            self.near_start.clear();
+            self.near_start.push(0);
+            for r in robots {
+                if r.status != RobotStatus::Removed {
+                    self.robot_grid.near([r.pose.x, r.pose.y], &mut self.near);
+                }
+                self.near_start.push(self.near.len() as u32);
+            }
+        }
+        self.neighbours_valid = true;
     }
 
-    /// Robots with a body that may interact with a robot whose axle is at
-    /// `p`, except `me`, into `out`.
-    fn neighbours(&self, me: usize, p: [f64; 2], out: &mut Vec<u32>) {
-        out.clear();
+    /// Robots with a body that may interact with robot `me` this step (`me`
+    /// may be among them). Call [`ensure_neighbours`](Self::ensure_neighbours)
+    /// first.
+    #[inline]
+    fn candidates(&self, me: usize) -> &[u32] {
         if self.config.robots <= ALL_PAIRS_MAX {
-            out.extend((0..self.config.robots as u32).filter(|&j| j as usize != me && self.has_body(j as usize)));
+            &self.bodies
         } else {
-            self.robot_grid.near(p, out);
-            out.retain(|&j| j as usize != me);
+            &self.near[self.near_start[me] as usize..self.near_start[me + 1] as usize]
         }
     }
 
@@ -450,7 +484,7 @@ impl World {
             rab: vec![],
         };
         if self.has_body(robot) {
-            self.ensure_robot_grid();
+            self.ensure_neighbours();
             reading.ir = self.infrared(robot);
             if self.config.range_and_bearing {
                 self.ensure_range_and_bearing();
@@ -466,52 +500,43 @@ impl World {
         (0..self.config.robots).map(|i| self.sense(i)).collect()
     }
 
-    /// Nearest surface seen by each IR sensor of `robot`, then its reading.
+    /// Nearest surface seen by each IR sensor of `robot`, then its reading:
+    /// what lies within the rays' reach (shapes from the IR grid, robots
+    /// among the candidates), turned into the robot's frame, is scanned by
+    /// the rig ([`Rig::scan`]).
     fn infrared(&mut self, robot: usize) -> [f64; protocol::IR_SENSORS] {
         let pose = self.truth.robots[robot].pose;
-        let (origins, dirs) = self.rig.place(&pose);
-        let mut near = std::mem::take(&mut self.scratch);
-        self.neighbours(robot, [pose.x, pose.y], &mut near);
-        let reach = self.rig.reach + BODY_RADIUS + BODY_OFFSET;
-        near.retain(|&j| {
-            let p = self.truth.robots[j as usize].pose;
-            norm(p.x - pose.x, p.y - pose.y) <= reach
-        });
-        let mut statics = std::mem::take(&mut self.scratch_shapes);
-        statics.clear();
+        let Heading { sin, cos } = self.headings[robot];
+        let p = [pose.x, pose.y];
+        // World to robot frame.
+        let local = |c: [f64; 2]| {
+            let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
+            [cos * dx + sin * dy, -sin * dx + cos * dy]
+        };
+        let mut targets = std::mem::take(&mut self.scratch_targets);
+        targets.clear();
         let ir_reach = self.rig.reach;
-        statics.extend(
-            self.grid
-                .near([pose.x, pose.y])
-                .iter()
-                .filter(|&&k| self.shapes[k as usize].distance_to([pose.x, pose.y]) <= ir_reach),
-        );
-        let mut distances = [None; protocol::IR_SENSORS];
-        for s in 0..protocol::IR_SENSORS {
-            let o = origins[s];
-            let mut best = IR_RAY_LENGTH;
-            let mut hit = false;
-            let mut cast = |shape: &Shape| {
-                if shape.distance_to(o) > best {
-                    return;
-                }
-                for dir in dirs[s].iter().take(RAYS_PER_SENSOR) {
-                    if let Some(t) = shape.cast_ray(o, *dir, best) {
-                        best = t;
-                        hit = true;
-                    }
-                }
-            };
-            for &k in &statics {
-                cast(&self.shapes[k as usize]);
+        for &k in self.ir_grid.near(p) {
+            let shape = &self.shapes[k as usize];
+            if shape.distance_to(p) > ir_reach {
+                continue;
             }
-            for &j in &near {
-                cast(&Shape::circle(self.centres[j as usize], BODY_RADIUS));
-            }
-            distances[s] = hit.then_some(best);
+            targets.push(match *shape {
+                Shape::Circle { centre, radius } => Target::Disc { centre: local(centre), radius },
+                Shape::Box { centre, cos: c, sin: s, half } => {
+                    Target::Box { centre: local(centre), axis: [c * cos + s * sin, s * cos - c * sin], half }
+                }
+            });
         }
-        self.scratch = near;
-        self.scratch_shapes = statics;
+        let reach = ir_reach + BODY_RADIUS + BODY_OFFSET;
+        for &j in self.candidates(robot) {
+            let q = self.truth.robots[j as usize].pose;
+            if j as usize != robot && norm(q.x - pose.x, q.y - pose.y) <= reach {
+                targets.push(Target::Disc { centre: local(self.centres[j as usize]), radius: BODY_RADIUS });
+            }
+        }
+        let distances = if targets.is_empty() { [None; protocol::IR_SENSORS] } else { self.rig.scan(&targets) };
+        self.scratch_targets = targets;
         let noise = self.config.noise.ir;
         let rng = &mut self.robots[robot].ir_rng;
         distances.map(|d| ir::reading(d, noise, rng))
@@ -618,8 +643,8 @@ impl World {
         let ideal = self.config.motors.model == MotorModel::Ideal;
         let substeps = self.substeps;
         let h = dt / substeps as f64;
-        self.robot_grid_valid = false;
-        self.ensure_robot_grid();
+        self.neighbours_valid = false;
+        self.ensure_neighbours();
         for i in 0..n {
             let truth = &mut self.truth.robots[i];
             let state = &mut self.robots[i];
@@ -675,7 +700,6 @@ impl World {
             truth.wheel_speeds = WheelSpeeds::new(state.speed[0] / MAX_WHEEL_SPEED, state.speed[1] / MAX_WHEEL_SPEED);
         }
         let fraction = 1.0 / substeps as f64;
-        let mut near = std::mem::take(&mut self.scratch);
         for k in 0..substeps {
             for i in 0..n {
                 let travel = if ideal {
@@ -685,11 +709,10 @@ impl World {
                     self.substep_travel[i * substeps + k]
                 };
                 if travel != [0.0, 0.0] {
-                    self.move_robot(i, travel, &mut near);
+                    self.move_robot(i, travel);
                 }
             }
         }
-        self.scratch = near;
         for i in 0..n {
             let state = &mut self.robots[i];
             state.travel = [0.0; 2];
@@ -724,23 +747,27 @@ impl World {
     }
 
     /// Moves robot `i` by one sub-step of wheel travel, resolving contacts.
-    fn move_robot(&mut self, i: usize, travel: [f64; 2], near: &mut Vec<u32>) {
+    fn move_robot(&mut self, i: usize, travel: [f64; 2]) {
         let old = self.truth.robots[i].pose;
-        let desired = integrate(old, travel[0], travel[1], WHEEL_BASE);
-        self.neighbours(i, [desired.x, desired.y], near);
-        let statics = self.grid.near([desired.x, desired.y]);
-        let others = near.iter().map(|&j| Body { robot: j as usize, centre: self.centres[j as usize] });
-        let (s, k) = desired.theta.sin_cos();
-        let centre = [desired.x + BODY_OFFSET * k, desired.y + BODY_OFFSET * s];
+        let (desired, heading) = integrate_heading(old, self.headings[i], travel[0], travel[1], WHEEL_BASE);
+        let statics = self.contact_grid.near([desired.x, desired.y]);
+        let others = self
+            .candidates(i)
+            .iter()
+            .filter(|&&j| j as usize != i)
+            .map(|&j| Body { robot: j as usize, centre: self.centres[j as usize] });
+        let centre = body_centre_at(&desired, heading);
         let outcome = contacts::resolve(centre, statics.iter().map(|&k| &self.shapes[k as usize]), others);
         // A robot that cannot be separated, or only by pushing it further
         // than its own motion could have pressed it in, is wedged: it stays
         // where it was, which is always clear.
         let pushed_within = |c: &[f64; 2]| norm(c[0] - centre[0], c[1] - centre[1]) <= self.max_push;
         if let Some(c) = outcome.centre.filter(pushed_within) {
-            let pose = Pose { x: c[0] - BODY_OFFSET * k, y: c[1] - BODY_OFFSET * s, theta: desired.theta };
+            let pose =
+                Pose { x: c[0] - BODY_OFFSET * heading.cos, y: c[1] - BODY_OFFSET * heading.sin, theta: desired.theta };
             self.truth.robots[i].pose = pose;
             self.centres[i] = c;
+            self.headings[i] = heading;
         }
         if outcome.contact {
             self.truth.robots[i].in_contact = true;
@@ -789,14 +816,15 @@ impl World {
         let pose = Pose { theta: wrap_angle(pose.theta), ..pose };
         self.truth.robots[robot].pose = pose;
         self.truth.robots[robot].start = pose;
-        self.centres[robot] = body_centre(&pose);
+        self.headings[robot] = Heading::of(pose.theta);
+        self.centres[robot] = body_centre_at(&pose, self.headings[robot]);
         let state = &mut self.robots[robot];
         state.encoders = Encoders::default();
         state.odometry = Odometry::default();
         state.travel = [0.0; 2];
         state.speed = [0.0; 2];
         self.truth.robots[robot].wheel_speeds = WheelSpeeds::default();
-        self.robot_grid_valid = false;
+        self.neighbours_valid = false;
         self.invalidate();
     }
 }

@@ -5,8 +5,17 @@
 //!
 //! * a fixed controller's trajectories (the potential field, 4 robots, every
 //!   noise source on, 1,000 control steps in each of three arenas) differ from
-//!   the recorded ones by floating-point rounding at most
-//!   ([`TRAJECTORY_BOUND`]);
+//!   the recorded ones as rounding makes them differ: within
+//!   [`TRAJECTORY_BOUND`] over the first [`PREDICTABLE_STEPS`], and never by
+//!   more than [`CHAOS_FACTOR`] times what a 1e-15 m nudge of every robot
+//!   makes of the same world (or a micrometre). The closed loop of walls, contacts and controller
+//!   amplifies any difference: measured when the world was made faster, a
+//!   1e-15 m nudge of one robot grew to 1e-3 m in 1,000 steps in square-1m and to a
+//!   different history among the cylinders, and the faster world's own
+//!   difference from the recorded one grew the same way (2e-16 m at step
+//!   10, 4e-12 at 300, 1.4e-3 at 1,000 in square-1m). A changed model
+//!   (a sensor a millimetre off, a noise draw more or less) differs by far
+//!   more than rounding within the first steps;
 //! * the fitness of 1,000 evaluations (equation 4.1, 30 s, 4 robots) of three
 //!   controllers (a learnt brait20, a learnt ann24, the tuned potential field)
 //!   in three arenas (square-1m, cylinders-2m:15, corridor) is distributed as
@@ -39,10 +48,21 @@ const TRAJECTORY_STEPS: usize = 1000;
 const TRAJECTORY_EVERY: usize = 10;
 
 /// Largest distance, metres (and angle, radians), between a recorded pose
-/// and today's over 1,000 steps: rounding, amplified by a thousand steps of
-/// contacts and closed-loop control, stays orders of magnitude below a
-/// millimetre; a changed model moves robots by centimetres.
-const TRAJECTORY_BOUND: f64 = 1e-6;
+/// and today's over the first [`PREDICTABLE_STEPS`] steps.
+const TRAJECTORY_BOUND: f64 = 1e-9;
+
+/// Steps over which rounding stays below [`TRAJECTORY_BOUND`] in every
+/// arena of the fixture (measured: 5e-11 at most by step 300).
+const PREDICTABLE_STEPS: usize = 300;
+
+/// How much larger than a 1e-15 m nudge's effect today's difference from the
+/// recording may grow over 1,000 steps (or up to [`LATE_BOUND`]).
+const CHAOS_FACTOR: f64 = 1000.0;
+
+/// Past [`PREDICTABLE_STEPS`], a difference of a micrometre passes whatever
+/// a nudge does (in the corridor robots forget a nudge that rounding in
+/// every step keeps renewing).
+const LATE_BOUND: f64 = 1e-6;
 
 /// Largest difference between the recorded mean fitness of a cell and
 /// today's: a tenth of the smallest sd over runs the studies report (0.02).
@@ -110,10 +130,16 @@ fn samples(controller: &str, params: &[f64], arena: &str) -> Vec<f64> {
     launch::evaluate::evaluate(&exp, params, EVALUATIONS, 0, &mut Quiet).expect("evaluate").samples
 }
 
-/// The potential field's poses in `arena`, every `TRAJECTORY_EVERY` steps.
-fn trajectory(arena: &str) -> Vec<[f64; 3]> {
+/// The potential field's poses in `arena`, every `TRAJECTORY_EVERY` steps;
+/// with `nudge`, every robot starts 1e-15 m to the right of where it would.
+fn trajectory(arena: &str, nudge: bool) -> Vec<[f64; 3]> {
     let env = Environment::preset(arena).expect("a preset arena");
     let mut world = World::new(WorldConfig::new(env, 4), 7).expect("a world");
+    for robot in (0..4).filter(|_| nudge) {
+        let mut pose = world.truth().robots[robot].pose;
+        pose.x += 1e-15;
+        world.teleport(robot, pose);
+    }
     let mut controllers: Vec<_> =
         (0..4).map(|_| ControllerKind::PotentialField.build(&PotentialField::TUNED).expect("a controller")).collect();
     let mut poses = Vec::new();
@@ -124,6 +150,11 @@ fn trajectory(arena: &str) -> Vec<[f64; 3]> {
         }
     }
     poses
+}
+
+/// The largest coordinate difference between two sets of 4 poses.
+fn difference(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max)
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -138,20 +169,26 @@ fn a_fixed_controller_drives_the_recorded_trajectories() {
     let fixture = read_fixture();
     for arena in ARENAS {
         let recorded = &fixture.trajectories[arena];
-        let today = trajectory(arena);
+        let today = trajectory(arena, false);
+        let nudged = trajectory(arena, true);
         assert_eq!(today.len(), recorded.len(), "{arena}: poses recorded");
-        let worst = today
-            .iter()
-            .zip(recorded)
-            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max))
-            .fold(0.0, f64::max);
-        eprintln!("{arena}: largest pose difference {worst:.3e}");
-        assert!(worst <= TRAJECTORY_BOUND, "{arena}: a pose moved by {worst:e} from the recorded trajectory");
+        for (k, ((now, then), near)) in today.chunks(4).zip(recorded.chunks(4)).zip(nudged.chunks(4)).enumerate() {
+            let step = (k + 1) * TRAJECTORY_EVERY;
+            let (d, chaos) = (difference(now, then), difference(now, near));
+            if step % 100 == 0 {
+                eprintln!("{arena}, step {step}: {d:.1e} from the recording, {chaos:.1e} from a nudged world");
+            }
+            if step <= PREDICTABLE_STEPS {
+                assert!(d <= TRAJECTORY_BOUND, "{arena}: step {step} moved by {d:e} from the recorded trajectory");
+            }
+            assert!(
+                d <= LATE_BOUND.max(CHAOS_FACTOR * chaos),
+                "{arena}: step {step} moved by {d:e} from the recorded trajectory, where a 1e-15 m nudge moves it by {chaos:e}"
+            );
+        }
         // The robots did move: a trajectory that stands still proves nothing.
-        let first = &today[..4];
-        let last = &today[today.len() - 4..];
-        let moved = first.iter().zip(last).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
-        assert!(moved > 0.1, "{arena}: the robots moved only {moved} m");
+        let moved = difference(&today[..4], &today[today.len() - 4..]);
+        assert!(moved > 0.1, "{arena}: the robots moved only {moved}");
     }
 }
 
@@ -190,7 +227,7 @@ fn fitness_distributions_match_the_recorded_ones() {
             made: std::env::var("SWARM_FIXTURE_NOTE").unwrap_or_else(|_| "recorded by world_model.rs".into()),
             controllers,
             samples: all,
-            trajectories: ARENAS.iter().map(|a| (a.to_string(), trajectory(a))).collect(),
+            trajectories: ARENAS.iter().map(|a| (a.to_string(), trajectory(a, false))).collect(),
         };
         std::fs::write(fixture_path(), serde_json::to_string(&fixture).expect("json") + "\n").expect("write fixture");
     }

@@ -18,6 +18,8 @@
 use rand::Rng;
 use rand_distr::StandardNormal;
 
+use crate::geometry;
+
 /// Distance at and beyond which the normalised proximity is 0, metres
 /// (section 3.1).
 pub const IR_RANGE: f64 = 0.10;
@@ -49,42 +51,109 @@ pub(crate) struct Rig {
     /// [`reach`], computed once.
     pub reach: f64,
     origins: [[f64; 2]; protocol::IR_SENSORS],
+    /// Each sensor's axis, a unit vector.
+    axes: [[f64; 2]; protocol::IR_SENSORS],
     dirs: [[[f64; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
+    /// |dir|^2 of each ray (1 up to rounding), as a ray cast uses it.
+    dir_norms: [[f64; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
 }
 
-/// Ray origins and unit directions of every sensor, world frame.
-pub(crate) type Rays = ([[f64; 2]; protocol::IR_SENSORS], [[[f64; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS]);
+/// Something an IR ray can hit, in the robot's frame (axle midpoint at the
+/// origin, heading along +x).
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Target {
+    Disc {
+        centre: [f64; 2],
+        radius: f64,
+    },
+    /// A box whose first axis is the unit vector `axis`.
+    Box {
+        centre: [f64; 2],
+        axis: [f64; 2],
+        half: [f64; 2],
+    },
+}
 
 impl Rig {
     pub fn new() -> Rig {
         let mut rig = Rig {
             reach: reach(),
             origins: [[0.0; 2]; protocol::IR_SENSORS],
+            axes: [[0.0; 2]; protocol::IR_SENSORS],
             dirs: [[[0.0; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
+            dir_norms: [[0.0; RAYS_PER_SENSOR]; protocol::IR_SENSORS],
         };
         for (s, pose) in SENSOR_POSES.iter().enumerate() {
             rig.origins[s] = [pose.x, pose.y];
+            let (sin, cos) = pose.yaw.sin_cos();
+            rig.axes[s] = [cos, sin];
             for (r, a) in RAY_ANGLES_DEGREES.iter().enumerate() {
                 let (sin, cos) = (pose.yaw + a.to_radians()).sin_cos();
                 rig.dirs[s][r] = [cos, sin];
+                rig.dir_norms[s][r] = cos * cos + sin * sin;
             }
         }
         rig
     }
 
-    /// The rays of a robot at `pose`, in the world frame.
-    pub fn place(&self, pose: &protocol::Pose) -> Rays {
-        let (s, c) = pose.theta.sin_cos();
-        let rot = |v: [f64; 2]| [c * v[0] - s * v[1], s * v[0] + c * v[1]];
-        let mut out: Rays = ([[0.0; 2]; protocol::IR_SENSORS], [[[0.0; 2]; RAYS_PER_SENSOR]; protocol::IR_SENSORS]);
-        for k in 0..protocol::IR_SENSORS {
-            let o = rot(self.origins[k]);
-            out.0[k] = [pose.x + o[0], pose.y + o[1]];
-            for r in 0..RAYS_PER_SENSOR {
-                out.1[k][r] = rot(self.dirs[k][r]);
+    /// The distance from each sensor to the nearest surface its rays meet
+    /// within [`IR_RAY_LENGTH`] (`None`: nothing), among `targets`.
+    ///
+    /// Everything is in the robot's frame, where the rays are constants. A
+    /// target is skipped for a sensor when it lies wholly behind the
+    /// sensor (every ray points forwards, within 15 degrees of the axis) or
+    /// farther than a ray reaches; otherwise each ray is cast (closed form,
+    /// [`geometry::ray_disc_with`], [`geometry::ray_box`]) up to the nearest
+    /// hit so far. Targets are taken in order for every sensor, as the
+    /// world hands them over.
+    pub fn scan(&self, targets: &[Target]) -> [Option<f64>; protocol::IR_SENSORS] {
+        let mut best = [IR_RAY_LENGTH; protocol::IR_SENSORS];
+        let mut hit = [false; protocol::IR_SENSORS];
+        for target in targets {
+            match *target {
+                Target::Disc { centre: q, radius } => {
+                    let far = (IR_RAY_LENGTH + radius) * (IR_RAY_LENGTH + radius);
+                    let r2 = radius * radius;
+                    for s in 0..protocol::IR_SENSORS {
+                        let p = [self.origins[s][0] - q[0], self.origins[s][1] - q[1]];
+                        let u = self.axes[s];
+                        let pp = p[0] * p[0] + p[1] * p[1];
+                        if p[0] * u[0] + p[1] * u[1] > radius || pp > far {
+                            continue;
+                        }
+                        let c = pp - r2;
+                        for r in 0..RAYS_PER_SENSOR {
+                            let d = self.dirs[s][r];
+                            let b = p[0] * d[0] + p[1] * d[1];
+                            if let Some(t) = geometry::ray_disc_with(self.dir_norms[s][r], b, c, best[s]) {
+                                best[s] = t;
+                                hit[s] = true;
+                            }
+                        }
+                    }
+                }
+                Target::Box { centre: q, axis: a, half } => {
+                    let rot = |v: [f64; 2]| [a[0] * v[0] + a[1] * v[1], -a[1] * v[0] + a[0] * v[1]];
+                    for s in 0..protocol::IR_SENSORS {
+                        let o = rot([self.origins[s][0] - q[0], self.origins[s][1] - q[1]]);
+                        let u = rot(self.axes[s]);
+                        // The box's farthest point along the axis, from the sensor.
+                        let ahead = half[0] * u[0].abs() + half[1] * u[1].abs() - (o[0] * u[0] + o[1] * u[1]);
+                        let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
+                        if ahead < 0.0 || gap[0] * gap[0] + gap[1] * gap[1] > IR_RAY_LENGTH * IR_RAY_LENGTH {
+                            continue;
+                        }
+                        for r in 0..RAYS_PER_SENSOR {
+                            if let Some(t) = geometry::ray_box(o, rot(self.dirs[s][r]), half, best[s]) {
+                                best[s] = t;
+                                hit[s] = true;
+                            }
+                        }
+                    }
+                }
             }
         }
-        out
+        std::array::from_fn(|s| hit[s].then_some(best[s]))
     }
 }
 
@@ -129,6 +198,46 @@ pub const RESPONSE: [ResponseRow; 21] = [
     row(0.4455, 7.0, 1.0),
 ];
 
+/// Spacing of [`RESPONSE`]'s distances, metres: every row's distance is a
+/// whole multiple of it, so a cell of this width lies within one segment.
+const ROW_SPACING: f64 = 0.0045;
+
+/// Cells of [`ROW_SPACING`] up to the table's last distance.
+const CELLS: usize = 99;
+
+/// For each cell of [`ROW_SPACING`], the first row whose distance lies
+/// beyond the cell's start: where [`raw_response`]'s search starts.
+const SEGMENT: [u8; CELLS] = {
+    let mut out = [0u8; CELLS];
+    let mut c = 0;
+    while c < CELLS {
+        let start = c as f64 * ROW_SPACING;
+        let mut k = 0;
+        while RESPONSE[k].distance <= start {
+            k += 1;
+        }
+        out[c] = k as u8;
+        c += 1;
+    }
+    out
+};
+
+/// The segment of the table `distance` falls in: the first row whose
+/// distance exceeds it (what a binary search would find), from the cell it
+/// lies in, corrected by a step or two where rounding put it in a
+/// neighbour. `distance` is strictly between the first and last rows'.
+#[inline]
+fn segment_of(distance: f64) -> usize {
+    let mut k = SEGMENT[((distance * (1.0 / ROW_SPACING)) as usize).min(CELLS - 1)] as usize;
+    while RESPONSE[k].distance <= distance {
+        k += 1;
+    }
+    while RESPONSE[k - 1].distance > distance {
+        k -= 1;
+    }
+    k
+}
+
 /// Mean raw response and noise fraction at `distance` (linear interpolation,
 /// constant beyond the table's ends).
 pub fn raw_response(distance: f64) -> (f64, f64) {
@@ -139,7 +248,12 @@ pub fn raw_response(distance: f64) -> (f64, f64) {
     if distance >= last.distance {
         return (last.raw, last.noise);
     }
-    let k = RESPONSE.partition_point(|r| r.distance <= distance);
+    interpolate(distance, segment_of(distance))
+}
+
+/// The interpolation of [`raw_response`] in segment `k` (rows k - 1 and k).
+#[inline]
+fn interpolate(distance: f64, k: usize) -> (f64, f64) {
     let (a, b) = (RESPONSE[k - 1], RESPONSE[k]);
     let t = (distance - a.distance) / (b.distance - a.distance);
     (a.raw + t * (b.raw - a.raw), a.noise + t * (b.noise - a.noise))
@@ -149,6 +263,14 @@ pub fn raw_response(distance: f64) -> (f64, f64) {
 /// [`raw_response`]'s mean (values above the table's first row read as
 /// touching, below its last as its last distance).
 pub fn invert_response(raw: f64) -> f64 {
+    invert_from(raw, RESPONSE.len() / 2)
+}
+
+/// [`invert_response`] with its search started at row `hint`: the noisy
+/// raw value of a distance in segment k is nearly always in segment k or
+/// next to it, so the search is a step or two.
+#[inline]
+fn invert_from(raw: f64, hint: usize) -> f64 {
     let last = RESPONSE[RESPONSE.len() - 1];
     if raw >= RESPONSE[0].raw {
         return 0.0;
@@ -156,7 +278,15 @@ pub fn invert_response(raw: f64) -> f64 {
     if raw <= last.raw {
         return last.distance;
     }
-    let k = RESPONSE.partition_point(|r| r.raw >= raw);
+    // The first row whose raw value is below `raw`: RESPONSE[0].raw > raw
+    // and the last row's is below it, so k stays in 1..RESPONSE.len().
+    let mut k = hint.clamp(1, RESPONSE.len() - 1);
+    while RESPONSE[k].raw >= raw {
+        k += 1;
+    }
+    while RESPONSE[k - 1].raw < raw {
+        k -= 1;
+    }
     let (a, b) = (RESPONSE[k - 1], RESPONSE[k]);
     let t = (a.raw - raw) / (a.raw - b.raw);
     a.distance + t * (b.distance - a.distance)
@@ -176,10 +306,18 @@ pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
     if noise == 0.0 {
         return normalize(d);
     }
-    let (raw, fraction) = raw_response(d);
+    let last = RESPONSE[RESPONSE.len() - 1];
+    let (k, (raw, fraction)) = if d <= 0.0 {
+        (1, (RESPONSE[0].raw, RESPONSE[0].noise))
+    } else if d >= last.distance {
+        (RESPONSE.len() - 1, (last.raw, last.noise))
+    } else {
+        let k = segment_of(d);
+        (k, interpolate(d, k))
+    };
     let z: f64 = rng.sample(StandardNormal);
     let measured = (raw * (1.0 + noise * fraction * z)).max(0.0);
-    normalize(invert_response(measured))
+    normalize(invert_from(measured, k))
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 
 use protocol::Pose;
 
-use crate::robot::{ENCODER_COUNTS_PER_REVOLUTION, WHEEL_BASE, WHEEL_RADIUS, integrate};
+use crate::robot::{ENCODER_COUNTS_PER_REVOLUTION, Heading, WHEEL_BASE, WHEEL_RADIUS, integrate_heading};
 
 /// Distance of wheel travel per encoder tick, metres.
 pub const TICK: f64 = std::f64::consts::TAU / ENCODER_COUNTS_PER_REVOLUTION * WHEEL_RADIUS;
@@ -46,12 +46,14 @@ impl Encoders {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Odometry {
     pub pose: Pose,
+    /// The estimated heading's sine and cosine (what integrating needs).
+    heading: Heading,
 }
 
 impl Odometry {
     /// Integrates one step of measured wheel travel (left, right), metres.
     pub fn update(&mut self, travel: [f64; 2]) {
-        self.pose = integrate(self.pose, travel[0], travel[1], WHEEL_BASE);
+        (self.pose, self.heading) = integrate_heading(self.pose, self.heading, travel[0], travel[1], WHEEL_BASE);
     }
 }
 
