@@ -1,8 +1,10 @@
 //! Speed of the simulated world: one control step (kinematics and
 //! contacts), the sensor sweep (IR, and range and bearing where it is on),
 //! and the whole control loop (sense, decide, step), for 4, 16 and 64
-//! robots; and the control step under each motor model. Target: a control step of 4 robots among 15 obstacles in
-//! 2 x 2 m well under 2 microseconds, and cost linear in the robots.
+//! robots; the control step under each motor model; and the whole loop per
+//! robot-step in the three workloads of the speed targets (`per robot-step`;
+//! their instruction counts: `cargo run --release -p arena --example
+//! step_cost -- --callgrind`). Target: cost linear in the robots.
 //!
 //! `cargo bench -p arena`
 
@@ -177,5 +179,38 @@ fn control_loop(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, control_step, motor_models, sensor_sweep, control_loop);
+/// The speed targets' workloads, per robot-step (criterion's throughput in
+/// elements is robot-steps): 4 robots in the empty 1 m arena, 4 among 15
+/// cylinders in 2 x 2 m, 64 in the empty 6 x 6 m arena; the whole loop under
+/// the avoider. `arena/examples/step_cost.rs` counts their instructions.
+fn per_robot_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("per robot-step");
+    for (name, preset, robots) in
+        [("square-1m", "square-1m", 4), ("cylinders", "cylinders-2m:15", 4), ("crowd", "square:6", 64)]
+    {
+        let env = Environment::preset(preset).unwrap();
+        let mut world = World::new(WorldConfig::new(env, robots), 1).unwrap();
+        let mut round = 0;
+        let mut commands = vec![];
+        group.throughput(criterion::Throughput::Elements(robots as u64));
+        group.bench_function(format!("{name}, {robots} robots"), |b| {
+            b.iter_custom(|iters| {
+                rounds(
+                    &mut world,
+                    &mut round,
+                    iters,
+                    &mut commands,
+                    |_, _| {},
+                    |w, c| {
+                        *c = w.sense_all().iter().map(avoid).collect();
+                        w.step(black_box(c));
+                    },
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, per_robot_step, control_step, motor_models, sensor_sweep, control_loop);
 criterion_main!(benches);
