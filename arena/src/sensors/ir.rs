@@ -136,11 +136,14 @@ impl Rig {
                     let rot = |v: [f64; 2]| [a[0] * v[0] + a[1] * v[1], -a[1] * v[0] + a[0] * v[1]];
                     for s in 0..protocol::IR_SENSORS {
                         let o = rot([self.origins[s][0] - q[0], self.origins[s][1] - q[1]]);
+                        let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
+                        if gap[0] * gap[0] + gap[1] * gap[1] > IR_RAY_LENGTH * IR_RAY_LENGTH {
+                            continue;
+                        }
                         let u = rot(self.axes[s]);
                         // The box's farthest point along the axis, from the sensor.
                         let ahead = half[0] * u[0].abs() + half[1] * u[1].abs() - (o[0] * u[0] + o[1] * u[1]);
-                        let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
-                        if ahead < 0.0 || gap[0] * gap[0] + gap[1] * gap[1] > IR_RAY_LENGTH * IR_RAY_LENGTH {
+                        if ahead < 0.0 {
                             continue;
                         }
                         for r in 0..RAYS_PER_SENSOR {
