@@ -3,13 +3,13 @@
 //! of chapter 8 (`qlearn`), the benchmark
 //! functions and the agent's side of a learning run (`session`). These are
 //! sans-IO: no sockets, no clocks, randomness only from seeded generators
-//! passed in. The exceptions are `node` (the agent process, over Zenoh) and
-//! `store` (the agent's files: atomic writes and checkpoints).
+//! passed in. The one exception is `store` (the agent's files: atomic
+//! writes and checkpoints); the agent process that drives this core over
+//! Zenoh is `roles::agent`.
 
 pub mod benchfn;
 pub mod controllers;
 pub mod machine;
-pub mod node;
 pub mod optim;
 pub mod qlearn;
 pub mod session;

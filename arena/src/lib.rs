@@ -28,7 +28,6 @@ pub(crate) mod grid;
 pub mod machine;
 pub mod membership;
 pub mod motor;
-pub mod node;
 pub mod noise;
 pub mod placement;
 pub mod robot;

@@ -1,5 +1,6 @@
 //! Who takes part in each round, and the ring changes the arena announces
-//! when robots are lost or come back (issue 5's fault tolerance). Sans-IO:
+//! when robots are lost or come back, so that a swarm goes on learning
+//! without them. Sans-IO:
 //! the arena's state machine (`crate::machine`) feeds it liveliness changes
 //! and `Ready` messages, whoever drives that machine.
 //!

@@ -18,6 +18,7 @@ use protocol::{Pose, RobotId, SensorReading, WheelCommand, WheelSpeeds};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::Observer;
+use crate::statistics::median;
 
 /// A displacement of more than this in a one-second window counts as
 /// travelling, metres (0.4 of full speed).
@@ -102,15 +103,6 @@ impl Observer for Tracks {
     }
 }
 
-fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 { values[n / 2] } else { 0.5 * (values[n / 2 - 1] + values[n / 2]) }
-}
-
 /// Control steps in one window of [`STEP_WINDOW`] seconds.
 fn window(step_seconds: f64) -> usize {
     ((STEP_WINDOW / step_seconds).round() as usize).max(1)
@@ -168,8 +160,9 @@ pub fn analyse<'a>(tracks: impl IntoIterator<Item = &'a Track>, step_seconds: f6
     Behaviour {
         steps,
         windows,
-        median_step_length: median(&mut lengths),
-        median_step_angle: median(&mut angles),
+        // No window (a track shorter than one): no step, of length and angle 0.
+        median_step_length: median(&lengths).unwrap_or(0.0),
+        median_step_angle: median(&angles).unwrap_or(0.0),
         travelling: if windows == 0 { 0.0 } else { travelling as f64 / windows as f64 },
         sign_changes: if transitions == 0 { 0.0 } else { flips as f64 / transitions as f64 },
     }

@@ -1,6 +1,7 @@
 //! `swarm bench`: what the transport costs, what the distributed lockstep
 //! loop costs on top of it, and what the same experiments cost in one
-//! process, measured in one run on this machine (issue 15).
+//! process, measured in one run on this machine, so that a choice of
+//! transport rests on numbers (docs/decisions.md, "Transport").
 //!
 //! 1. **The floor.** A plain two-process ping-pong of 120 bytes over
 //!    loopback TCP and over a Unix socket, no Zenoh, blocking on the socket

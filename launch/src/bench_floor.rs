@@ -1,4 +1,4 @@
-//! The machine's own floor for `swarm bench` (issue 15): a plain
+//! The machine's own floor for `swarm bench` (what no transport can beat): a plain
 //! two-process ping-pong over loopback TCP and over a Unix socket, no
 //! Zenoh, blocking on the socket as our processes do; what every process
 //! of a measurement spent ([`Usage`]); and a spinning process that keeps

@@ -301,19 +301,13 @@ pub fn run_table_to(args: &BenchTableArgs, out: &mut impl Write, progress: bool)
                 let values: Vec<f64> =
                     results[k..k + args.seeds as usize].iter().map(|r| r.expect("every job ran").0).collect();
                 k += args.seeds as usize;
-                cells.push(format!("{:.3e}", median(&values)));
+                let median = launch::statistics::median(&values).expect("at least one seed");
+                cells.push(format!("{median:.3e}"));
             }
             writeln!(out, "| {function} | {noise} | {} |", cells.join(" | "))?;
         }
     }
     Ok(())
-}
-
-fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! Fault schedules: which process dies when, and whether it comes back.
 //! The distributed launcher carries them out with real SIGKILLs; the
 //! in-process engine with the same rules on its sessions, so the effect of
-//! losing robots can be studied quickly (issue 5).
+//! losing robots can be studied quickly.
 //!
 //! A kill names its target and the swarm iteration at which it strikes:
 //! the first moment the launcher sees the swarm at that iteration or later

@@ -11,7 +11,6 @@ pub mod evaluate;
 pub mod experiment;
 pub mod faults;
 pub mod outcome;
-pub mod plot;
 pub mod rundir;
 pub mod secure;
 pub mod shutdown;

@@ -54,10 +54,10 @@ enum Command {
     Certs(certs_cmd::CertsArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
-    Arena(arena::node::ArenaArgs),
+    Arena(roles::arena::ArenaArgs),
     /// An agent process (what `swarm run` starts; same as the `agent` binary)
     #[command(hide = true)]
-    Agent(agent::node::AgentArgs),
+    Agent(roles::agent::AgentArgs),
     /// A bare Zenoh router (what `swarm run` starts when the arena may be
     /// killed, so that the network outlives it); runs until killed
     #[command(hide = true)]
@@ -128,8 +128,8 @@ fn main() -> std::process::ExitCode {
         Command::Bench(a) => bench::run(&a),
         Command::View(a) => launch::view::run(&a),
         Command::Certs(a) => certs_cmd::run(&a),
-        Command::Arena(a) => return arena::node::main(a),
-        Command::Agent(a) => return agent::node::main(a),
+        Command::Arena(a) => return roles::arena::main(a),
+        Command::Agent(a) => return roles::agent::main(a),
         Command::Router(a) => router(a),
     };
     if let Err(e) = result {

@@ -68,8 +68,23 @@ impl Describe {
     }
 }
 
+/// The median of `values`, the mean of the two middle values for an even
+/// count ([`quantile_sorted`] at 0.5, so a [`Describe`]'s median is the
+/// same number), in `f64::total_cmp`'s order; `None` for no values, so
+/// each caller says what an empty sample means. The one median of the
+/// workspace.
+pub fn median(values: &[f64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    Some(quantile_sorted(&sorted, 0.5))
+}
+
 /// The `q`-quantile of sorted, non-empty `sorted` by linear interpolation
-/// (type 7).
+/// (type 7); it panics on an empty slice (callers check, as [`median`]
+/// and [`Describe::of`] do).
 pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
     let lo = h.floor() as usize;
@@ -185,6 +200,16 @@ pub fn mann_whitney(a: &[f64], b: &[f64]) -> MannWhitney {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_is_the_middle_value_or_the_mean_of_the_two_and_none_of_nothing() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&[7.0]), Some(7.0));
+        assert_eq!(median(&[]), None);
+        let d = Describe::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+        assert_eq!(Some(d.median), median(&[4.0, 1.0, 3.0, 2.0]), "one median");
+    }
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * b.abs().max(1e-12)

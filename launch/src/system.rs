@@ -32,6 +32,8 @@ pub struct Spawned {
     pub name: String,
     pub child: Child,
     pub pid: u32,
+    /// Where its standard error goes ([`role_command`]).
+    pub log: PathBuf,
     /// Largest resident set seen, kB.
     pub max_rss_kb: u64,
 }
@@ -110,10 +112,31 @@ pub fn role_command(exe: &Path, role: Role, config: &Path, extra: &[String], log
     Ok(cmd)
 }
 
-pub fn spawn(mut cmd: Command, name: String) -> anyhow::Result<Spawned> {
+/// Starts `cmd`, made by [`role_command`] with `log`.
+pub fn spawn(mut cmd: Command, name: String, log: &Path) -> anyhow::Result<Spawned> {
     let child = cmd.spawn().with_context(|| format!("cannot start {name}"))?;
     let pid = child.id().unwrap_or(0);
-    Ok(Spawned { name, child, pid, max_rss_kb: 0 })
+    Ok(Spawned { name, child, pid, log: log.to_path_buf(), max_rss_kb: 0 })
+}
+
+/// The last line of a role's log that says why it failed: the error its
+/// `main` printed (`error: ...`) or a panic's message.
+pub fn last_error_line(log: &str) -> Option<&str> {
+    log.lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with("error: ") || l.contains("panicked at"))
+        .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+}
+
+/// "`name` exited with `status`", with the role's own last error line
+/// from its log when it left one.
+fn exit_failure(p: &Spawned, status: std::process::ExitStatus) -> String {
+    let log = std::fs::read_to_string(&p.log).unwrap_or_default();
+    match last_error_line(&log) {
+        Some(line) => format!("{} exited with {status}: {line}", p.name),
+        None => format!("{} exited with {status}", p.name),
+    }
 }
 
 /// The processes of a distributed run.
@@ -186,9 +209,10 @@ impl System {
             if let Some(tls) = tls {
                 args.extend(tls.router_args(Subject::Router));
             }
-            let mut cmd = role_command(&exe, Role::Router, &config, &args, &logs.join("router.log"))?;
+            let log = logs.join("router.log");
+            let mut cmd = role_command(&exe, Role::Router, &config, &args, &log)?;
             cmd.kill_on_drop(true);
-            router = Some(spawn(cmd, "router".into())?);
+            router = Some(spawn(cmd, "router".into(), &log)?);
             extra.extend(["--mode".to_string(), "client".into(), "--connect".into(), endpoint.clone()]);
             if let Some(tls) = tls {
                 extra.extend(tls.args(Subject::Arena));
@@ -252,7 +276,7 @@ impl System {
     pub fn start_arena_process(&mut self) -> anyhow::Result<()> {
         let log = self.log_for("arena");
         let cmd = role_command(&self.exe, Role::Arena, &self.config, &self.arena_extra, &log)?;
-        self.arena = Some(spawn(cmd, "arena".into())?);
+        self.arena = Some(spawn(cmd, "arena".into(), &log)?);
         Ok(())
     }
 
@@ -295,9 +319,9 @@ impl System {
             let mut extra = vec!["--connect".to_string(), self.endpoint.clone()];
             extra.extend(self.common.iter().cloned());
             extra.extend(self.tls.iter().flat_map(|t| t.args(Subject::Coordinator)));
-            let cmd =
-                role_command(&self.exe, Role::Coordinator, &self.config, &extra, &self.logs.join("coordinator.log"))?;
-            self.coordinator = Some(spawn(cmd, "coordinator".into())?);
+            let log = self.logs.join("coordinator.log");
+            let cmd = role_command(&self.exe, Role::Coordinator, &self.config, &extra, &log)?;
+            self.coordinator = Some(spawn(cmd, "coordinator".into(), &log)?);
         }
         Ok(())
     }
@@ -337,7 +361,7 @@ impl System {
         let extra: Vec<String> = extra.into_iter().chain(self.common.iter().cloned()).chain(tls).collect();
         let log = self.log_for(&format!("agent-{r}"));
         let cmd = role_command(&self.exe, Role::Agent(r), &self.config, &extra, &log)?;
-        self.agents.insert(r, spawn(cmd, format!("agent {r}"))?);
+        self.agents.insert(r, spawn(cmd, format!("agent {r}"), &log)?);
         Ok(())
     }
 
@@ -352,13 +376,14 @@ impl System {
         }
     }
 
-    /// The first process that exited with a failure, if any.
+    /// The first process that exited with a failure, if any, and the
+    /// error it said last.
     pub fn failed(&mut self) -> Option<String> {
         for p in self.all_mut() {
             if let Ok(Some(status)) = p.child.try_wait()
                 && !status.success()
             {
-                return Some(format!("{} exited with {status}", p.name));
+                return Some(exit_failure(p, status));
             }
         }
         None
@@ -393,5 +418,21 @@ impl System {
             *kb = p.max_rss_kb.max(*kb);
         }
         memory
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::last_error_line;
+
+    #[test]
+    fn a_failed_role_is_known_by_its_last_error_line() {
+        let log = "2026-12-22T04:00:00Z  WARN arena: a warning\n\
+                   error: arena: cannot place the layout of 'square-1m' without overlap\n\
+                   trailing noise\n";
+        assert_eq!(last_error_line(log), Some("arena: cannot place the layout of 'square-1m' without overlap"));
+        let panic = "thread 'main' panicked at roles/src/arena.rs:1:1:\nboom\n";
+        assert_eq!(last_error_line(panic), Some("thread 'main' panicked at roles/src/arena.rs:1:1:"));
+        assert_eq!(last_error_line("all good\n"), None);
     }
 }

@@ -1,4 +1,4 @@
-//! How the processes of a run on this host reach each other (issue 15):
+//! How the processes of a run on this host reach each other:
 //! the Zenoh link ([`Transport`]) the launcher gives every role, and the
 //! endpoint it makes of it ([`Link`]).
 //!
@@ -10,7 +10,7 @@
 //! the socket from the sending thread (no batching pipeline: one thread
 //! hand-off fewer each way) and turns QoS off, so priorities are not used;
 //! a Unix socket skips the TCP/IP stack. The choice and its measurements
-//! are in ARCHITECTURE.md ("Transport").
+//! are in docs/decisions.md ("Transport").
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -44,7 +44,7 @@ pub enum TransportError {
 
 impl Transport {
     /// What `auto` is for roles on one host: measured by `swarm bench`
-    /// (ARCHITECTURE.md, "Transport"). Not the low-latency transport,
+    /// (docs/decisions.md, "Transport"). Not the low-latency transport,
     /// whatever it gains: it does not fragment, so a message over 64 KB
     /// cannot cross it (a Q-table's history is 100 KB), and `auto` must
     /// carry every experiment.

@@ -1,4 +1,4 @@
-//! The swarm across containers (issue 12): `swarm compose` files run with
+//! The swarm across containers: `swarm compose` files run with
 //! `docker-compose`, one container per role on a private network, and the
 //! faults that only separate hosts have: a container killed, a host cut off
 //! from the network for longer or shorter than the lease, the arena's
@@ -6,9 +6,10 @@
 //!
 //! The image is built FROM scratch (`deploy/build-image.sh --binary`) from
 //! the `swarm` executable cargo built for this test run and the shared
-//! libraries it loads: no release build, no registry. Every test skips with
-//! a message where no Docker engine or `docker-compose` answers, except on
-//! CI (`CI` set), where they must run. Each test has its own compose project
+//! libraries it loads: no release build, no registry. Every test that runs
+//! containers is ignored (`needs Docker Engine`), so `cargo test` reports
+//! it as not run; `.ci/run` runs them with `--ignored`, and asked to run
+//! where no Docker engine or `docker-compose` answers they fail. Each test has its own compose project
 //! (and experiment name), removed with its containers, network and volumes
 //! when the test ends, even when it fails; every wait has a deadline. The
 //! tests run one at a time: two cores cannot carry two swarms of
@@ -39,8 +40,10 @@ const RUN: Duration = Duration::from_secs(150);
 /// The lease of every process in the fault tests, ms.
 const LEASE_MS: u64 = 2_000;
 
-/// Whether the container tests can run here; the image is built once.
-fn docker() -> Option<MutexGuard<'static, ()>> {
+/// The right to run a container test, once the image is built (once per
+/// test run). Without a Docker engine or `docker-compose` the test fails,
+/// saying so: it is ignored unless asked for.
+fn docker() -> MutexGuard<'static, ()> {
     static READY: OnceLock<Result<(), String>> = OnceLock::new();
     static SERIAL: Mutex<()> = Mutex::new(());
     let ready = READY.get_or_init(|| {
@@ -60,12 +63,8 @@ fn docker() -> Option<MutexGuard<'static, ()>> {
         Ok(())
     });
     match ready {
-        Ok(()) => Some(SERIAL.lock().unwrap_or_else(|p| p.into_inner())),
-        Err(e) if std::env::var_os("CI").is_some() => panic!("CI must run the container tests: {e}"),
-        Err(e) => {
-            eprintln!("skipping the container test: {e}");
-            None
-        }
+        Ok(()) => SERIAL.lock().unwrap_or_else(|p| p.into_inner()),
+        Err(e) => panic!("the container tests need Docker Engine and docker-compose: {e}"),
     }
 }
 
@@ -147,7 +146,7 @@ impl Project {
         cmd.arg("--project-name").arg(&self.name).arg("--file").arg(&self.file).args(args);
         // The arena says at info when it resumes a running experiment, an
         // agent when it resumes from its checkpoint.
-        cmd.env("RUST_LOG", "warn,arena=info,agent::node=info");
+        cmd.env("RUST_LOG", "warn,arena=info,roles=info");
         run_command(&format!("docker-compose {}", args.join(" ")), cmd, self.dir.path(), COMMAND)
             .unwrap_or_else(|e| panic!("{e}"))
     }
@@ -349,8 +348,9 @@ fn log_times_are_read() {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn a_compose_run_learns_exactly_what_the_in_process_run_learns() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = tiny("test-compose-eq", 6, 3);
     let mut project = Project::new(&exp, &[]);
     project.up();
@@ -365,8 +365,9 @@ fn a_compose_run_learns_exactly_what_the_in_process_run_learns() {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn a_secure_compose_run_learns_exactly_what_the_in_process_run_learns() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = tiny("test-compose-secure", 9, 3);
     let mut project = Project::new(&exp, &["--secure"]);
     let certs = project.dir.path().join("run-certs");
@@ -440,8 +441,9 @@ fn histories(run: &RunResult) -> Vec<String> {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-kill", 2, 4);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
@@ -464,8 +466,9 @@ fn a_killed_agent_container_leaves_the_ring_and_the_run_ends_with_results() {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn a_killed_agent_container_started_again_resumes_from_its_checkpoint_on_the_volume() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-restart", 7, 5);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
@@ -487,8 +490,9 @@ fn a_killed_agent_container_started_again_resumes_from_its_checkpoint_on_the_vol
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-partition", 3, 6);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
@@ -512,8 +516,9 @@ fn an_agent_cut_off_for_longer_than_the_lease_is_retired_and_rejoins() {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn an_agent_cut_off_for_less_than_the_lease_loses_nothing() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-blip", 4, 4);
     let lease = LEASE_MS.to_string();
     let mut project = Project::new(&exp, &["--lease-ms", &lease]);
@@ -538,8 +543,9 @@ fn an_agent_cut_off_for_less_than_the_lease_loses_nothing() {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn a_restarted_arena_container_resumes_the_run_with_the_same_history() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-arena", 5, 4);
     let mut project = Project::new(&exp, &[]);
     project.up();
@@ -579,8 +585,9 @@ fn checkpoint_iterations(project: &Project, r: protocol::RobotId) -> usize {
 }
 
 #[test]
+#[ignore = "needs Docker Engine"]
 fn an_arena_cut_off_from_every_agent_past_their_give_up_leaves_checkpoints_a_second_up_resumes() {
-    let Some(_serial) = docker() else { return };
+    let _serial = docker();
     let exp = paced("test-compose-cutoff", 8, 6);
     let iterations = 6;
     let (lease, give_up) = (LEASE_MS.to_string(), GIVE_UP_MS.to_string());

@@ -1,4 +1,4 @@
-//! Fault tolerance as processes (issue 5): agents and the arena are
+//! Fault tolerance as processes: agents and the arena are
 //! SIGKILLed by `swarm run --kill ...` in the middle of a run, and the swarm
 //! goes on.
 //!

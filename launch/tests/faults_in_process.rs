@@ -1,4 +1,4 @@
-//! The in-process engine under the fault schedule of issue 5: the same
+//! The in-process engine under a fault schedule: the same
 //! rules as the distributed run (membership, ring changes, checkpoints),
 //! without processes, so the outcomes can be checked exactly.
 

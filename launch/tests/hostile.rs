@@ -249,7 +249,7 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
     // Agents run zenoh's receive path on the application runtime
     // (net::CLIENT_RUNTIME: no `rx-` threads of their own); the arena, the
     // router, keeps zenoh's receive threads, without which this flood's
-    // 16 MB frames stall its other links (ARCHITECTURE.md, "Transport").
+    // 16 MB frames stall its other links (docs/decisions.md, "Transport").
     let zenoh_rx = |p: &Proc| p.thread_names().iter().filter(|n| n.starts_with("rx-")).count();
     assert!(zenoh_rx(&roles.arena) > 0, "the arena has no zenoh rx threads: {:?}", roles.arena.thread_names());
     for agent in &roles.learners {

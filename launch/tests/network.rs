@@ -96,7 +96,7 @@ async fn two_experiments_share_one_router_without_interfering() {
 }
 
 /// Known bug (see the report): an agent whose arena dies in the middle of a
-/// round never exits. Its step loop (agent/src/node.rs, `run_agent`) waits
+/// round never exits. Its step loop (`roles::agent`, `run_agent`) waits
 /// for readings with `--wait-timeout-ms`, logs "no reading for 10s" and
 /// waits again, forever: `--give-up-ms` is only checked between rounds.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -128,7 +128,7 @@ async fn agents_exit_when_their_arena_dies_mid_round() {
 }
 
 /// Known bug (see the report): an arena whose agents all die never exits.
-/// Its ready barrier (arena/src/node.rs, `Node::run`) times out after
+/// Its ready barrier (`roles::arena`, `Node::run`) times out after
 /// `--round-timeout-ms`, finds no participant, logs "no agent is ready;
 /// waiting" and waits again, forever.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -197,7 +197,7 @@ async fn agent_without_its_arena_gives_up_in_time() {
 /// default, so there is no router either) should exit with an error within
 /// its `--give-up-ms` too. It does not: opening the Zenoh session waits
 /// for `--connect-timeout-ms` (10 s by default) whatever `--give-up-ms`
-/// says. See the report; the fix belongs in `agent::node::serve`.
+/// says. See the report; the fix belongs in `roles::agent::serve`.
 #[test]
 fn agent_without_any_router_gives_up_in_time() {
     const GIVE_UP_MS: u64 = 1_500;
@@ -279,4 +279,31 @@ async fn a_terminated_arena_ends_the_run_cleanly() {
     assert!(!end.completed, "stopped, not completed: {end:?}");
     assert!(end.rounds >= 1, "the round in progress was finished: {end:?}");
     roles.wait_success(Instant::now() + Duration::from_secs(20));
+}
+
+/// A role that fails says why on the launcher's terminal: the arena of a
+/// distributed run that cannot place 64 robots in a 1 m square exits, and
+/// `swarm run` prints the arena's own error line, as the in-process run
+/// prints the same cause.
+#[test]
+fn a_failed_arena_names_its_error() {
+    let dir = TempDir::new("failed-arena");
+    let exp = experiment("quick", "test-failed-arena", |e| {
+        e.robots = 64;
+        e.arena.environment = arena::session::EnvironmentSpec::Preset("square-1m".into());
+    });
+    let config = write_experiment(dir.path(), &exp);
+    let cause = "cannot place the layout of 'square-1m' without overlap";
+    let mut in_process = swarm(["run", "--quiet", "--in-process", "--config"]);
+    in_process.arg(&config).arg("--out").arg(dir.path().join("in-process"));
+    let exit = Proc::spawn("swarm run --in-process", in_process, &dir.path().join("in-process.log"))
+        .wait(Duration::from_secs(60));
+    assert!(!exit.status.success() && exit.log.contains(cause), "the in-process run names the cause:\n{}", exit.log);
+    let mut distributed = swarm(["run", "--quiet", "--port", "17864", "--config"]);
+    distributed.arg(&config).arg("--out").arg(dir.path().join("distributed"));
+    let exit =
+        Proc::spawn("swarm run", distributed, &dir.path().join("distributed.log")).wait(Duration::from_secs(120));
+    assert!(!exit.status.success(), "the run cannot succeed:\n{}", exit.log);
+    let said = exit.log.lines().find(|l| l.contains("arena exited with")).unwrap_or_else(|| panic!("{}", exit.log));
+    assert!(said.contains(cause), "the launcher prints the arena's error line:\n{}", exit.log);
 }

@@ -1,8 +1,9 @@
-//! `swarm view` in a real browser (issue 13): Debian's Chromium, headless,
+//! `swarm view` in a real browser: Debian's Chromium, headless,
 //! loads the page while a distributed run goes on (and a finished run's
 //! replay), and the test reads the counters the page keeps in its DOM.
-//! Without Chromium these tests say so and pass, except on CI
-//! (`CI` set), where `.ci/run` installs it and they must run.
+//! The tests that need Chromium are ignored (`needs Chromium`), so that
+//! `cargo test` reports them as not run; `.ci/run` installs Chromium and
+//! runs them with `--ignored`, and asked to run without Chromium they fail.
 //!
 //! Also: bad input is said within seconds, and a viewer that stops
 //! reading leaves the run's history bit-identical to the in-process one.
@@ -24,19 +25,18 @@ const WAIT: Duration = Duration::from_secs(30);
 /// real time).
 const RUN_TIMEOUT: Duration = Duration::from_secs(300);
 
-/// The Chromium of this machine, or `None` (outside CI) to skip.
-fn chromium() -> Option<PathBuf> {
+/// The Chromium of this machine; the tests that call it are ignored, so
+/// one asked to run without it fails, saying so.
+fn chromium() -> PathBuf {
     for name in ["chromium", "chromium-browser"] {
         for dir in std::env::var("PATH").unwrap_or_default().split(':') {
             let path = Path::new(dir).join(name);
             if path.is_file() {
-                return Some(path);
+                return path;
             }
         }
     }
-    assert!(std::env::var_os("CI").is_none(), "chromium is not installed, and CI must run the browser tests");
-    eprintln!("skipped: chromium is not installed (apt-get install chromium)");
-    None
+    panic!("chromium is not installed (apt-get install chromium), and this browser test needs it")
 }
 
 /// Chromium's DOM of `url` once the page has had `settle_ms` to take in
@@ -161,8 +161,9 @@ fn robot_row(dom: &str, robot: u32) -> (String, String) {
 /// robot 1 lost and then retired from the ring, and every robot's
 /// particles (the experiment's `Group::owner`).
 #[test]
+#[ignore = "needs Chromium"]
 fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
-    let Some(chromium) = chromium() else { return };
+    let chromium = chromium();
     let dir = TempDir::new("view-live");
     let exp = watched("test-view-live", READ_AT + 3);
     let config = support::runs::write_experiment(dir.path(), &exp);
@@ -209,8 +210,9 @@ fn the_live_page_shows_a_distributed_run_its_ring_and_a_retired_robot() {
 /// the page, open across the restart, lists the arena lost and restarted,
 /// counts the restart, and frames arrive again after it.
 #[test]
+#[ignore = "needs Chromium"]
 fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
-    let Some(chromium) = chromium() else { return };
+    let chromium = chromium();
     let dir = TempDir::new("view-arena");
     let exp = watched("test-view-arena", READ_AT + 3);
     let config = support::runs::write_experiment(dir.path(), &exp);
@@ -246,28 +248,39 @@ fn the_live_page_shows_the_arena_restarting_and_frames_resuming() {
     assert!(log.contains("the arena is gone"), "the viewer said so on its terminal too: {log}");
 }
 
-/// `swarm view RUN_DIR` replays a finished run in Chromium; a directory
-/// without trajectories says what is missing.
-#[test]
-fn the_replay_page_draws_a_finished_run_and_a_bad_directory_says_what_is_missing() {
-    let dir = TempDir::new("view-replay");
-    let exp = experiment("quick", "test-view-replay", |e| {
+/// A short run to replay.
+fn replayable(name: &str) -> Experiment {
+    experiment("quick", name, |e| {
         e.arena.evaluation_seconds = 2.0;
         e.learning.optimizer.pso.iterations = Some(3);
         e.evaluation.final_evaluations = 2;
-    });
-    let run = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
-    // Without trajectories: said at once, naming the file.
+    })
+}
+
+/// `swarm view RUN_DIR` on a directory without trajectories says at once
+/// what is missing, naming the file.
+#[test]
+fn the_replay_of_a_directory_without_trajectories_says_what_is_missing() {
+    let dir = TempDir::new("view-replay-bare");
     let bare = dir.path().join("bare");
     std::fs::create_dir_all(&bare).unwrap();
-    std::fs::copy(run.dir.join("experiment.toml"), bare.join("experiment.toml")).unwrap();
+    std::fs::write(bare.join("experiment.toml"), replayable("test-view-replay-bare").to_toml()).unwrap();
     let mut view =
         Proc::spawn("swarm view bare", swarm(["view".as_ref(), bare.as_os_str()]), &dir.path().join("bare.log"));
     let exit = view.wait(WAIT);
     assert!(!exit.status.success());
     assert!(exit.log.contains("trajectories.csv") && exit.log.contains("final evaluations"), "{}", exit.log);
+}
 
-    let Some(chromium) = chromium() else { return };
+/// `swarm view RUN_DIR` replays a finished run in Chromium: every step of
+/// the final evaluations, every robot.
+#[test]
+#[ignore = "needs Chromium"]
+fn the_replay_page_draws_a_finished_run() {
+    let chromium = chromium();
+    let dir = TempDir::new("view-replay");
+    let exp = replayable("test-view-replay");
+    let run = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
     let http = "127.0.0.1:18952";
     let mut cmd = swarm(["view".as_ref(), run.dir.as_os_str()]);
     cmd.args(["--listen", http]);
@@ -302,10 +315,14 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
     assert!(s["status"]["text"].as_str().unwrap().contains("is the port right"), "{s}");
 
     // A router with no such experiment on it.
-    let router_port = 17954;
+    let (_router, _viewer) = viewer_of_a_missing_experiment(dir.path(), 17954, "127.0.0.1:18954");
+}
+
+/// A router, and a viewer watching an experiment that is not on it, once
+/// the viewer has said so (within seconds).
+fn viewer_of_a_missing_experiment(dir: &Path, router_port: u16, http: &str) -> (Proc, Proc) {
     let router = swarm(["router", "--listen", &format!("tcp/127.0.0.1:{router_port}")]);
-    let _router = Proc::spawn("swarm router", router, &dir.path().join("router.log"));
-    let http2 = "127.0.0.1:18954";
+    let router = Proc::spawn("swarm router", router, &dir.join("router.log"));
     let cmd = swarm([
         "view",
         "--connect",
@@ -313,16 +330,25 @@ fn a_wrong_port_or_experiment_is_said_within_seconds() {
         "--experiment",
         "nobody-here",
         "--listen",
-        http2,
+        http,
     ]);
-    let wrong_name = Proc::spawn("swarm view (wrong experiment)", cmd, &dir.path().join("name.log"));
+    let wrong_name = Proc::spawn("swarm view (wrong experiment)", cmd, &dir.join("name.log"));
     let took = wait_for_log(&wrong_name, "nothing of experiment 'nobody-here' arrived", WAIT);
     assert!(took < Duration::from_secs(15), "took {took:?}");
-    if let Some(chromium) = chromium() {
-        let dom = dump_dom(&chromium, dir.path(), &format!("http://{http2}/"), 500, None);
-        assert!(dom.contains("class=\"status error\""), "the page shows an error:\n{dom}");
-        assert!(counter(&dom, "status").contains("is the name right"), "{}", counter(&dom, "status"));
-    }
+    (router, wrong_name)
+}
+
+/// The page of a viewer whose experiment is not there shows the error.
+#[test]
+#[ignore = "needs Chromium"]
+fn the_page_says_a_wrong_experiment() {
+    let chromium = chromium();
+    let dir = TempDir::new("view-bad-page");
+    let http = "127.0.0.1:18959";
+    let (_router, _viewer) = viewer_of_a_missing_experiment(dir.path(), 17959, http);
+    let dom = dump_dom(&chromium, dir.path(), &format!("http://{http}/"), 500, None);
+    assert!(dom.contains("class=\"status error\""), "the page shows an error:\n{dom}");
+    assert!(counter(&dom, "status").contains("is the name right"), "{}", counter(&dom, "status"));
 }
 
 /// A viewer that stops reading changes nothing: a page that opened the
@@ -388,8 +414,9 @@ fn a_stalled_viewer_leaves_the_history_bit_identical_to_the_in_process_run() {
 /// `swarm sim --view` shows the simulation the same way: every step, every
 /// robot, in its arena.
 #[test]
+#[ignore = "needs Chromium"]
 fn swarm_sim_view_shows_the_simulation() {
-    let Some(chromium) = chromium() else { return };
+    let chromium = chromium();
     let dir = TempDir::new("view-sim");
     let http = "127.0.0.1:18957";
     let cmd = swarm(["sim", "--arena", "cylinders-2m:5", "--robots", "3", "--seconds", "2", "--view", http]);

@@ -184,7 +184,7 @@ pub fn init_process() {
 /// cannot stall the only one. The router (the arena) keeps zenoh's
 /// defaults: forwarding a large message with blocking congestion control
 /// waits on the receiving thread, which handed over would hold back every
-/// other link (ARCHITECTURE.md, "Transport").
+/// other link (docs/decisions.md, "Transport").
 pub const CLIENT_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
 
 /// [`init_process`], with `runtime` as zenoh's runtime settings unless

@@ -1,4 +1,4 @@
-//! Crash safety (issue 5): 100 kills (SIGKILL) of a process while it writes
+//! Crash safety, on which resuming a killed agent rests: 100 kills (SIGKILL) of a process while it writes
 //! its checkpoint or results never leave a file that fails to load.
 //!
 //! The process is `crash_writer` (tests/src/bin/crash_writer.rs): it writes

@@ -1,6 +1,6 @@
 //! Resume points: the whole state an agent leaves when it gives up on the
-//! arena between rounds (issue 12's arena cut off from every agent past
-//! their give-up time), so that a later `docker-compose up` (or any restart
+//! arena between rounds (an arena cut off from every agent for longer than
+//! their give-up time, as a host or a container can be), so that a later `docker-compose up` (or any restart
 //! of every role) resumes the experiment exactly where it stopped.
 //!
 //! # Decision: a second file beside the checkpoint, used once

@@ -1,6 +1,6 @@
 //! The plots of a study, drawn from its records (`swarm study plot`): what
 //! each [`PlotKind`] shows, from which numbers. The drawing itself is
-//! `launch::plot`; trajectories are replayed from the best run's final best
+//! the `plot` crate; trajectories are replayed from the best run's final best
 //! (the first rounds of its a posteriori evaluation, exactly), so a study
 //! keeps no trajectory files.
 
@@ -17,8 +17,8 @@ use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
 use crate::behaviour::{Tracks, step_points};
 use crate::engine::Observer;
 use crate::evaluate;
-use crate::plot::{self, ArenaDrawing, Band, Bar, BoxStats, SweepSeries};
 use crate::statistics::Describe;
+use plot::{ArenaDrawing, Band, Bar, BoxStats, SweepSeries};
 
 /// What the y axis of a final-performance plot shows.
 const TRUTH: &str = "fitness of the final best (a posteriori mean)";

@@ -1,6 +1,6 @@
 //! `crash_writer DIR SEED`: a process that does nothing but what an agent
 //! and a run directory do to their files, as fast as it can, so that the
-//! crash-safety test (`tests/tests/crash_safety.rs`, issue 5) can kill it
+//! crash-safety test (`tests/tests/crash_safety.rs`) can kill it
 //! with SIGKILL at random moments and check what it left.
 //!
 //! It loops forever. Each step drives one optimiser [`Group`] (PSO pbest on

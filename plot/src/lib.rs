@@ -1694,7 +1694,7 @@ mod tests {
     impl Scratch {
         fn new() -> Scratch {
             let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-            let dir = std::env::temp_dir().join(format!("launch-plot-{}-{n}", std::process::id()));
+            let dir = std::env::temp_dir().join(format!("plot-{}-{n}", std::process::id()));
             std::fs::create_dir_all(&dir).unwrap();
             Scratch(dir)
         }

@@ -1,8 +1,9 @@
 //! The agent process: a thin driver that moves events from Zenoh into an
 //! [`AgentMachine`] (one robot's learner) or a [`CoordinatorMachine`], and
-//! their actions back onto Zenoh and into the checkpoint file. It is the
-//! only module of this crate that touches the network or the clock; every
-//! protocol decision is the machines' (`crate::machine`, `docs/protocol.md`).
+//! their actions back onto Zenoh and into the checkpoint file. The `agent`
+//! crate it drives cannot touch the network or the clock (it does not
+//! depend on them); every protocol decision is the machines'
+//! (`agent::machine`, `docs/protocol.md`).
 //!
 //! The `agent` binary and `swarm agent` both call [`main`].
 
@@ -16,10 +17,10 @@ use protocol::{KeySpace, Message, RobotId};
 use serde::Deserialize;
 use tokio::time::Instant;
 
-pub use crate::machine::Ending;
-use crate::machine::{Action, AgentFailure, AgentMachine, AgentOptions, CoordinatorMachine, Input, Learner};
-use crate::session::{AgentSession, Coordinator, LearningConfig, SessionError};
-use crate::store::{checkpoint_path, read_checkpoint, resume_path, write_atomic};
+pub use agent::machine::Ending;
+use agent::machine::{Action, AgentFailure, AgentMachine, AgentOptions, CoordinatorMachine, Input, Learner};
+use agent::session::{AgentSession, Coordinator, LearningConfig, SessionError};
+use agent::store::{checkpoint_path, read_checkpoint, resume_path, write_atomic};
 
 /// Command line of the agent process.
 #[derive(clap::Args, Debug, Clone)]

@@ -1,5 +1,5 @@
 //! The `arena` process: simulates the robots of one experiment and serves
-//! their readings over Zenoh. See `arena::node` and `docs/protocol.md`.
+//! their readings over Zenoh. See `roles::arena` and `docs/protocol.md`.
 
 use clap::Parser;
 
@@ -7,10 +7,10 @@ use clap::Parser;
 #[command(name = "arena", version, about = "The arena process of a swarm learning run")]
 struct Cli {
     #[command(flatten)]
-    args: arena::node::ArenaArgs,
+    args: roles::arena::ArenaArgs,
 }
 
 fn main() -> std::process::ExitCode {
     net::init_process();
-    arena::node::main(Cli::parse().args)
+    roles::arena::main(Cli::parse().args)
 }

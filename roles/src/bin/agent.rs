@@ -1,5 +1,5 @@
 //! The `agent` process: one robot's learner (or the coordinator of a
-//! centralised algorithm) over Zenoh. See `agent::node` and
+//! centralised algorithm) over Zenoh. See `roles::agent` and
 //! `docs/protocol.md`.
 
 use clap::Parser;
@@ -8,10 +8,10 @@ use clap::Parser;
 #[command(name = "agent", version, about = "The agent process of a swarm learning run: one robot's learner")]
 struct Cli {
     #[command(flatten)]
-    args: agent::node::AgentArgs,
+    args: roles::agent::AgentArgs,
 }
 
 fn main() -> std::process::ExitCode {
     net::init_process_with(Some(net::CLIENT_RUNTIME));
-    agent::node::main(Cli::parse().args)
+    roles::agent::main(Cli::parse().args)
 }

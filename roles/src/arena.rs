@@ -1,7 +1,8 @@
 //! The arena process: a thin driver that moves events from Zenoh into an
-//! [`ArenaMachine`] and its actions back onto Zenoh. It is the only module
-//! of this crate that touches the network or the clock; every protocol
-//! decision is the machine's (`crate::machine`, `docs/protocol.md`).
+//! [`ArenaMachine`] and its actions back onto Zenoh. The `arena` crate it
+//! drives cannot touch the network or the clock (it does not depend on
+//! them); every protocol decision is the machine's (`arena::machine`,
+//! `docs/protocol.md`).
 //!
 //! The `arena` binary and `swarm arena` both call [`main`].
 
@@ -15,9 +16,9 @@ use protocol::{KeySpace, Message, RobotId};
 use serde::Deserialize;
 use tokio::time::Instant;
 
-use crate::machine::{Action, ArenaFailure, ArenaMachine, ArenaOptions, Input};
-use crate::session::{ArenaConfig, ArenaSession, Pacing};
-use crate::view::ViewStream;
+use arena::machine::{Action, ArenaFailure, ArenaMachine, ArenaOptions, Input};
+use arena::session::{ArenaConfig, ArenaSession, Pacing};
+use arena::view::ViewStream;
 
 /// Command line of the arena process.
 #[derive(clap::Args, Debug, Clone)]
@@ -50,7 +51,7 @@ pub struct ArenaArgs {
     pub linger_ms: u64,
     /// The most frames per second of wall clock the view stream shows
     /// (`swarm view`); 0 turns it off.
-    #[arg(long, default_value_t = crate::view::MAX_FPS)]
+    #[arg(long, default_value_t = arena::view::MAX_FPS)]
     pub view_fps: f64,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -86,7 +87,7 @@ pub enum ArenaProcessError {
     #[error(transparent)]
     Net(#[from] net::NetError),
     #[error(transparent)]
-    Arena(#[from] crate::ArenaError),
+    Arena(#[from] arena::ArenaError),
     #[error(transparent)]
     Metric(#[from] fitness::MetricError),
     #[error(transparent)]
