@@ -31,9 +31,9 @@ pub fn check_frame(frame: &[u8]) {
 
 #[cfg(not(no_file_decoders))]
 /// The experiment checkpoints are read for: the quick preset (4 robots).
-fn experiment() -> &'static launch::Experiment {
-    static EXP: std::sync::OnceLock<launch::Experiment> = std::sync::OnceLock::new();
-    EXP.get_or_init(|| launch::Experiment::preset("quick").expect("the quick preset loads"))
+fn experiment() -> &'static engine::Experiment {
+    static EXP: std::sync::OnceLock<engine::Experiment> = std::sync::OnceLock::new();
+    EXP.get_or_init(|| engine::Experiment::preset("quick").expect("the quick preset loads"))
 }
 
 #[cfg(not(no_file_decoders))]
@@ -47,7 +47,7 @@ pub fn check_checkpoint(bytes: &[u8]) {
         let _ = session.final_history();
         let _ = agent::optim::Group::restore(&again).expect("a restored group checkpoints and restores");
     }
-    let _ = launch::outcome::checkpoint_history(exp, 1, bytes);
+    let _ = engine::outcome::checkpoint_history(exp, 1, bytes);
 }
 
 #[cfg(not(no_file_decoders))]
@@ -88,10 +88,10 @@ pub fn check_experiment(bytes: &[u8]) {
     let Ok(text) = std::str::from_utf8(bytes) else {
         return;
     };
-    if let Ok(exp) = launch::Experiment::from_toml(text, "fuzz") {
+    if let Ok(exp) = engine::Experiment::from_toml(text, "fuzz") {
         let _ = exp.budget();
         let _ = exp.learning.check_learnable();
-        let back = launch::Experiment::from_toml(&exp.to_toml(), "fuzz round trip")
+        let back = engine::Experiment::from_toml(&exp.to_toml(), "fuzz round trip")
             .expect("a valid experiment's TOML reads back");
         assert_eq!(back.to_toml(), exp.to_toml(), "an experiment changed in a TOML round trip");
     }

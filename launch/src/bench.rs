@@ -26,7 +26,7 @@
 //!    and the a posteriori evaluation excluded) over rounds x steps per
 //!    round; its CPU time and context switches are those of every process
 //!    (`getrusage` of this one and its reaped children, start-up included).
-//! 4. **In-process.** The same experiments through `launch::engine::run`.
+//! 4. **In-process.** The same experiments through `launch::inprocess::run`.
 //! 5. **Memory.** The peak resident set of every process.
 //! 6. **`--table-11-3`.** The 25 simulated hours of table-11.3-ocbad, both
 //!    ways (minutes; off by default), the distributed run over the link
@@ -42,8 +42,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use launch::engine::{self, RunOutcome};
 use launch::experiment::Experiment;
+use launch::inprocess::{self, RunOutcome};
 use launch::rundir::RunDir;
 use net::{Bus, Mode, Qos, Received, ZenohArgs};
 use protocol::{KeySpace, Message, RobotId, SensorReading, WheelCommand, WheelSpeeds};
@@ -356,7 +356,7 @@ fn measure(
         let t0 = Instant::now();
         let mut progress = RunProgress::new(&exp, false);
         multi.add(progress.bar().clone());
-        let outcome = engine::run(&exp, &mut progress).context("table-11.3-ocbad in-process failed")?;
+        let outcome = inprocess::run(&exp, &mut progress).context("table-11.3-ocbad in-process failed")?;
         let wall = t0.elapsed().as_secs_f64();
         progress.finish();
         overall.inc(1);
@@ -429,7 +429,7 @@ fn same_history(a: &RunOutcome, b: &RunOutcome) -> bool {
 fn in_process_loop(exp: &Experiment, rtt_us: f64) -> anyhow::Result<(LoopFigure, RunOutcome)> {
     let mut progress = RunProgress::new(exp, true);
     let (t0, before) = (Instant::now(), Usage::now());
-    let outcome = engine::run(exp, &mut progress).with_context(|| format!("{} in-process failed", exp.name))?;
+    let outcome = inprocess::run(exp, &mut progress).with_context(|| format!("{} in-process failed", exp.name))?;
     let wall = t0.elapsed().as_secs_f64();
     let steps = exp.arena.steps_per_round();
     let all_steps = outcome.rounds as f64 * steps as f64;
@@ -535,7 +535,7 @@ fn distributed_run(
 /// frame the arena sends each robot at each step.
 fn sample_reading() -> anyhow::Result<SensorReading> {
     let exp = Experiment::preset("quick")?;
-    let mut arena = engine::arena_session(&exp, exp.seed)?;
+    let mut arena = inprocess::arena_session(&exp, exp.seed)?;
     let robots: Vec<RobotId> = (0..exp.robots as RobotId).collect();
     arena.start_round(0, &robots)?;
     Ok(arena.readings()[0].clone())

@@ -10,10 +10,10 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use launch::engine::{self, Observer, RoundSummary, RunOutcome};
 use launch::evaluate::{self, IterationTruth};
 use launch::experiment::Experiment;
 use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
+use launch::inprocess::{self, Observer, RoundSummary, RunOutcome};
 use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
 use launch::shutdown::Shutdown;
 use serde::Serialize;
@@ -433,9 +433,9 @@ pub fn run_in_process(args: &RunArgs) -> anyhow::Result<()> {
     }
     let (exp, plan, run, mut progress) = start_run(args)?;
     let shutdown = Shutdown::on_ctrl_c();
-    let outcome = match engine::run_until(&exp, &plan, &mut progress, &shutdown) {
+    let outcome = match inprocess::run_until(&exp, &plan, &mut progress, &shutdown) {
         Ok(o) => o,
-        Err(engine::EngineError::Stopped { round }) => {
+        Err(inprocess::EngineError::Stopped { round }) => {
             progress.finish();
             bail!("stopped at round {round}; the experiment is in {}", run.path().display())
         }

@@ -187,7 +187,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         launch::view::replay::Recorder::new(&name, &config.environment, robots, config.step_seconds)
     });
     {
-        let mut observers: Vec<&mut dyn launch::engine::Observer> = vec![&mut tracks];
+        let mut observers: Vec<&mut dyn launch::inprocess::Observer> = vec![&mut tracks];
         if let Some(t) = trace.as_mut() {
             observers.push(t);
         }

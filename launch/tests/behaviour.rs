@@ -7,8 +7,8 @@
 use agent::controllers::Controller;
 use arena::{World, WorldConfig};
 use launch::behaviour::{Behaviour, Tracks};
-use launch::engine::Quiet;
 use launch::experiment::Experiment;
+use launch::inprocess::Quiet;
 use launch::statistics::mann_whitney;
 use launch::{evaluate, simulate};
 

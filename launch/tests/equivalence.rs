@@ -14,7 +14,7 @@ use std::time::Duration;
 use agent::optim::AlgorithmKind;
 use agent::session::AgentSession;
 use launch::Experiment;
-use launch::engine::{self, Quiet};
+use launch::inprocess::{self, Quiet};
 use protocol::RobotId;
 use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
 use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
@@ -285,7 +285,7 @@ async fn ring_neighbourhood_sees_exactly_its_neighbours() {
     assert!(updates.iter().all(|&n| n > 0), "every robot shared something (updates per robot {updates:?})");
 
     // 3. The same learning as in process.
-    let in_process = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let in_process = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(heard.swarm_history(), in_process.history, "the distributed history differs from the in-process one");
     assert_eq!(heard.evaluations(), in_process.evaluations);
 }
@@ -332,7 +332,7 @@ fn q_table_distributed_equals_in_process() {
     assert_eq!(run.iterations(), 4, "one history row per episode");
     assert_eq!(run.summary["algorithm"], "q-table");
     // Each robot hands over its own table: the final best is the team's.
-    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let out = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(3 * agent::qlearn::TABLE_PARAMS));
 }
 
@@ -341,6 +341,6 @@ fn q_network_distributed_equals_in_process() {
     let exp = tiny_q("test-eq-q-network", 9, agent::qlearn::LearnerKind::QNetwork, 2, 3);
     let run = distributed_equals_in_process(&exp, 17972);
     assert_eq!(run.iterations(), 3);
-    let out = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let out = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(out.history.last().map(|r| r.best.params.len()), Some(2 * agent::qlearn::NETWORK_PARAMS));
 }

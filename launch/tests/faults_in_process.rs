@@ -5,8 +5,8 @@
 mod support;
 
 use agent::optim::Algorithm;
-use launch::engine::{self, Quiet};
 use launch::faults::{FaultKind, FaultPlan, Kill, Target};
+use launch::inprocess::{self, Quiet};
 use support::runs::experiment;
 
 fn plan(kills: &[(Target, u32, Option<f64>)]) -> FaultPlan {
@@ -38,7 +38,7 @@ fn ocbac() -> Algorithm {
 fn losing_one_of_four_agents_the_survivors_finish_and_its_work_stays() {
     for algorithm in [Algorithm::Pbest, ocbad(), Algorithm::Std] {
         let exp = short("lose-one", &algorithm, 8);
-        let out = engine::run_with_faults(&exp, &plan(&[(Target::Robot(2), 3, None)]), &mut Quiet)
+        let out = inprocess::run_with_faults(&exp, &plan(&[(Target::Robot(2), 3, None)]), &mut Quiet)
             .unwrap_or_else(|e| panic!("{algorithm:?}: {e}"));
         assert_eq!(out.history.len(), 8, "{algorithm:?}: every iteration recorded");
         assert!(out.faults.iter().any(|f| f.target == Target::Robot(2) && f.what == FaultKind::Killed));
@@ -46,10 +46,10 @@ fn losing_one_of_four_agents_the_survivors_finish_and_its_work_stays() {
         // evaluations keep growing with the survivors'.
         let evals: Vec<u64> = out.history.iter().map(|r| r.evaluations).collect();
         assert!(evals.windows(2).all(|w| w[0] < w[1]), "{algorithm:?}: {evals:?}");
-        let clean = engine::run(&exp, &mut Quiet).expect("no-fault run");
+        let clean = inprocess::run(&exp, &mut Quiet).expect("no-fault run");
         assert!(out.evaluations < clean.evaluations, "{algorithm:?}: the lost robot's share was not run");
         // Same seed, same schedule: same run.
-        let again = engine::run_with_faults(&exp, &plan(&[(Target::Robot(2), 3, None)]), &mut Quiet).expect("rerun");
+        let again = inprocess::run_with_faults(&exp, &plan(&[(Target::Robot(2), 3, None)]), &mut Quiet).expect("rerun");
         assert_eq!(again.history, out.history, "{algorithm:?}");
     }
 }
@@ -57,7 +57,7 @@ fn losing_one_of_four_agents_the_survivors_finish_and_its_work_stays() {
 #[test]
 fn a_killed_agent_restarts_from_its_checkpoint_and_rejoins() {
     let exp = short("restart", &Algorithm::Pbest, 10);
-    let out = engine::run_with_faults(&exp, &plan(&[(Target::Robot(1), 3, Some(4.0))]), &mut Quiet).expect("run");
+    let out = inprocess::run_with_faults(&exp, &plan(&[(Target::Robot(1), 3, Some(4.0))]), &mut Quiet).expect("run");
     let restarted: Vec<_> = out.faults.iter().filter(|f| matches!(f.what, FaultKind::Restarted { .. })).collect();
     assert_eq!(restarted.len(), 1, "{:?}", out.faults);
     let FaultKind::Restarted { checkpoint_iterations: Some(held) } = restarted[0].what else {
@@ -69,7 +69,7 @@ fn a_killed_agent_restarts_from_its_checkpoint_and_rejoins() {
     assert!(out.history.iter().all(|r| !r.skipped));
     // Back in the ring, its particles evaluated again: more evaluations
     // than the same kill without a restart.
-    let lost = engine::run_with_faults(&exp, &plan(&[(Target::Robot(1), 3, None)]), &mut Quiet).expect("run");
+    let lost = inprocess::run_with_faults(&exp, &plan(&[(Target::Robot(1), 3, None)]), &mut Quiet).expect("run");
     assert!(out.evaluations > lost.evaluations, "{} vs {}", out.evaluations, lost.evaluations);
 }
 
@@ -77,8 +77,8 @@ fn a_killed_agent_restarts_from_its_checkpoint_and_rejoins() {
 fn a_killed_arena_redoes_its_round_and_changes_nothing() {
     for algorithm in [Algorithm::Pbest, ocbad(), ocbac()] {
         let exp = short("arena", &algorithm, 6);
-        let clean = engine::run(&exp, &mut Quiet).expect("no-fault run");
-        let out = engine::run_with_faults(&exp, &plan(&[(Target::Arena, 2, Some(0.5))]), &mut Quiet).expect("run");
+        let clean = inprocess::run(&exp, &mut Quiet).expect("no-fault run");
+        let out = inprocess::run_with_faults(&exp, &plan(&[(Target::Arena, 2, Some(0.5))]), &mut Quiet).expect("run");
         assert_eq!(out.faults.len(), 2, "{algorithm:?}: killed and restarted: {:?}", out.faults);
         // The abandoned round is redone from the same world: the history,
         // evaluation count and sample counts are those of the run without

@@ -10,9 +10,9 @@ use std::collections::BTreeMap;
 
 use agent::session::Team;
 use fitness::MetricKind;
-use launch::engine::{self, Observer, Quiet, RoundSummary};
 use launch::evaluate::{self, FINAL_SALT};
 use launch::experiment::FinalTest;
+use launch::inprocess::{self, Observer, Quiet, RoundSummary};
 use launch::shutdown::Shutdown;
 use protocol::{CandidateId, RobotId, Stats};
 use support::runs::experiment;
@@ -72,8 +72,8 @@ fn a_four_fold_sample_is_the_mean_of_four_re_placed_evaluations() {
     let exp = homogeneous(4);
     assert_eq!(exp.learning.team, Team::Homogeneous);
     let mut reports = Reports::default();
-    let outcome = engine::run(&exp, &mut reports).expect("run");
-    let single = engine::run(&homogeneous(1), &mut Quiet).expect("one-fold run");
+    let outcome = inprocess::run(&exp, &mut reports).expect("run");
+    let single = inprocess::run(&homogeneous(1), &mut Quiet).expect("one-fold run");
     // pbest: 8 particles x (2 x 15 - 1) samples, four rounds each.
     assert_eq!(single.rounds, 8 * 29);
     assert_eq!(outcome.rounds, 4 * 8 * 29);
@@ -148,7 +148,7 @@ fn the_heterogeneous_test_runs_the_groups_own_particles() {
     assert_eq!(exp.evaluation.test, FinalTest::Group);
     let robots = exp.robots as u32;
     let mut reports = Reports::default();
-    let outcome = engine::run(&exp, &mut reports).expect("run");
+    let outcome = inprocess::run(&exp, &mut reports).expect("run");
     let mut ranks: BTreeMap<u64, Vec<u32>> = BTreeMap::new();
     for &(round, robot, candidate, _) in &reports.0 {
         assert_eq!(candidate.particle % robots, robot as u32, "particle p lives on robot p mod N");
@@ -252,7 +252,7 @@ impl Observer for Globals {
 fn heterogeneous_learning_is_also_measured_with_the_global_metric() {
     let exp = heterogeneous();
     let mut rounds = Globals::default();
-    let outcome = engine::run(&exp, &mut rounds).expect("run");
+    let outcome = inprocess::run(&exp, &mut rounds).expect("run");
     assert!(rounds.0.iter().all(|(_, g, _)| g.is_some()), "the arena measured the global metric every round");
     assert_eq!(outcome.global.len(), outcome.history.len());
     for (r, global) in outcome.history.iter().zip(&outcome.global) {
@@ -270,6 +270,6 @@ fn heterogeneous_learning_is_also_measured_with_the_global_metric() {
         e.arena.evaluation_seconds = 1.0;
         e.evaluation.final_evaluations = 1;
     });
-    let outcome = engine::run(&avoid, &mut Quiet).expect("run");
+    let outcome = inprocess::run(&avoid, &mut Quiet).expect("run");
     assert!(outcome.global.iter().all(Option::is_none), "obstacle avoidance has no global form");
 }

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use agent::session::AgentSession;
 use launch::Experiment;
-use launch::engine::{self, Quiet};
+use launch::inprocess::{self, Quiet};
 use net::zenoh::qos::CongestionControl;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::codec::MAX_FRAME;
@@ -320,7 +320,7 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
 
     // Nothing learnt differs.
     let histories = std::mem::take(&mut heard.lock().unwrap().histories);
-    let in_process = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let in_process = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(
         agent::session::swarm_history(&histories),
         in_process.history,

@@ -7,8 +7,8 @@ mod support;
 use std::time::Duration;
 
 use agent::optim::{Group, IterationRecord};
-use launch::engine::{self, Observer, Quiet, RoundSummary};
 use launch::evaluate::evaluate;
+use launch::inprocess::{self, Observer, Quiet, RoundSummary};
 use launch::rundir::Weights;
 use launch::statistics::{MannWhitney, mann_whitney};
 use support::runs::{Mode, TempDir, experiment, swarm_run};
@@ -77,7 +77,7 @@ fn distributed_swarm_learns_obstacle_avoidance() {
     // of its iteration 0 (replayed in process) is one of these particles,
     // and is the one the distributed history names.
     let mut first = FirstIteration(None);
-    engine::run(&exp, &mut first).expect("in-process replay");
+    inprocess::run(&exp, &mut first).expect("in-process replay");
     let first = first.0.expect("iteration 0 recorded");
     assert!(initial.contains(&first.best.params), "the best of iteration 0 is an initial particle");
     assert_eq!(run.history_value(0, "best_particle"), first.best.id.particle.to_string());

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use agent::optim::AlgorithmKind;
 use launch::Experiment;
-use launch::engine::{self, Quiet};
+use launch::inprocess::{self, Quiet};
 use launch::system::Role;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::KeySpace;
@@ -32,7 +32,7 @@ fn short(name: &str, seed: u64, iterations: u32, algorithm: AlgorithmKind) -> Ex
 fn assert_as_in_process(exp: &Experiment, heard: &Heard) {
     let run_end = heard.run_end.expect("run end");
     assert!(run_end.completed, "{} did not complete: {run_end:?}", exp.name);
-    let in_process = engine::run(exp, &mut Quiet).expect("in-process run");
+    let in_process = inprocess::run(exp, &mut Quiet).expect("in-process run");
     assert!(!in_process.history.is_empty());
     assert_eq!(
         heard.swarm_history(),
@@ -60,7 +60,7 @@ async fn two_experiments_share_one_router_without_interfering() {
     let a = short("test-shared-a", 21, 3, AlgorithmKind::OcbaD);
     let b = short("test-shared-b", 22, 2, AlgorithmKind::Pbest);
     assert_eq!(a.robots, b.robots);
-    let rounds = |e: &Experiment| engine::run(e, &mut Quiet).expect("in-process run").rounds;
+    let rounds = |e: &Experiment| inprocess::run(e, &mut Quiet).expect("in-process run").rounds;
     assert!(rounds(&a) >= 3 * rounds(&b), "A ({} rounds) must outlast B ({} rounds)", rounds(&a), rounds(&b));
     let endpoint = loopback(PORT);
 

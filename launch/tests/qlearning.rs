@@ -7,9 +7,9 @@ mod support;
 
 use agent::qlearn::{Decay, LearnerKind};
 use launch::Experiment;
-use launch::engine::{self, Quiet};
 use launch::evaluate::evaluate;
 use launch::faults::{FaultKind, FaultPlan, Kill, Target};
+use launch::inprocess::{self, Quiet};
 use launch::statistics::mann_whitney;
 use support::runs::experiment;
 
@@ -46,7 +46,7 @@ fn a_q_table_beats_a_random_policy() {
     for seed in SEEDS {
         let mut exp = q_experiment("q-beats-random", LearnerKind::QTable, 1, 4000.0, 20.0);
         exp.seed = seed;
-        let out = engine::run(&exp, &mut Quiet).expect("q-table run");
+        let out = inprocess::run(&exp, &mut Quiet).expect("q-table run");
         assert_eq!(out.history.len(), 200, "one record per episode");
         let policy = &out.history.last().expect("a history").best.params;
         let truth = evaluate(&exp, policy, exp.evaluation.final_evaluations, u64::MAX, &mut Quiet).expect("evaluate");
@@ -55,7 +55,7 @@ fn a_q_table_beats_a_random_policy() {
         let mut blind = q_experiment("q-random", LearnerKind::QTable, 1, 200.0, 20.0);
         blind.seed = seed;
         blind.learning.q_learning.temperature = Some(Decay { initial: 1e12, divisor: 1.0, floor: 0.0 });
-        let out = engine::run(&blind, &mut Quiet).expect("random run");
+        let out = inprocess::run(&blind, &mut Quiet).expect("random run");
         let rewards: Vec<f64> = out.history.iter().map(|r| r.best.stats.mean).collect();
         assert_eq!(rewards.len(), 10);
         random.push(rewards.iter().sum::<f64>() / rewards.len() as f64);
@@ -78,8 +78,8 @@ fn plan(target: Target, iteration: u32, restart_after: Option<f64>) -> FaultPlan
 fn a_killed_arena_changes_no_q_learning() {
     for learner in [LearnerKind::QTable, LearnerKind::QNetwork] {
         let exp = q_experiment("q-arena", learner, 2, 12.0, 2.0);
-        let clean = engine::run(&exp, &mut Quiet).expect("no-fault run");
-        let out = engine::run_with_faults(&exp, &plan(Target::Arena, 2, Some(0.5)), &mut Quiet).expect("run");
+        let clean = inprocess::run(&exp, &mut Quiet).expect("no-fault run");
+        let out = inprocess::run_with_faults(&exp, &plan(Target::Arena, 2, Some(0.5)), &mut Quiet).expect("run");
         assert_eq!(out.faults.len(), 2, "{learner:?}: killed and restarted: {:?}", out.faults);
         assert_eq!(out.history, clean.history, "{learner:?}");
         assert_eq!(out.evaluations, clean.evaluations, "{learner:?}");
@@ -95,8 +95,8 @@ fn a_killed_arena_changes_no_q_learning() {
 fn a_killed_agent_resumes_its_q_values() {
     for learner in [LearnerKind::QTable, LearnerKind::QNetwork] {
         let exp = q_experiment("q-restart", learner, 2, 16.0, 2.0);
-        let clean = engine::run(&exp, &mut Quiet).expect("no-fault run");
-        let out = engine::run_with_faults(&exp, &plan(Target::Robot(1), 3, Some(3.0)), &mut Quiet).expect("run");
+        let clean = inprocess::run(&exp, &mut Quiet).expect("no-fault run");
+        let out = inprocess::run_with_faults(&exp, &plan(Target::Robot(1), 3, Some(3.0)), &mut Quiet).expect("run");
         let restarted: Vec<_> = out.faults.iter().filter(|f| matches!(f.what, FaultKind::Restarted { .. })).collect();
         assert_eq!(restarted.len(), 1, "{learner:?}: {:?}", out.faults);
         let FaultKind::Restarted { checkpoint_iterations: Some(held) } = restarted[0].what else {
@@ -111,7 +111,7 @@ fn a_killed_agent_resumes_its_q_values() {
         // Up to the kill, the same learning as without it.
         assert_eq!(out.history[..3], clean.history[..3], "{learner:?}");
         // The same fault plan again: the same run.
-        let again = engine::run_with_faults(&exp, &plan(Target::Robot(1), 3, Some(3.0)), &mut Quiet).expect("rerun");
+        let again = inprocess::run_with_faults(&exp, &plan(Target::Robot(1), 3, Some(3.0)), &mut Quiet).expect("rerun");
         assert_eq!(again.history, out.history, "{learner:?}");
     }
 }

@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use launch::Experiment;
-use launch::engine::{self, Quiet};
+use launch::inprocess::{self, Quiet};
 use launch::secure::{Credentials, Subject};
 use net::{Bus, Mode, ZenohArgs};
 use protocol::{AgentHistory, Control, KeySpace, Message, Progress, RoundStart, RunEnd, WheelCommand, WheelSpeeds};
@@ -271,7 +271,7 @@ async fn forged_messages_are_refused_by_the_router_and_the_run_learns_as_in_proc
     let end = w.run_end.expect("run end");
     assert!(end.completed, "the run was stopped: the observer's Control::Stop got through");
     // And the run learnt exactly what it learns in process.
-    let in_process = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let in_process = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(agent::session::swarm_history(&w.histories), in_process.history, "the attacked run's history");
 }
 

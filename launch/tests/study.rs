@@ -242,7 +242,7 @@ fn the_potential_field_beats_random_controllers_and_suffers_from_obstacles() {
         })
     };
     let field = agent::controllers::potential_field::PotentialField::TUNED.to_vec();
-    let quiet = &mut launch::engine::Quiet;
+    let quiet = &mut launch::inprocess::Quiet;
     let empty = evaluate(&arena(0), &field, 20, 1, quiet).unwrap();
     let cluttered = evaluate(&arena(15), &field, 20, 1, quiet).unwrap();
     let mut rng = protocol::rng_for(7, protocol::Stream::Optimizer, 0, 0);

@@ -240,7 +240,7 @@ fn seeds() -> Vec<(String, String, Vec<u8>)> {
         out.push(("resume_point".into(), format!("seed-robot-{robot}"), session.resume_point(7).unwrap()));
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    for (target, dir) in [("experiment_toml", "launch/presets"), ("arena_toml", "arena/presets")] {
+    for (target, dir) in [("experiment_toml", "engine/presets"), ("arena_toml", "arena/presets")] {
         let mut files: Vec<PathBuf> = std::fs::read_dir(root.join(dir)).unwrap().map(|e| e.unwrap().path()).collect();
         files.sort();
         for path in files.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")) {

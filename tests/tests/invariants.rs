@@ -91,6 +91,24 @@ fn cores_cannot_link_the_network_a_runtime_or_a_cli() {
     assert!(offences.is_empty(), "sans-IO cores must not link I/O crates:\n{}", offences.join("\n"));
 }
 
+/// The in-process run, the studies and the plots need no network, web
+/// server or certificates: they build and test without them.
+#[test]
+fn the_engine_studies_and_plots_link_no_network_web_server_or_certificates() {
+    let closure = normal_closure();
+    let heavy = ["net", "tokio", "zenoh", "axum", "rcgen"];
+    let launch = &closure["launch"];
+    for h in heavy {
+        assert!(launch.contains(h), "launch does not reach {h}: is cargo metadata read right?");
+    }
+    let mut offences = Vec::new();
+    for krate in ["engine", "study", "plot"] {
+        let deps = closure.get(krate).unwrap_or_else(|| panic!("{krate} is not a workspace member"));
+        offences.extend(heavy.iter().filter(|h| deps.contains(**h)).map(|h| format!("{krate} depends on {h}")));
+    }
+    assert!(offences.is_empty(), "{}", offences.join("\n"));
+}
+
 /// Source files of the sans-IO cores, but the agent's files (`store.rs`).
 fn core_sources() -> Vec<PathBuf> {
     let root = workspace();
@@ -146,7 +164,7 @@ fn cores_use_no_sockets_threads_clocks_files_or_global_randomness() {
 fn only_the_codec_makes_bytes() {
     let root = workspace();
     let mut files = Vec::new();
-    for krate in ["protocol", "fitness", "net", "arena", "agent", "roles", "launch"] {
+    for krate in ["protocol", "fitness", "net", "arena", "agent", "engine", "roles", "plot", "study", "launch"] {
         rust_files(&root.join(krate).join("src"), &mut files);
     }
     let allowed = ["protocol/src/codec.rs", "agent/src/optim/checkpoint.rs"];
@@ -163,7 +181,7 @@ fn only_the_codec_makes_bytes() {
 fn only_net_talks_to_zenoh() {
     let root = workspace();
     let mut files = Vec::new();
-    for krate in ["protocol", "fitness", "arena", "agent", "roles", "launch"] {
+    for krate in ["protocol", "fitness", "arena", "agent", "engine", "roles", "plot", "study", "launch"] {
         rust_files(&root.join(krate).join("src"), &mut files);
     }
     let offences: Vec<String> =

@@ -134,7 +134,7 @@ impl Recorder {
     }
 }
 
-impl crate::engine::Observer for Recorder {
+impl crate::inprocess::Observer for Recorder {
     fn wants_steps(&self) -> bool {
         true
     }

@@ -22,8 +22,8 @@ use fitness::{LocalMetric, Scope};
 use protocol::{ParticleState, Stats, Stream, WheelCommand, derive_seed};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{EngineError, Observer, arena_session};
 use crate::experiment::{Experiment, FinalTest};
+use crate::inprocess::{EngineError, Observer, arena_session};
 use crate::shutdown::Shutdown;
 
 /// The result of evaluating one candidate a posteriori (not the arena's `GroundTruth`).
@@ -238,7 +238,7 @@ pub fn ground_truth_every(
         }
         progress(i, total);
         let truth =
-            evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::engine::Quiet)?;
+            evaluate(exp, &r.best.params, evaluations, 1_000_000 + r.iteration as u64, &mut crate::inprocess::Quiet)?;
         out.push(IterationTruth {
             iteration: r.iteration,
             estimate: r.best.stats.mean,

@@ -25,8 +25,8 @@ use arena::GroundTruth;
 use protocol::{SensorReading, WheelCommand};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::Observer;
 use crate::evaluate::IterationTruth;
+use crate::inprocess::Observer;
 
 pub use agent::store::write_atomic;
 

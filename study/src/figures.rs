@@ -15,9 +15,9 @@ use super::spec::{Per, PlotSpec, value_text};
 use super::tables::summarise;
 use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
 use crate::behaviour::{Tracks, step_points};
-use crate::engine::Observer;
-use crate::evaluate;
 use crate::statistics::Describe;
+use engine::evaluate;
+use engine::inprocess::Observer;
 use plot::{ArenaDrawing, Band, Bar, BoxStats, SweepSeries};
 
 /// What the y axis of a final-performance plot shows.

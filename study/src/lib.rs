@@ -13,6 +13,15 @@
 //! - `tables`: `runs.csv`, `curves.csv`, `summary.csv`.
 //! - `figures`: the plots, from the records.
 //! - `report`: REPRODUCTION.md, our figures beside the thesis'.
+//! - `statistics`: the five-number summary of a condition's runs, the
+//!   median and the Mann-Whitney U test.
+//! - `behaviour`: section 5.3's step length and angle analysis of
+//!   trajectories, and the signs of a vibrating controller.
+//! - `benchmark`: the noisy benchmark objective and `FunctionRun`, a
+//!   study cell on a function (chapter 10).
+//!
+//! It builds on the `engine` crate and the `plot` crate only: no network,
+//! no web server, no certificates.
 //!
 //! A study directory:
 //!
@@ -24,9 +33,12 @@
 //! | `runs.csv`, `curves.csv`, `summary.csv` | the tables, rewritten after every start |
 //! | `plots/*.png` | `swarm study plot` |
 
+pub mod behaviour;
+pub mod benchmark;
 pub mod figures;
 pub mod report;
 pub mod spec;
+pub mod statistics;
 pub mod tables;
 
 use std::path::{Path, PathBuf};
@@ -36,10 +48,10 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{self, EngineError, Quiet};
-use crate::evaluate::{self, Evaluated};
-use crate::faults::FaultPlan;
-use crate::shutdown::Shutdown;
+use engine::evaluate::{self, Evaluated};
+use engine::faults::FaultPlan;
+use engine::inprocess::{self, EngineError, Quiet};
+use engine::shutdown::Shutdown;
 pub use spec::{Cell, CrossTest, PlotKind, RunKey, Study, StudyError, StudySpec, Subject};
 
 /// A shipped study: its name and TOML text.
@@ -50,9 +62,9 @@ pub struct StudyPreset {
 
 macro_rules! studies {
     ($($name:literal),* $(,)?) => {
-        /// Every study shipped with the program (`launch/studies/`).
+        /// Every study shipped with the program (`study/studies/`).
         pub const STUDIES: &[StudyPreset] = &[
-            $(StudyPreset { name: $name, text: include_str!(concat!("../../studies/", $name, ".toml")) },)*
+            $(StudyPreset { name: $name, text: include_str!(concat!("../studies/", $name, ".toml")) },)*
         ];
     };
 }
@@ -142,13 +154,13 @@ pub struct RunRecord {
     /// The final particles, kept when another cell's runs start from this
     /// one's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pool: Option<crate::rundir::PoolFile>,
+    pub pool: Option<engine::rundir::PoolFile>,
 }
 
 impl RunRecord {
     /// What each robot ran in the final test of `exp` (this run's
     /// experiment): the recorded lineup, or the final best copied.
-    pub fn lineup(&self, exp: &crate::experiment::Experiment) -> Vec<Vec<f64>> {
+    pub fn lineup(&self, exp: &engine::experiment::Experiment) -> Vec<Vec<f64>> {
         self.lineup.clone().unwrap_or_else(|| evaluate::copied(exp, &self.best_params))
     }
 
@@ -235,7 +247,7 @@ pub fn run_one(
             });
         }
     };
-    let outcome = engine::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
+    let outcome = inprocess::run_until(&exp, &FaultPlan::default(), &mut Quiet, shutdown).map_err(fail)?;
     let post =
         evaluate::a_posteriori(&exp, &outcome.history, &outcome.pool, &mut Quiet, shutdown, |_| {}).map_err(fail)?;
     let truths: std::collections::BTreeMap<u32, &evaluate::IterationTruth> =
@@ -258,7 +270,7 @@ pub fn run_one(
         Some(_) => cross_tests(study, key, &post.lineup)?,
         None => Vec::new(),
     };
-    let lineup = (post.final_best.is_some() && exp.evaluation.test == crate::experiment::FinalTest::Group)
+    let lineup = (post.final_best.is_some() && exp.evaluation.test == engine::experiment::FinalTest::Group)
         .then(|| post.lineup.clone());
     let learning = exp.learning.q_params().ok().flatten().and_then(|q| {
         let span = q.evaluation_episodes(outcome.history.len());
@@ -359,7 +371,7 @@ fn run_function(
 fn evaluate_set(
     study: &Study,
     key: RunKey,
-    exp: &crate::experiment::Experiment,
+    exp: &engine::experiment::Experiment,
     params: Vec<f64>,
     started: Instant,
 ) -> Result<RunRecord, StudyRunError> {
@@ -431,12 +443,12 @@ impl StudyDir {
         let mut spec = study.spec.clone();
         if let Some(exp) = study.base.experiment() {
             let base = std::fs::canonicalize(path).map_err(io)?.join("base.toml");
-            crate::rundir::write_atomic(&base, exp.to_toml().as_bytes()).map_err(io)?;
+            engine::rundir::write_atomic(&base, exp.to_toml().as_bytes()).map_err(io)?;
             spec.base = None;
             spec.base_file = Some(base);
         }
         let text = toml::to_string(&spec).expect("studies are plain data");
-        crate::rundir::write_atomic(&file, text.as_bytes()).map_err(io)?;
+        engine::rundir::write_atomic(&file, text.as_bytes()).map_err(io)?;
         Ok(dir)
     }
 
@@ -475,7 +487,7 @@ impl StudyDir {
     /// Writes a finished run atomically.
     pub fn save(&self, record: &RunRecord) -> Result<(), StudyRunError> {
         let text = serde_json::to_string(record).expect("records are plain data");
-        crate::rundir::write_atomic(&self.record_path(record.key), text.as_bytes())
+        engine::rundir::write_atomic(&self.record_path(record.key), text.as_bytes())
             .map_err(|e| StudyRunError::Dir { path: self.path.display().to_string(), reason: e.to_string() })
     }
 

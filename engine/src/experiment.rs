@@ -23,7 +23,7 @@
 //! ```
 //!
 //! Presets named after the thesis' tables ship with the program (the files in
-//! `launch/presets/`, compiled in).
+//! `engine/presets/`, compiled in).
 
 use std::path::Path;
 

@@ -46,7 +46,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::benchmark::FunctionRun;
-use crate::experiment::{EvaluationConfig, Experiment};
+use engine::experiment::{EvaluationConfig, Experiment};
 
 /// A study, as its file says it.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -404,7 +404,7 @@ impl Study {
         if spec.runs == 0 {
             return Err(StudyError::Runs { origin: o(), runs: 0 });
         }
-        let experiment = |r: Result<Experiment, crate::experiment::ExperimentError>| {
+        let experiment = |r: Result<Experiment, engine::experiment::ExperimentError>| {
             r.map(|e| Subject::Robots(Box::new(e)))
                 .map_err(|e| StudyError::BaseExperiment { origin: o(), reason: e.to_string() })
         };

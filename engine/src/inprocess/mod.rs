@@ -12,7 +12,7 @@
 //! lockstep run produces the same history; that is the test that the
 //! protocol loses, duplicates and reorders nothing.
 //!
-//! Faults (`launch::faults`) strike at the halfway step of the first round
+//! Faults (`crate::faults`) strike at the halfway step of the first round
 //! the swarm reaches their iteration: a killed agent's machine is dropped
 //! (what it had not checkpointed is lost), a killed arena's round is
 //! abandoned; restarts come at the first round boundary their delay, in

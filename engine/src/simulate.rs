@@ -5,7 +5,7 @@ use agent::controllers::Controller;
 use arena::{RobotStatus, World};
 use protocol::{WheelCommand, WheelSpeeds};
 
-use crate::engine::Observer;
+use crate::inprocess::Observer;
 
 /// Runs `steps` control steps of `world`, robot i driven by
 /// `controllers[i]` (robots that are not active stand still and their

@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 
 use super::{RunRecord, Study};
-use crate::evaluate::rmse_over_runs;
 use crate::statistics::Describe;
+use engine::evaluate::rmse_over_runs;
 
 /// What the runs of one cell show.
 #[derive(Clone, Debug, PartialEq)]
@@ -240,8 +240,8 @@ pub fn summary_csv(study: &Study, summaries: &[CellSummary]) -> String {
 /// Writes the three tables into the study directory.
 pub fn write_all(dir: &super::StudyDir, study: &Study, records: &[RunRecord]) -> std::io::Result<Vec<CellSummary>> {
     let summaries = summarise(study, records);
-    crate::rundir::write_atomic(&dir.path().join("runs.csv"), runs_csv(study, records).as_bytes())?;
-    crate::rundir::write_atomic(&dir.path().join("curves.csv"), curves_csv(records).as_bytes())?;
-    crate::rundir::write_atomic(&dir.path().join("summary.csv"), summary_csv(study, &summaries).as_bytes())?;
+    engine::rundir::write_atomic(&dir.path().join("runs.csv"), runs_csv(study, records).as_bytes())?;
+    engine::rundir::write_atomic(&dir.path().join("curves.csv"), curves_csv(records).as_bytes())?;
+    engine::rundir::write_atomic(&dir.path().join("summary.csv"), summary_csv(study, &summaries).as_bytes())?;
     Ok(summaries)
 }

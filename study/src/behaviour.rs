@@ -17,8 +17,8 @@ use arena::GroundTruth;
 use protocol::{Pose, RobotId, SensorReading, WheelCommand, WheelSpeeds};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::Observer;
 use crate::statistics::median;
+use engine::inprocess::Observer;
 
 /// A displacement of more than this in a one-second window counts as
 /// travelling, metres (0.4 of full speed).
