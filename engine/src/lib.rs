@@ -11,6 +11,7 @@
 pub mod evaluate;
 pub mod experiment;
 pub mod faults;
+pub mod finish;
 pub mod inprocess;
 pub mod outcome;
 pub mod rundir;

@@ -12,7 +12,7 @@ pub mod view;
 /// Studies (the `study` crate).
 pub use ::study;
 pub use engine::{
-    Experiment, PRESETS, RunOutcome, evaluate, experiment, faults, inprocess, outcome, run_in_process, rundir,
+    Experiment, PRESETS, RunOutcome, evaluate, experiment, faults, finish, inprocess, outcome, run_in_process, rundir,
     shutdown, simulate,
 };
 pub use study::{behaviour, benchmark, statistics};

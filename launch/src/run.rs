@@ -3,20 +3,20 @@
 //! With `--in-process` every core runs in this process (no network); without
 //! it, the arena and one agent per robot run as separate OS processes that
 //! talk over Zenoh (see `distributed.rs`). Either way the run directory gets
-//! the same files (see `launch::rundir`).
+//! the same files (see `engine::finish` and `engine::rundir`).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use launch::evaluate::{self, IterationTruth};
+use launch::evaluate;
 use launch::experiment::Experiment;
-use launch::faults::{FaultEvent, FaultKind, FaultOptions, FaultPlan};
+use launch::faults::{FaultKind, FaultOptions, FaultPlan};
+use launch::finish::{self, Timing};
 use launch::inprocess::{self, Observer, RoundSummary, RunOutcome};
-use launch::rundir::{RunDir, TraceWriter, Weights, history_csv};
+use launch::rundir::RunDir;
 use launch::shutdown::Shutdown;
-use serde::Serialize;
 
 /// Which experiment a command runs, with the command line's overrides,
 /// where its results go and the network's lease: what `swarm run` and
@@ -213,90 +213,8 @@ impl Observer for RunProgress {
     }
 }
 
-/// What `summary.json` holds.
-#[derive(Serialize)]
-pub struct Summary<'a> {
-    pub experiment: &'a str,
-    pub seed: u64,
-    pub robots: usize,
-    pub algorithm: String,
-    pub mode: &'static str,
-    pub iterations: usize,
-    pub rounds: u64,
-    pub evaluations: u64,
-    pub simulated_hours: f64,
-    pub wall_clock_seconds: f64,
-    pub real_time_factor: f64,
-    pub final_best: Option<FinalBest>,
-    pub ground_truth: &'a [IterationTruth],
-    /// RMSE between this run's estimates and the ground truth of the same
-    /// iterations (within one run; equation 12.1 is over runs: `swarm study`).
-    pub iteration_rmse: Option<f64>,
-    pub filler_evaluations: usize,
-    /// Kills and restarts, in order (empty without faults).
-    pub faults: &'a [FaultEvent],
-    /// Per robot that was killed: what it cost.
-    pub losses: Vec<Loss>,
-    /// Extra facts of the mode (process memory, faults, ...).
-    #[serde(skip_serializing_if = "serde_json::Value::is_null")]
-    pub extra: serde_json::Value,
-}
-
-/// What losing a robot cost: how long it was away, in rounds and seconds.
-#[derive(Serialize, Clone, Debug, PartialEq)]
-pub struct Loss {
-    pub target: String,
-    pub killed_at_iteration: u32,
-    /// Rounds it missed (until its restart, or the end of the run).
-    pub rounds_away: Option<u64>,
-    pub seconds_away: Option<f64>,
-    /// Iterations its checkpoint held when it came back.
-    pub resumed_with_iterations: Option<u32>,
-}
-
-/// Pairs each kill with the restart that followed it.
-pub fn losses(faults: &[FaultEvent]) -> Vec<Loss> {
-    let mut out = Vec::new();
-    for (i, f) in faults.iter().enumerate() {
-        if !matches!(f.what, FaultKind::Killed | FaultKind::Hung) {
-            continue;
-        }
-        let back =
-            faults[i + 1..].iter().find(|g| g.target == f.target && matches!(g.what, FaultKind::Restarted { .. }));
-        out.push(Loss {
-            target: f.target.to_string(),
-            killed_at_iteration: f.iteration,
-            rounds_away: back.map(|b| b.round.saturating_sub(f.round)),
-            seconds_away: back.map(|b| b.seconds - f.seconds),
-            resumed_with_iterations: back.and_then(|b| match b.what {
-                FaultKind::Restarted { checkpoint_iterations } => checkpoint_iterations,
-                FaultKind::Killed | FaultKind::Hung => None,
-            }),
-        });
-    }
-    out
-}
-
-#[derive(Serialize, Clone)]
-pub struct FinalBest {
-    pub particle: u32,
-    pub serial: u32,
-    pub estimated_fitness: f64,
-    pub samples: u64,
-    pub evaluated_mean: f64,
-    pub evaluated_std: f64,
-    pub evaluations: u32,
-    /// The final test (`[evaluation] test`): `copy` or `group`.
-    pub test: &'static str,
-    /// The metric that scored it, and its t_e.
-    pub test_metric: &'static str,
-    pub test_seconds: f64,
-    /// A group test's particles, robot by robot (section 9.1.3).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub group: Option<Vec<u32>>,
-}
-
-/// Runs the a posteriori evaluation and writes every result file.
+/// Runs the a posteriori evaluation under the progress bar, writes every
+/// result file (`engine::finish::finish_run`) and says what they hold.
 pub fn finish_run(
     exp: &Experiment,
     run: &RunDir,
@@ -305,77 +223,17 @@ pub fn finish_run(
     mode: &'static str,
     extra: serde_json::Value,
 ) -> anyhow::Result<()> {
-    let wall = progress.started.elapsed().as_secs_f64();
-    let file = std::fs::File::create(run.path().join("trajectories.csv")).context("cannot create trajectories.csv")?;
-    let mut trace = TraceWriter::new(std::io::BufWriter::new(file))?;
     let bar = progress.bar().clone();
-    let evaluated = evaluate::a_posteriori(
-        exp,
-        &outcome.history,
-        &outcome.pool,
-        &mut trace,
-        &Shutdown::new(),
-        |stage| match stage {
-            evaluate::Stage::FinalBest { evaluations } => {
-                bar.set_message(format!("evaluating the final best {evaluations} times"))
-            }
-            evaluate::Stage::GroundTruth { done, of } => {
-                bar.set_message(format!("ground truth of iteration best {done}/{of}"))
-            }
-        },
-    )?;
-    trace.finish().context("cannot write trajectories.csv")?;
-    let truths = evaluated.truths;
-    let final_best = evaluated.final_best.map(|(best, truth)| FinalBest {
-        particle: best.id.particle,
-        serial: best.id.serial,
-        estimated_fitness: best.stats.mean,
-        samples: best.stats.count,
-        evaluated_mean: truth.mean(),
-        evaluated_std: truth.std_dev(),
-        evaluations: exp.evaluation.final_evaluations,
-        test: exp.evaluation.test.name(),
-        test_metric: exp.final_test().learning.metric.name(),
-        test_seconds: exp.test_seconds(),
-        group: evaluate::group_of(exp, &best),
-    });
-    if let Some(last) = outcome.history.last() {
-        run.write_json(
-            "best.json",
-            &Weights {
-                controller: exp.learning.controller,
-                params: last.best.params.clone(),
-                estimated_fitness: Some(last.best.stats.mean),
-                samples: Some(last.best.stats.count),
-            },
-        )?;
-    }
-    run.write(
-        "history.csv",
-        history_csv(&outcome.history, &progress.iteration_times, &truths, &outcome.global).as_bytes(),
-    )?;
-    run.write_json("pool.json", &outcome.pool_file(exp))?;
-    let summary = Summary {
-        experiment: &exp.name,
-        seed: exp.seed,
-        robots: exp.robots,
-        algorithm: exp.learning.algorithm_name(),
-        mode,
-        iterations: outcome.history.len(),
-        rounds: outcome.rounds,
-        evaluations: outcome.evaluations,
-        simulated_hours: outcome.simulated_seconds / 3600.0,
-        wall_clock_seconds: wall,
-        real_time_factor: if wall > 0.0 { outcome.simulated_seconds / wall } else { 0.0 },
-        final_best: final_best.clone(),
-        ground_truth: &truths,
-        iteration_rmse: evaluate::iteration_rmse(&truths),
-        filler_evaluations: outcome.fillers.len(),
-        faults: &outcome.faults,
-        losses: losses(&outcome.faults),
-        extra,
-    };
-    run.write_json("summary.json", &summary)?;
+    let timing = Timing { started: progress.started, iteration_times: &progress.iteration_times };
+    let done = finish::finish_run(exp, run, outcome, &timing, mode, extra, |stage| match stage {
+        evaluate::Stage::FinalBest { evaluations } => {
+            bar.set_message(format!("evaluating the final best {evaluations} times"))
+        }
+        evaluate::Stage::GroundTruth { done, of } => {
+            bar.set_message(format!("ground truth of iteration best {done}/{of}"))
+        }
+    })
+    .with_context(|| format!("cannot finish the run in {}", run.path().display()))?;
     progress.finish();
     for f in &outcome.faults {
         let what = match &f.what {
@@ -396,18 +254,21 @@ pub fn finish_run(
         "learning:     {} iterations, {} evaluations, {:.2} simulated hours in {:.1} s ({:.0}x real time)",
         outcome.history.len(),
         outcome.evaluations,
-        summary.simulated_hours,
-        wall,
-        summary.real_time_factor
+        done.simulated_hours,
+        done.wall_clock_seconds,
+        done.real_time_factor
     );
-    if let Some(b) = &final_best {
+    if let Some(b) = &done.final_best {
         println!(
             "final best:   estimated {:.4} ({} samples), measured {:.4} +- {:.4} over {} evaluations",
             b.estimated_fitness, b.samples, b.evaluated_mean, b.evaluated_std, b.evaluations
         );
     }
-    if let Some(r) = summary.iteration_rmse {
-        println!("ground truth: RMSE between estimates and truth {r:.4} over {} iterations of this run", truths.len());
+    if let Some(r) = done.iteration_rmse {
+        println!(
+            "ground truth: RMSE between estimates and truth {r:.4} over {} iterations of this run",
+            done.ground_truths
+        );
     }
     println!("results:      {}", run.path().display());
     Ok(())
