@@ -1,16 +1,17 @@
 //! The launcher's library: the distributed run's processes (`system`,
-//! `transport`, `secure`) and the web viewer (`view`), over the `engine`
+//! `transport`, `secure`), over the `engine`
 //! (experiments, the in-process engine, outcomes, faults, evaluation, run
-//! directories) and `study` crates, whose modules it re-exports under
+//! directories), `study` and `view` (the web viewer) crates, whose modules it re-exports under
 //! their old paths for the `swarm` binary and the cross-process tests.
 
 pub mod secure;
 pub mod system;
 pub mod transport;
-pub mod view;
 
 /// Studies (the `study` crate).
 pub use ::study;
+/// `swarm view` (the `view` crate).
+pub use ::view;
 pub use engine::{
     Experiment, PRESETS, RunOutcome, evaluate, experiment, faults, finish, inprocess, outcome, run_in_process, rundir,
     shutdown, simulate,

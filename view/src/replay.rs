@@ -1,4 +1,4 @@
-//! A finished run, replayed from its files (`launch::rundir`): the final
+//! A finished run, replayed from its files (`engine::rundir`): the final
 //! evaluations' `trajectories.csv`, the learning curve of `history.csv`,
 //! and the arena of each evaluation, drawn again from `experiment.toml`
 //! (the evaluations' worlds depend only on the run's seed, so the
@@ -15,8 +15,8 @@ use protocol::{ArenaLayout, IR_SENSORS, RobotId};
 use serde::Serialize;
 
 use super::state::CurvePoint;
-use crate::evaluate::{FINAL_SALT, evaluation_arena};
-use crate::experiment::Experiment;
+use engine::evaluate::{FINAL_SALT, evaluation_arena};
+use engine::experiment::Experiment;
 
 /// Why a directory cannot be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -134,7 +134,7 @@ impl Recorder {
     }
 }
 
-impl crate::inprocess::Observer for Recorder {
+impl engine::inprocess::Observer for Recorder {
     fn wants_steps(&self) -> bool {
         true
     }

@@ -6,7 +6,7 @@
 //!   messages, progress and liveliness; it publishes nothing.
 //! * Replay (`swarm view RUN_DIR`): [`replay`] reads a finished run's files.
 //!
-//! Either way [`server`] serves one static page (`launch/assets/view/`,
+//! Either way [`server`] serves one static page (`view/assets/`,
 //! embedded) that draws on a canvas, fed by server-sent events (live) or
 //! one JSON document (replay); [`state`] is what it shows besides the
 //! frames. The page keeps counters in its DOM (frames received and drawn,
@@ -77,7 +77,7 @@ pub fn run(args: &ViewArgs) -> anyhow::Result<()> {
         (None, _) => {
             let exp = match &args.config {
                 Some(path) => Some(
-                    crate::Experiment::from_file(path)
+                    engine::Experiment::from_file(path)
                         .with_context(|| format!("cannot read the experiment {}", path.display()))?,
                 ),
                 None => None,

@@ -489,7 +489,7 @@ mod tests {
     #[test]
     fn the_ring_shows_who_hosts_which_particles_and_a_robot_lost_retired_and_back() {
         let keys = KeySpace::new("v").unwrap();
-        let exp = crate::Experiment::preset("quick").unwrap();
+        let exp = engine::Experiment::preset("quick").unwrap();
         let population = exp.learning.optimizer.pso.population as u32;
         let mut s = ViewState::new(Mode::Live, "v", "here");
         s.set_hosting(exp.learning.hosting(exp.robots), exp.robots);
@@ -524,7 +524,7 @@ mod tests {
     #[test]
     fn robots_that_host_nothing_are_fixed_or_followers() {
         let keys = KeySpace::new("v").unwrap();
-        let mut exp = crate::Experiment::preset("quick").unwrap();
+        let mut exp = engine::Experiment::preset("quick").unwrap();
         exp.learning.learners = Some(2);
         let mut s = ViewState::new(Mode::Live, "v", "here");
         s.set_hosting(exp.learning.hosting(exp.robots), exp.robots);

@@ -1,5 +1,5 @@
 //! The viewer's web server: one static page (HTML, CSS and plain
-//! JavaScript embedded in the binary, `launch/assets/view/`) and what it
+//! JavaScript embedded in the binary, `view/assets/`) and what it
 //! reads: `/events` (server-sent events: `state`, then `frame`s and every
 //! change of `state`), `/state.json` (the state now), `/replay.json` (a
 //! replay's data).
@@ -23,9 +23,9 @@ use tokio::sync::broadcast;
 
 use super::state::ViewState;
 
-const INDEX: &str = include_str!("../../assets/view/index.html");
-const SCRIPT: &str = include_str!("../../assets/view/view.js");
-const STYLE: &str = include_str!("../../assets/view/view.css");
+const INDEX: &str = include_str!("../assets/index.html");
+const SCRIPT: &str = include_str!("../assets/view.js");
+const STYLE: &str = include_str!("../assets/view.css");
 
 /// Frames and state changes a page may fall behind by before it misses
 /// some (about a second of frames).
@@ -189,7 +189,7 @@ async fn settle(State(hub): State<Arc<Hub>>, Query(q): Query<SettleQuery>) -> St
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::view::state::{CurvePoint, Mode};
+    use crate::state::{CurvePoint, Mode};
 
     fn at(iteration: u32) -> CurvePoint {
         CurvePoint { iteration, evaluations: 0, best: 0.0, samples: 1, truth: None }
