@@ -12,7 +12,7 @@ mod collect;
 mod compose;
 mod distributed;
 mod run;
-mod sim;
+mod sim_cmd;
 mod study_cmd;
 
 use clap::{Parser, Subcommand};
@@ -40,7 +40,7 @@ enum Command {
     /// tables, plots and report (`swarm study --list`)
     Study(study_cmd::StudyArgs),
     /// Simulate robots with a fixed controller and write their trajectories
-    Sim(sim::SimArgs),
+    Sim(sim_cmd::SimArgs),
     /// Run one optimiser on a noisy benchmark function
     BenchFn(bench_fn::BenchFnArgs),
     /// The noisy benchmark table of the five algorithms
@@ -122,7 +122,7 @@ fn main() -> std::process::ExitCode {
         Command::Compose(a) => compose::run(&a),
         Command::Collect(a) => collect::run(&a),
         Command::Study(a) => study_cmd::run(&a),
-        Command::Sim(a) => sim::run(&a),
+        Command::Sim(a) => sim_cmd::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),

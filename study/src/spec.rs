@@ -482,7 +482,9 @@ impl Study {
                 }
                 sets.extend(point.iter().cloned());
                 let subject = match &base {
-                    Subject::Robots(_) => Subject::Robots(Box::new(make(&base_value, &sets, origin, dir)?)),
+                    Subject::Robots(_) => {
+                        Subject::Robots(Box::new(experiment_with_overrides(&base_value, &sets, origin, dir)?))
+                    }
                     Subject::Function(_) => Subject::Function(make_function(&base_value, &sets, origin)?),
                 };
                 let mut parts: Vec<String> = Vec::new();
@@ -573,16 +575,16 @@ pub struct RunKey {
 fn cross_experiment(exp: &Experiment, test: &CrossTest, origin: &str, dir: &Path) -> Result<Experiment, StudyError> {
     let value = toml::Value::try_from(exp).expect("experiments are plain data");
     let sets: Vec<(String, toml::Value)> = test.set.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    let mut e = make(&value, &sets, origin, dir)?;
+    let mut e = experiment_with_overrides(&value, &sets, origin, dir)?;
     if let Some(n) = test.evaluations {
         e.evaluation.final_evaluations = n;
     }
     Ok(e)
 }
 
-/// The function run `sets` make of `base` (see [`make`]).
+/// The function run `sets` make of `base` (see [`experiment_with_overrides`]).
 fn make_function(base: &toml::Value, sets: &[(String, toml::Value)], origin: &str) -> Result<FunctionRun, StudyError> {
-    make_with(base, sets, origin, |value, _| {
+    apply_overrides(base, sets, origin, |value, _| {
         let f: FunctionRun = value.try_into().map_err(|e: toml::de::Error| e.message().trim().to_string())?;
         f.prepare().map_err(|e| e.to_string())?;
         Ok(f)
@@ -591,13 +593,13 @@ fn make_function(base: &toml::Value, sets: &[(String, toml::Value)], origin: &st
 
 /// The experiment `sets` make of `base`. A refusal names the override at
 /// fault (the first that fails on its own), with its value.
-fn make(
+fn experiment_with_overrides(
     base: &toml::Value,
     sets: &[(String, toml::Value)],
     origin: &str,
     dir: &Path,
 ) -> Result<Experiment, StudyError> {
-    make_with(base, sets, origin, |value, sets| {
+    apply_overrides(base, sets, origin, |value, sets| {
         let mut exp: Experiment = value.try_into().map_err(|e: toml::de::Error| e.message().trim().to_string())?;
         // An arena file is read relative to the study file.
         exp.read_files(dir).map_err(|e| e.to_string())?;
@@ -615,7 +617,7 @@ fn make(
 /// What `sets` make of `base` through `build` (the value with the
 /// overrides applied, and the overrides). A refusal names the override at
 /// fault (the first that fails on its own), with its value.
-fn make_with<T>(
+fn apply_overrides<T>(
     base: &toml::Value,
     sets: &[(String, toml::Value)],
     origin: &str,

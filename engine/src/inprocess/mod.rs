@@ -30,7 +30,7 @@ use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, W
 
 use crate::experiment::Experiment;
 
-mod faults;
+mod kills;
 mod observe;
 
 use crate::faults::{Clock, FaultPlan, FaultSchedule};
