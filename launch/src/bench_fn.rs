@@ -229,51 +229,27 @@ pub fn run_table_to(args: &BenchTableArgs, out: &mut impl Write, progress: bool)
         }
     }
     let results: Mutex<Vec<Option<(f64, u64)>>> = Mutex::new(vec![None; jobs.len()]);
-    let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
-    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     let start = Instant::now();
-    std::thread::scope(|scope| {
-        for _ in 0..args.jobs.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= jobs.len() || first_error.lock().unwrap().is_some() {
-                        return;
-                    }
-                    let job = jobs[i];
-                    let result = objective(job.function, args.dim, job.noise, false, args.pso.initial_range)
-                        .map_err(anyhow::Error::from)
-                        .and_then(|f| {
-                            let config = args.pso.config(args.dim, job.algorithm);
-                            let outcome = run_once(&f, config, job.seed, args.evaluations, args.pso.robots, |_| {})?;
-                            Ok((f.noise_free(&outcome.last().best.params), outcome.evaluations))
-                        });
-                    match result {
-                        Ok(r) => results.lock().unwrap()[i] = Some(r),
-                        Err(e) => {
-                            first_error.lock().unwrap().get_or_insert(e);
-                            return;
-                        }
-                    }
-                    let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
-                    if progress {
-                        eprint!(
-                            "\r[{done}/{}] {} {} {} seed {}          ",
-                            jobs.len(),
-                            job.function,
-                            job.noise,
-                            job.algorithm,
-                            job.seed
-                        );
-                    }
-                }
-            });
+    launch::study::parallel::for_each_index(args.jobs, jobs.len(), &|| true, &|i| {
+        let job = jobs[i];
+        let f = objective(job.function, args.dim, job.noise, false, args.pso.initial_range)?;
+        let config = args.pso.config(args.dim, job.algorithm);
+        let outcome = run_once(&f, config, job.seed, args.evaluations, args.pso.robots, |_| {})?;
+        results.lock().unwrap()[i] = Some((f.noise_free(&outcome.last().best.params), outcome.evaluations));
+        let done = finished.fetch_add(1, Ordering::Relaxed) + 1;
+        if progress {
+            eprint!(
+                "\r[{done}/{}] {} {} {} seed {}          ",
+                jobs.len(),
+                job.function,
+                job.noise,
+                job.algorithm,
+                job.seed
+            );
         }
-    });
-    if let Some(e) = first_error.into_inner().unwrap() {
-        return Err(e);
-    }
+        Ok::<bool, anyhow::Error>(true)
+    })?;
     let results = results.into_inner().unwrap();
     let elapsed = start.elapsed().as_secs_f64();
     let evaluations: u64 = results.iter().flatten().map(|r| r.1).sum();

@@ -36,6 +36,7 @@
 pub mod behaviour;
 pub mod benchmark;
 pub mod figures;
+pub mod parallel;
 pub mod report;
 pub mod spec;
 pub mod statistics;
@@ -601,42 +602,30 @@ pub fn execute(
     let mine = shard.select(&study.runs());
     let pending: Vec<RunKey> = mine.iter().copied().filter(|k| !dir.is_done(*k)).collect();
     let skipped = mine.len() - pending.len();
-    let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
-    let first_error: Mutex<Option<StudyRunError>> = Mutex::new(None);
     let in_flight = InFlight::default();
     // A failure (or Ctrl-C) stops the other workers at their next round boundary.
     let stop = shutdown.child();
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.max(1).min(pending.len().max(1)) {
-            scope.spawn(|| {
-                while !stop.requested() {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(&key) = pending.get(i) else { break };
-                    let result = in_flight
-                        .run(key, || source_of(study, dir, key, &in_flight, &stop))
-                        .and_then(|source| run_one(study, key, source.as_ref(), &stop))
-                        .and_then(|r| dir.save(&r).map(|()| r));
-                    in_flight.done(key);
-                    match result {
-                        Ok(record) => {
-                            let done = skipped + finished.fetch_add(1, Ordering::SeqCst) + 1;
-                            on_progress(Progress { record: &record, done, of: mine.len() });
-                        }
-                        Err(StudyRunError::Run { source: EngineError::Stopped { .. }, .. }) => break,
-                        Err(e) => {
-                            stop.request();
-                            first_error.lock().expect("no panic holds it").get_or_insert(e);
-                            break;
-                        }
-                    }
-                }
-            });
+    parallel::for_each_index(jobs, pending.len(), &|| !stop.requested(), &|i| {
+        let key = pending[i];
+        let result = in_flight
+            .run(key, || source_of(study, dir, key, &in_flight, &stop))
+            .and_then(|source| run_one(study, key, source.as_ref(), &stop))
+            .and_then(|r| dir.save(&r).map(|()| r));
+        in_flight.done(key);
+        match result {
+            Ok(record) => {
+                let done = skipped + finished.fetch_add(1, Ordering::SeqCst) + 1;
+                on_progress(Progress { record: &record, done, of: mine.len() });
+                Ok(true)
+            }
+            Err(StudyRunError::Run { source: EngineError::Stopped { .. }, .. }) => Ok(false),
+            Err(e) => {
+                stop.request();
+                Err(e)
+            }
         }
-    });
-    if let Some(e) = first_error.into_inner().expect("no panic holds it") {
-        return Err(e);
-    }
+    })?;
     let finished = finished.into_inner();
     Ok(Executed { finished, skipped, left: pending.len() - finished, wall_seconds: started.elapsed().as_secs_f64() })
 }
