@@ -17,6 +17,7 @@ pub mod outcome;
 pub mod rundir;
 pub mod shutdown;
 pub mod simulate;
+pub mod watch;
 
 pub use experiment::{Experiment, PRESETS};
 pub use inprocess::{RunOutcome, run as run_in_process};

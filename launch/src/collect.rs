@@ -21,6 +21,7 @@ use launch::experiment::Experiment;
 use launch::faults::unix_ms;
 use launch::outcome::{assemble, simulated_seconds};
 use launch::rundir::RunDir;
+use launch::watch::RunWatch;
 use net::{Bus, Event, Events, Liveliness, Mode, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Learner, Message, RobotId};
 use serde::Serialize;
@@ -91,9 +92,8 @@ struct Heard {
     starts: BTreeMap<u64, f64>,
     ends: BTreeMap<u64, f64>,
     first_round_unix_ms: Option<u64>,
-    rounds: u64,
-    progress: BTreeMap<RobotId, protocol::Progress>,
-    histories: BTreeMap<Learner, AgentHistory>,
+    /// Rounds ended, progress and histories.
+    watch: RunWatch,
     alive: BTreeSet<Learner>,
     /// When each learner that is not alive went.
     gone_at: BTreeMap<Learner, Instant>,
@@ -103,26 +103,22 @@ struct Heard {
 impl Heard {
     fn take(&mut self, keys: &KeySpace, event: Event, at: f64) {
         match event {
-            Event::Message(received) => match received.message {
-                Message::RoundStart(s) => {
-                    self.starts.entry(s.round).or_insert(at);
-                    self.first_round_unix_ms.get_or_insert_with(unix_ms);
+            Event::Message(received) => {
+                match &received.message {
+                    Message::RoundStart(s) => {
+                        self.starts.entry(s.round).or_insert(at);
+                        self.first_round_unix_ms.get_or_insert_with(unix_ms);
+                    }
+                    Message::RoundEnd(e) => {
+                        self.ends.entry(e.round).or_insert(at);
+                    }
+                    Message::RunEnd(e) => {
+                        self.run_end.get_or_insert((*e, at));
+                    }
+                    _ => {}
                 }
-                Message::RoundEnd(e) => {
-                    self.ends.entry(e.round).or_insert(at);
-                    self.rounds = self.rounds.max(e.round + 1);
-                }
-                Message::Progress(p) => {
-                    self.progress.insert(p.robot, p);
-                }
-                Message::History(h) => {
-                    self.histories.insert(h.learner, h);
-                }
-                Message::RunEnd(e) => {
-                    self.run_end.get_or_insert((e, at));
-                }
-                _ => {}
-            },
+                self.watch.take(received.message);
+            }
             Event::Live(change) => {
                 let (key, alive) = match change {
                     Liveliness::Alive(k) => (k, true),
@@ -144,25 +140,11 @@ impl Heard {
         }
     }
 
-    /// The swarm's iteration: the least of the live agents' progress.
-    fn iteration(&self) -> u32 {
-        self.progress
-            .iter()
-            .filter(|(r, _)| self.alive.contains(&Learner::Robot(**r)))
-            .map(|(_, p)| p.iteration)
-            .min()
-            .unwrap_or(0)
-    }
-
     fn show(&self, exp: &Experiment, progress: &mut RunProgress) {
-        let evaluations: u64 = self.progress.values().map(|p| p.evaluations).sum();
-        let best = self
-            .progress
-            .values()
-            .filter(|p| p.best_samples > 0)
-            .max_by(|a, b| a.best_estimate.total_cmp(&b.best_estimate))
-            .map(|p| (p.best_estimate, p.best_samples));
-        progress.update(self.iteration() as usize, evaluations, best, simulated_seconds(exp, self.rounds));
+        // The swarm's iteration: the least of the live agents' progress.
+        let iteration = self.watch.iteration(|r| self.alive.contains(&Learner::Robot(r)));
+        let seconds = simulated_seconds(exp, self.watch.rounds);
+        progress.update(iteration as usize, self.watch.evaluations(), self.watch.best(), seconds);
     }
 }
 
@@ -224,11 +206,11 @@ async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
     // A learner hands its history over just before it leaves: one that has
     // just gone may still have it in flight.
     let waited_for = |heard: &Heard, l: &Learner| {
-        !heard.histories.contains_key(l)
+        !heard.watch.histories.contains_key(l)
             && (heard.alive.contains(l) || heard.gone_at.get(l).is_some_and(|t| t.elapsed() < GONE_GRACE))
     };
     while expected.iter().any(|l| waited_for(&heard, l)) {
-        let wake = if expected.iter().any(|l| heard.alive.contains(l) && !heard.histories.contains_key(l)) {
+        let wake = if expected.iter().any(|l| heard.alive.contains(l) && !heard.watch.histories.contains_key(l)) {
             deadline
         } else {
             deadline.min(Instant::now() + GONE_GRACE)
@@ -240,11 +222,11 @@ async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
     }
     drop(subscriptions);
     bus.close().await;
-    let missing: Vec<Learner> = expected.iter().copied().filter(|l| !heard.histories.contains_key(l)).collect();
-    if heard.histories.is_empty() || missing.contains(&Learner::Coordinator) {
+    let missing: Vec<Learner> = expected.iter().copied().filter(|l| !heard.watch.histories.contains_key(l)).collect();
+    if heard.watch.histories.is_empty() || missing.contains(&Learner::Coordinator) {
         bail!(
             "only {} of {} learners handed over their history (missing: {missing:?})",
-            heard.histories.len(),
+            heard.watch.histories.len(),
             expected.len()
         );
     }
@@ -261,12 +243,12 @@ async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
     if !missing.is_empty() {
         eprintln!(
             "{} of {} learners handed over their history; {missing:?} count with their checkpoints",
-            heard.histories.len(),
+            heard.watch.histories.len(),
             expected.len()
         );
     }
     let (run_end, run_end_at) = heard.run_end.take().expect("the loop ends at the run's end");
-    let histories: Vec<AgentHistory> = std::mem::take(&mut heard.histories).into_values().collect();
+    let histories: Vec<AgentHistory> = std::mem::take(&mut heard.watch.histories).into_values().collect();
     let names = histories.iter().map(|h| format!("{:?}", h.learner)).collect();
     let outcome = assemble(&histories, &dead, run_end.rounds, simulated_seconds(&exp, run_end.rounds), Vec::new());
     let timed: Vec<f64> =

@@ -28,6 +28,7 @@ use launch::shutdown::Shutdown;
 use launch::system::System;
 pub use launch::system::{free_port, peak_rss_kb};
 use launch::transport::{Link, Transport};
+use launch::watch::RunWatch;
 
 /// Facts of a distributed run beyond its outcome (`summary.json`'s `extra`).
 #[derive(Serialize)]
@@ -249,13 +250,8 @@ impl RoundClock {
 
 /// The swarm's iteration as the launcher sees it: the least of the live,
 /// answering agents' (a dead or hung one's progress stays where it stopped).
-fn swarm_iteration(progress: &BTreeMap<RobotId, protocol::Progress>, system: &System) -> u32 {
-    progress
-        .iter()
-        .filter(|(r, _)| system.agents.contains_key(r) && !system.hung.contains(r))
-        .map(|(_, p)| p.iteration)
-        .min()
-        .unwrap_or(0)
+fn swarm_iteration(watch: &RunWatch, system: &System) -> u32 {
+    watch.iteration(|r| system.agents.contains_key(&r) && !system.hung.contains(&r))
 }
 
 /// The launcher while a distributed run goes on: the processes, the fault
@@ -269,22 +265,20 @@ struct Launcher<'a> {
     progress_sub: net::Sub,
     history_sub: net::Sub,
     round_end_sub: net::Sub,
-    /// Rounds ended so far (the last round end seen + 1).
-    rounds: u64,
-    agent_progress: BTreeMap<RobotId, protocol::Progress>,
-    histories: BTreeMap<Learner, AgentHistory>,
+    /// Rounds ended, progress and histories.
+    watch: RunWatch,
     arena_gone_at: Option<Instant>,
 }
 
 impl Launcher<'_> {
     fn when(&self, iteration: u32) -> When {
-        When { seconds: self.origin.elapsed().as_secs_f64(), iteration, round: self.rounds, unix_ms: unix_ms() }
+        When { seconds: self.origin.elapsed().as_secs_f64(), iteration, round: self.watch.rounds, unix_ms: unix_ms() }
     }
 
     /// Carries out the kills due at the swarm's iteration and the restarts
     /// whose delay is over.
     async fn faults(&mut self, progress: &RunProgress) -> anyhow::Result<()> {
-        let iteration = swarm_iteration(&self.agent_progress, &self.system);
+        let iteration = swarm_iteration(&self.watch, &self.system);
         loop {
             let system = &self.system;
             let Some(k) = self.schedule.next_kill(iteration, |t| match t {
@@ -349,19 +343,9 @@ impl Launcher<'_> {
 
     /// Takes in the round ends, progress and histories queued.
     fn take_in(&mut self) -> anyhow::Result<()> {
-        while let Some(m) = self.round_end_sub.try_recv()? {
-            if let Message::RoundEnd(e) = m.message {
-                self.rounds = self.rounds.max(e.round + 1);
-            }
-        }
-        while let Some(m) = self.progress_sub.try_recv()? {
-            if let Message::Progress(p) = m.message {
-                self.agent_progress.insert(p.robot, p);
-            }
-        }
-        while let Some(m) = self.history_sub.try_recv()? {
-            if let Message::History(h) = m.message {
-                self.histories.insert(h.learner, h);
+        for sub in [&self.round_end_sub, &self.progress_sub, &self.history_sub] {
+            while let Some(m) = sub.try_recv()? {
+                self.watch.take(m.message);
             }
         }
         Ok(())
@@ -369,15 +353,9 @@ impl Launcher<'_> {
 
     /// Shows the swarm's progress as its agents report it.
     fn show(&self, progress: &mut RunProgress) {
-        let iteration = swarm_iteration(&self.agent_progress, &self.system);
-        let evaluations: u64 = self.agent_progress.values().map(|p| p.evaluations).sum();
-        let best = self
-            .agent_progress
-            .values()
-            .filter(|p| p.best_samples > 0)
-            .max_by(|a, b| a.best_estimate.total_cmp(&b.best_estimate))
-            .map(|p| (p.best_estimate, p.best_samples));
-        progress.update(iteration as usize, evaluations, best, simulated_seconds(self.exp, self.rounds));
+        let iteration = swarm_iteration(&self.watch, &self.system);
+        let seconds = simulated_seconds(self.exp, self.watch.rounds);
+        progress.update(iteration as usize, self.watch.evaluations(), self.watch.best(), seconds);
     }
 
     /// After the run's end: every learner hands over its history (those
@@ -392,16 +370,16 @@ impl Launcher<'_> {
         }
         let expected = self.system.agents.len() + usize::from(self.system.coordinator.is_some());
         let deadline = Instant::now() + HISTORIES_WAIT;
-        while self.histories.len() < expected && Instant::now() < deadline {
+        while self.watch.histories.len() < expected && Instant::now() < deadline {
             if let Some(m) = self.history_sub.recv(Duration::from_millis(100)).await?
                 && let Message::History(h) = m.message
             {
-                self.histories.insert(h.learner, h);
+                self.watch.histories.insert(h.learner, h);
             }
         }
-        let handed = self.histories.len();
+        let handed = self.watch.histories.len();
         let missing_coordinator =
-            self.system.coordinator.is_some() && !self.histories.contains_key(&Learner::Coordinator);
+            self.system.coordinator.is_some() && !self.watch.histories.contains_key(&Learner::Coordinator);
         if handed == 0 || missing_coordinator {
             bail!(
                 "only {handed} of {expected} learners handed over their history; see the logs in {}",
@@ -416,14 +394,14 @@ impl Launcher<'_> {
         let mut dead = Vec::new();
         if !self.exp.learning.needs_coordinator() {
             for r in 0..self.exp.robots as RobotId {
-                if !self.histories.contains_key(&Learner::Robot(r))
+                if !self.watch.histories.contains_key(&Learner::Robot(r))
                     && let Some(h) = checkpoint_history(self.exp, &self.system.checkpoints, r)?
                 {
                     dead.push(h);
                 }
             }
         }
-        Ok((std::mem::take(&mut self.histories).into_values().collect(), dead))
+        Ok((std::mem::take(&mut self.watch.histories).into_values().collect(), dead))
     }
 
     /// Lets every process exit (the router last).
@@ -480,9 +458,7 @@ async fn drive(
         progress_sub: bus.subscribe(keys.all_progress()).await?,
         history_sub: bus.subscribe(keys.all_history()).await?,
         round_end_sub: bus.subscribe(keys.round_end()).await?,
-        rounds: 0,
-        agent_progress: BTreeMap::new(),
-        histories: BTreeMap::new(),
+        watch: RunWatch::default(),
         arena_gone_at: None,
         system,
     };

@@ -14,6 +14,6 @@ pub use ::study;
 pub use ::view;
 pub use engine::{
     Experiment, PRESETS, RunOutcome, evaluate, experiment, faults, finish, inprocess, outcome, run_in_process, rundir,
-    shutdown, simulate,
+    shutdown, simulate, watch,
 };
 pub use study::{behaviour, benchmark, statistics};
