@@ -12,7 +12,7 @@ mod collect;
 mod compose;
 mod distributed;
 mod run;
-mod sim;
+mod sim_cmd;
 mod study_cmd;
 
 use clap::{Parser, Subcommand};
@@ -40,7 +40,7 @@ enum Command {
     /// tables, plots and report (`swarm study --list`)
     Study(study_cmd::StudyArgs),
     /// Simulate robots with a fixed controller and write their trajectories
-    Sim(sim::SimArgs),
+    Sim(sim_cmd::SimArgs),
     /// Run one optimiser on a noisy benchmark function
     BenchFn(bench_fn::BenchFnArgs),
     /// The noisy benchmark table of the five algorithms
@@ -54,10 +54,10 @@ enum Command {
     Certs(certs_cmd::CertsArgs),
     /// The arena process (what `swarm run` starts; same as the `arena` binary)
     #[command(hide = true)]
-    Arena(arena::node::ArenaArgs),
+    Arena(roles::arena::ArenaArgs),
     /// An agent process (what `swarm run` starts; same as the `agent` binary)
     #[command(hide = true)]
-    Agent(agent::node::AgentArgs),
+    Agent(roles::agent::AgentArgs),
     /// A bare Zenoh router (what `swarm run` starts when the arena may be
     /// killed, so that the network outlives it); runs until killed
     #[command(hide = true)]
@@ -122,14 +122,14 @@ fn main() -> std::process::ExitCode {
         Command::Compose(a) => compose::run(&a),
         Command::Collect(a) => collect::run(&a),
         Command::Study(a) => study_cmd::run(&a),
-        Command::Sim(a) => sim::run(&a),
+        Command::Sim(a) => sim_cmd::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
         Command::View(a) => launch::view::run(&a),
         Command::Certs(a) => certs_cmd::run(&a),
-        Command::Arena(a) => return arena::node::main(a),
-        Command::Agent(a) => return agent::node::main(a),
+        Command::Arena(a) => return roles::arena::main(a),
+        Command::Agent(a) => return roles::agent::main(a),
         Command::Router(a) => router(a),
     };
     if let Err(e) = result {

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use agent::session::AgentSession;
 use launch::Experiment;
-use launch::engine::{self, Quiet};
+use launch::inprocess::{self, Quiet};
 use net::zenoh::qos::CongestionControl;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::codec::MAX_FRAME;
@@ -249,7 +249,7 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
     // Agents run zenoh's receive path on the application runtime
     // (net::CLIENT_RUNTIME: no `rx-` threads of their own); the arena, the
     // router, keeps zenoh's receive threads, without which this flood's
-    // 16 MB frames stall its other links (ARCHITECTURE.md, "Transport").
+    // 16 MB frames stall its other links (docs/decisions.md, "Transport").
     let zenoh_rx = |p: &Proc| p.thread_names().iter().filter(|n| n.starts_with("rx-")).count();
     assert!(zenoh_rx(&roles.arena) > 0, "the arena has no zenoh rx threads: {:?}", roles.arena.thread_names());
     for agent in &roles.learners {
@@ -320,7 +320,7 @@ async fn a_flood_of_malformed_frames_on_every_key_changes_nothing_and_is_counted
 
     // Nothing learnt differs.
     let histories = std::mem::take(&mut heard.lock().unwrap().histories);
-    let in_process = engine::run(&exp, &mut Quiet).expect("in-process run");
+    let in_process = inprocess::run(&exp, &mut Quiet).expect("in-process run");
     assert_eq!(
         agent::session::swarm_history(&histories),
         in_process.history,

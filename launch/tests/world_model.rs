@@ -33,7 +33,7 @@ use agent::controllers::ControllerKind;
 use agent::controllers::potential_field::PotentialField;
 use arena::{Environment, World, WorldConfig};
 use launch::Experiment;
-use launch::engine::Quiet;
+use launch::inprocess::Quiet;
 use launch::statistics::ks_two_sample;
 use serde::{Deserialize, Serialize};
 
@@ -145,7 +145,7 @@ fn trajectory(arena: &str, nudge: bool) -> Vec<[f64; 3]> {
     let mut poses = Vec::new();
     for step in 1..=TRAJECTORY_STEPS {
         launch::simulate::run(&mut world, &mut controllers, 1, &mut []);
-        if step % TRAJECTORY_EVERY == 0 {
+        if step.is_multiple_of(TRAJECTORY_EVERY) {
             poses.extend(world.truth().robots.iter().map(|r| [r.pose.x, r.pose.y, r.pose.theta]));
         }
     }
@@ -175,7 +175,7 @@ fn a_fixed_controller_drives_the_recorded_trajectories() {
         for (k, ((now, then), near)) in today.chunks(4).zip(recorded.chunks(4)).zip(nudged.chunks(4)).enumerate() {
             let step = (k + 1) * TRAJECTORY_EVERY;
             let (d, chaos) = (difference(now, then), difference(now, near));
-            if step % 100 == 0 {
+            if step.is_multiple_of(100) {
                 eprintln!("{arena}, step {step}: {d:.1e} from the recording, {chaos:.1e} from a nudged world");
             }
             if step <= PREDICTABLE_STEPS {
