@@ -196,6 +196,9 @@ fn a_study_draws_real_pictures() {
     assert!(report.contains("## test-study"), "{report}");
     assert!(report.contains("![test-study box](out/plots/box.png)"), "{report}");
     assert!(report.contains("| robots=2 | 2 |"), "{report}");
+    // The header names the directory relative to the report, not the machine's path.
+    assert!(report.contains("`swarm study report out`"), "{report}");
+    assert!(!report.contains(&tmp.path().display().to_string()), "{report}");
     let copied =
         study::report::report(&[dir.path().to_path_buf()], tmp.path(), Some(&tmp.path().join("docs"))).unwrap();
     assert!(copied.contains("![test-study box](docs/test-study/box.png)"), "{copied}");

@@ -32,7 +32,7 @@ pub fn report(dirs: &[PathBuf], base: &Path, copy_to: Option<&Path>) -> Result<S
         "Written by `swarm study report {}` from the study directories' own runs; every number below comes from \
          them. \"Truth\" is the a posteriori mean fitness of a run's final best (its ground truth), \"estimate\" \
          what the algorithm believed of it, RMSE is equation 12.1 over a cell's runs.\n",
-        dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" ")
+        dirs.iter().map(|d| relative(d, base)).collect::<Vec<_>>().join(" ")
     );
     let mut studies = Vec::new();
     for dir in dirs {
@@ -375,7 +375,8 @@ fn measure_of(c: &CellSummary, measure: &str) -> Option<f64> {
     }
 }
 
-/// `path` relative to `base` when it is under it, else as it is.
+/// `path` relative to `base` when it is under it, else as it is (so a report
+/// written with `--relative-to .` names no path of the machine it ran on).
 fn relative(path: &Path, base: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (p, b) = (abs(path), abs(base));
