@@ -202,14 +202,17 @@ mod tests {
 
     #[test]
     fn usage_grows_with_work_and_divides_per_operation() {
+        // A fixed amount of work, not a wall-clock span: on a loaded machine
+        // 30 ms of wall time may be only a third of that on a core, but
+        // 100 million dependent multiply-adds take well over 10 ms of CPU
+        // on any core (about 0.3 ns each at best, one per cycle).
         let before = Usage::now();
         let mut x = 0u64;
-        let t0 = Instant::now();
-        while t0.elapsed().as_millis() < 30 {
+        for _ in 0..100_000_000u64 {
             x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(7));
         }
         let spent = Usage::now().per(before, 1.0);
-        assert!(spent.cpu_us > 10_000.0, "30 ms of spinning cost {} us of CPU", spent.cpu_us);
+        assert!(spent.cpu_us > 10_000.0, "10^8 multiply-adds cost {} us of CPU", spent.cpu_us);
         let halves = Usage::now().per(before, 2.0);
         assert!(halves.cpu_us >= spent.cpu_us / 2.0, "{halves:?} vs {spent:?}");
     }
