@@ -69,6 +69,14 @@ pub enum Action {
         #[arg(long, value_name = "DIR")]
         copy_plots: Option<PathBuf>,
     },
+    /// Print the report's opening table of thesis claims, without the runs
+    /// (markdown, to standard output)
+    Claims {
+        /// Study directories, or shipped presets by name (a path that is
+        /// not a study directory names the preset of its last part, so the
+        /// report's arguments work) [default: every shipped study].
+        studies: Vec<PathBuf>,
+    },
 }
 
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
@@ -78,6 +86,17 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         Some(Action::Report { dirs, relative_to, copy_plots }) => {
             let base = relative_to.clone().unwrap_or_else(|| PathBuf::from("."));
             print!("{}", study::report::report(dirs, &base, copy_plots.as_deref())?);
+            return Ok(());
+        }
+        Some(Action::Claims { studies }) => {
+            let all: Vec<PathBuf>;
+            let studies = if studies.is_empty() {
+                all = study::STUDIES.iter().map(|p| PathBuf::from(p.name)).collect();
+                &all
+            } else {
+                studies
+            };
+            print!("{}", study::report::claims(studies)?);
             return Ok(());
         }
         None => {}

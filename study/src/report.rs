@@ -10,12 +10,18 @@
 //! differ. The notes come from the shipped preset of the same name when
 //! there is one (they are written after the runs, so the preset's are the
 //! current ones), else from the directory's study file.
+//!
+//! The report opens with one table of every thesis claim the studies test
+//! (their `[[claim]]`s, from the same place as the notes): the thesis'
+//! words, ours with its n, the verdict and, for each difference, its
+//! explanation or "unexplained". `swarm study claims` prints that table
+//! alone, without the runs.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::figures::table_label;
-use super::spec::ThesisValue;
+use super::spec::{StudySpec, ThesisValue, Verdict};
 use super::tables::{CellSummary, summarise};
 use super::{RunRecord, STUDIES, Study, StudyDir, StudyRunError};
 use crate::statistics::mann_whitney;
@@ -40,6 +46,12 @@ pub fn report(dirs: &[PathBuf], base: &Path, copy_to: Option<&Path>) -> Result<S
         let records = d.records(&study);
         studies.push((d, study, records));
     }
+    // The claims come before the table of studies: they are what the report
+    // is read for (does the thesis reproduce?), the table of studies is its
+    // bookkeeping (runs, wall time) and links the sections the claims'
+    // rows link too.
+    let specs: Vec<StudySpec> = studies.iter().map(|(_, s, _)| current_spec(s)).collect();
+    out.push_str(&claims_table(&specs));
     let _ = writeln!(out, "| study | cells | runs per cell | finished | full preset | wall time |");
     let _ = writeln!(out, "|---|---|---|---|---|---|");
     for (_, study, records) in &studies {
@@ -86,13 +98,82 @@ fn fullness(study: &Study) -> String {
     }
 }
 
-fn notes(study: &Study) -> String {
+/// The study as its shipped preset of the same name says it now (its notes
+/// and claims are written after the runs), else as its directory does.
+fn current_spec(study: &Study) -> StudySpec {
     STUDIES
         .iter()
         .find(|p| p.name == study.spec.name)
         .and_then(|p| Study::preset(p.name).ok())
-        .map(|p| p.spec.notes)
-        .unwrap_or_else(|| study.spec.notes.clone())
+        .map(|p| p.spec)
+        .unwrap_or_else(|| study.spec.clone())
+}
+
+fn notes(study: &Study) -> String {
+    current_spec(study).notes
+}
+
+/// The report's opening table of the claims of these studies, without
+/// their runs: each argument is a study directory or, when there is no
+/// such directory, a shipped preset named by the path's last part (so the
+/// report's own arguments give its table on a machine without the runs).
+pub fn claims(studies: &[PathBuf]) -> Result<String, StudyRunError> {
+    let mut specs = Vec::with_capacity(studies.len());
+    for path in studies {
+        let study = if path.join("study.toml").exists() {
+            StudyDir::existing(path)?.1
+        } else {
+            let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            Study::preset(&name)?
+        };
+        specs.push(current_spec(&study));
+    }
+    Ok(claims_table(&specs))
+}
+
+/// The claims of the studies, in their order: a count line, then a row per
+/// claim (study, source, the thesis' claim, ours with its n, verdict,
+/// explanation). Empty when no study has a claim.
+pub fn claims_table(specs: &[StudySpec]) -> String {
+    let rows: Vec<(&StudySpec, &super::spec::Claim)> =
+        specs.iter().flat_map(|s| s.claims.iter().map(move |c| (s, c))).collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let count = |v: Verdict| rows.iter().filter(|(_, c)| c.verdict == v).count();
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} {}: {} agree, {} partly, {} differ, {} not testable at this n.\n",
+        rows.len(),
+        if rows.len() == 1 { "claim" } else { "claims" },
+        count(Verdict::Agree),
+        count(Verdict::Partly),
+        count(Verdict::Differs),
+        count(Verdict::Untestable)
+    );
+    let _ = writeln!(out, "| study | source | the thesis | ours | verdict | explanation |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for (s, c) in rows {
+        let explanation = if c.explanation.trim().is_empty() { "-".to_string() } else { cell_text(&c.explanation) };
+        let _ = writeln!(
+            out,
+            "| [{}](#{}) | {} | {} | {} | {} | {explanation} |",
+            s.name,
+            anchor(&s.name),
+            cell_text(&c.source),
+            cell_text(&c.claim),
+            cell_text(&c.ours),
+            c.verdict.shown()
+        );
+    }
+    out.push('\n');
+    out
+}
+
+/// Text as one markdown table cell: on one line, its bars escaped.
+fn cell_text(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ").replace('|', "\\|")
 }
 
 fn f3(v: f64) -> String {
@@ -381,4 +462,68 @@ fn relative(path: &Path, base: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (p, b) = (abs(path), abs(base));
     p.strip_prefix(&b).map(|r| r.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_claims_table_has_a_row_per_claim_and_its_count_adds_up() {
+        let specs: Vec<StudySpec> =
+            STUDIES.iter().map(|p| Study::preset(p.name).unwrap_or_else(|e| panic!("{}: {e}", p.name)).spec).collect();
+        let claims: Vec<&super::super::spec::Claim> = specs.iter().flat_map(|s| &s.claims).collect();
+        assert!(!claims.is_empty(), "the shipped studies have claims");
+        let table = claims_table(&specs);
+        let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| [")).collect();
+        assert_eq!(rows.len(), claims.len(), "a row per claim");
+        for s in &specs {
+            let mine = rows.iter().filter(|r| r.starts_with(&format!("| [{}](#{}) |", s.name, anchor(&s.name))));
+            assert_eq!(mine.count(), s.claims.len(), "{}'s rows", s.name);
+        }
+        // Every row has its six cells (a bar in a claim's text is escaped).
+        for r in &rows {
+            assert_eq!(r.replace("\\|", "").matches('|').count(), 7, "{r}");
+        }
+        let numbers: Vec<usize> = table
+            .lines()
+            .next()
+            .expect("a count line")
+            .split(|c: char| !c.is_ascii_digit())
+            .filter(|w| !w.is_empty())
+            .map(|w| w.parse().expect("digits"))
+            .collect();
+        let count = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
+        assert_eq!(
+            numbers,
+            vec![
+                claims.len(),
+                count(Verdict::Agree),
+                count(Verdict::Partly),
+                count(Verdict::Differs),
+                count(Verdict::Untestable)
+            ]
+        );
+        assert_eq!(numbers[1..].iter().sum::<usize>(), numbers[0], "the verdicts add up to the claims");
+        for v in Verdict::ALL {
+            let shown = format!("| {} |", v.shown());
+            assert_eq!(rows.iter().filter(|r| r.contains(&shown)).count(), count(v), "{shown}");
+        }
+    }
+
+    #[test]
+    fn a_claim_is_one_table_cell() {
+        assert_eq!(cell_text("a | b\n  c"), "a \\| b c");
+        let spec = Study::from_toml(
+            "name = \"s\"\nbase = \"quick\"\n[[claim]]\nsource = \"fig 1\"\nclaim = \"\"\"x\ny\"\"\"\nours = \"1 | 2\"\nverdict = \"differs\"\nexplanation = \"unexplained\"\n",
+            "test",
+            Path::new("."),
+        )
+        .unwrap()
+        .spec;
+        let table = claims_table(std::slice::from_ref(&spec));
+        assert!(table.starts_with("1 claim: 0 agree, 0 partly, 1 differ, 0 not testable at this n."), "{table}");
+        assert!(table.contains("| [s](#s) | fig 1 | x y | 1 \\| 2 | differs | unexplained |"), "{table}");
+        assert_eq!(claims_table(&[]), "");
+    }
 }

@@ -94,6 +94,10 @@ pub struct StudySpec {
     /// Prose for the report: how ours compares and why, written after the runs.
     #[serde(default)]
     pub notes: String,
+    /// The thesis' claims this study tests, with our verdict, for the
+    /// report's opening table (written after the runs, like the notes).
+    #[serde(default, rename = "claim", skip_serializing_if = "Vec::is_empty")]
+    pub claims: Vec<Claim>,
     /// Where the files the study names (base-file, arena files) are looked
     /// up: the study file's directory, recorded when the study is loaded so
     /// that the copy in a study directory still finds them.
@@ -244,6 +248,70 @@ pub struct ThesisValue {
     pub quote: String,
 }
 
+/// One simulated claim of the thesis and what our runs say of it: a row of
+/// REPRODUCTION.md's opening table.
+///
+/// ```toml
+/// [[claim]]
+/// source = "table 8.4"
+/// claim = "PSO learns obstacle avoidance with a fitness of 0.73 (CC, 4 robots)"
+/// ours = "0.680 ± 0.06 (n 100)"
+/// verdict = "partly"            # agree | partly | differs | untestable
+/// explanation = "unexplained"   # required unless agree
+/// ```
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct Claim {
+    /// Where the thesis makes it ("fig 7.10", "table 8.4", "section 5.3").
+    pub source: String,
+    /// The claim in a short sentence, the thesis' numbers quoted exactly.
+    pub claim: String,
+    /// Our number(s) with their n, as the study's section shows them.
+    pub ours: String,
+    pub verdict: Verdict,
+    /// Why ours differs (`partly`, `differs`: the explanation, or
+    /// "unexplained", with an untested hypothesis named as such), or what
+    /// n would decide it (`untestable`); optional for `agree`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub explanation: String,
+}
+
+/// How our result compares with a thesis claim.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// The thesis' direction and significance, or a number within our spread.
+    Agree,
+    /// The direction and not the size, or one of two conditions.
+    Partly,
+    /// The opposite direction, or a significantly different number.
+    Differs,
+    /// Our n cannot decide it ("not testable at this n").
+    Untestable,
+}
+
+impl Verdict {
+    pub const ALL: [Verdict; 4] = [Verdict::Agree, Verdict::Partly, Verdict::Differs, Verdict::Untestable];
+
+    /// As the study file writes it.
+    pub fn key(self) -> &'static str {
+        match self {
+            Verdict::Agree => "agree",
+            Verdict::Partly => "partly",
+            Verdict::Differs => "differs",
+            Verdict::Untestable => "untestable",
+        }
+    }
+
+    /// As the report's table shows it.
+    pub fn shown(self) -> &'static str {
+        match self {
+            Verdict::Untestable => "not testable at this n",
+            other => other.key(),
+        }
+    }
+}
+
 /// Why a study cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
@@ -269,6 +337,8 @@ pub enum StudyError {
     Plot { origin: String, index: usize, kind: PlotKind, needs: &'static str },
     #[error("study {origin}: a study of a benchmark function (base-function) cannot have {what}")]
     FunctionStudy { origin: String, what: &'static str },
+    #[error("study {origin}: claim {index} ({at}) has {field} = \"{value}\": {reason}")]
+    Claim { origin: String, index: usize, at: String, field: &'static str, value: String, reason: &'static str },
     #[error("study {origin}: variant `{variant}` has init-from = \"{from}\", which is not a variant listed before it")]
     InitFrom { origin: String, variant: String, from: String },
 }
@@ -443,6 +513,7 @@ impl Study {
                 });
             }
         }
+        check_claims(&spec.claims, origin)?;
         for (field, values) in &spec.grid {
             if values.is_empty() {
                 return Err(StudyError::EmptyAxis { origin: o(), field: field.clone() });
@@ -563,6 +634,37 @@ impl Study {
     pub fn cross_experiment(&self, key: RunKey, test: &CrossTest) -> Result<Experiment, StudyError> {
         cross_experiment(&self.experiment(key), test, &self.origin, &self.dir)
     }
+}
+
+/// A claim says where, what and ours; a verdict other than `agree` says why
+/// (or what n would decide it).
+fn check_claims(claims: &[Claim], origin: &str) -> Result<(), StudyError> {
+    for (index, c) in claims.iter().enumerate() {
+        let refuse = |field: &'static str, value: &str, reason: &'static str| StudyError::Claim {
+            origin: origin.to_string(),
+            index,
+            at: c.source.clone(),
+            field,
+            value: value.to_string(),
+            reason,
+        };
+        for (field, value) in [("source", &c.source), ("claim", &c.claim), ("ours", &c.ours)] {
+            if value.trim().is_empty() {
+                return Err(refuse(field, value, "a claim needs it"));
+            }
+        }
+        if c.verdict != Verdict::Agree && c.explanation.trim().is_empty() {
+            return Err(refuse(
+                "explanation",
+                &c.explanation,
+                match c.verdict {
+                    Verdict::Untestable => "verdict untestable needs the n that would decide it, or why none does",
+                    _ => "a difference needs its explanation, or \"unexplained\"",
+                },
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// One run of a study: which cell, which seed.
@@ -824,5 +926,49 @@ base = "quick"
         assert!(err.contains("arena.environment") && err.contains("mars"), "{err}");
         let err = study("name = \"s\"\nbase = \"quick\"\n[[plot]]\nkind = \"sweep\"\n").unwrap_err().to_string();
         assert!(err.contains("needs `x`"), "{err}");
+    }
+
+    const CLAIM: &str =
+        "name = \"s\"\nbase = \"quick\"\n[[claim]]\nsource = \"table 8.4\"\nclaim = \"c\"\nours = \"0.68 (n 100)\"\n";
+
+    #[test]
+    fn a_claim_parses_with_its_verdict() {
+        let s = study(&format!("{CLAIM}verdict = \"differs\"\nexplanation = \"unexplained\"\n")).unwrap();
+        assert_eq!(s.spec.claims.len(), 1);
+        assert_eq!(s.spec.claims[0].verdict, Verdict::Differs);
+        assert_eq!(s.spec.claims[0].explanation, "unexplained");
+        let s = study(&format!("{CLAIM}verdict = \"untestable\"\nexplanation = \"n 20 would\"\n")).unwrap();
+        assert_eq!(s.spec.claims[0].verdict.shown(), "not testable at this n");
+        let s = study(&format!("{CLAIM}verdict = \"agree\"\n")).unwrap();
+        assert_eq!(s.spec.claims[0].explanation, "", "agree needs no explanation");
+    }
+
+    #[test]
+    fn a_difference_without_its_explanation_is_refused() {
+        for verdict in ["differs", "partly", "untestable"] {
+            let err = study(&format!("{CLAIM}verdict = \"{verdict}\"\n")).unwrap_err();
+            assert!(matches!(err, StudyError::Claim { field: "explanation", .. }), "{verdict}: {err}");
+            let err = err.to_string();
+            assert!(
+                err.contains("study test") && err.contains("table 8.4") && err.contains("explanation = \"\""),
+                "{err}"
+            );
+            let err = study(&format!("{CLAIM}verdict = \"{verdict}\"\nexplanation = \"  \"\n")).unwrap_err();
+            assert!(matches!(err, StudyError::Claim { field: "explanation", .. }), "{verdict}: {err}");
+        }
+        let err = study("name = \"s\"\nbase = \"quick\"\n[[claim]]\nsource = \"fig 7.10\"\nclaim = \"c\"\nours = \"\"\nverdict = \"agree\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("fig 7.10") && err.contains("ours = \"\""), "{err}");
+    }
+
+    #[test]
+    fn an_unknown_verdict_is_refused() {
+        let err = study(&format!("{CLAIM}verdict = \"maybe\"\n")).unwrap_err();
+        assert!(matches!(err, StudyError::Parse { .. }), "{err}");
+        let err = err.to_string();
+        assert!(err.contains("test") && err.contains("verdict") && err.contains("maybe"), "{err}");
+        let err = study(&format!("{CLAIM}verdict = \"agree\"\nwhy = \"x\"\n")).unwrap_err().to_string();
+        assert!(err.contains("why"), "{err}");
     }
 }
