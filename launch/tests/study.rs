@@ -207,11 +207,53 @@ fn a_study_draws_real_pictures() {
 
 #[test]
 fn every_shipped_study_parses() {
+    use launch::study::spec::Verdict;
     for p in study::STUDIES {
         let s = Study::preset(p.name).unwrap_or_else(|e| panic!("{}: {e}", p.name));
         assert_eq!(s.spec.name, p.name, "a study preset's name is its file's");
         assert!(!s.cells.is_empty());
+        // Its claims parse, and every difference says why.
+        for c in &s.spec.claims {
+            assert!(
+                !c.source.trim().is_empty() && !c.claim.trim().is_empty() && !c.ours.trim().is_empty(),
+                "{}",
+                p.name
+            );
+            if c.verdict != Verdict::Agree {
+                assert!(!c.explanation.trim().is_empty(), "{}: {} ({:?}) says not why", p.name, c.source, c.verdict);
+            }
+        }
     }
+}
+
+/// `swarm study claims` prints the report's opening table without runs: a
+/// row per claim of the studies named (by directory path or preset name),
+/// in their order, under a count line that adds up.
+#[test]
+fn swarm_study_claims_prints_a_row_per_claim_of_the_studies_named() {
+    let names = ["fig-7.10-small", "table-8.4", "table-8.4-q"];
+    let out =
+        swarm(["study", "claims", "studies/fig-7.10-small", "table-8.4", "no/such/dir/table-8.4-q"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let claims: Vec<(String, usize)> =
+        names.iter().map(|n| (n.to_string(), Study::preset(n).unwrap().spec.claims.len())).collect();
+    let total: usize = claims.iter().map(|(_, n)| n).sum();
+    assert!(claims.iter().all(|(_, n)| *n > 0), "{claims:?}");
+    assert!(text.starts_with(&format!("{total} claims: ")), "{text}");
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| [")).collect();
+    assert_eq!(rows.len(), total, "{text}");
+    // In the order named.
+    let mut at = 0;
+    for (name, n) in &claims {
+        for r in &rows[at..at + n] {
+            assert!(r.starts_with(&format!("| [{name}](#")), "{r}");
+        }
+        at += n;
+    }
+    let out = swarm(["study", "claims", "no-such-study"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-study"));
 }
 
 #[test]
