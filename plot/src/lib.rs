@@ -28,6 +28,10 @@ static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static FONT_READY: OnceLock<bool> = OnceLock::new();
 
 const TITLE_SIZE: f64 = 22.0;
+/// Title of one panel of small multiples.
+const PANEL_TITLE_SIZE: f64 = 18.0;
+/// Size of one panel of small multiples.
+const PANEL: (u32, u32) = (560, 400);
 const DESC_SIZE: f64 = 18.0;
 const TICK_SIZE: f64 = 16.0;
 const LEGEND_SIZE: f64 = 16.0;
@@ -113,9 +117,37 @@ pub struct Bar {
     pub error: Option<f64>,
 }
 
+/// Most series one panel shows: more go into small multiples (a reader cannot tell more than about
+/// five bands apart on one plot).
+pub const MAX_SERIES: usize = 5;
+
+/// One panel of a figure of small multiples: its title and at most [`MAX_SERIES`] series.
+pub struct Panel {
+    pub title: String,
+    pub series: Vec<Band>,
+}
+
+/// A vertical dashed line across every panel at `x`, labelled at its top (fig 5.10's transfer from
+/// simulation at iteration 30).
+pub struct Mark {
+    pub x: f64,
+    pub label: String,
+}
+
+/// What learning curves may add to their data.
+#[derive(Default)]
+pub struct CurveStyle {
+    /// The range the metric lives in, such as `(0.0, 1.0)` for every fitness of the `fitness` crate:
+    /// the y axis and the bands stay inside it.
+    pub y_bounds: Option<(f64, f64)>,
+    /// Vertical marks.
+    pub marks: Vec<Mark>,
+}
+
 /// Learning curves: one line per series with a band of mean ± sd, x and y labelled with the units the
 /// caller gives, a legend when there is more than one series. Figs 6.2, 11.5, 11.6 and 12.2 of the
-/// thesis (fitness against iteration or evaluation).
+/// thesis (fitness against iteration or evaluation). More than [`MAX_SERIES`] series are drawn as
+/// small multiples of consecutive series; [`learning_curve_panels`] lets the caller group them.
 pub fn learning_curves(
     path: &Path,
     title: &str,
@@ -123,59 +155,145 @@ pub fn learning_curves(
     y_label: &str,
     series: &[Band],
 ) -> Result<(), PlotError> {
+    let panels: Vec<Panel> = balanced_chunks(series.len(), MAX_SERIES)
+        .into_iter()
+        .map(|range| Panel {
+            title: if series.len() > MAX_SERIES {
+                format!("{} to {}", series[range.start].label, series[range.end - 1].label)
+            } else {
+                String::new()
+            },
+            series: series[range]
+                .iter()
+                .map(|b| Band { label: b.label.clone(), x: b.x.clone(), mean: b.mean.clone(), sd: b.sd.clone() })
+                .collect(),
+        })
+        .collect();
+    learning_curve_panels(path, title, x_label, y_label, &panels, &CurveStyle::default())
+}
+
+/// `n` items in consecutive groups of at most `most`, as even in size as can be.
+pub fn balanced_chunks(n: usize, most: usize) -> Vec<Range<usize>> {
+    let groups = n.div_ceil(most.max(1)).max(1);
+    (0..groups).map(|g| g * n / groups..(g + 1) * n / groups).filter(|r| !r.is_empty()).collect()
+}
+
+/// Learning curves as small multiples: one panel per [`Panel`], each with at most [`MAX_SERIES`]
+/// series, all on the same x and y axes so that panels compare at a glance (the thesis' figs 10.4 and
+/// 12.2 draw one panel per condition). One panel without a title is an ordinary figure of
+/// [`WIDTH`] x [`HEIGHT`]; more are laid out in rows of up to three.
+pub fn learning_curve_panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    panels: &[Panel],
+    style: &CurveStyle,
+) -> Result<(), PlotError> {
     start(path)?;
-    let mut drawn = Vec::new();
-    for (index, band) in series.iter().enumerate() {
-        if band.x.len() != band.mean.len() || band.x.len() != band.sd.len() {
+    if let Some((lo, hi)) = style.y_bounds
+        && !(lo.is_finite() && hi.is_finite() && hi > lo)
+    {
+        return Err(bad(path, format!("the y bounds ({lo}, {hi}) must be finite and increasing")));
+    }
+    let mut drawn_panels = Vec::new();
+    for panel in panels {
+        if panel.series.len() > MAX_SERIES {
             return Err(bad(
                 path,
                 format!(
-                    "series '{}' has {} x values, {} means and {} sds",
-                    band.label,
-                    band.x.len(),
-                    band.mean.len(),
-                    band.sd.len()
+                    "panel '{}' has {} series; a panel shows at most {MAX_SERIES}",
+                    panel.title,
+                    panel.series.len()
                 ),
             ));
         }
-        let mut line = Vec::new();
-        let mut spread = Vec::new();
-        for ((&x, &m), &s) in band.x.iter().zip(&band.mean).zip(&band.sd) {
-            if x.is_finite() && m.is_finite() {
-                line.push((x, m));
-                if s.is_finite() {
-                    spread.push((x, m - s.abs(), m + s.abs()));
+        let mut drawn = Vec::new();
+        for (index, band) in panel.series.iter().enumerate() {
+            if band.x.len() != band.mean.len() || band.x.len() != band.sd.len() {
+                return Err(bad(
+                    path,
+                    format!(
+                        "series '{}' has {} x values, {} means and {} sds",
+                        band.label,
+                        band.x.len(),
+                        band.mean.len(),
+                        band.sd.len()
+                    ),
+                ));
+            }
+            let clip = |v: f64| style.y_bounds.map_or(v, |(lo, hi)| v.clamp(lo, hi));
+            let mut line = Vec::new();
+            let mut spread = Vec::new();
+            for ((&x, &m), &s) in band.x.iter().zip(&band.mean).zip(&band.sd) {
+                if x.is_finite() && m.is_finite() {
+                    line.push((x, m));
+                    if s.is_finite() {
+                        spread.push((x, clip(m - s.abs()), clip(m + s.abs())));
+                    }
                 }
             }
+            if line.is_empty() {
+                continue;
+            }
+            line.sort_by(|a, b| a.0.total_cmp(&b.0));
+            spread.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let markers = line.len() <= 15;
+            drawn.push(Series {
+                label: band.label.clone(),
+                colour: colour(index),
+                line,
+                band: spread,
+                bars: Vec::new(),
+                markers,
+            });
         }
-        if line.is_empty() {
-            continue;
+        if !drawn.is_empty() {
+            drawn_panels.push((panel.title.as_str(), drawn));
         }
-        line.sort_by(|a, b| a.0.total_cmp(&b.0));
-        spread.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let markers = line.len() <= 15;
-        drawn.push(Series {
-            label: band.label.clone(),
-            colour: colour(index),
-            line,
-            band: spread,
-            bars: Vec::new(),
-            markers,
-        });
     }
-    if drawn.is_empty() {
+    if drawn_panels.is_empty() {
         return Err(empty(path, "every series is empty"));
     }
-    let figure = XyFigure { title, x_label, y_label, series: drawn, log_x: false, data_ticks: None };
-    render(path, &figure)
+    let all = || drawn_panels.iter().flat_map(|(_, s)| s.iter());
+    let x_range = min_max(all().flat_map(|s| s.line.iter().map(|p| p.0)));
+    let y_range = extent_of(all());
+    let figures: Vec<XyFigure> = drawn_panels
+        .into_iter()
+        .map(|(panel_title, series)| XyFigure {
+            title: panel_title,
+            x_label,
+            y_label,
+            series,
+            log_x: false,
+            data_ticks: None,
+            bounds: style.y_bounds,
+            marks: &style.marks,
+            x_range: Some(x_range),
+            y_range: Some(y_range),
+            title_size: PANEL_TITLE_SIZE,
+        })
+        .collect();
+    if figures.len() == 1 && figures[0].title.is_empty() {
+        let one = XyFigure { title, title_size: TITLE_SIZE, ..figures.into_iter().next().expect("one figure") };
+        return render(path, &one);
+    }
+    render(path, &PanelsFigure { title, panels: figures })
 }
 
 /// Box plots from precomputed statistics: one box per condition from q1 to q3 with the median, whiskers
 /// to min and max, and the condition's label with its n under the box. Figs 8.3, 11.4, 11.7 and 12.1.
-/// A box with a non-finite statistic is left out (its label stays).
-pub fn box_plot(path: &Path, title: &str, y_label: &str, boxes: &[BoxStats]) -> Result<(), PlotError> {
+/// A box with a non-finite statistic is left out (its label stays). With `y_bounds` (the range of a
+/// bounded metric) the axis stays inside it.
+pub fn box_plot(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    boxes: &[BoxStats],
+    y_bounds: Option<(f64, f64)>,
+) -> Result<(), PlotError> {
     start(path)?;
-    box_figure(path, title, y_label, boxes, &[])
+    box_figure(path, title, y_label, boxes, &[], y_bounds)
 }
 
 /// [`box_plot`] with each individual value drawn as a small dot over its box, spread sideways by a
@@ -187,17 +305,19 @@ pub fn box_plot_with_points(
     y_label: &str,
     boxes: &[BoxStats],
     points: &[Vec<f64>],
+    y_bounds: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
     start(path)?;
     if points.len() != boxes.len() {
         return Err(bad(path, format!("{} boxes but {} lists of points", boxes.len(), points.len())));
     }
-    box_figure(path, title, y_label, boxes, points)
+    box_figure(path, title, y_label, boxes, points, y_bounds)
 }
 
 /// A parameter sweep: mean ± sd error bars against the swept parameter, one line per series (e.g. one per
 /// robot count), the series nudged sideways a little so that their bars do not hide each other. With
 /// `log_x` the x axis is logarithmic (sweeps such as t_e = 5..150 s) and every x must be positive.
+/// With `y_bounds` (the range of a bounded metric) the axis and the error bars stay inside it.
 /// Figs 5.2, 5.3 and 5.5.
 pub fn sweep(
     path: &Path,
@@ -206,6 +326,7 @@ pub fn sweep(
     y_label: &str,
     series: &[SweepSeries],
     log_x: bool,
+    y_bounds: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
     start(path)?;
     let mut kept = Vec::new();
@@ -247,12 +368,27 @@ pub fn sweep(
             let bars = points
                 .iter()
                 .filter(|p| p.2.is_finite() && p.2 != 0.0)
-                .map(|&(x, m, s)| (x + dx, m - s.abs(), m + s.abs()))
+                .map(|&(x, m, s)| {
+                    let clip = |v: f64| y_bounds.map_or(v, |(lo, hi)| v.clamp(lo, hi));
+                    (x + dx, clip(m - s.abs()), clip(m + s.abs()))
+                })
                 .collect();
             Series { label, colour: colour(index), line, band: Vec::new(), bars, markers: true }
         })
         .collect();
-    let figure = XyFigure { title, x_label, y_label, series: drawn, log_x, data_ticks: Some(swept) };
+    let figure = XyFigure {
+        title,
+        x_label,
+        y_label,
+        series: drawn,
+        log_x,
+        data_ticks: Some(swept),
+        bounds: y_bounds,
+        marks: &[],
+        x_range: None,
+        y_range: None,
+        title_size: TITLE_SIZE,
+    };
     render(path, &figure)
 }
 
@@ -405,12 +541,15 @@ pub fn bars(path: &Path, title: &str, y_label: &str, bars: &[Bar]) -> Result<(),
 
 /// A scalar field over a regular grid as a heat map with a colour scale: `z[i][j]` is the value at
 /// `(xs[i], ys[j])`, each drawn as the cell around its grid point; `xs` and `ys` must increase. NaN
-/// cells are left blank. Fig 7.14 (the fitness landscape of a two-parameter controller).
+/// cells are left blank; `z_label` names what the colour bar measures. Fig 7.14 (the fitness landscape
+/// of a two-parameter controller).
+#[allow(clippy::too_many_arguments)]
 pub fn landscape(
     path: &Path,
     title: &str,
     x_label: &str,
     y_label: &str,
+    z_label: &str,
     xs: &[f64],
     ys: &[f64],
     z: &[Vec<f64>],
@@ -452,7 +591,7 @@ pub fn landscape(
         y: Axis::new(y_edges[0], y_edges[ys.len()], 8),
         cells,
         scale: (lo, hi),
-        scale_label: "",
+        scale_label: z_label,
     };
     render(path, &figure)
 }
@@ -758,9 +897,18 @@ fn draw_frame<DB: Canvas>(root: &DrawingArea<DB, Shift>, plot: &(Range<i32>, Ran
 
 /// Draws the title centred in the band at the top and returns the area under it.
 fn titled<DB: Canvas>(root: &DrawingArea<DB, Shift>, title: &str) -> Result<DrawingArea<DB, Shift>, Failure> {
+    titled_at(root, title, TITLE_SIZE)
+}
+
+/// [`titled`] with the largest text size to try.
+fn titled_at<DB: Canvas>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    largest: f64,
+) -> Result<DrawingArea<DB, Shift>, Failure> {
     let (w, _) = root.dim_in_pixel();
     let (band, rest) = root.split_vertically(TITLE_BAND);
-    let mut size = TITLE_SIZE;
+    let mut size = largest;
     while size > 12.0 && text_width(title, size) > w as i32 - 20 {
         size -= 1.0;
     }
@@ -944,12 +1092,30 @@ struct XyFigure<'a> {
     log_x: bool,
     /// The swept x values, where x ticks go when there are few of them (rather than at round numbers).
     data_ticks: Option<Vec<f64>>,
+    /// The range of a bounded metric: the y axis stays inside it.
+    bounds: Option<(f64, f64)>,
+    marks: &'a [Mark],
+    /// The data ranges all panels of a figure share (else this figure's own).
+    x_range: Option<(f64, f64)>,
+    y_range: Option<(f64, f64)>,
+    title_size: f64,
+}
+
+/// The y range of the series: lines, bands and error bars.
+fn extent_of<'s>(series: impl Iterator<Item = &'s Series>) -> (f64, f64) {
+    min_max(series.flat_map(|s| {
+        s.line
+            .iter()
+            .map(|p| p.1)
+            .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+            .chain(s.bars.iter().flat_map(|b| [b.1, b.2]))
+    }))
 }
 
 impl XyFigure<'_> {
     fn x_axis(&self, pixels: f64) -> Axis {
         let xs = || self.series.iter().flat_map(|s| s.line.iter().map(|p| p.0));
-        let (lo, hi) = min_max(xs());
+        let (lo, hi) = self.x_range.unwrap_or_else(|| min_max(xs()));
         let mut axis = Axis::padded(lo, hi, (pixels / 90.0).max(2.0) as usize);
         axis.log = self.log_x;
         match &self.data_ticks {
@@ -966,15 +1132,17 @@ impl XyFigure<'_> {
         axis
     }
 
-    fn y_extent(&self) -> (f64, f64) {
-        let values = self.series.iter().flat_map(|s| {
-            s.line
-                .iter()
-                .map(|p| p.1)
-                .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
-                .chain(s.bars.iter().flat_map(|b| [b.1, b.2]))
-        });
-        min_max(values)
+    /// The y axis: the data range plus 5 %, inside the metric's bounds.
+    fn y_axis(&self, plot_h: f64) -> Axis {
+        let (lo, hi) = self.y_range.unwrap_or_else(|| extent_of(self.series.iter()));
+        let (mut lo, mut hi) = padded(lo, hi);
+        if let Some((b_lo, b_hi)) = self.bounds {
+            (lo, hi) = (lo.max(b_lo), hi.min(b_hi));
+            if hi <= lo {
+                (lo, hi) = (b_lo, b_hi);
+            }
+        }
+        Axis::new(lo, hi, (plot_h / 42.0).max(2.0) as usize)
     }
 
     /// Marks where the data are drawn.
@@ -1011,31 +1179,14 @@ impl XyFigure<'_> {
         }
         occupancy
     }
-}
 
-/// Ticks at 1, 2 and 5 times powers of ten within a log10 range.
-fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let mut ticks = Vec::new();
-    for decade in (lo.floor() as i32 - 1)..=(hi.ceil() as i32) {
-        for m in [1.0, 2.0, 5.0] {
-            let v = (m * 10f64.powi(decade)).log10();
-            if v >= lo && v <= hi {
-                ticks.push(v);
-            }
-        }
-    }
-    ticks
-}
-
-impl Figure for XyFigure<'_> {
-    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
-        let area = titled(root, self.title)?;
+    /// Draws the figure into `area`, a part of `root` (the whole picture, whose pixels are the
+    /// backend's: frames and legends are placed in those). A legend goes in the corner of the plot
+    /// that hides the least data; where every corner would hide some, beside the plot (or above it,
+    /// when it is too wide), never over the data and never by stretching the axis.
+    fn draw_in<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>, area: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled_at(area, self.title, self.title_size)?;
         let (w, h) = area.dim_in_pixel();
-        let (lo, hi) = self.y_extent();
-        let plot_h = (h - X_AREA - MARGIN.0 - MARGIN.2) as f64;
-        let mut y = Axis::padded(lo, hi, (plot_h / 42.0).max(2.0) as usize);
-        let mut y_area = y_label_area(&y);
-        let x = self.x_axis((w - y_area - MARGIN.1 - MARGIN.3) as f64);
         let entries: Vec<LegendEntry> = self
             .series
             .iter()
@@ -1051,27 +1202,53 @@ impl Figure for XyFigure<'_> {
             })
             .collect();
         let legend = legend_size(&entries);
+        let with_legend = self.series.len() > 1;
+        // Where the legend goes when no corner is free.
+        enum Outside {
+            No,
+            Right,
+            Above,
+        }
+        let mut outside = Outside::No;
         let mut place = None;
-        if self.series.len() > 1 {
-            let (spot, hidden) = {
-                let probe = build_chart(&area, &x, &y, X_AREA, y_area)?;
-                let plot = probe.plotting_area().get_pixel_range();
-                best_place(&self.occupancy(&probe, &plot), &plot, legend)
-            };
-            if hidden > 0 {
-                // No free corner: raise the top of the y axis to make room above the data.
-                let room = (legend.1 + 24) as f64;
-                let new_hi = y.lo + (y.hi - y.lo) * plot_h / (plot_h - room).max(plot_h * 0.4);
-                y = Axis::new(y.lo, new_hi, (plot_h / 42.0).max(2.0) as usize);
-                y_area = y_label_area(&y);
-            } else {
+        let plot_h = |h: u32| (h - X_AREA - MARGIN.0 - MARGIN.2) as f64;
+        if with_legend {
+            let y = self.y_axis(plot_h(h));
+            let y_area = y_label_area(&y);
+            let x = self.x_axis((w - y_area - MARGIN.1 - MARGIN.3) as f64);
+            let probe = build_chart(&area, &x, &y, X_AREA, y_area)?;
+            let plot = probe.plotting_area().get_pixel_range();
+            let (spot, hidden) = best_place(&self.occupancy(&probe, &plot), &plot, legend);
+            if hidden == 0 {
                 place = Some(spot);
+            } else if (legend.0 as u32) < w * 2 / 5 {
+                outside = Outside::Right;
+            } else {
+                outside = Outside::Above;
             }
         }
-        let mut chart = build_chart(&area, &x, &y, X_AREA, y_area)?;
+        let (chart_area, legend_at) = match outside {
+            Outside::No => (area.clone(), None),
+            Outside::Right => {
+                let (left, right) = area.split_horizontally(w - legend.0 as u32 - 8);
+                let (bx, by) = right.get_base_pixel();
+                (left, Some((bx, by + MARGIN.0 as i32)))
+            }
+            Outside::Above => {
+                let (top, rest) = area.split_vertically(legend.1 as u32 + 8);
+                let (bx, by) = top.get_base_pixel();
+                let (tw, _) = top.dim_in_pixel();
+                (rest, Some((bx + (tw as i32 - legend.0) / 2, by)))
+            }
+        };
+        let (cw, ch) = chart_area.dim_in_pixel();
+        let y = self.y_axis(plot_h(ch));
+        let y_area = y_label_area(&y);
+        let x = self.x_axis((cw - y_area - MARGIN.1 - MARGIN.3) as f64);
+        let mut chart = build_chart(&chart_area, &x, &y, X_AREA, y_area)?;
         let plot = chart.plotting_area().get_pixel_range();
-        if self.series.len() > 1 && place.is_none() {
-            place = Some(best_place(&self.occupancy(&chart, &plot), &plot, legend).0);
+        if let Some(spot) = legend_at {
+            place = Some(spot);
         }
         draw_mesh(&mut chart, &x, &y, self.x_label, self.y_label)?;
         for s in &self.series {
@@ -1100,9 +1277,71 @@ impl Figure for XyFigure<'_> {
                 chart.draw_series(s.line.iter().map(|&p| Circle::new(p, 4, s.colour.filled())))?;
             }
         }
+        for mark in self.marks.iter().filter(|m| m.x.is_finite() && m.x >= x.lo && m.x <= x.hi) {
+            let style = ShapeStyle { color: BLACK.mix(0.7), filled: false, stroke_width: 2 };
+            chart.draw_series(DashedLineSeries::new(vec![(mark.x, y.lo), (mark.x, y.hi)], 8, 6, style))?;
+            let (px, py) = chart.backend_coord(&(mark.x, y.hi));
+            let text = text_style(TICK_SIZE, BLACK, HPos::Left, VPos::Top);
+            root.draw(&Text::new(mark.label.clone(), (px + 5, py + 4), text))?;
+        }
         draw_frame(root, &plot)?;
-        if let Some(spot) = place {
+        if with_legend && let Some(spot) = place {
             draw_legend(root, &entries, spot)?;
+        }
+        Ok(())
+    }
+}
+
+/// Ticks at 1, 2 and 5 times powers of ten within a log10 range.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    for decade in (lo.floor() as i32 - 1)..=(hi.ceil() as i32) {
+        for m in [1.0, 2.0, 5.0] {
+            let v = (m * 10f64.powi(decade)).log10();
+            if v >= lo && v <= hi {
+                ticks.push(v);
+            }
+        }
+    }
+    ticks
+}
+
+impl Figure for XyFigure<'_> {
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        self.draw_in(root, root)
+    }
+}
+
+/// Small multiples: panels of the same axes under one title, in rows of up to three.
+struct PanelsFigure<'a> {
+    title: &'a str,
+    panels: Vec<XyFigure<'a>>,
+}
+
+impl PanelsFigure<'_> {
+    /// Rows and columns of the layout.
+    fn grid(&self) -> (usize, usize) {
+        let n = self.panels.len();
+        let cols = match n {
+            0..=3 => n.max(1),
+            4 => 2,
+            _ => 3,
+        };
+        (n.div_ceil(cols), cols)
+    }
+}
+
+impl Figure for PanelsFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        let (rows, cols) = self.grid();
+        (PANEL.0 * cols as u32, TITLE_BAND + PANEL.1 * rows as u32)
+    }
+
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let rest = titled(root, self.title)?;
+        let areas = rest.split_evenly(self.grid());
+        for (panel, area) in self.panels.iter().zip(&areas) {
+            panel.draw_in(root, area)?;
         }
         Ok(())
     }
@@ -1180,6 +1419,7 @@ fn box_figure(
     y_label: &str,
     boxes: &[BoxStats],
     points: &[Vec<f64>],
+    bounds: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
     let mut any = false;
     for b in boxes {
@@ -1200,7 +1440,7 @@ fn box_figure(
     if !any && !points.iter().flatten().any(|v| v.is_finite()) {
         return Err(empty(path, "no box has finite statistics"));
     }
-    render(path, &BoxFigure { title, y_label, boxes, points })
+    render(path, &BoxFigure { title, y_label, boxes, points, bounds })
 }
 
 struct BoxFigure<'a> {
@@ -1208,6 +1448,7 @@ struct BoxFigure<'a> {
     y_label: &'a str,
     boxes: &'a [BoxStats],
     points: &'a [Vec<f64>],
+    bounds: Option<(f64, f64)>,
 }
 
 /// A deterministic spread in -0.5..0.5 for the k-th dot of a box (golden-ratio sequence).
@@ -1215,9 +1456,17 @@ fn jitter(k: usize) -> f64 {
     ((k as f64 + 0.5) * 0.618_033_988_749_895).fract() - 0.5
 }
 
-/// The vertical axis of a categorical chart and the area left of it.
-fn category_axes(lo: f64, hi: f64, plot_h: f64) -> (Axis, u32) {
-    let y = Axis::padded(lo, hi, (plot_h / 42.0).max(2.0) as usize);
+/// The vertical axis of a categorical chart and the area left of it: the data range plus 5 %,
+/// inside `bounds` when the metric has them.
+fn category_axes(lo: f64, hi: f64, plot_h: f64, bounds: Option<(f64, f64)>) -> (Axis, u32) {
+    let (mut lo, mut hi) = padded(lo, hi);
+    if let Some((b_lo, b_hi)) = bounds {
+        (lo, hi) = (lo.max(b_lo), hi.min(b_hi));
+        if hi <= lo {
+            (lo, hi) = (b_lo, b_hi);
+        }
+    }
+    let y = Axis::new(lo, hi, (plot_h / 42.0).max(2.0) as usize);
     let area = y_label_area(&y);
     (y, area)
 }
@@ -1244,15 +1493,19 @@ impl Figure for BoxFigure<'_> {
             .chain(self.points.iter().flatten().copied());
         let (lo, hi) = min_max(values);
         let labels: Vec<String> = self.boxes.iter().map(|b| b.label.clone()).collect();
-        let (_, y_area) = category_axes(lo, hi, (h - 120) as f64);
+        let (_, y_area) = category_axes(lo, hi, (h - 120) as f64, self.bounds);
         let slot = (w - y_area - MARGIN.1 - MARGIN.3) as f64 / n.max(1) as f64;
         let mut names = CategoryLabels::new(&labels, slot);
-        for (lines, b) in names.lines.iter_mut().zip(self.boxes) {
-            lines.push(format!("n = {}", b.n));
+        let common_n = common_n(self.boxes);
+        if common_n.is_none() {
+            for (lines, b) in names.lines.iter_mut().zip(self.boxes) {
+                lines.push(format!("n = {}", b.n));
+            }
         }
-        let x_area = names.height();
+        let common_row = if common_n.is_some() { names.size as u32 + 8 } else { 0 };
+        let x_area = names.height() + common_row;
         let plot_h = (h - x_area - MARGIN.0 - MARGIN.2) as f64;
-        let (y, final_area) = category_axes(lo, hi, plot_h);
+        let (y, final_area) = category_axes(lo, hi, plot_h, self.bounds);
         let y_area = final_area.max(y_area);
         let x = Axis { lo: -0.5, hi: n as f64 - 0.5, ticks: Vec::new(), decimals: 0, log: false };
         let mut chart = build_chart(&area, &x, &y, x_area, y_area)?;
@@ -1295,8 +1548,20 @@ impl Figure for BoxFigure<'_> {
         draw_frame(root, &plot)?;
         let centres: Vec<i32> = (0..n).map(|i| chart.backend_coord(&(i as f64, y.lo)).0).collect();
         names.draw(root, &centres, plot.1.end)?;
+        if let Some(each) = common_n {
+            let style = text_style(names.size, RGBColor(90, 90, 90), HPos::Center, VPos::Top);
+            let at = ((plot.0.start + plot.0.end) / 2, plot.1.end + names.height() as i32 - 4);
+            root.draw(&Text::new(format!("n = {each} per box"), at, style))?;
+        }
         Ok(())
     }
+}
+
+/// The n of every box when they all have the same and there are several: then it is written once
+/// under them all (sixteen "n = 2000" side by side only repeat each other), else under each box.
+fn common_n(boxes: &[BoxStats]) -> Option<usize> {
+    let first = boxes.first()?.n;
+    (boxes.len() > 1 && boxes.iter().all(|b| b.n == first)).then_some(first)
 }
 
 struct BarFigure<'a> {
@@ -1315,7 +1580,7 @@ impl Figure for BarFigure<'_> {
             self.bars.iter().filter(|b| b.value.is_finite()).flat_map(|b| [b.value - error(b), b.value + error(b)]);
         let (lo, hi) = min_max(tops.chain([0.0]));
         let labels: Vec<String> = self.bars.iter().map(|b| b.label.clone()).collect();
-        let (probe, probe_area) = category_axes(lo, hi, (h - 100) as f64);
+        let (probe, probe_area) = category_axes(lo, hi, (h - 100) as f64, None);
         let slot = (w - probe_area.max(y_label_area(&probe)) - MARGIN.1 - MARGIN.3) as f64 / n.max(1) as f64;
         let names = CategoryLabels::new(&labels, slot);
         let x_area = names.height();
@@ -1763,6 +2028,167 @@ mod tests {
         p
     }
 
+    fn band(label: &str, n: usize, level: f64, sd: f64) -> Band {
+        Band {
+            label: label.into(),
+            x: (0..n).map(|i| i as f64).collect(),
+            mean: (0..n).map(|i| level + 0.05 * noise(i)).collect(),
+            sd: vec![sd; n],
+        }
+    }
+
+    #[test]
+    fn more_than_five_series_become_small_multiples() {
+        let dir = Scratch::new();
+        let path = dir.file("eight.png");
+        let eight: Vec<Band> = (0..8).map(|k| band(&format!("s{k}"), 30, 0.1 * k as f64, 0.02)).collect();
+        learning_curves(&path, "Eight series", "iteration", "fitness", &eight).unwrap();
+        // Two panels of four, side by side.
+        assert_drawn(&path, (2 * PANEL.0, TITLE_BAND + PANEL.1), 0, 5_000);
+        let five = dir.file("five.png");
+        learning_curves(&five, "Five series", "iteration", "fitness", &eight[..5]).unwrap();
+        assert_drawn(&five, (WIDTH, HEIGHT), 0, 5_000);
+        // Seven panels: rows of three.
+        let panels: Vec<Panel> =
+            (0..7).map(|k| Panel { title: format!("p{k}"), series: vec![band("a", 20, 0.5, 0.1)] }).collect();
+        let seven = dir.file("seven.png");
+        learning_curve_panels(&seven, "Seven", "iteration", "fitness", &panels, &CurveStyle::default()).unwrap();
+        assert_drawn(&seven, (3 * PANEL.0, TITLE_BAND + 3 * PANEL.1), 0, 5_000);
+    }
+
+    #[test]
+    fn a_panel_of_six_series_is_refused_by_name() {
+        let dir = Scratch::new();
+        let six =
+            Panel { title: "crowded".into(), series: (0..6).map(|k| band(&format!("s{k}"), 5, 0.5, 0.1)).collect() };
+        let error =
+            learning_curve_panels(&dir.file("six.png"), "t", "x", "y", &[six], &CurveStyle::default()).unwrap_err();
+        assert!(matches!(error, PlotError::BadData { .. }), "{error}");
+        let message = error.to_string();
+        assert!(
+            message.contains("'crowded'") && message.contains("6 series") && message.contains("at most 5"),
+            "{message}"
+        );
+        let bounds = CurveStyle { y_bounds: Some((1.0, 0.0)), marks: Vec::new() };
+        let error = learning_curve_panels(&dir.file("b.png"), "t", "x", "y", &[], &bounds).unwrap_err();
+        assert!(error.to_string().contains("(1, 0)"), "{error}");
+    }
+
+    #[test]
+    fn chunks_are_balanced_and_never_above_the_limit() {
+        assert_eq!(balanced_chunks(8, 5), vec![0..4, 4..8]);
+        assert_eq!(balanced_chunks(10, 5), vec![0..5, 5..10]);
+        assert_eq!(balanced_chunks(3, 5), vec![0..3]);
+        for n in 1..80 {
+            let chunks = balanced_chunks(n, MAX_SERIES);
+            assert_eq!(chunks.iter().map(|r| r.len()).sum::<usize>(), n);
+            assert!(chunks.windows(2).all(|w| w[0].end == w[1].start), "{n}: {chunks:?}");
+            let (lo, hi) =
+                (chunks.iter().map(|r| r.len()).min().unwrap(), chunks.iter().map(|r| r.len()).max().unwrap());
+            assert!(hi <= MAX_SERIES && hi - lo <= 1, "{n}: {chunks:?}");
+            assert_eq!(chunks.len(), n.div_ceil(MAX_SERIES));
+        }
+    }
+
+    /// An XyFigure of the given series with the given bounds.
+    fn xy<'a>(series: Vec<Series>, bounds: Option<(f64, f64)>) -> XyFigure<'a> {
+        XyFigure {
+            title: "",
+            x_label: "x",
+            y_label: "y",
+            series,
+            log_x: false,
+            data_ticks: None,
+            bounds,
+            marks: &[],
+            x_range: None,
+            y_range: None,
+            title_size: TITLE_SIZE,
+        }
+    }
+
+    fn line(values: &[(f64, f64, f64)]) -> Series {
+        Series {
+            label: "s".into(),
+            colour: colour(0),
+            line: values.iter().map(|&(x, m, _)| (x, m)).collect(),
+            band: values.iter().map(|&(x, m, s)| (x, m - s, m + s)).collect(),
+            bars: Vec::new(),
+            markers: false,
+        }
+    }
+
+    #[test]
+    fn a_bounded_metric_keeps_its_axis_in_range() {
+        // Mean near the top with a wide band: unbounded, the axis goes past 1; bounded, it stops there.
+        let data = [(0.0, 0.9, 0.3), (1.0, 0.95, 0.3), (2.0, 0.1, 0.2)];
+        let free = xy(vec![line(&data)], None).y_axis(400.0);
+        assert!(free.hi > 1.2 && free.lo < -0.1, "{} {}", free.lo, free.hi);
+        let bounded = xy(vec![line(&data)], Some((0.0, 1.0))).y_axis(400.0);
+        assert_eq!((bounded.lo, bounded.hi), (0.0, 1.0));
+        assert!(bounded.ticks.iter().all(|t| (0.0..=1.0).contains(t)), "{:?}", bounded.ticks);
+        // Data well inside the bounds keep their own padded range.
+        let inside = xy(vec![line(&[(0.0, 0.5, 0.01), (1.0, 0.6, 0.01)])], Some((0.0, 1.0))).y_axis(400.0);
+        assert!(inside.lo > 0.4 && inside.hi < 0.7, "{} {}", inside.lo, inside.hi);
+        // And the bands drawn are clipped into the bounds.
+        let dir = Scratch::new();
+        let style = CurveStyle { y_bounds: Some((0.0, 1.0)), marks: Vec::new() };
+        let wide = Panel { title: String::new(), series: vec![band("wide", 30, 0.9, 0.5), band("low", 30, 0.1, 0.5)] };
+        learning_curve_panels(&dir.file("bounded.png"), "Bounded", "iteration", "fitness", &[wide], &style).unwrap();
+    }
+
+    #[test]
+    fn a_legend_that_fits_no_corner_goes_beside_the_plot_not_over_the_data() {
+        // Bands over the whole plot: no corner is free, yet the y axis keeps the data's range.
+        let full: Vec<Band> = (0..5).map(|k| band(&format!("a long series name {k}"), 60, 0.5, 0.45)).collect();
+        let figure = xy(Vec::new(), Some((0.0, 1.0)));
+        assert_eq!(figure.y_axis(400.0).hi, 1.0);
+        let dir = Scratch::new();
+        let path = dir.file("full.png");
+        learning_curves(&path, "Full", "iteration", "fitness", &full).unwrap();
+        // The legend's box (light grey frame) sits right of the plot's frame.
+        let image = image::open(&path).unwrap().to_rgb8();
+        let frame_x = (0..image.width())
+            .rev()
+            .find(|&x| (100..400).filter(|&y| image.get_pixel(x, y).0 == [0, 0, 0]).count() > 250)
+            .expect("the plot's right edge");
+        assert!(frame_x < image.width() - 150, "the plot leaves room for the legend: edge at {frame_x}");
+        let legend_ink = (frame_x + 5..image.width())
+            .flat_map(|x| (0..image.height()).map(move |y| (x, y)))
+            .filter(|&(x, y)| image.get_pixel(x, y).0 == [150, 150, 150])
+            .count();
+        assert!(legend_ink > 200, "the legend's frame is beside the plot ({legend_ink} pixels)");
+    }
+
+    #[test]
+    fn a_mark_draws_a_labelled_vertical_line() {
+        let dir = Scratch::new();
+        let one = |marks: Vec<Mark>, name: &str| {
+            let path = dir.file(name);
+            let style = CurveStyle { y_bounds: None, marks };
+            let panel = Panel { title: String::new(), series: vec![band("a", 60, 0.5, 0.01)] };
+            learning_curve_panels(&path, "Marked", "iteration", "fitness", &[panel], &style).unwrap();
+            pixels(&path).dark
+        };
+        let plain = one(Vec::new(), "plain.png");
+        let marked = one(vec![Mark { x: 30.0, label: "transfer".into() }], "marked.png");
+        let outside = one(vec![Mark { x: 300.0, label: "transfer".into() }], "outside.png");
+        assert!(marked > plain + 200, "the mark adds a line and a label: {marked} against {plain}");
+        assert_eq!(outside, plain, "a mark outside the x range is not drawn");
+    }
+
+    #[test]
+    fn the_same_n_under_every_box_is_written_once() {
+        let mut b = boxes();
+        for x in &mut b {
+            x.n = 2000;
+        }
+        assert_eq!(common_n(&b), Some(2000));
+        b[1].n = 7;
+        assert_eq!(common_n(&b), None);
+        assert_eq!(common_n(&b[..1]), None, "one box keeps its own n");
+    }
+
     #[test]
     fn learning_curves_draw_lines_and_bands() {
         let dir = Scratch::new();
@@ -1803,7 +2229,7 @@ mod tests {
         let message = error.to_string();
         assert!(message.contains("every series is empty") && message.contains("empty.png"), "{message}");
         assert!(!path.exists());
-        let error = sweep(&path, "t", "x", "y", &[], false).unwrap_err();
+        let error = sweep(&path, "t", "x", "y", &[], false, None).unwrap_err();
         assert!(error.to_string().contains("every series is empty"), "{error}");
     }
 
@@ -1879,7 +2305,7 @@ mod tests {
                 ..boxes().swap_remove(i % 3)
             })
             .collect();
-        box_plot(&path, "Twelve", "fitness", &twelve).unwrap();
+        box_plot(&path, "Twelve", "fitness", &twelve, None).unwrap();
         assert_drawn(&path, (140 + BOX_SLOT * 12, HEIGHT), 0, 15_000);
         // Measured in the embedded font, which drawing has registered.
         let lines = wrap("environment=mixed-cylinders, controller=ann24", 92, 12.0);
@@ -1891,15 +2317,15 @@ mod tests {
     fn box_plots_draw_boxes_and_points() {
         let dir = Scratch::new();
         let path = dir.file("boxes.png");
-        box_plot(&path, "Final fitness", "fitness", &boxes()).unwrap();
+        box_plot(&path, "Final fitness", "fitness", &boxes(), None).unwrap();
         let plain = assert_drawn(&path, (WIDTH, HEIGHT), 0, 15_000);
         let points: Vec<Vec<f64>> =
             (0..3).map(|i| (0..20).map(|k| 0.55 + 0.15 * noise(k + 20 * i)).collect()).collect();
         let with = dir.file("points.png");
-        box_plot_with_points(&with, "Final fitness", "fitness", &boxes(), &points).unwrap();
+        box_plot_with_points(&with, "Final fitness", "fitness", &boxes(), &points, None).unwrap();
         let dotted = assert_drawn(&with, (WIDTH, HEIGHT), 0, 15_000);
         assert!(dotted.inked > plain.inked + 500, "dots should add ink: {} against {}", dotted.inked, plain.inked);
-        let error = box_plot_with_points(&with, "t", "y", &boxes(), &points[..2]).unwrap_err();
+        let error = box_plot_with_points(&with, "t", "y", &boxes(), &points[..2], None).unwrap_err();
         assert!(matches!(error, PlotError::BadData { .. }), "{error}");
     }
 
@@ -1907,11 +2333,11 @@ mod tests {
     fn unordered_box_statistics_are_refused() {
         let mut b = boxes();
         b[1].q1 = 0.9;
-        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "y", &b).unwrap_err();
+        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "y", &b, None).unwrap_err();
         assert!(error.to_string().contains("noise-resistant PSO"), "{error}");
         let nan: Vec<BoxStats> =
             vec![BoxStats { label: "x".into(), n: 0, min: f64::NAN, q1: 0.0, median: 0.0, q3: 0.0, max: 0.0 }];
-        let error = box_plot(Path::new("nan.png"), "t", "y", &nan).unwrap_err();
+        let error = box_plot(Path::new("nan.png"), "t", "y", &nan, None).unwrap_err();
         assert!(matches!(error, PlotError::Empty { .. }), "{error}");
     }
 
@@ -1939,14 +2365,14 @@ mod tests {
         }
         for log in [false, true] {
             let bare = dir.file(&format!("bare-{log}.png"));
-            sweep(&bare, "Sweep", "t_e (s)", "fitness", &one_point, log).unwrap();
+            sweep(&bare, "Sweep", "t_e (s)", "fitness", &one_point, log, None).unwrap();
             let path = dir.file(&format!("sweep-{log}.png"));
-            sweep(&path, "Sweep", "t_e (s)", "fitness", &sweep_series(), log).unwrap();
+            sweep(&path, "Sweep", "t_e (s)", "fitness", &sweep_series(), log, None).unwrap();
             assert_drawn(&path, (WIDTH, HEIGHT), pixels(&bare).colourful, 4_000);
         }
         let mut zero = sweep_series();
         zero[0].points[0].0 = 0.0;
-        let error = sweep(&dir.file("zero.png"), "t", "x", "y", &zero, true).unwrap_err();
+        let error = sweep(&dir.file("zero.png"), "t", "x", "y", &zero, true, None).unwrap_err();
         assert!(matches!(error, PlotError::BadData { .. }), "{error}");
     }
 
@@ -2072,9 +2498,9 @@ mod tests {
         let z: Vec<Vec<f64>> =
             xs.iter().map(|x| ys.iter().map(|y| (-(x - 0.5).powi(2) - (y - 1.0).powi(2)).exp()).collect()).collect();
         let path = dir.file("landscape.png");
-        landscape(&path, "Landscape", "a", "b", &xs, &ys, &z).unwrap();
+        landscape(&path, "Landscape", "a", "b", "fitness", &xs, &ys, &z).unwrap();
         assert_drawn(&path, (WIDTH, HEIGHT), 0, 150_000);
-        let error = landscape(&path, "t", "a", "b", &[1.0, 0.0], &ys, &z[..2]).unwrap_err();
+        let error = landscape(&path, "t", "a", "b", "fitness", &[1.0, 0.0], &ys, &z[..2]).unwrap_err();
         assert!(error.to_string().contains("xs must be"), "{error}");
         assert_eq!(edges(&[0.0, 1.0, 3.0]), [-0.5, 0.5, 2.0, 4.0]);
     }

@@ -11,7 +11,7 @@ use arena::environment::{Bounds, Environment, Fixture};
 use arena::{Cylinder, GroundTruth};
 use protocol::{SensorReading, WheelCommand};
 
-use super::spec::{Per, PlotSpec, value_text};
+use super::spec::{PanelBy, Per, PlotSpec, value_text};
 use super::tables::summarise;
 use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
 use crate::behaviour::{Tracks, step_points};
@@ -150,49 +150,56 @@ fn draw_one(
     let e = |err: plot::PlotError| err.to_string();
     match spec.kind {
         PlotKind::Curves => {
-            let mut bands = Vec::new();
+            // One entry per (cell, measure) shown.
+            let only = spec.measure.as_deref();
+            let axis = CurveX::of(spec.x.as_deref());
+            // `log-y`: the mean and sd over runs of log10 of the values.
+            let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
+            let shown = |m: &str| only.is_none_or(|o| o == m);
+            let mut curves: Vec<Curve> = Vec::new();
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
-                let label = table_label_in(study, c.index, &cells);
-                let axis = CurveX::of(spec.x.as_deref());
-                // `measure`: only the ground truth ("truth"), only the
-                // estimate ("estimate") or only the global metric while
-                // learning ("global"); all there are by default.
-                let only = spec.measure.as_deref();
-                // `log-y`: the mean and sd over runs of log10 of the values.
-                let scale = |v: f64| if spec.log_y { v.max(1e-300).log10() } else { v };
-                let shown = |m: &str| only.is_none_or(|o| o == m);
-                let estimate = if shown("estimate") { band(&runs, axis, |p| Some(scale(p.estimate))) } else { None };
-                let truth = if shown("truth") { band(&runs, axis, |p| p.truth_mean.map(scale)) } else { None };
-                let global = if shown("global") { band(&runs, axis, |p| p.global.map(scale)) } else { None };
-                let both = truth.is_some() || global.is_some();
-                if let Some((x, mean, sd)) = estimate {
-                    bands.push(Band {
-                        label: if both { format!("{label}: estimate") } else { label.clone() },
-                        x,
-                        mean,
-                        sd,
-                    });
-                }
-                if let Some((x, mean, sd)) = truth {
-                    let label = if only == Some("truth") { label.clone() } else { format!("{label}: ground truth") };
-                    bands.push(Band { label, x, mean, sd });
-                }
-                if let Some((x, mean, sd)) = global {
-                    let label = if only == Some("global") { label } else { format!("{label}: global metric") };
-                    bands.push(Band { label, x, mean, sd });
+                let measures: [(&str, &str, Option<(Vec<f64>, Vec<f64>, Vec<f64>)>); 3] = [
+                    (
+                        "estimate",
+                        "estimate",
+                        if shown("estimate") { band(&runs, axis, |p| Some(scale(p.estimate))) } else { None },
+                    ),
+                    (
+                        "truth",
+                        "ground truth",
+                        if shown("truth") { band(&runs, axis, |p| p.truth_mean.map(scale)) } else { None },
+                    ),
+                    (
+                        "global",
+                        "global metric",
+                        if shown("global") { band(&runs, axis, |p| p.global.map(scale)) } else { None },
+                    ),
+                ];
+                for (measure, name, data) in measures {
+                    if let Some((x, mean, sd)) = data {
+                        curves.push(Curve {
+                            cell: c.index,
+                            measure,
+                            name,
+                            band: Band { label: String::new(), x, mean, sd },
+                        });
+                    }
                 }
             }
-            plot::learning_curves(
+            let panels = curve_panels(study, spec, &cells, curves);
+            let marks = spec.marks.iter().map(|m| plot::Mark { x: m.x, label: m.label.clone() }).collect();
+            plot::learning_curve_panels(
                 &path,
                 &title(spec, study, "best per iteration, mean ± sd over runs"),
-                match CurveX::of(spec.x.as_deref()) {
+                match axis {
                     CurveX::Iteration => "iteration",
                     CurveX::Evaluations => "evaluations",
                     CurveX::Seconds => "simulated time (s)",
                 },
                 spec.y_label.as_deref().unwrap_or("fitness of the iteration's best"),
-                &bands,
+                &panels,
+                &plot::CurveStyle { y_bounds: bounds(study, spec), marks },
             )
             .map_err(e)?;
         }
@@ -214,9 +221,9 @@ fn draw_one(
             let t = title(spec, study, &format!("final performance {what}"));
             // Hundreds of dots a box hide it: then the box alone.
             if points.iter().any(|p| p.len() > MAX_POINTS) {
-                plot::box_plot(&path, &t, &y, &boxes).map_err(e)?;
+                plot::box_plot(&path, &t, &y, &boxes, bounds(study, spec)).map_err(e)?;
             } else {
-                plot::box_plot_with_points(&path, &t, &y, &boxes, &points).map_err(e)?;
+                plot::box_plot_with_points(&path, &t, &y, &boxes, &points, bounds(study, spec)).map_err(e)?;
             }
         }
         PlotKind::Solutions => {
@@ -242,7 +249,7 @@ fn draw_one(
                 let t = format!("{label}: the final test of each run's solution ({n} evaluations), by seed");
                 let t = spec.title.as_ref().map(|given| format!("{given}: {label}")).unwrap_or(t);
                 let y = spec.y_label.clone().unwrap_or_else(|| TRUTH.to_string());
-                plot::box_plot(&file, &t, &y, &boxes).map_err(e)?;
+                plot::box_plot(&file, &t, &y, &boxes, bounds(study, spec)).map_err(e)?;
                 files.push(file);
             }
             return Ok(files);
@@ -276,6 +283,7 @@ fn draw_one(
                 spec.y_label.as_deref().unwrap_or(TRUTH),
                 &series,
                 spec.log_x,
+                bounds(study, spec),
             )
             .map_err(e)?;
         }
@@ -387,6 +395,7 @@ fn draw_one(
                 &title(spec, study, "mean performance"),
                 &axis_label(x),
                 &axis_label(y),
+                spec.z_label.as_deref().unwrap_or("fitness (mean of the cell's evaluations)"),
                 &xs,
                 &ys,
                 &z,
@@ -395,6 +404,107 @@ fn draw_one(
         }
     }
     Ok(vec![path])
+}
+
+/// One learning curve of a cell: which measure, its legend name, its band.
+struct Curve {
+    cell: usize,
+    /// "estimate", "truth" or "global".
+    measure: &'static str,
+    /// How a legend names the measure.
+    name: &'static str,
+    band: Band,
+}
+
+/// The range a plot's values live in: every metric of the `fitness` crate
+/// is in [0, 1] (so are the a posteriori means and a Q-learner's rewards);
+/// a benchmark function's values, or their log10, have no such bounds.
+fn bounds(study: &Study, spec: &PlotSpec) -> Option<(f64, f64)> {
+    (study.spec.base_function.is_none() && !spec.log_y).then_some((0.0, 1.0))
+}
+
+/// The learning curves of a plot in panels of at most [`plot::MAX_SERIES`]
+/// series. A few curves share one panel. Beyond that, by `panels`
+/// (default: `cell` when several measures are shown, else `point`):
+/// `cell`, one panel per cell with its measures (the thesis' figure 12.2);
+/// `measure`, one panel per measure with the cells as series (figure 5.10's
+/// hybrid against full-noise runs); `point`, one panel per grid point with
+/// its variants as series (figure 10.4's noise levels). A group still too
+/// large is cut into consecutive panels.
+fn curve_panels(study: &Study, spec: &PlotSpec, cells: &[&super::Cell], curves: Vec<Curve>) -> Vec<plot::Panel> {
+    let measures: std::collections::BTreeSet<&str> = curves.iter().map(|c| c.measure).collect();
+    let several = measures.len() > 1;
+    // A curve's legend among `among`: its cell and, with several measures, the measure.
+    let name = |c: &Curve, among: &[&super::Cell], with_cell: bool, with_measure: bool| -> String {
+        match (with_cell, with_measure && several) {
+            (true, true) => format!("{}: {}", table_label_in(study, c.cell, among), c.name),
+            (true, false) => table_label_in(study, c.cell, among),
+            (false, _) => c.name.to_string(),
+        }
+    };
+    if curves.len() <= plot::MAX_SERIES {
+        let series = curves.iter().map(|c| Band { label: name(c, cells, true, true), ..clone_band(&c.band) }).collect();
+        return vec![plot::Panel { title: String::new(), series }];
+    }
+    let by = spec.panels.unwrap_or(if several { PanelBy::Cell } else { PanelBy::Point });
+    // Groups of curves, each with its title and how its series are named.
+    let mut groups: Vec<(String, Vec<&Curve>, bool)> = Vec::new();
+    match by {
+        PanelBy::Cell => {
+            for c in cells {
+                let mine: Vec<&Curve> = curves.iter().filter(|k| k.cell == c.index).collect();
+                if !mine.is_empty() {
+                    groups.push((table_label_in(study, c.index, cells), mine, false));
+                }
+            }
+        }
+        PanelBy::Measure => {
+            for m in ["estimate", "truth", "global"] {
+                let mine: Vec<&Curve> = curves.iter().filter(|k| k.measure == m).collect();
+                if let Some(first) = mine.first() {
+                    groups.push((first.name.to_string(), mine, true));
+                }
+            }
+        }
+        PanelBy::Point => {
+            let mut points: Vec<&Vec<(String, toml::Value)>> = Vec::new();
+            for c in cells {
+                if !points.contains(&&c.point) {
+                    points.push(&c.point);
+                }
+            }
+            let variants = cells.iter().map(|c| &c.variant).collect::<std::collections::BTreeSet<_>>().len();
+            for point in points {
+                let mine: Vec<&Curve> = curves.iter().filter(|k| &study.cells[k.cell].point == point).collect();
+                let Some(first) = mine.first() else { continue };
+                let label = table_label_in(study, first.cell, cells);
+                let title = if variants > 1 { label.split(", ").skip(1).collect::<Vec<_>>().join(", ") } else { label };
+                groups.push((title, mine, true));
+            }
+        }
+    }
+    let mut panels = Vec::new();
+    for (title, group, with_cell) in groups {
+        let among: Vec<&super::Cell> = group.iter().map(|c| &study.cells[c.cell]).collect();
+        let chunks = plot::balanced_chunks(group.len(), plot::MAX_SERIES);
+        let parts = chunks.len();
+        for (k, range) in chunks.into_iter().enumerate() {
+            let series = group[range]
+                .iter()
+                .map(|c| Band {
+                    label: name(c, &among, with_cell, !with_cell || by == PanelBy::Point),
+                    ..clone_band(&c.band)
+                })
+                .collect();
+            let title = if parts > 1 { format!("{title} ({} of {parts})", k + 1) } else { title.clone() };
+            panels.push(plot::Panel { title, series });
+        }
+    }
+    panels
+}
+
+fn clone_band(b: &Band) -> Band {
+    Band { label: b.label.clone(), x: b.x.clone(), mean: b.mean.clone(), sd: b.sd.clone() }
 }
 
 /// The values a box or sweep shows for one cell: per run its mean, or
@@ -416,6 +526,7 @@ fn values_of(records: &[RunRecord], cell: usize, spec: &PlotSpec) -> Vec<f64> {
 /// The y label of what a box or sweep shows.
 fn measure_label(spec: &PlotSpec) -> String {
     match spec.measure.as_deref().filter(|m| *m != "truth") {
+        None if spec.per == Per::Evaluation => "fitness of one a posteriori evaluation of the final best".to_string(),
         None => TRUTH.to_string(),
         Some("learning") => "mean reward per episode while learning (evaluation episodes)".to_string(),
         Some(m) => format!("fitness of the final best in {m}"),

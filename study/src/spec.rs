@@ -185,6 +185,40 @@ pub struct PlotSpec {
     pub x_label: Option<String>,
     #[serde(default)]
     pub y_label: Option<String>,
+    /// Landscapes: what the colour bar measures [default: the cells' mean
+    /// fitness].
+    #[serde(default)]
+    pub z_label: Option<String>,
+    /// Curves: how more than five curves are split into panels (`cell`,
+    /// `measure` or `point`; see `figures::curve_panels`).
+    #[serde(default)]
+    pub panels: Option<PanelBy>,
+    /// Curves: vertical dashed lines, such as figure 5.10's transfer at
+    /// iteration 30 (`mark = [{ x = 30, label = "transfer" }]`).
+    #[serde(default, rename = "mark")]
+    pub marks: Vec<MarkSpec>,
+}
+
+/// How learning curves too many for one panel are split into panels.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PanelBy {
+    /// A panel per cell, its measures as series.
+    Cell,
+    /// A panel per measure (estimate, ground truth, global metric), the cells as series.
+    Measure,
+    /// A panel per grid point, its variants as series.
+    Point,
+}
+
+/// A vertical line across a curves plot.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MarkSpec {
+    /// Where, in the plot's x unit.
+    pub x: f64,
+    /// What happens there.
+    pub label: String,
 }
 
 /// What one value of a box plot is.
