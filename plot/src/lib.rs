@@ -873,12 +873,19 @@ fn draw_mesh<DB: Canvas>(
 ) -> Drawn {
     let x_format = |v: &f64| x.label(*v);
     let y_format = |v: &f64| y.label(*v);
+    // A long y description on a short plot (a panel of small multiples) is
+    // written smaller rather than past the plot's ends.
+    let (plot_w, plot_h) = chart.plotting_area().dim_in_pixel();
+    let mut desc = DESC_SIZE;
+    while desc > 11.0 && (text_width(y_desc, desc) > plot_h as i32 + 40 || text_width(x_desc, desc) > plot_w as i32) {
+        desc -= 1.0;
+    }
     chart
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
         .label_style(font(TICK_SIZE))
-        .axis_desc_style(font(DESC_SIZE))
+        .axis_desc_style(font(desc))
         .x_label_formatter(&x_format)
         .y_label_formatter(&y_format)
         .bold_line_style(GRID)
