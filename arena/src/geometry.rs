@@ -117,6 +117,48 @@ impl Shape {
         }
     }
 
+    /// Whether a disc of `radius` centred at `c` lies wholly outside the
+    /// shape, apart from it by more than nothing. Squared distances, no
+    /// square root: what a cull needs.
+    #[inline]
+    pub fn clear_of(&self, c: [f64; 2], radius: f64) -> bool {
+        match self {
+            Shape::Circle { centre, radius: r } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                dx * dx + dy * dy > (r + radius) * (r + radius)
+            }
+            Shape::Box { centre, cos, sin, half } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                let (px, py) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+                let (gx, gy) = ((px.abs() - half[0]).max(0.0), (py.abs() - half[1]).max(0.0));
+                gx * gx + gy * gy > radius * radius
+            }
+        }
+    }
+
+    /// Whether [`penetration`](Self::penetration) finds an overlap: the same
+    /// arithmetic, without working out the push.
+    #[inline]
+    pub fn penetrates(&self, c: [f64; 2], radius: f64, tolerance: f64) -> bool {
+        match self {
+            Shape::Circle { centre, radius: r } => discs_penetrate(c, radius, *centre, *r, tolerance),
+            Shape::Box { centre, cos, sin, half } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                let (px, py) =
+                    if *sin == 0.0 && *cos == 1.0 { (dx, dy) } else { (cos * dx + sin * dy, -sin * dx + cos * dy) };
+                let h = *half;
+                if px.abs() - h[0] >= radius - tolerance || py.abs() - h[1] >= radius - tolerance {
+                    return false;
+                }
+                let (qx, qy) = (px.clamp(-h[0], h[0]), py.clamp(-h[1], h[1]));
+                if qx == px && qy == py {
+                    return true; // the centre is inside the box
+                }
+                radius - norm(px - qx, py - qy) > tolerance
+            }
+        }
+    }
+
     /// How a disc of `radius` centred at `c` penetrates the shape, or `None`
     /// when they do not overlap by more than `tolerance`.
     pub fn penetration(&self, c: [f64; 2], radius: f64, tolerance: f64) -> Option<Penetration> {
@@ -224,6 +266,19 @@ pub(crate) fn norm(x: f64, y: f64) -> f64 {
     (x * x + y * y).sqrt()
 }
 
+/// Whether [`disc_penetration`] finds an overlap: the same arithmetic,
+/// without working out the push.
+#[inline]
+pub(crate) fn discs_penetrate(c: [f64; 2], r: f64, o: [f64; 2], ro: f64, tolerance: f64) -> bool {
+    let (dx, dy) = (c[0] - o[0], c[1] - o[1]);
+    let reach = r + ro;
+    let d2 = dx * dx + dy * dy;
+    if d2 >= (reach - tolerance).max(0.0).powi(2) {
+        return false;
+    }
+    reach - d2.sqrt() > tolerance
+}
+
 /// How a disc (`c`, `r`) penetrates another disc (`o`, `ro`), pushing the
 /// first away from the second; `None` when they overlap by at most
 /// `tolerance`.
@@ -258,6 +313,29 @@ impl SignumOrOne for f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The quick overlap tests say what the full ones find, and a disc
+        /// said to be clear of a shape is.
+        #[test]
+        fn quick_tests_agree_with_the_full_ones(
+            x in -0.4f64..0.4, y in -0.4f64..0.4, radius in 0.0f64..0.1, margin in 0.0f64..0.05,
+            tolerance in prop::sample::select(vec![0.0, 1e-9, -0.02]),
+            (sx, sy, w, h, a, box_) in (-0.2f64..0.2, -0.2f64..0.2, 0.005f64..0.3, 0.005f64..0.1, -3.2f64..3.2, any::<bool>()),
+        ) {
+            let shape = if box_ { Shape::rectangle([sx, sy], [w, h], a) } else { Shape::circle([sx, sy], w) };
+            let c = [x, y];
+            prop_assert_eq!(shape.penetrates(c, radius, tolerance), shape.penetration(c, radius, tolerance).is_some());
+            prop_assert_eq!(
+                discs_penetrate(c, radius, [sx, sy], w, tolerance),
+                disc_penetration(c, radius, [sx, sy], w, tolerance).is_some()
+            );
+            if shape.clear_of(c, radius + margin) {
+                prop_assert!(shape.distance_to(c) > radius + margin - 1e-12);
+            }
+        }
+    }
 
     #[test]
     fn rays_hit_circles_and_rotated_boxes() {

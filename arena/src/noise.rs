@@ -11,6 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::ArenaError;
 
+pub(crate) mod gaussian;
+
 /// Magnitudes of the noise sources. Zero switches a source off.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields, default)]

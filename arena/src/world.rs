@@ -14,7 +14,6 @@
 
 use protocol::{Pose, RabObservation, RobotId, SensorReading, SimRng, Stream, WheelCommand, WheelSpeeds, rng_for};
 use rand::{Rng, SeedableRng};
-use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::ArenaError;
@@ -23,6 +22,7 @@ use crate::environment::Environment;
 use crate::geometry::{Shape, norm};
 use crate::grid::{RobotGrid, StaticGrid};
 use crate::motor::{MotorConfig, MotorModel, Motors};
+use crate::noise::gaussian::standard_normal;
 use crate::noise::{NoiseConfig, SLIP_TRUNCATION};
 use crate::placement::{self, Cylinder};
 use crate::robot::{
@@ -220,6 +220,18 @@ pub struct World {
     motors: Motors,
     /// Largest push out of contact accepted in one sub-step, metres.
     max_push: f64,
+    /// Farthest a body's centre can move in a control step on its wheels
+    /// alone, metres (a contact's pushes add at most [`MAX_PUSH_FACTOR`]
+    /// times as much).
+    body_motion: f64,
+    /// What each robot's body may touch during this step: robot i's fixed
+    /// shapes are `touch_shapes[touch_start[i][0]..touch_start[i + 1][0]]`,
+    /// its robots `touch_robots[touch_start[i][1]..touch_start[i + 1][1]]`
+    /// ([`find_touchable`](Self::find_touchable)). A sub-step that
+    /// penetrates none of them skips the contact solver.
+    touch_shapes: Vec<u32>,
+    touch_robots: Vec<u32>,
+    touch_start: Vec<[u32; 2]>,
     /// Bounding walls and fixtures (the first four are the walls when
     /// bounded).
     fixed: Vec<Shape>,
@@ -291,6 +303,10 @@ impl World {
             substeps,
             motors: config.motors.prepare(),
             max_push,
+            body_motion,
+            touch_shapes: Vec::new(),
+            touch_robots: Vec::new(),
+            touch_start: Vec::with_capacity(n + 1),
             fixed,
             kept,
             shapes: vec![],
@@ -374,7 +390,11 @@ impl World {
         self.shapes.extend(layout.cylinders.iter().map(|c| Shape::circle([c.x, c.y], c.radius)));
         // Every shape an IR ray of a robot at a point can reach, and every
         // shape its body can touch in a sub-step.
-        let contact_reach = BODY_OFFSET + BODY_RADIUS + contacts::CONTACT_MARGIN + MAX_SUBSTEP_TRAVEL + self.max_push;
+        // The contact grid also finds what a body may touch in a whole step
+        // (`find_touchable`), pushes included; listing more changes no
+        // contact, only how many shapes are tried.
+        let contact_reach = (BODY_OFFSET + BODY_RADIUS + contacts::CONTACT_MARGIN + MAX_SUBSTEP_TRAVEL + self.max_push)
+            .max(BODY_OFFSET + BODY_RADIUS + (1.0 + MAX_PUSH_FACTOR) * self.body_motion);
         let aabbs: Vec<_> = self.shapes.iter().map(Shape::aabb).collect();
         self.ir_grid = StaticGrid::new(&aabbs, self.rig.reach + 1e-6, STATIC_CELL);
         self.contact_grid = StaticGrid::new(&aabbs, contact_reach + 1e-6, STATIC_CELL);
@@ -669,7 +689,7 @@ impl World {
                     motor[w] = 1.0 + noise.wheel_speed * (2.0 * rng.random::<f64>() - 1.0);
                 }
                 if noise.wheel_slip > 0.0 {
-                    let z: f64 = rng.sample(StandardNormal);
+                    let z = standard_normal(rng);
                     slip[w] = 1.0 + noise.wheel_slip * z.clamp(-SLIP_TRUNCATION, SLIP_TRUNCATION);
                 }
             }
@@ -699,6 +719,7 @@ impl World {
             state.ground = [state.turned[0] * slip[0], state.turned[1] * slip[1]];
             truth.wheel_speeds = WheelSpeeds::new(state.speed[0] / MAX_WHEEL_SPEED, state.speed[1] / MAX_WHEEL_SPEED);
         }
+        self.find_touchable();
         let fraction = 1.0 / substeps as f64;
         for k in 0..substeps {
             for i in 0..n {
@@ -708,9 +729,10 @@ impl World {
                 } else {
                     self.substep_travel[i * substeps + k]
                 };
-                if travel != [0.0, 0.0] {
-                    self.move_robot(i, travel);
+                if travel == [0.0, 0.0] {
+                    continue;
                 }
+                self.move_robot(i, travel);
             }
         }
         for i in 0..n {
@@ -746,17 +768,83 @@ impl World {
         self.step(&speeds);
     }
 
+    /// Finds what each active robot's body may touch during this step,
+    /// wherever its wheels and its contacts take it (a body moves at most
+    /// `(1 + MAX_PUSH_FACTOR) * body_motion` in a step): the fixed shapes
+    /// the contact grid holds near its axle (its reach covers that motion
+    /// and the body) within that motion of the body, and the candidate
+    /// robots within the motion of both. Anything else stays clear of the
+    /// body through every sub-step of the step.
+    fn find_touchable(&mut self) {
+        let m = (1.0 + MAX_PUSH_FACTOR) * self.body_motion;
+        let apart = 2.0 * BODY_RADIUS + 2.0 * m;
+        self.touch_shapes.clear();
+        self.touch_robots.clear();
+        self.touch_start.clear();
+        self.touch_start.push([0, 0]);
+        for i in 0..self.config.robots {
+            if self.truth.robots[i].status == RobotStatus::Active {
+                let pose = self.truth.robots[i].pose;
+                let c = self.centres[i];
+                for &k in self.contact_grid.near([pose.x, pose.y]) {
+                    if !self.shapes[k as usize].clear_of(c, BODY_RADIUS + m) {
+                        self.touch_shapes.push(k);
+                    }
+                }
+                let candidates = if self.config.robots <= ALL_PAIRS_MAX {
+                    &self.bodies[..]
+                } else {
+                    &self.near[self.near_start[i] as usize..self.near_start[i + 1] as usize]
+                };
+                for &j in candidates {
+                    let o = self.centres[j as usize];
+                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                    if j as usize != i && dx * dx + dy * dy <= apart * apart {
+                        self.touch_robots.push(j);
+                    }
+                }
+            }
+            self.touch_start.push([self.touch_shapes.len() as u32, self.touch_robots.len() as u32]);
+        }
+    }
+
     /// Moves robot `i` by one sub-step of wheel travel, resolving contacts.
+    /// A move that penetrates none of what the robot may touch this step
+    /// ([`find_touchable`](Self::find_touchable)) penetrates nothing, and
+    /// the solver would keep it as it is: it is kept without the solver.
     fn move_robot(&mut self, i: usize, travel: [f64; 2]) {
         let old = self.truth.robots[i].pose;
         let (desired, heading) = integrate_heading(old, self.headings[i], travel[0], travel[1], WHEEL_BASE);
+        let centre = body_centre_at(&desired, heading);
+        let ([s0, r0], [s1, r1]) = (self.touch_start[i], self.touch_start[i + 1]);
+        let clear = self.touch_shapes[s0 as usize..s1 as usize]
+            .iter()
+            .all(|&k| !self.shapes[k as usize].penetrates(centre, BODY_RADIUS, contacts::TOLERANCE))
+            && self.touch_robots[r0 as usize..r1 as usize].iter().all(|&j| {
+                !crate::geometry::discs_penetrate(
+                    centre,
+                    BODY_RADIUS,
+                    self.centres[j as usize],
+                    BODY_RADIUS,
+                    contacts::TOLERANCE,
+                )
+            });
+        if clear {
+            self.truth.robots[i].pose = Pose {
+                x: centre[0] - BODY_OFFSET * heading.cos,
+                y: centre[1] - BODY_OFFSET * heading.sin,
+                theta: desired.theta,
+            };
+            self.centres[i] = centre;
+            self.headings[i] = heading;
+            return;
+        }
         let statics = self.contact_grid.near([desired.x, desired.y]);
         let others = self
             .candidates(i)
             .iter()
             .filter(|&&j| j as usize != i)
             .map(|&j| Body { robot: j as usize, centre: self.centres[j as usize] });
-        let centre = body_centre_at(&desired, heading);
         let outcome = contacts::resolve(centre, statics.iter().map(|&k| &self.shapes[k as usize]), others);
         // A robot that cannot be separated, or only by pushing it further
         // than its own motion could have pressed it in, is wedged: it stays

@@ -15,10 +15,10 @@
 //! Without noise, step 3 undoes step 2 exactly, so the proximity is
 //! `1 - d / 0.1` clamped to [0, 1].
 
-use rand::Rng;
-use rand_distr::StandardNormal;
+use rand::RngCore;
 
 use crate::geometry;
+use crate::noise::gaussian::standard_normal;
 
 /// Distance at and beyond which the normalised proximity is 0, metres
 /// (section 3.1).
@@ -304,7 +304,8 @@ pub fn normalize(distance: f64) -> f64 {
 /// The normalised reading of a sensor whose nearest surface is at
 /// `distance` metres (`None`: nothing within [`IR_RAY_LENGTH`]), with the
 /// measured noise scaled by `noise` (0: noise-free).
-pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
+#[inline]
+pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl RngCore) -> f64 {
     let Some(d) = distance else { return 0.0 };
     if noise == 0.0 {
         return normalize(d);
@@ -318,7 +319,7 @@ pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
         let k = segment_of(d);
         (k, interpolate(d, k))
     };
-    let z: f64 = rng.sample(StandardNormal);
+    let z = standard_normal(rng);
     let measured = (raw * (1.0 + noise * fraction * z)).max(0.0);
     normalize(invert_from(measured, k))
 }
