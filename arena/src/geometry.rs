@@ -259,6 +259,14 @@ pub(crate) fn ray_box(o: [f64; 2], d: [f64; 2], half: [f64; 2], max: f64) -> Opt
     Some(tmin)
 }
 
+/// The largest whole number not above `x`, for |x| < 2^63: `f64::floor`
+/// without the library call it is on processors without SSE 4.1.
+#[inline]
+pub(crate) fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
+}
+
 /// Length of (x, y). Plain `sqrt(x^2 + y^2)`: `f64::hypot` guards against
 /// overflow we cannot have at arena scales and costs several times more.
 #[inline]
@@ -334,6 +342,18 @@ mod tests {
             if shape.clear_of(c, radius + margin) {
                 prop_assert!(shape.distance_to(c) > radius + margin - 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn floor_agrees_with_the_library() {
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -1e15 - 0.5, 12345.678, -0.0001] {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+        }
+        let mut x = -1000.0;
+        while x < 1000.0 {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+            x += 0.013_7;
         }
     }
 

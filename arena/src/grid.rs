@@ -11,7 +11,7 @@
 //!   a query scans the 3 x 3 cells around a point. It needs no bounds, which
 //!   the unbounded flocking arena requires.
 
-use crate::geometry::Aabb;
+use crate::geometry::{Aabb, floor};
 
 /// Fixed shapes bucketed by cell (compressed rows: `starts[c]..starts[c+1]`
 /// indexes `items`).
@@ -23,6 +23,9 @@ pub(crate) struct StaticGrid {
     inverse_cell: f64,
     nx: usize,
     ny: usize,
+    /// `nx` and `ny` as floats, for the bounds test of a lookup.
+    width: f64,
+    height: f64,
     starts: Vec<u32>,
     items: Vec<u32>,
 }
@@ -48,6 +51,8 @@ impl StaticGrid {
             inverse_cell: 1.0 / cell,
             nx,
             ny,
+            width: nx as f64,
+            height: ny as f64,
             starts: vec![0; nx * ny + 1],
             items: Vec::new(),
         };
@@ -92,10 +97,12 @@ impl StaticGrid {
         // that hair to spare (the world adds 1e-6).
         let fx = (p[0] - self.origin[0]) * self.inverse_cell;
         let fy = (p[1] - self.origin[1]) * self.inverse_cell;
-        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.width && fy < self.height) {
             return &[];
         }
-        let c = fy as usize * self.nx + fx as usize;
+        // In range, so the conversions are exact truncations (through u32:
+        // fewer instructions than to usize).
+        let c = fy as u32 as usize * self.nx + fx as u32 as usize;
         match (self.starts.get(c), self.starts.get(c + 1)) {
             (Some(&a), Some(&b)) => self.items.get(a as usize..b as usize).unwrap_or(&[]),
             _ => &[],
@@ -133,7 +140,7 @@ impl RobotGrid {
     }
 
     fn coords(&self, p: [f64; 2]) -> (i64, i64) {
-        ((p[0] / self.cell).floor() as i64, (p[1] / self.cell).floor() as i64)
+        (floor(p[0] / self.cell), floor(p[1] / self.cell))
     }
 
     /// Appends to `out` every robot in the 3 x 3 cells around `p`: a superset

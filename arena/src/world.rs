@@ -559,7 +559,15 @@ impl World {
         self.scratch_targets = targets;
         let noise = self.config.noise.ir;
         let rng = &mut self.robots[robot].ir_rng;
-        distances.map(|d| ir::reading(d, noise, rng))
+        // A loop, not `distances.map`: the array adaptor's machinery cost
+        // more than the readings themselves.
+        let mut readings = [0.0; protocol::IR_SENSORS];
+        for (reading, &d) in readings.iter_mut().zip(&distances) {
+            if d.is_some() {
+                *reading = ir::reading(d, noise, rng);
+            }
+        }
+        readings
     }
 
     /// Range and bearing observations of every robot with a body, in line of

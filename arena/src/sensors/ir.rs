@@ -112,12 +112,13 @@ impl Rig {
         for target in targets {
             match *target {
                 Target::Disc { centre: q, radius } => {
-                    let far = (IR_RAY_LENGTH + radius) * (IR_RAY_LENGTH + radius);
                     let r2 = radius * radius;
                     for s in 0..protocol::IR_SENSORS {
                         let p = [self.origins[s][0] - q[0], self.origins[s][1] - q[1]];
                         let u = self.axes[s];
                         let pp = p[0] * p[0] + p[1] * p[1];
+                        // Every ray's hit is at least |p| - radius away.
+                        let far = (best[s] + radius) * (best[s] + radius);
                         if p[0] * u[0] + p[1] * u[1] > radius || pp > far {
                             continue;
                         }
@@ -137,7 +138,7 @@ impl Rig {
                     for s in 0..protocol::IR_SENSORS {
                         let o = rot([self.origins[s][0] - q[0], self.origins[s][1] - q[1]]);
                         let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
-                        if gap[0] * gap[0] + gap[1] * gap[1] > IR_RAY_LENGTH * IR_RAY_LENGTH {
+                        if gap[0] * gap[0] + gap[1] * gap[1] > best[s] * best[s] {
                             continue;
                         }
                         let u = rot(self.axes[s]);
@@ -231,7 +232,7 @@ const SEGMENT: [u8; CELLS] = {
 /// neighbour. `distance` is strictly between the first and last rows'.
 #[inline]
 fn segment_of(distance: f64) -> usize {
-    let mut k = SEGMENT[((distance * (1.0 / ROW_SPACING)) as usize).min(CELLS - 1)] as usize;
+    let mut k = SEGMENT[((distance * (1.0 / ROW_SPACING)) as u32 as usize).min(CELLS - 1)] as usize;
     while RESPONSE[k].distance <= distance {
         k += 1;
     }

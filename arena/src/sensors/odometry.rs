@@ -9,6 +9,7 @@
 
 use protocol::Pose;
 
+use crate::geometry::floor;
 use crate::robot::{ENCODER_COUNTS_PER_REVOLUTION, Heading, WHEEL_BASE, WHEEL_RADIUS, integrate_heading};
 
 /// Distance of wheel travel per encoder tick, metres.
@@ -43,14 +44,6 @@ impl Encoders {
 
 /// Dead-reckoning pose relative to where (and how) the robot started the
 /// round: x forward, y left of the starting pose.
-/// The largest whole number not above `x`, for |x| < 2^63: `f64::floor`
-/// without the library call it is on processors without SSE 4.1.
-#[inline]
-fn floor(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) > x { t - 1 } else { t }
-}
-
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Odometry {
     pub pose: Pose,
@@ -68,18 +61,6 @@ impl Odometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn floor_agrees_with_the_library() {
-        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -1e15 - 0.5, 12345.678, -0.0001] {
-            assert_eq!(floor(x), x.floor() as i64, "{x}");
-        }
-        let mut x = -1000.0;
-        while x < 1000.0 {
-            assert_eq!(floor(x), x.floor() as i64, "{x}");
-            x += 0.013_7;
-        }
-    }
 
     #[test]
     fn quantised_encoders_lose_nothing_over_time() {
