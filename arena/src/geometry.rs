@@ -89,6 +89,7 @@ impl Shape {
     }
 
     /// Distance from `p` to the shape, 0 inside it.
+    #[cfg(test)]
     pub fn distance_to(&self, p: [f64; 2]) -> f64 {
         match self {
             Shape::Circle { centre, radius } => (norm(p[0] - centre[0], p[1] - centre[1]) - radius).max(0.0),
@@ -249,8 +250,14 @@ pub(crate) fn ray_box(o: [f64; 2], d: [f64; 2], half: [f64; 2], max: f64) -> Opt
             if near > far {
                 std::mem::swap(&mut near, &mut far);
             }
-            tmin = tmin.max(near);
-            tmax = tmax.min(far);
+            // Comparisons rather than `f64::max` and `min`, whose NaN rules
+            // cost instructions (no NaN reaches here).
+            if near > tmin {
+                tmin = near;
+            }
+            if far < tmax {
+                tmax = far;
+            }
             if tmin > tmax {
                 return None;
             }

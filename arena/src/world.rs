@@ -538,7 +538,7 @@ impl World {
         let ir_reach = self.rig.reach;
         for &k in self.ir_grid.near(p) {
             let shape = &self.shapes[k as usize];
-            if shape.distance_to(p) > ir_reach {
+            if shape.clear_of(p, ir_reach) {
                 continue;
             }
             targets.push(match *shape {
@@ -551,7 +551,8 @@ impl World {
         let reach = ir_reach + BODY_RADIUS + BODY_OFFSET;
         for &j in self.candidates(robot) {
             let q = self.truth.robots[j as usize].pose;
-            if j as usize != robot && norm(q.x - pose.x, q.y - pose.y) <= reach {
+            let (dx, dy) = (q.x - pose.x, q.y - pose.y);
+            if j as usize != robot && dx * dx + dy * dy <= reach * reach {
                 targets.push(Target::Disc { centre: local(self.centres[j as usize]), radius: BODY_RADIUS });
             }
         }

@@ -116,10 +116,13 @@ impl Rig {
                     for s in 0..protocol::IR_SENSORS {
                         let p = [self.origins[s][0] - q[0], self.origins[s][1] - q[1]];
                         let u = self.axes[s];
-                        let pp = p[0] * p[0] + p[1] * p[1];
+                        if p[0] * u[0] + p[1] * u[1] > radius {
+                            continue;
+                        }
                         // Every ray's hit is at least |p| - radius away.
+                        let pp = p[0] * p[0] + p[1] * p[1];
                         let far = (best[s] + radius) * (best[s] + radius);
-                        if p[0] * u[0] + p[1] * u[1] > radius || pp > far {
+                        if pp > far {
                             continue;
                         }
                         let c = pp - r2;
@@ -137,7 +140,13 @@ impl Rig {
                     let rot = |v: [f64; 2]| [a[0] * v[0] + a[1] * v[1], -a[1] * v[0] + a[0] * v[1]];
                     for s in 0..protocol::IR_SENSORS {
                         let o = rot([self.origins[s][0] - q[0], self.origins[s][1] - q[1]]);
-                        let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
+                        // The distance from the sensor to the box, by axis
+                        // first (one comparison each, no `f64::max`).
+                        let gap = [o[0].abs() - half[0], o[1].abs() - half[1]];
+                        if gap[0] > best[s] || gap[1] > best[s] {
+                            continue;
+                        }
+                        let gap = [if gap[0] > 0.0 { gap[0] } else { 0.0 }, if gap[1] > 0.0 { gap[1] } else { 0.0 }];
                         if gap[0] * gap[0] + gap[1] * gap[1] > best[s] * best[s] {
                             continue;
                         }
