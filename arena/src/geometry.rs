@@ -131,7 +131,7 @@ impl Shape {
             Shape::Box { centre, cos, sin, half } => {
                 let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
                 let (px, py) = (cos * dx + sin * dy, -sin * dx + cos * dy);
-                let (gx, gy) = ((px.abs() - half[0]).max(0.0), (py.abs() - half[1]).max(0.0));
+                let (gx, gy) = (positive_part(px.abs() - half[0]), positive_part(py.abs() - half[1]));
                 gx * gx + gy * gy > radius * radius
             }
         }
@@ -274,6 +274,13 @@ pub(crate) fn floor(x: f64) -> i64 {
     if (t as f64) > x { t - 1 } else { t }
 }
 
+/// `x.max(0.0)` for a number that is not NaN, in one comparison (the NaN
+/// rules of `f64::max` cost instructions on the hot path).
+#[inline]
+pub(crate) fn positive_part(x: f64) -> f64 {
+    if x > 0.0 { x } else { 0.0 }
+}
+
 /// Length of (x, y). Plain `sqrt(x^2 + y^2)`: `f64::hypot` guards against
 /// overflow we cannot have at arena scales and costs several times more.
 #[inline]
@@ -288,7 +295,7 @@ pub(crate) fn discs_penetrate(c: [f64; 2], r: f64, o: [f64; 2], ro: f64, toleran
     let (dx, dy) = (c[0] - o[0], c[1] - o[1]);
     let reach = r + ro;
     let d2 = dx * dx + dy * dy;
-    if d2 >= (reach - tolerance).max(0.0).powi(2) {
+    if d2 >= positive_part(reach - tolerance).powi(2) {
         return false;
     }
     reach - d2.sqrt() > tolerance
@@ -301,7 +308,7 @@ pub(crate) fn disc_penetration(c: [f64; 2], r: f64, o: [f64; 2], ro: f64, tolera
     let (dx, dy) = (c[0] - o[0], c[1] - o[1]);
     let reach = r + ro;
     let d2 = dx * dx + dy * dy;
-    if d2 >= (reach - tolerance).max(0.0).powi(2) {
+    if d2 >= positive_part(reach - tolerance).powi(2) {
         return None;
     }
     let d = d2.sqrt();

@@ -232,7 +232,7 @@ impl Ramp {
         match *self {
             Ramp::Constant { target } => target * t,
             Ramp::Linear { v0, target, accel, reach } => {
-                let ramp = t.min(reach);
+                let ramp = if t < reach { t } else { reach };
                 v0 * ramp + 0.5 * accel * ramp * ramp + target * (t - ramp)
             }
             Ramp::Exponential { target, gap, tau } => target * t + gap * tau * (1.0 - (-t / tau).exp()),

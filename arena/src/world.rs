@@ -264,7 +264,8 @@ pub struct World {
     /// poses (so that a step needs no trigonometric call).
     headings: Vec<Heading>,
     robots: Vec<RobotState>,
-    readings: Vec<Option<SensorReading>>,
+    /// This step's IR readings, once measured.
+    ir_readings: Vec<Option<[f64; protocol::IR_SENSORS]>>,
     rab: Option<Vec<Vec<RabObservation>>>,
     rig: Rig,
     /// Each robot's ground travel (left, right) in each sub-step of the
@@ -322,7 +323,7 @@ impl World {
             centres: vec![[0.0; 2]; n],
             headings: vec![Heading::default(); n],
             robots: (0..n).map(|i| RobotState::new(seed, i, 0)).collect(),
-            readings: vec![None; n],
+            ir_readings: vec![None; n],
             rab: None,
             rig: Rig::new(),
             substep_travel: vec![[0.0; 2]; n * substeps],
@@ -436,7 +437,7 @@ impl World {
 
     /// Forgets this step's readings (after anything that changes them).
     fn invalidate(&mut self) {
-        self.readings.iter_mut().for_each(|r| *r = None);
+        self.ir_readings.fill(None);
         self.rab = None;
     }
 
@@ -490,29 +491,38 @@ impl World {
     /// # Panics
     /// If `robot` is not a robot of this world.
     pub fn sense(&mut self, robot: usize) -> SensorReading {
-        if let Some(r) = &self.readings[robot] {
-            return r.clone();
-        }
+        // Only the IR readings are kept (and the observations in `rab`):
+        // the rest of a reading stays as it is until the next step.
+        let body = self.has_body(robot);
+        let ir = match self.ir_readings[robot] {
+            Some(ir) => ir,
+            None => {
+                let ir = if body {
+                    self.ensure_neighbours();
+                    self.infrared(robot)
+                } else {
+                    [0.0; protocol::IR_SENSORS]
+                };
+                self.ir_readings[robot] = Some(ir);
+                ir
+            }
+        };
+        let rab = if body && self.config.range_and_bearing {
+            self.ensure_range_and_bearing();
+            self.rab.as_ref().expect("computed above")[robot].clone()
+        } else {
+            vec![]
+        };
         let state = &self.robots[robot];
-        let mut reading = SensorReading {
+        SensorReading {
             robot: robot as RobotId,
             round: self.truth.round,
             step: self.truth.step,
-            ir: [0.0; protocol::IR_SENSORS],
+            ir,
             wheel_travel: state.travel,
             odometry: state.odometry.pose,
-            rab: vec![],
-        };
-        if self.has_body(robot) {
-            self.ensure_neighbours();
-            reading.ir = self.infrared(robot);
-            if self.config.range_and_bearing {
-                self.ensure_range_and_bearing();
-                reading.rab = self.rab.as_ref().expect("computed above")[robot].clone();
-            }
+            rab,
         }
-        self.readings[robot] = Some(reading.clone());
-        reading
     }
 
     /// The readings of every robot, in id order.
@@ -821,6 +831,7 @@ impl World {
     /// A move that penetrates none of what the robot may touch this step
     /// ([`find_touchable`](Self::find_touchable)) penetrates nothing, and
     /// the solver would keep it as it is: it is kept without the solver.
+    #[inline]
     fn move_robot(&mut self, i: usize, travel: [f64; 2]) {
         let old = self.truth.robots[i].pose;
         let (desired, heading) = integrate_heading(old, self.headings[i], travel[0], travel[1], WHEEL_BASE);
@@ -848,6 +859,15 @@ impl World {
             self.headings[i] = heading;
             return;
         }
+        self.resolve_move(i, desired, heading, centre);
+    }
+
+    /// The rest of [`move_robot`](Self::move_robot), out of line: robot
+    /// `i`'s body desired at `centre` (axle at `desired`, with `heading`)
+    /// may penetrate something, so the contact solver finds where it goes.
+    #[cold]
+    #[inline(never)]
+    fn resolve_move(&mut self, i: usize, desired: Pose, heading: Heading, centre: [f64; 2]) {
         let statics = self.contact_grid.near([desired.x, desired.y]);
         let others = self
             .candidates(i)

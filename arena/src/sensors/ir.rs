@@ -146,7 +146,7 @@ impl Rig {
                         if gap[0] > best[s] || gap[1] > best[s] {
                             continue;
                         }
-                        let gap = [if gap[0] > 0.0 { gap[0] } else { 0.0 }, if gap[1] > 0.0 { gap[1] } else { 0.0 }];
+                        let gap = [geometry::positive_part(gap[0]), geometry::positive_part(gap[1])];
                         if gap[0] * gap[0] + gap[1] * gap[1] > best[s] * best[s] {
                             continue;
                         }
@@ -330,7 +330,7 @@ pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl RngCore) -> f64
         (k, interpolate(d, k))
     };
     let z = standard_normal(rng);
-    let measured = (raw * (1.0 + noise * fraction * z)).max(0.0);
+    let measured = geometry::positive_part(raw * (1.0 + noise * fraction * z));
     normalize(invert_from(measured, k))
 }
 
