@@ -53,6 +53,7 @@ pub struct Odometry {
 
 impl Odometry {
     /// Integrates one step of measured wheel travel (left, right), metres.
+    #[inline]
     pub fn update(&mut self, travel: [f64; 2]) {
         (self.pose, self.heading) = integrate_heading(self.pose, self.heading, travel[0], travel[1], WHEEL_BASE);
     }
