@@ -89,6 +89,7 @@ impl Shape {
     }
 
     /// Distance from `p` to the shape, 0 inside it.
+    #[cfg(test)]
     pub fn distance_to(&self, p: [f64; 2]) -> f64 {
         match self {
             Shape::Circle { centre, radius } => (norm(p[0] - centre[0], p[1] - centre[1]) - radius).max(0.0),
@@ -113,6 +114,48 @@ impl Shape {
                 let o = [cos * dx + sin * dy, -sin * dx + cos * dy];
                 let d = [cos * dir[0] + sin * dir[1], -sin * dir[0] + cos * dir[1]];
                 ray_box(o, d, *half, max)
+            }
+        }
+    }
+
+    /// Whether a disc of `radius` centred at `c` lies wholly outside the
+    /// shape, apart from it by more than nothing. Squared distances, no
+    /// square root: what a cull needs.
+    #[inline]
+    pub fn clear_of(&self, c: [f64; 2], radius: f64) -> bool {
+        match self {
+            Shape::Circle { centre, radius: r } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                dx * dx + dy * dy > (r + radius) * (r + radius)
+            }
+            Shape::Box { centre, cos, sin, half } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                let (px, py) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+                let (gx, gy) = (positive_part(px.abs() - half[0]), positive_part(py.abs() - half[1]));
+                gx * gx + gy * gy > radius * radius
+            }
+        }
+    }
+
+    /// Whether [`penetration`](Self::penetration) finds an overlap: the same
+    /// arithmetic, without working out the push.
+    #[inline]
+    pub fn penetrates(&self, c: [f64; 2], radius: f64, tolerance: f64) -> bool {
+        match self {
+            Shape::Circle { centre, radius: r } => discs_penetrate(c, radius, *centre, *r, tolerance),
+            Shape::Box { centre, cos, sin, half } => {
+                let (dx, dy) = (c[0] - centre[0], c[1] - centre[1]);
+                let (px, py) =
+                    if *sin == 0.0 && *cos == 1.0 { (dx, dy) } else { (cos * dx + sin * dy, -sin * dx + cos * dy) };
+                let h = *half;
+                if px.abs() - h[0] >= radius - tolerance || py.abs() - h[1] >= radius - tolerance {
+                    return false;
+                }
+                let (qx, qy) = (px.clamp(-h[0], h[0]), py.clamp(-h[1], h[1]));
+                if qx == px && qy == py {
+                    return true; // the centre is inside the box
+                }
+                radius - norm(px - qx, py - qy) > tolerance
             }
         }
     }
@@ -207,14 +250,35 @@ pub(crate) fn ray_box(o: [f64; 2], d: [f64; 2], half: [f64; 2], max: f64) -> Opt
             if near > far {
                 std::mem::swap(&mut near, &mut far);
             }
-            tmin = tmin.max(near);
-            tmax = tmax.min(far);
+            // Comparisons rather than `f64::max` and `min`, whose NaN rules
+            // cost instructions (no NaN reaches here).
+            if near > tmin {
+                tmin = near;
+            }
+            if far < tmax {
+                tmax = far;
+            }
             if tmin > tmax {
                 return None;
             }
         }
     }
     Some(tmin)
+}
+
+/// The largest whole number not above `x`, for |x| < 2^63: `f64::floor`
+/// without the library call it is on processors without SSE 4.1.
+#[inline]
+pub(crate) fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
+}
+
+/// `x.max(0.0)` for a number that is not NaN, in one comparison (the NaN
+/// rules of `f64::max` cost instructions on the hot path).
+#[inline]
+pub(crate) fn positive_part(x: f64) -> f64 {
+    if x > 0.0 { x } else { 0.0 }
 }
 
 /// Length of (x, y). Plain `sqrt(x^2 + y^2)`: `f64::hypot` guards against
@@ -224,6 +288,19 @@ pub(crate) fn norm(x: f64, y: f64) -> f64 {
     (x * x + y * y).sqrt()
 }
 
+/// Whether [`disc_penetration`] finds an overlap: the same arithmetic,
+/// without working out the push.
+#[inline]
+pub(crate) fn discs_penetrate(c: [f64; 2], r: f64, o: [f64; 2], ro: f64, tolerance: f64) -> bool {
+    let (dx, dy) = (c[0] - o[0], c[1] - o[1]);
+    let reach = r + ro;
+    let d2 = dx * dx + dy * dy;
+    if d2 >= positive_part(reach - tolerance).powi(2) {
+        return false;
+    }
+    reach - d2.sqrt() > tolerance
+}
+
 /// How a disc (`c`, `r`) penetrates another disc (`o`, `ro`), pushing the
 /// first away from the second; `None` when they overlap by at most
 /// `tolerance`.
@@ -231,7 +308,7 @@ pub(crate) fn disc_penetration(c: [f64; 2], r: f64, o: [f64; 2], ro: f64, tolera
     let (dx, dy) = (c[0] - o[0], c[1] - o[1]);
     let reach = r + ro;
     let d2 = dx * dx + dy * dy;
-    if d2 >= (reach - tolerance).max(0.0).powi(2) {
+    if d2 >= positive_part(reach - tolerance).powi(2) {
         return None;
     }
     let d = d2.sqrt();
@@ -258,6 +335,41 @@ impl SignumOrOne for f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The quick overlap tests say what the full ones find, and a disc
+        /// said to be clear of a shape is.
+        #[test]
+        fn quick_tests_agree_with_the_full_ones(
+            x in -0.4f64..0.4, y in -0.4f64..0.4, radius in 0.0f64..0.1, margin in 0.0f64..0.05,
+            tolerance in prop::sample::select(vec![0.0, 1e-9, -0.02]),
+            (sx, sy, w, h, a, box_) in (-0.2f64..0.2, -0.2f64..0.2, 0.005f64..0.3, 0.005f64..0.1, -3.2f64..3.2, any::<bool>()),
+        ) {
+            let shape = if box_ { Shape::rectangle([sx, sy], [w, h], a) } else { Shape::circle([sx, sy], w) };
+            let c = [x, y];
+            prop_assert_eq!(shape.penetrates(c, radius, tolerance), shape.penetration(c, radius, tolerance).is_some());
+            prop_assert_eq!(
+                discs_penetrate(c, radius, [sx, sy], w, tolerance),
+                disc_penetration(c, radius, [sx, sy], w, tolerance).is_some()
+            );
+            if shape.clear_of(c, radius + margin) {
+                prop_assert!(shape.distance_to(c) > radius + margin - 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn floor_agrees_with_the_library() {
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -1e15 - 0.5, 12345.678, -0.0001] {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+        }
+        let mut x = -1000.0;
+        while x < 1000.0 {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+            x += 0.013_7;
+        }
+    }
 
     #[test]
     fn rays_hit_circles_and_rotated_boxes() {

@@ -15,10 +15,10 @@
 //! Without noise, step 3 undoes step 2 exactly, so the proximity is
 //! `1 - d / 0.1` clamped to [0, 1].
 
-use rand::Rng;
-use rand_distr::StandardNormal;
+use rand::RngCore;
 
 use crate::geometry;
+use crate::noise::gaussian::standard_normal;
 
 /// Distance at and beyond which the normalised proximity is 0, metres
 /// (section 3.1).
@@ -112,13 +112,17 @@ impl Rig {
         for target in targets {
             match *target {
                 Target::Disc { centre: q, radius } => {
-                    let far = (IR_RAY_LENGTH + radius) * (IR_RAY_LENGTH + radius);
                     let r2 = radius * radius;
                     for s in 0..protocol::IR_SENSORS {
                         let p = [self.origins[s][0] - q[0], self.origins[s][1] - q[1]];
                         let u = self.axes[s];
+                        if p[0] * u[0] + p[1] * u[1] > radius {
+                            continue;
+                        }
+                        // Every ray's hit is at least |p| - radius away.
                         let pp = p[0] * p[0] + p[1] * p[1];
-                        if p[0] * u[0] + p[1] * u[1] > radius || pp > far {
+                        let far = (best[s] + radius) * (best[s] + radius);
+                        if pp > far {
                             continue;
                         }
                         let c = pp - r2;
@@ -136,8 +140,14 @@ impl Rig {
                     let rot = |v: [f64; 2]| [a[0] * v[0] + a[1] * v[1], -a[1] * v[0] + a[0] * v[1]];
                     for s in 0..protocol::IR_SENSORS {
                         let o = rot([self.origins[s][0] - q[0], self.origins[s][1] - q[1]]);
-                        let gap = [(o[0].abs() - half[0]).max(0.0), (o[1].abs() - half[1]).max(0.0)];
-                        if gap[0] * gap[0] + gap[1] * gap[1] > IR_RAY_LENGTH * IR_RAY_LENGTH {
+                        // The distance from the sensor to the box, by axis
+                        // first (one comparison each, no `f64::max`).
+                        let gap = [o[0].abs() - half[0], o[1].abs() - half[1]];
+                        if gap[0] > best[s] || gap[1] > best[s] {
+                            continue;
+                        }
+                        let gap = [geometry::positive_part(gap[0]), geometry::positive_part(gap[1])];
+                        if gap[0] * gap[0] + gap[1] * gap[1] > best[s] * best[s] {
                             continue;
                         }
                         let u = rot(self.axes[s]);
@@ -231,7 +241,7 @@ const SEGMENT: [u8; CELLS] = {
 /// neighbour. `distance` is strictly between the first and last rows'.
 #[inline]
 fn segment_of(distance: f64) -> usize {
-    let mut k = SEGMENT[((distance * (1.0 / ROW_SPACING)) as usize).min(CELLS - 1)] as usize;
+    let mut k = SEGMENT[((distance * (1.0 / ROW_SPACING)) as u32 as usize).min(CELLS - 1)] as usize;
     while RESPONSE[k].distance <= distance {
         k += 1;
     }
@@ -304,7 +314,8 @@ pub fn normalize(distance: f64) -> f64 {
 /// The normalised reading of a sensor whose nearest surface is at
 /// `distance` metres (`None`: nothing within [`IR_RAY_LENGTH`]), with the
 /// measured noise scaled by `noise` (0: noise-free).
-pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
+#[inline]
+pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl RngCore) -> f64 {
     let Some(d) = distance else { return 0.0 };
     if noise == 0.0 {
         return normalize(d);
@@ -318,8 +329,8 @@ pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl Rng) -> f64 {
         let k = segment_of(d);
         (k, interpolate(d, k))
     };
-    let z: f64 = rng.sample(StandardNormal);
-    let measured = (raw * (1.0 + noise * fraction * z)).max(0.0);
+    let z = standard_normal(rng);
+    let measured = geometry::positive_part(raw * (1.0 + noise * fraction * z));
     normalize(invert_from(measured, k))
 }
 
