@@ -10,7 +10,9 @@
 //!
 //! The two-sample Kolmogorov-Smirnov test ([`ks_two_sample`]) asks whether
 //! two samples come from one distribution (the world model's fixtures,
-//! `launch/tests/world_model.rs`).
+//! `launch/tests/world_model.rs`). The one-sample test
+//! ([`ks_one_sample_normal`]) asks whether a sample is normal (section
+//! 10.1.1's fitness distributions).
 
 use serde::{Deserialize, Serialize};
 
@@ -209,6 +211,41 @@ pub fn ks_two_sample(a: &[f64], b: &[f64]) -> KolmogorovSmirnov {
     }
     let ne = (na * nb) as f64 / (na + nb) as f64;
     let root = ne.sqrt();
+    KolmogorovSmirnov { d, p: kolmogorov_sf((root + 0.12 + 0.11 / root) * d) }
+}
+
+/// The one-sample Kolmogorov-Smirnov test of normality that section
+/// 10.1.1 applies to every distribution of a posteriori evaluations
+/// (figure 10.1): D = sup_x |F_n(x) - Phi((x - m) / s)|, the largest
+/// distance between the sample's empirical distribution function and the
+/// normal distribution with the sample's own mean m and sd s (n - 1), and
+/// p = Q_KS((sqrt(n) + 0.12 + 0.11 / sqrt(n)) D) (Numerical Recipes,
+/// section 14.3). NaN values are left out. As in the thesis, m and s come
+/// from the sample, which makes p conservative (Lilliefors): a rejection
+/// stands, an acceptance is weak. Within a few percent of scipy's
+/// `kstest(x, "norm", args=(m, s), method="exact")` on the tests' samples.
+/// Fewer than 3 values, or no spread, give D = 0 and p = 1.
+pub fn ks_one_sample_normal(values: &[f64]) -> KolmogorovSmirnov {
+    let mut x: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
+    let n = x.len();
+    if n < 3 {
+        return KolmogorovSmirnov { d: 0.0, p: 1.0 };
+    }
+    x.sort_by(f64::total_cmp);
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let sd = (x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    if sd.is_nan() || sd <= 0.0 {
+        return KolmogorovSmirnov { d: 0.0, p: 1.0 };
+    }
+    let d = x
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let f = 1.0 - normal_sf((v - mean) / sd);
+            (f - i as f64 / n as f64).max((i + 1) as f64 / n as f64 - f)
+        })
+        .fold(0.0f64, f64::max);
+    let root = (n as f64).sqrt();
     KolmogorovSmirnov { d, p: kolmogorov_sf((root + 0.12 + 0.11 / root) * d) }
 }
 
@@ -439,5 +476,49 @@ mod tests {
         }
         // One arrangement in C(10, 4) = 210 gives U = 0.
         assert!((p[0] - 1.0 / 210.0).abs() < 1e-15);
+    }
+
+    /// Reference values from scipy 1.17, `scipy.stats.kstest(x, "norm",
+    /// args=(x.mean(), x.std(ddof=1)), method="exact")`: (D, p).
+    #[test]
+    fn the_one_sample_normality_test_agrees_with_scipy() {
+        let golden = |n: usize| (1..=n).map(|i| (i as f64 * 0.618_033_988_749_894_9) % 1.0).collect::<Vec<_>>();
+        let squares: Vec<f64> = (1..=40).map(|i| (i as f64 / 20.0).powi(2)).collect();
+        let exponential: Vec<f64> = (1..=300).map(|i| -(1.0 - (i as f64 - 0.5) / 300.0).ln()).collect();
+        let cases: [(Vec<f64>, f64, f64); 4] = [
+            (golden(50), 0.071_892_778_352_185_77, 0.941_858_873_311_295_4),
+            (squares, 0.131_811_917_630_432_26, 0.452_114_461_665_345_63),
+            (golden(1000), 0.058_081_086_794_094_63, 0.002_251_855_853_145_788_5),
+            (exponential, 0.157_801_955_329_740_56, 5.429_307_079_366_262e-7),
+        ];
+        for (x, d, p) in cases {
+            let ks = ks_one_sample_normal(&x);
+            assert!(close(ks.d, d, 1e-6), "n {}: D {} against scipy's {d}", x.len(), ks.d);
+            assert!(close(ks.p, p, 0.05), "n {}: p {} against scipy's {p}", x.len(), ks.p);
+        }
+    }
+
+    #[test]
+    fn normal_quantiles_pass_the_normality_test_and_a_uniform_sample_of_a_thousand_fails_it() {
+        // The sample's own normal quantiles: D is only the steps' height.
+        let quantiles: Vec<f64> = (1..=500)
+            .map(|i| {
+                let q = (i as f64 - 0.5) / 500.0;
+                // Bisect Phi(z) = q.
+                let (mut lo, mut hi) = (-10.0f64, 10.0f64);
+                for _ in 0..100 {
+                    let mid = 0.5 * (lo + hi);
+                    if 1.0 - normal_sf(mid) < q { lo = mid } else { hi = mid }
+                }
+                0.5 * (lo + hi)
+            })
+            .collect();
+        let ks = ks_one_sample_normal(&quantiles);
+        assert!(ks.d < 0.01 && ks.p > 0.99, "{ks:?}");
+        let uniform: Vec<f64> = (1..=1000).map(|i| (i as f64 - 0.5) / 1000.0).collect();
+        let ks = ks_one_sample_normal(&uniform);
+        assert!(ks.p < 0.01, "{ks:?}");
+        assert_eq!(ks_one_sample_normal(&[1.0, 1.0, 1.0]), KolmogorovSmirnov { d: 0.0, p: 1.0 });
+        assert_eq!(ks_one_sample_normal(&[1.0, 2.0]).p, 1.0);
     }
 }
