@@ -50,12 +50,15 @@ pub(crate) struct Layout {
 
 /// Draws a layout for `env`. `fixed` is its fixed geometry
 /// ([`Environment::fixed_shapes`]); `placed[i]` says whether robot i gets a
-/// body; `cylinders`, when given, are kept instead of drawing new ones.
+/// body; `cylinders`, when given, are kept instead of drawing new ones;
+/// `poses`, when given, are the robots' start poses (a robot without one is
+/// drawn), placed before the obstacles, which go around them.
 pub(crate) fn place(
     env: &Environment,
     fixed: &[Shape],
     placed: &[bool],
     cylinders: Option<&[Cylinder]>,
+    poses: Option<&[Option<Pose>]>,
     rng: &mut impl Rng,
 ) -> Result<Layout, ArenaError> {
     let robots = placed.iter().filter(|&&p| p).count();
@@ -93,7 +96,7 @@ pub(crate) fn place(
         return Err(too_dense(0));
     }
     for _ in 0..LAYOUT_ATTEMPTS {
-        if let Some(layout) = try_place(env, fixed, placed, cylinders, &radii, rng) {
+        if let Some(layout) = try_place(env, fixed, placed, cylinders, poses, &radii, rng) {
             return Ok(layout);
         }
     }
@@ -148,11 +151,23 @@ fn try_place(
     fixed: &[Shape],
     placed: &[bool],
     cylinders: Option<&[Cylinder]>,
+    given: Option<&[Option<Pose>]>,
     radii: &[f64],
     rng: &mut impl Rng,
 ) -> Option<Layout> {
     let mut occupied = Occupied(Vec::new());
     let mut poses: Vec<Option<Pose>> = vec![None; placed.len()];
+    let given_pose = |i: usize| given.and_then(|g| g.get(i).copied().flatten());
+
+    // Given poses come first, as a lattice's: obstacles go around them.
+    for (i, _) in placed.iter().enumerate().filter(|(_, p)| **p) {
+        if let Some(pose) = given_pose(i) {
+            let (s, k) = pose.theta.sin_cos();
+            let c = [pose.x + BODY_OFFSET * k, pose.y + BODY_OFFSET * s];
+            occupied.0.push((c, BODY_RADIUS));
+            poses[i] = Some(pose);
+        }
+    }
 
     // Robots on a lattice come first: their positions are given, obstacles
     // go around them.
@@ -162,7 +177,7 @@ fn try_place(
         let rows = n.div_ceil(columns);
         let centre = env.interior().map_or([0.0, 0.0], |[x0, y0, x1, y1]| [0.5 * (x0 + x1), 0.5 * (y0 + y1)]);
         let robots = placed.iter().enumerate().filter(|(_, p)| **p).map(|(i, _)| i);
-        for (k, i) in robots.enumerate() {
+        for (k, i) in robots.enumerate().filter(|&(_, i)| given_pose(i).is_none()) {
             let (col, row) = ((k % columns) as f64, (k / columns) as f64);
             let c = [
                 centre[0] + (col - 0.5 * (columns as f64 - 1.0)) * spacing,
@@ -197,7 +212,7 @@ fn try_place(
 
     if env.start == Start::Uniform {
         let interior = env.interior()?;
-        for (i, _) in placed.iter().enumerate().filter(|(_, p)| **p) {
+        for (i, _) in placed.iter().enumerate().filter(|(i, p)| **p && given_pose(*i).is_none()) {
             let (c, theta) = (0..OBJECT_ATTEMPTS)
                 .filter_map(|_| {
                     let theta = uniform_heading(rng);

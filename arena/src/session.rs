@@ -102,6 +102,10 @@ pub struct ArenaConfig {
     /// Obstacles placed once and kept (the thesis' real-robot setup).
     #[serde(default)]
     pub fixed_layout: bool,
+    /// Robots start every round where they started round 0
+    /// (`WorldConfig::fixed_poses`: the initial pose switched off).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed_poses: bool,
     #[serde(default)]
     pub noise: NoiseConfig,
     /// The wheels' motor dynamics (`[arena.motors]`, see `arena::motor`):
@@ -135,6 +139,7 @@ impl ArenaConfig {
             evaluation_seconds: default_evaluation_seconds(),
             step_seconds: default_step_seconds(),
             fixed_layout: false,
+            fixed_poses: false,
             noise: NoiseConfig::default(),
             motors: MotorConfig::default(),
             range_and_bearing: None,
@@ -163,6 +168,7 @@ impl ArenaConfig {
         config.motors = self.motors;
         config.step_seconds = self.step_seconds;
         config.fixed_layout = self.fixed_layout;
+        config.fixed_poses = self.fixed_poses;
         if let Some(rab) = self.range_and_bearing {
             config.range_and_bearing = rab;
         }

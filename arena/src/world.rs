@@ -63,6 +63,12 @@ pub struct WorldConfig {
     /// round, robots re-drawn each round: the thesis' real-robot setup
     /// (sections 4.2, 6.1, 11.3). Otherwise everything is re-drawn.
     pub fixed_layout: bool,
+    /// Robots start every round at round 0's poses (position and heading),
+    /// and the obstacles, unless the layout is fixed too, are re-drawn
+    /// around them: switches off the initial pose, one of section 3.5.3's
+    /// sources of uncertainty, to measure what it adds (section 10.1.1).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed_poses: bool,
     /// Whether readings carry range and bearing observations. Line of sight
     /// costs O(robots^2 (robots + obstacles)) per step, so it is only
     /// computed when asked for (the flocking experiments of chapter 9).
@@ -81,6 +87,7 @@ impl WorldConfig {
             motors: MotorConfig::default(),
             step_seconds: CONTROL_STEP,
             fixed_layout: false,
+            fixed_poses: false,
             range_and_bearing,
         }
     }
@@ -225,6 +232,8 @@ pub struct World {
     fixed: Vec<Shape>,
     /// The obstacles kept for every round when the layout is fixed.
     kept: Option<Vec<Cylinder>>,
+    /// The start poses kept for every round when the poses are fixed.
+    kept_poses: Option<Vec<Option<Pose>>>,
     /// Fixed shapes and this round's cylinders.
     shapes: Vec<Shape>,
     /// The shapes an IR ray of a robot at a point can reach.
@@ -269,12 +278,12 @@ impl World {
         config.validate()?;
         let fixed = config.environment.fixed_shapes();
         let n = config.robots;
-        let kept = if config.fixed_layout {
+        let (kept, kept_poses) = if config.fixed_layout || config.fixed_poses {
             let layout =
-                placement::place(&config.environment, &fixed, &vec![true; n], None, &mut placement_rng(seed, 0))?;
-            Some(layout.cylinders)
+                placement::place(&config.environment, &fixed, &vec![true; n], None, None, &mut placement_rng(seed, 0))?;
+            (config.fixed_layout.then_some(layout.cylinders), config.fixed_poses.then_some(layout.poses))
         } else {
-            None
+            (None, None)
         };
         let substeps = config.substeps();
         // Robots interact (IR, contacts) when their axles are within this
@@ -293,6 +302,7 @@ impl World {
             max_push,
             fixed,
             kept,
+            kept_poses,
             shapes: vec![],
             ir_grid: StaticGrid::default(),
             contact_grid: StaticGrid::default(),
@@ -358,7 +368,8 @@ impl World {
     }
 
     /// Re-draws the layout for evaluation round `round` (obstacles unless the
-    /// layout is fixed, and the poses of every robot that has a body), and
+    /// layout is fixed, and the poses of every robot that has a body unless
+    /// the poses are fixed), and
     /// resets odometry, the step counter, contacts and the noise generators.
     /// On error the world is unchanged.
     pub fn reset(&mut self, round: u64) -> Result<(), ArenaError> {
@@ -368,6 +379,7 @@ impl World {
             &self.fixed,
             &placed,
             self.kept.as_deref(),
+            self.kept_poses.as_deref(),
             &mut placement_rng(self.seed, round),
         )?;
         self.shapes = self.fixed.clone();

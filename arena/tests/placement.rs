@@ -124,3 +124,31 @@ fn a_fixed_layout_keeps_the_obstacles_and_redraws_the_robots() {
     poses.dedup();
     assert_eq!(poses.len(), 20, "robots are re-drawn every round");
 }
+
+#[test]
+fn fixed_poses_keep_every_robots_start_and_redraw_the_obstacles_around_them() {
+    let env = Environment::preset("medium-cylinders").unwrap();
+    let mut config = WorldConfig::new(env, 4);
+    let moving = World::new(config.clone(), 9).unwrap();
+    config.fixed_poses = true;
+    let mut fixed = World::new(config.clone(), 9).unwrap();
+    let starts: Vec<_> = fixed.truth().robots.iter().map(|r| r.start).collect();
+    // The kept poses are round 0's, as a world without the switch draws them.
+    assert_eq!(starts, moving.truth().robots.iter().map(|r| r.start).collect::<Vec<_>>());
+    let mut layouts = vec![fixed.truth().cylinders.clone()];
+    for round in 1..20 {
+        fixed.reset(round).unwrap();
+        assert_eq!(fixed.truth().robots.iter().map(|r| r.start).collect::<Vec<_>>(), starts, "round {round}");
+        assert!(overlaps(&fixed).is_empty(), "round {round}: {:?}", overlaps(&fixed));
+        layouts.push(fixed.truth().cylinders.clone());
+    }
+    layouts.dedup();
+    assert_eq!(layouts.len(), 20, "the obstacles are re-drawn every round");
+    // Both switches: the whole of round 0, every round.
+    config.fixed_layout = true;
+    let mut both = World::new(config, 9).unwrap();
+    let first = both.truth().cylinders.clone();
+    both.reset(7).unwrap();
+    assert_eq!(both.truth().cylinders, first);
+    assert_eq!(both.truth().robots.iter().map(|r| r.start).collect::<Vec<_>>(), starts);
+}
