@@ -30,7 +30,15 @@ use crate::shutdown::Shutdown;
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Evaluated {
     pub stats: Stats,
+    /// One value per evaluation: the mean of the scored robots' values (or
+    /// the round's global metric).
     pub samples: Vec<f64>,
+    /// With `[evaluation] robot-samples = true` and a local metric, every
+    /// scored robot's own value, evaluation by evaluation (evaluation `e`'s
+    /// robot `r` at `e * robots + r`): the samples of section 10.1.1's
+    /// distributions. Empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub robot_samples: Vec<f64>,
 }
 
 impl Evaluated {
@@ -158,6 +166,8 @@ pub fn evaluate_lineup(
     // Figure 8.5's control experiment: only the learners are scored.
     let learners = exp.learning.learning_robots(exp.robots);
     let mut samples = Vec::with_capacity(evaluations as usize);
+    let keep_robots = local && exp.evaluation.robot_samples;
+    let mut robot_samples = Vec::with_capacity(if keep_robots { evaluations as usize * learners } else { 0 });
     for round in 0..evaluations as u64 {
         arena.start_round(round, &robots)?;
         let mut controllers = robots
@@ -190,6 +200,9 @@ pub fn evaluate_lineup(
             arena.apply_commands(&commands);
         }
         let end = arena.end_round();
+        if keep_robots {
+            robot_samples.extend(metrics.iter().take(learners).map(|m| m.value()));
+        }
         let value = if local {
             metrics.iter().take(learners).map(|m| m.value()).sum::<f64>() / learners as f64
         } else {
@@ -197,7 +210,7 @@ pub fn evaluate_lineup(
         };
         samples.push(value);
     }
-    Ok(Evaluated { stats: Stats::from_samples(&samples), samples })
+    Ok(Evaluated { stats: Stats::from_samples(&samples), samples, robot_samples })
 }
 
 /// The ground truth of one iteration's believed best.
@@ -210,6 +223,10 @@ pub struct IterationTruth {
     /// What it is.
     pub truth_mean: f64,
     pub truth_std: f64,
+    /// Every robot's own value of every evaluation, with `[evaluation]
+    /// robot-samples = true` (see [`Evaluated::robot_samples`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub robot_samples: Vec<f64>,
 }
 
 /// Ground truth of the best of every `every`-th iteration (iterations
@@ -245,6 +262,7 @@ pub fn ground_truth_every(
             estimate_samples: r.best.stats.count,
             truth_mean: truth.mean(),
             truth_std: truth.std_dev(),
+            robot_samples: truth.robot_samples,
         });
     }
     progress(total, total);

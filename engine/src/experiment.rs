@@ -77,6 +77,12 @@ pub struct EvaluationConfig {
     /// keeps the learning t_e: it is compared with the estimates.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub test_seconds: Option<f64>,
+    /// Keep each robot's own value of every a posteriori evaluation
+    /// (`Evaluated::robot_samples`, and each iteration's ground truth's):
+    /// one sample per robot and evaluation, the value an optimiser is told
+    /// of a particle, which section 10.1.1's distributions are of.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub robot_samples: bool,
 }
 
 impl Default for EvaluationConfig {
@@ -87,6 +93,7 @@ impl Default for EvaluationConfig {
             ground_truth_evaluations: 100,
             test: FinalTest::Copy,
             test_seconds: None,
+            robot_samples: false,
         }
     }
 }

@@ -367,6 +367,141 @@ pub fn histogram_2d(
     render(path, &figure)
 }
 
+/// One panel of [`histograms`]: a label and the values whose distribution it shows.
+pub struct Histogram {
+    pub label: String,
+    pub values: Vec<f64>,
+}
+
+/// Small multiples of histograms over one x range (up to `columns` panels a row, all with the same
+/// bins), each bar the fraction of the panel's finite values in its bin, with the normal density of
+/// the panel's own mean and sd drawn over it as a line (what a one-sample test of normality compares
+/// the sample with). Values outside the range count in the total but are not drawn; each panel is
+/// titled with its label and its count. Fig 10.1 (the distributions of 1000 a posteriori
+/// evaluations of a solution's fitness).
+pub fn histograms(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    panels: &[Histogram],
+    x_range: (f64, f64),
+    bins: usize,
+    columns: usize,
+) -> Result<(), PlotError> {
+    start(path)?;
+    let (lo, hi) = x_range;
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return Err(bad(path, format!("the x range ({lo}, {hi}) must be finite and increasing")));
+    }
+    if bins == 0 || columns == 0 {
+        return Err(bad(path, format!("{bins} bins and {columns} columns: each must be at least 1")));
+    }
+    let mut shown = Vec::new();
+    for h in panels {
+        let finite: Vec<f64> = h.values.iter().copied().filter(|v| v.is_finite()).collect();
+        if finite.is_empty() {
+            continue;
+        }
+        let mut counts = vec![0usize; bins];
+        for &v in &finite {
+            if let Some(i) = bin_of(v, x_range, bins) {
+                counts[i] += 1;
+            }
+        }
+        let n = finite.len() as f64;
+        let mean = finite.iter().sum::<f64>() / n;
+        let sd = if finite.len() > 1 {
+            (finite.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        let fractions = counts.iter().map(|&c| c as f64 / n).collect();
+        shown.push(Panel { label: h.label.clone(), fractions, mean, sd, n: finite.len() });
+    }
+    if shown.is_empty() {
+        return Err(empty(path, "no panel has a finite value"));
+    }
+    let columns = columns.min(shown.len());
+    let rows = shown.len().div_ceil(columns);
+    let size = (WIDTH.max(360 * columns as u32), TITLE_BAND + 300 * rows as u32);
+    render(path, &HistogramsFigure { title, x_label, panels: &shown, x_range, columns, size })
+}
+
+struct Panel {
+    label: String,
+    fractions: Vec<f64>,
+    mean: f64,
+    sd: f64,
+    n: usize,
+}
+
+struct HistogramsFigure<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    panels: &'a [Panel],
+    x_range: (f64, f64),
+    columns: usize,
+    size: (u32, u32),
+}
+
+impl Figure for HistogramsFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn draw<DB: Canvas>(&self, root: &DrawingArea<DB, Shift>) -> Drawn {
+        let area = titled(root, self.title)?;
+        let rows = self.panels.len().div_ceil(self.columns);
+        let cells = area.split_evenly((rows, self.columns));
+        let (lo, hi) = self.x_range;
+        let bins = self.panels[0].fractions.len();
+        let width = (hi - lo) / bins as f64;
+        let top = self.panels.iter().flat_map(|p| p.fractions.iter().copied()).fold(0.0f64, f64::max);
+        // The normal density as a fraction per bin, at its peak.
+        let peak = |p: &Panel| if p.sd > 0.0 { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 };
+        let top = self.panels.iter().map(peak).fold(top, f64::max).min(1.0);
+        let y = Axis::new(0.0, top * 1.1, 5);
+        let x = Axis::new(lo, hi, 5);
+        for (panel, cell) in self.panels.iter().zip(cells.iter()) {
+            let (head, body) = cell.split_vertically(26);
+            head.draw(&Text::new(
+                format!("{} (n {})", panel.label, panel.n),
+                ((head.dim_in_pixel().0 / 2) as i32, 6),
+                text_style(LEGEND_SIZE, BLACK, HPos::Center, VPos::Top),
+            ))?;
+            let mut chart = build_chart(&body, &x, &y, X_AREA, y_label_area(&y))?;
+            draw_mesh(&mut chart, &x, &y, self.x_label, "fraction")?;
+            for (i, &f) in panel.fractions.iter().enumerate() {
+                if f <= 0.0 {
+                    continue;
+                }
+                let x0 = lo + i as f64 * width;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x0, 0.0), (x0 + width, f.min(y.hi))],
+                    BOX_FILL.filled(),
+                )))?;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x0, 0.0), (x0 + width, f.min(y.hi))],
+                    BOX_EDGE.stroke_width(1),
+                )))?;
+            }
+            if panel.sd > 0.0 {
+                let curve: Vec<(f64, f64)> = (0..=200)
+                    .map(|k| {
+                        let v = lo + (hi - lo) * k as f64 / 200.0;
+                        let z = (v - panel.mean) / panel.sd;
+                        (v, (peak(panel) * (-0.5 * z * z).exp()).min(y.hi))
+                    })
+                    .collect();
+                chart.draw_series(std::iter::once(PathElement::new(curve, colour(3).stroke_width(2))))?;
+            }
+            let plot = chart.plotting_area().get_pixel_range();
+            draw_frame(root, &plot)?;
+        }
+        Ok(())
+    }
+}
+
 /// A matrix of values as coloured cells with each value printed (2 decimals), row labels on the left
 /// and column labels underneath; NaN cells are grey with "-". Fig 6.4 (rows: arena learnt in, columns:
 /// arena tested in).
@@ -2111,5 +2246,29 @@ mod tests {
         let error = learning_curves(Path::new("/nonexistent-dir/x/curves.png"), "t", "x", "y", &curves(5)).unwrap_err();
         assert!(matches!(error, PlotError::Draw { .. }), "{error}");
         assert!(error.to_string().starts_with("cannot draw /nonexistent-dir/x/curves.png"), "{error}");
+    }
+
+    #[test]
+    fn histograms_draw_a_panel_per_sample_with_its_normal_curve() {
+        let dir = Scratch::new();
+        let panels: Vec<Histogram> = (0..4)
+            .map(|p| Histogram {
+                label: format!("iteration {p}"),
+                values: (0..1000).map(|k| 0.3 + 0.1 * p as f64 + 0.2 * (noise(k + 7000 * p) - 0.5)).collect(),
+            })
+            .collect();
+        let path = dir.file("histograms.png");
+        histograms(&path, "Distributions", "fitness", &panels, (0.0, 1.0), 40, 2).unwrap();
+        // Two rows of two panels.
+        assert_drawn(&path, (WIDTH, TITLE_BAND + 600), 0, 5_000);
+        let nothing = [Histogram { label: "none".into(), values: vec![f64::NAN] }];
+        assert!(matches!(
+            histograms(&dir.file("none.png"), "t", "x", &nothing, (0.0, 1.0), 10, 2),
+            Err(PlotError::Empty { .. })
+        ));
+        assert!(matches!(
+            histograms(&dir.file("bad.png"), "t", "x", &panels, (1.0, 0.0), 10, 2),
+            Err(PlotError::BadData { .. })
+        ));
     }
 }

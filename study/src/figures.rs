@@ -219,6 +219,7 @@ fn draw_one(
                 plot::box_plot_with_points(&path, &t, &y, &boxes, &points).map_err(e)?;
             }
         }
+        PlotKind::Distributions | PlotKind::Spread => return crate::noise::draw(out, name, spec, study, records),
         PlotKind::Solutions => {
             // A plot per cell: a box per run over its final test's
             // evaluations, runs by seed (figures 9.4 and 9.12).

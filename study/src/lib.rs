@@ -19,6 +19,8 @@
 //!   trajectories, and the signs of a vibrating controller.
 //! - `benchmark`: the noisy benchmark objective and `FunctionRun`, a
 //!   study cell on a function (chapter 10).
+//! - `noise`: the distributions of single robots' a posteriori
+//!   evaluations, their spread and normality (section 10.1.1).
 //!
 //! It builds on the `engine` crate and the `plot` crate only: no network,
 //! no web server, no certificates.
@@ -36,6 +38,7 @@
 pub mod behaviour;
 pub mod benchmark;
 pub mod figures;
+pub mod noise;
 pub mod parallel;
 pub mod report;
 pub mod spec;
@@ -99,6 +102,8 @@ studies![
     "fig-9.6",
     "fig-9.12",
     "fig-9.12-small",
+    "fig-10.1",
+    "fig-10.1-sources",
     "fig-10.4",
     "fig-10.6",
     "fig-10.8",
@@ -152,6 +157,11 @@ pub struct RunRecord {
     /// curve ended, so that the hybrid run of figure 5.10 reads on.
     #[serde(default)]
     pub first_iteration: u32,
+    /// The ground truth of the iterations' bests with every robot's own
+    /// value, with `[evaluation] robot-samples = true` (section 10.1.1's
+    /// distributions, `noise`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub distributions: Vec<evaluate::IterationTruth>,
     /// The final particles, kept when another cell's runs start from this
     /// one's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -298,6 +308,7 @@ pub fn run_one(
         cross,
         learning,
         first_iteration,
+        distributions: post.truths.iter().filter(|t| !t.robot_samples.is_empty()).cloned().collect(),
         pool: study.is_source(key.cell).then(|| outcome.pool_file(&exp)),
     })
 }
@@ -356,6 +367,7 @@ fn run_function(
         final_truth: Some(Evaluated {
             stats: protocol::Stats::from_samples(&[last.noise_free]),
             samples: vec![last.noise_free],
+            robot_samples: Vec::new(),
         }),
         best_params: Vec::new(),
         lineup: None,
@@ -363,6 +375,7 @@ fn run_function(
         cross: Vec::new(),
         learning: None,
         first_iteration: 0,
+        distributions: Vec::new(),
         pool: None,
     })
 }
@@ -398,6 +411,7 @@ fn evaluate_set(
         cross,
         learning: None,
         first_iteration: 0,
+        distributions: Vec::new(),
         pool: None,
     })
 }

@@ -181,8 +181,12 @@ fn write_study(
         );
     }
     // The thesis beside ours.
-    let numbered: Vec<(&ThesisValue, Vec<&CellSummary>)> =
-        s.thesis.iter().filter(|t| t.value.is_some()).map(|t| (t, matching(t, &summaries))).collect();
+    let numbered: Vec<(&ThesisValue, Vec<&CellSummary>)> = s
+        .thesis
+        .iter()
+        .filter(|t| t.value.is_some() && !crate::noise::is_noise_measure(t))
+        .map(|t| (t, matching(t, &summaries)))
+        .collect();
     if !numbered.is_empty() {
         let _ = writeln!(out, "Beside the thesis:\n");
         let _ = writeln!(out, "| source | cell | measure | thesis | ours | ours - thesis |");
@@ -206,6 +210,7 @@ fn write_study(
         write_ordering(out, &numbered, records);
     }
     write_comparisons(out, study, records);
+    crate::noise::write(out, study, records);
     let quotes: Vec<&ThesisValue> = s.thesis.iter().filter(|t| !t.quote.is_empty()).collect();
     if !quotes.is_empty() {
         let _ = writeln!(out, "What the thesis says:\n");

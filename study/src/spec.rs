@@ -185,6 +185,10 @@ pub struct PlotSpec {
     pub x_label: Option<String>,
     #[serde(default)]
     pub y_label: Option<String>,
+    /// Distributions: the iterations (as the thesis counts them, from 1)
+    /// whose bests are drawn.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub iterations: Vec<u32>,
 }
 
 /// What one value of a box plot is.
@@ -220,6 +224,16 @@ pub enum PlotKind {
     /// A plot per cell with a box per run over its final test's
     /// evaluations, runs by seed (figs 9.4, 9.12).
     Solutions,
+    /// Histograms of single robots' values in a posteriori evaluations
+    /// (`[evaluation] robot-samples = true`), with the normal curve a
+    /// one-sample test compares them with: of `iterations`' bests in the
+    /// first run of each cell (fig 10.1), or, without `iterations`, of each
+    /// cell's final test (a fixed controller in each condition).
+    Distributions,
+    /// Per cell, its first run's iterations: the believed best beside the a
+    /// posteriori mean ± sd of single robots' values, and the distribution
+    /// of every iteration's best as a 2-D histogram (figs 10.2, 10.3).
+    Spread,
 }
 
 /// One figure of the thesis, for the report.
