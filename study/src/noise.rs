@@ -248,7 +248,7 @@ pub fn write(out: &mut String, study: &Study, records: &[RunRecord]) {
             // No spread within a robot (everything fixed): the values differ
             // only between robots, which a test of one distribution cannot take.
             let (ks_d, ks_p) =
-                if d.sd > 0.0 { (format!("{:.3}", d.ks.d), p_text(d.ks.p)) } else { ("-".into(), "-".into()) };
+                if d.sd > 1e-9 { (format!("{:.3}", d.ks.d), p_text(d.ks.p)) } else { ("-".into(), "-".into()) };
             let _ = writeln!(
                 out,
                 "| {} | {} | {} x {} | {} | {} | {removed} | {share} | {} | {ks_d} | {ks_p} |",
