@@ -27,6 +27,8 @@ studies=(
   "fig-9.4-small 3"
   "fig-9.6 5"
   "fig-9.12-small 3"
+  "fig-10.1 3"
+  "fig-10.1-sources 1"
   "fig-10.4 20"
   "fig-10.6 20"
   "fig-10.8 20"
