@@ -4,7 +4,7 @@
 
 use std::hint::black_box;
 
-use agent::benchfn::{Function, Noise, NoisyFunction};
+use agent::noisy_functions::{Function, Noise, NoisyFunction};
 use agent::optim::ocba::allocate;
 use agent::optim::{AlgorithmKind, Executor, OptimizerConfig, PsoConfig, Stop};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

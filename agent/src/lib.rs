@@ -7,9 +7,9 @@
 //! writes and checkpoints); the agent process that drives this core over
 //! Zenoh is `roles::agent`.
 
-pub mod benchfn;
 pub mod controllers;
 pub mod machine;
+pub mod noisy_functions;
 pub mod optim;
 pub mod qlearn;
 pub mod session;

@@ -1,7 +1,7 @@
 //! PSO std on noise-free benchmark functions with table 5.1's settings
 //! (D = 24, N_p = 100, 500 iterations, w_I = 0.6, X_init = 5.12, ring of 3).
 
-use agent::benchfn::{Function, Noise, NoisyFunction};
+use agent::noisy_functions::{Function, Noise, NoisyFunction};
 use agent::optim::{Algorithm, Executor, OptimizerConfig, PsoConfig};
 
 /// (value of the best after the first iteration, after the last), raw

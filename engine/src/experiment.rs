@@ -196,6 +196,31 @@ pub const PRESETS: &[Preset] = &[
     Preset { name: "table-12.1-ocbad", text: include_str!("../presets/table-12.1-ocbad.toml") },
 ];
 
+/// `swarm presets`: every shipped experiment with its derived totals,
+/// evaluations, total evaluation time (equation 5.1) and wall-clock time
+/// (equation 5.2), generalised to every algorithm; one line each.
+pub fn preset_table() -> Result<String, ExperimentError> {
+    let mut text = format!(
+        "{:<24} {:>6} {:>6} {:>8} {:>9} {:>8}  description\n",
+        "preset", "robots", "algo", "evals", "t_tot (h)", "t_wc (h)"
+    );
+    for p in PRESETS {
+        let e = Experiment::preset(p.name)?;
+        let b = e.budget();
+        text.push_str(&format!(
+            "{:<24} {:>6} {:>6} {:>8} {:>9.1} {:>8.1}  {}\n",
+            p.name,
+            e.robots,
+            e.learning.algorithm_name(),
+            b.evaluations,
+            b.total_time / 3600.0,
+            b.wall_clock_time / 3600.0,
+            e.description
+        ));
+    }
+    Ok(text)
+}
+
 impl Experiment {
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self, ExperimentError> {
@@ -384,6 +409,17 @@ mod tests {
             assert_eq!(back, e);
             assert!(e.budget().evaluations > 0);
         }
+    }
+
+    #[test]
+    fn the_preset_table_has_a_line_per_preset_with_its_budget() {
+        let table = preset_table().unwrap();
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines.len(), 1 + PRESETS.len());
+        assert!(lines[0].starts_with("preset "), "{table}");
+        let ocbad = lines.iter().find(|l| l.starts_with("table-11.3-ocbad ")).expect("listed");
+        // 12,000 evaluations in 25 simulated hours of wall clock.
+        assert!(ocbad.contains(" 12000 ") && ocbad.contains(" 25.0 "), "{ocbad}");
     }
 
     #[test]

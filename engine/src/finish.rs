@@ -4,7 +4,10 @@
 //! `summary.json`). `swarm run` in both modes, `swarm collect` and
 //! `swarm bench` end their runs here; so can a test, without processes.
 
+use std::collections::BTreeMap;
 use std::time::Instant;
+
+use agent::optim::IterationRecord;
 
 use serde::Serialize;
 
@@ -12,7 +15,7 @@ use crate::evaluate::{self, IterationTruth};
 use crate::experiment::Experiment;
 use crate::faults::{FaultEvent, FaultKind};
 use crate::inprocess::{EngineError, RunOutcome};
-use crate::rundir::{RunDir, TraceWriter, Weights, history_csv};
+use crate::rundir::{RunDir, TraceWriter, Weights};
 use crate::shutdown::Shutdown;
 
 /// Why the result files could not be written.
@@ -202,4 +205,46 @@ pub fn finish_run(
         iteration_rmse: summary.iteration_rmse,
         ground_truths: truths.len(),
     })
+}
+
+/// The history of a run as CSV text; `global`: per record, its best's
+/// global metric while learning, where measured (`RunOutcome::global`).
+pub fn history_csv(
+    history: &[IterationRecord],
+    wall_clock: &[f64],
+    truths: &[IterationTruth],
+    global: &[Option<f64>],
+) -> String {
+    let by_iteration: BTreeMap<u32, &IterationTruth> = truths.iter().map(|t| (t.iteration, t)).collect();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record([
+        "iteration",
+        "evaluations",
+        "wall_clock_s",
+        "best_particle",
+        "best_serial",
+        "estimated_best",
+        "samples",
+        "truth_mean",
+        "truth_std",
+        "global_while_learning",
+    ])
+    .expect("in memory");
+    for (i, r) in history.iter().enumerate() {
+        let t = by_iteration.get(&r.iteration);
+        w.write_record([
+            r.iteration.to_string(),
+            r.evaluations.to_string(),
+            wall_clock.get(i).map(|s| format!("{s:.3}")).unwrap_or_default(),
+            r.best.id.particle.to_string(),
+            r.best.id.serial.to_string(),
+            r.best.stats.mean.to_string(),
+            r.best.stats.count.to_string(),
+            t.map(|t| t.truth_mean.to_string()).unwrap_or_default(),
+            t.map(|t| t.truth_std.to_string()).unwrap_or_default(),
+            global.get(i).copied().flatten().map(|g| g.to_string()).unwrap_or_default(),
+        ])
+        .expect("in memory");
+    }
+    String::from_utf8(w.into_inner().expect("in memory")).expect("csv is utf-8")
 }

@@ -13,6 +13,7 @@ pub mod experiment;
 pub mod faults;
 pub mod finish;
 pub mod inprocess;
+pub mod observe;
 pub mod outcome;
 pub mod rundir;
 pub mod shutdown;

@@ -14,19 +14,16 @@
 //! directory, flushed to disk, then renamed over the target, so a crash
 //! leaves either the old file or the new one, never a torn one.
 
-use std::collections::BTreeMap;
 use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use agent::controllers::ControllerKind;
-use agent::optim::IterationRecord;
 use arena::GroundTruth;
 use protocol::{SensorReading, WheelCommand};
 use serde::{Deserialize, Serialize};
 
-use crate::evaluate::IterationTruth;
-use crate::inprocess::Observer;
+use crate::observe::Observer;
 
 pub use agent::store::write_atomic;
 
@@ -94,48 +91,6 @@ impl PoolFile {
         }
         Ok(pool)
     }
-}
-
-/// The history of a run as CSV text; `global`: per record, its best's
-/// global metric while learning, where measured (`RunOutcome::global`).
-pub fn history_csv(
-    history: &[IterationRecord],
-    wall_clock: &[f64],
-    truths: &[IterationTruth],
-    global: &[Option<f64>],
-) -> String {
-    let by_iteration: BTreeMap<u32, &IterationTruth> = truths.iter().map(|t| (t.iteration, t)).collect();
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record([
-        "iteration",
-        "evaluations",
-        "wall_clock_s",
-        "best_particle",
-        "best_serial",
-        "estimated_best",
-        "samples",
-        "truth_mean",
-        "truth_std",
-        "global_while_learning",
-    ])
-    .expect("in memory");
-    for (i, r) in history.iter().enumerate() {
-        let t = by_iteration.get(&r.iteration);
-        w.write_record([
-            r.iteration.to_string(),
-            r.evaluations.to_string(),
-            wall_clock.get(i).map(|s| format!("{s:.3}")).unwrap_or_default(),
-            r.best.id.particle.to_string(),
-            r.best.id.serial.to_string(),
-            r.best.stats.mean.to_string(),
-            r.best.stats.count.to_string(),
-            t.map(|t| t.truth_mean.to_string()).unwrap_or_default(),
-            t.map(|t| t.truth_std.to_string()).unwrap_or_default(),
-            global.get(i).copied().flatten().map(|g| g.to_string()).unwrap_or_default(),
-        ])
-        .expect("in memory");
-    }
-    String::from_utf8(w.into_inner().expect("in memory")).expect("csv is utf-8")
 }
 
 /// A run directory.

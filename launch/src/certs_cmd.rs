@@ -1,10 +1,8 @@
-//! `swarm certs`: the credentials of a secured swarm (docs/security.md).
+//! `swarm certs`'s command line (`orchestra::certs`).
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
-use launch::experiment::Experiment;
-use launch::secure::{self, Neighbours, Subject};
+use orchestra::certs::CertsOptions;
 
 #[derive(clap::Args, Debug)]
 pub struct CertsArgs {
@@ -31,30 +29,15 @@ pub struct CertsArgs {
     pub hosts: Vec<String>,
 }
 
-pub fn run(args: &CertsArgs) -> anyhow::Result<()> {
-    let exp = match (&args.preset, &args.config) {
-        (Some(p), _) => Some(Experiment::preset(p)?),
-        (None, Some(path)) => Some(Experiment::from_file(path)?),
-        (None, None) => None,
-    };
-    let robots = match (args.robots, &exp) {
-        (Some(r), Some(e)) if r != e.robots => {
-            bail!("--robots {r} disagrees with the experiment's {} robots", e.robots)
+impl CertsArgs {
+    pub fn options(&self) -> CertsOptions {
+        CertsOptions {
+            robots: self.robots,
+            out: self.out.clone(),
+            preset: self.preset.clone(),
+            config: self.config.clone(),
+            any_neighbour: self.any_neighbour,
+            hosts: self.hosts.clone(),
         }
-        (Some(r), _) => r,
-        (None, Some(e)) => e.robots,
-        (None, None) => bail!("give --robots N (or an experiment with --preset or --config)"),
-    };
-    let files = secure::make_credentials(&args.out, robots, &args.hosts)
-        .with_context(|| format!("cannot make the credentials in {}", args.out.display()))?;
-    println!("CA:           {}", files.ca().display());
-    for who in Subject::all(robots) {
-        println!("{:<13} {} {}", format!("{}:", who.name()), files.cert(who).display(), files.key(who).display());
     }
-    if let Some(exp) = &exp {
-        let neighbours = if args.any_neighbour { Neighbours::Any } else { Neighbours::Ring };
-        secure::write_access_control(&files, exp, neighbours)?;
-        println!("access:       {} (for the router: --access-control)", files.access_control().display());
-    }
-    Ok(())
 }

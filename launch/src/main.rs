@@ -5,12 +5,10 @@
 //! wrong.
 
 mod bench;
-mod bench_floor;
 mod bench_fn;
 mod certs_cmd;
 mod collect;
 mod compose;
-mod distributed;
 mod run;
 mod sim_cmd;
 mod study_cmd;
@@ -48,7 +46,7 @@ enum Command {
     /// Measure the transport, the distributed loop and the in-process engine
     Bench(bench::BenchArgs),
     /// Watch a running experiment in a web page, or replay a finished run
-    View(launch::view::ViewArgs),
+    View(view::ViewArgs),
     /// The CA, a certificate per role and the router's access control of a
     /// secured swarm (docs/security.md)
     Certs(certs_cmd::CertsArgs),
@@ -72,17 +70,6 @@ struct RouterArgs {
     config: Option<std::path::PathBuf>,
     #[command(flatten)]
     zenoh: net::ZenohArgs,
-}
-
-fn router(args: RouterArgs) -> anyhow::Result<()> {
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    runtime.block_on(async {
-        let keys = protocol::KeySpace::new("router")?;
-        let bus = net::Bus::open(&args.zenoh, net::Mode::Router, keys).await?;
-        tokio::signal::ctrl_c().await?;
-        bus.close().await;
-        Ok(())
-    })
 }
 
 fn main() -> std::process::ExitCode {
@@ -116,21 +103,21 @@ fn main() -> std::process::ExitCode {
         }
     }
     let result = match cli.command {
-        Command::Run(a) if a.in_process => run::run_in_process(&a),
-        Command::Run(a) => distributed::run_distributed(&a),
+        Command::Run(a) if a.in_process => orchestra::run::in_process(&a.options()),
+        Command::Run(a) => orchestra::distributed::run(&a.options()),
         Command::Presets => run::list_presets(),
-        Command::Compose(a) => compose::run(&a),
-        Command::Collect(a) => collect::run(&a),
+        Command::Compose(a) => orchestra::compose::run(&a.options()),
+        Command::Collect(a) => orchestra::collect::run(&a.options()),
         Command::Study(a) => study_cmd::run(&a),
         Command::Sim(a) => sim_cmd::run(&a),
         Command::BenchFn(a) => bench_fn::run(&a),
         Command::BenchFnTable(a) => bench_fn::run_table(&a),
         Command::Bench(a) => bench::run(&a),
-        Command::View(a) => launch::view::run(&a),
-        Command::Certs(a) => certs_cmd::run(&a),
+        Command::View(a) => view::run(&a),
+        Command::Certs(a) => orchestra::certs::run(&a.options()),
         Command::Arena(a) => return roles::arena::main(a),
         Command::Agent(a) => return roles::agent::main(a),
-        Command::Router(a) => router(a),
+        Command::Router(a) => orchestra::system::run_router(&a.zenoh),
     };
     if let Err(e) = result {
         // Print the chain ourselves: with RUST_BACKTRACE set, returning the

@@ -1,25 +1,13 @@
-//! `swarm sim`: look at the simulated world. Runs fixed controllers
-//! (Braitenberg or constant speeds) on every robot of an arena for a while,
-//! writes the trajectories to a CSV file and prints a summary.
-//!
-//! ```text
-//! swarm sim --arena medium-cylinders --robots 4 --controller braitenberg \
-//!           --seconds 40 --seed 1 --trace run.csv
-//! swarm sim --arena my-arena.toml --controller constant --left 1 --right 0.8
-//! swarm sim --list-arenas
-//! ```
+//! `swarm sim`'s command line: fixed controllers (or a learnt one) on every
+//! robot of an arena for a while (`engine::simulate::SimSetup`), the
+//! trajectories to a CSV file, a summary, and optionally the replay in a page.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-use agent::controllers::Controller;
-use agent::controllers::fixed::{Braitenberg, Constant};
-use agent::controllers::potential_field::PotentialField;
-use anyhow::{Context, bail};
-use arena::{Environment, MotorConfig, MotorModel, NoiseConfig, World, WorldConfig};
-use launch::behaviour::Tracks;
-use launch::rundir::TraceWriter;
-use launch::simulate;
+use arena::MotorModel;
+use engine::simulate::{self, Driver, SimSetup};
+use study::behaviour::Tracks;
 
 /// Which fixed controller drives the robots.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,13 +32,12 @@ pub enum Motors {
 }
 
 impl Motors {
-    fn config(self) -> MotorConfig {
-        let model = match self {
+    fn model(self) -> MotorModel {
+        match self {
             Motors::TorqueLimited => MotorModel::TorqueLimited,
             Motors::FirstOrder => MotorModel::FirstOrder,
             Motors::Ideal => MotorModel::Ideal,
-        };
-        MotorConfig { model, ..MotorConfig::default() }
+        }
     }
 }
 
@@ -105,129 +92,57 @@ pub struct SimArgs {
     pub weights: Option<PathBuf>,
     /// Then show the simulation in a web page served on ADDR (`swarm
     /// view`'s replay), until Ctrl-C.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = launch::view::DEFAULT_LISTEN)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = view::DEFAULT_LISTEN)]
     pub view: Option<String>,
 }
 
-/// An arena given on the command line: a TOML file if the argument names
-/// one (or ends in `.toml`), a preset otherwise.
-pub fn load_environment(spec: &str) -> anyhow::Result<Environment> {
-    let path = Path::new(spec);
-    if path.is_file() || arena::session::EnvironmentSpec::is_file(spec) {
-        return Ok(launch::experiment::read_arena_file(path)?);
+impl SimArgs {
+    fn setup(&self) -> SimSetup {
+        let driver = match (&self.weights, self.controller) {
+            (Some(path), _) => Driver::Weights(path.clone()),
+            (None, ControllerKind::Braitenberg) => Driver::Braitenberg,
+            (None, ControllerKind::Constant) => Driver::Constant { left: self.left, right: self.right },
+            (None, ControllerKind::PotentialField) => Driver::PotentialField,
+        };
+        SimSetup {
+            arena: self.arena.clone(),
+            robots: self.robots,
+            driver,
+            seconds: self.seconds,
+            seed: self.seed,
+            step_seconds: self.step_seconds,
+            no_noise: self.no_noise,
+            motors: self.motors.model(),
+            fixed_layout: self.fixed_layout,
+            trace: self.trace.clone(),
+        }
     }
-    Environment::preset(spec)
-        .with_context(|| format!("arena '{spec}' is neither a preset nor a file (try --list-arenas)"))
 }
 
 /// Runs `swarm sim`.
 pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     if args.list_arenas {
-        for p in arena::presets() {
-            println!("{:<18} {}", p.name, p.description);
-        }
+        print!("{}", simulate::arena_list());
         return Ok(());
     }
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        bail!("--seconds must be a positive number of seconds, got {}", args.seconds);
-    }
-    for (name, v) in [("--left", args.left), ("--right", args.right)] {
-        if !(-1.0..=1.0).contains(&v) {
-            bail!("{name} must be a normalised wheel speed in [-1, 1], got {v}");
-        }
-    }
-    let environment = load_environment(&args.arena)?;
-    let robots = args.robots.unwrap_or(environment.robots);
-    let name = environment.name.clone();
-    let mut config = WorldConfig::new(environment, robots);
-    config.step_seconds = args.step_seconds;
-    config.fixed_layout = args.fixed_layout;
-    config.motors = args.motors.config();
-    if args.no_noise {
-        config.noise = NoiseConfig::none();
-    }
-    let mut world = World::new(config, args.seed)
-        .with_context(|| format!("cannot build arena '{name}' with {robots} robots (seed {})", args.seed))?;
-    let weights = match &args.weights {
-        Some(path) => Some(launch::rundir::Weights::load(path).map_err(anyhow::Error::msg)?),
-        None => None,
-    };
-    let mut controllers: Vec<Box<dyn Controller>> = (0..robots)
-        .map(|robot| -> anyhow::Result<Box<dyn Controller>> {
-            if let Some(w) = &weights {
-                return Ok(w.controller.build_for(&w.params, robot)?);
-            }
-            Ok(match args.controller {
-                ControllerKind::Braitenberg => Box::new(Braitenberg::default()),
-                ControllerKind::Constant => Box::new(Constant::new(args.left, args.right)),
-                ControllerKind::PotentialField => Box::new(PotentialField::new(PotentialField::TUNED)),
-            })
-        })
-        .collect::<anyhow::Result<_>>()?;
-    controllers.iter_mut().for_each(|c| c.reset());
-    let controller_name = match &weights {
-        Some(w) => format!("{} (weights {})", w.controller, args.weights.as_ref().expect("given").display()),
-        None => format!("{:?}", args.controller).to_lowercase(),
-    };
-
-    let mut trace = match &args.trace {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("cannot create trace file '{}'", path.display()))?;
-            Some(TraceWriter::new(std::io::BufWriter::new(file))?)
-        }
-        None => None,
-    };
-
-    let steps = (args.seconds / world.config().step_seconds).round().max(1.0) as u64;
+    let mut sim = args.setup().build()?;
     let started = Instant::now();
     let mut tracks = Tracks::default();
     let mut recorder = args.view.as_ref().map(|_| {
-        let config = world.config();
-        launch::view::replay::Recorder::new(&name, &config.environment, robots, config.step_seconds)
+        let config = sim.world.config();
+        view::replay::Recorder::new(&sim.name, &config.environment, sim.robots, config.step_seconds)
     });
-    {
-        let mut observers: Vec<&mut dyn launch::inprocess::Observer> = vec![&mut tracks];
-        if let Some(t) = trace.as_mut() {
-            observers.push(t);
-        }
-        if let Some(r) = recorder.as_mut() {
-            observers.push(r);
-        }
-        simulate::run(&mut world, &mut controllers, steps, &mut observers);
-    }
-    let elapsed = started.elapsed().as_secs_f64();
-    let rows = match trace {
-        Some(t) => t.finish().context("cannot write the trace file")?,
-        None => 0,
+    let summary = match recorder.as_mut() {
+        Some(r) => sim.run(&mut [&mut tracks, r])?,
+        None => sim.run(&mut [&mut tracks])?,
     };
-
-    let truth = world.truth();
-    let simulated = truth.time;
-    let collisions: u32 = truth.robots.iter().map(|r| r.collisions).sum();
-    let contact_steps: u32 = truth.robots.iter().map(|r| r.contact_steps).sum();
-    println!("arena:      {name} ({robots} robots, seed {}, {controller_name} controller)", args.seed);
-    println!("steps:      {steps} of {} s, {simulated:.2} s simulated", world.config().step_seconds);
-    println!(
-        "wall-clock: {:.3} s, {:.0}x real time",
-        elapsed,
-        if elapsed > 0.0 { simulated / elapsed } else { f64::INFINITY }
-    );
-    println!("collisions: {collisions} (robot-steps in contact: {contact_steps})");
-    let b = tracks.behaviour(world.config().step_seconds);
-    println!(
-        "behaviour:  median step {:.3} m/s, median step angle {:.1} deg, travelling in {:.0} % of 1 s windows, \
-         command sign changes on {:.1} % of steps",
-        b.median_step_length,
-        b.median_step_angle,
-        100.0 * b.travelling,
-        100.0 * b.sign_changes
-    );
-    if let Some(path) = &args.trace {
+    print!("{}", sim.report(started.elapsed().as_secs_f64()));
+    println!("{}", tracks.behaviour(sim.world.config().step_seconds).line());
+    if let Some((path, rows)) = summary.trace_rows {
         println!("trace:      {} ({rows} rows)", path.display());
     }
     if let (Some(listen), Some(recorder)) = (&args.view, recorder) {
-        return launch::view::serve_replay(&recorder.finish(), listen);
+        return view::serve_replay(&recorder.finish(), listen);
     }
     Ok(())
 }

@@ -6,11 +6,11 @@
 
 use agent::controllers::Controller;
 use arena::{World, WorldConfig};
-use launch::behaviour::{Behaviour, Tracks};
-use launch::experiment::Experiment;
-use launch::inprocess::Quiet;
-use launch::statistics::mann_whitney;
-use launch::{evaluate, simulate};
+use engine::experiment::Experiment;
+use engine::inprocess::Quiet;
+use engine::{evaluate, simulate};
+use study::behaviour::{Behaviour, Tracks};
+use study::statistics::mann_whitney;
 
 const SEEDS: [u64; 6] = [1, 2, 3, 4, 5, 6];
 /// Evaluations of each candidate for its ground truth.
@@ -47,7 +47,7 @@ fn learns_a_physical_behaviour(robots: usize) {
     let mut travellers = 0;
     for seed in SEEDS {
         let exp = experiment(robots, seed);
-        let outcome = launch::run_in_process(&exp, &mut Quiet).unwrap();
+        let outcome = engine::run_in_process(&exp, &mut Quiet).unwrap();
         let first = &outcome.history.first().unwrap().best.params;
         let end = &outcome.history.last().unwrap().best.params;
         let truth =

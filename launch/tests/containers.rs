@@ -24,7 +24,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 use agent::optim::AlgorithmKind;
-use launch::Experiment;
+use engine::Experiment;
 use support::process::{Proc, swarm_exe, tail};
 use support::runs::{
     Mode, RUN_FILES, RunResult, TempDir, assert_same_learning, experiment, read_history, read_json, swarm_run,
@@ -82,7 +82,7 @@ fn run_command(name: &str, cmd: Command, dir: &Path, timeout: Duration) -> Resul
 }
 
 fn unix_ms() -> u64 {
-    launch::faults::unix_ms()
+    engine::faults::unix_ms()
 }
 
 /// The quick preset cut down: 4 robots, ocbaD, `iterations` of 2 s
@@ -579,7 +579,7 @@ fn checkpoint_iterations(project: &Project, r: protocol::RobotId) -> usize {
     let bytes = agent::store::read_checkpoint(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
         .unwrap_or_else(|| panic!("no checkpoint {}", path.display()));
-    let history = launch::outcome::checkpoint_history(&project.exp, r, &bytes)
+    let history = engine::outcome::checkpoint_history(&project.exp, r, &bytes)
         .unwrap_or_else(|e| panic!("checkpoint {} does not resume: {e}", path.display()));
     history.entries.len()
 }

@@ -5,7 +5,7 @@ mod support;
 
 use std::time::Duration;
 
-use launch::Experiment;
+use engine::Experiment;
 use support::runs::{Mode, TempDir, assert_same_learning, experiment, swarm_run};
 
 const TIMEOUT: Duration = Duration::from_secs(180);

@@ -13,8 +13,8 @@ use std::time::Duration;
 
 use agent::optim::AlgorithmKind;
 use agent::session::AgentSession;
-use launch::Experiment;
-use launch::inprocess::{self, Quiet};
+use engine::Experiment;
+use engine::inprocess::{self, Quiet};
 use protocol::RobotId;
 use support::roles::{Roles, report_subscriptions, wildcard_report_subscription};
 use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
@@ -70,7 +70,7 @@ fn distributed_equals_in_process(exp: &Experiment, port: u16) -> RunResult {
 /// of a message, never which messages arrive or in what order.
 #[test]
 fn every_transport_learns_the_same_as_in_process() {
-    use launch::transport::Transport;
+    use orchestra::transport::Transport;
     let exp = tiny("test-eq-transport", 6, AlgorithmKind::Pbest);
     let dir = TempDir::new(&exp.name);
     let in_process = swarm_run(&exp, Mode::InProcess, dir.path(), RUN_TIMEOUT);
@@ -263,7 +263,7 @@ async fn ring_neighbourhood_sees_exactly_its_neighbours() {
     }
 
     // 2. The wire.
-    let rounds = heard.run_end.expect("run end").rounds;
+    let rounds = heard.run_end().expect("run end").rounds;
     assert!(rounds > 0);
     let mut updates = vec![0usize; robots];
     for robot in 0..robots as RobotId {

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use agent::session::AgentSession;
-use launch::Experiment;
+use engine::Experiment;
 use support::runs::{Mode, RunResult, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
 
 fn short(name: &str, seed: u64) -> Experiment {
@@ -215,7 +215,7 @@ async fn a_late_agent_joins_a_running_experiment() {
         Err(e) => panic!("{e}\n{}", roles.logs()),
     };
     roles.wait_success(std::time::Instant::now() + Duration::from_secs(20));
-    let late = heard.histories.iter().find(|h| h.robot() == Some(3)).expect("the late agent's history");
+    let late = heard.watch.histories.values().find(|h| h.robot() == Some(3)).expect("the late agent's history");
     assert_eq!(late.entries.len(), 30, "it learnt to the end");
     let skipped = late.entries.iter().take_while(|e| e.skipped).count();
     assert!(skipped >= 1, "it skipped the iterations it missed");

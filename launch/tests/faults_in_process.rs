@@ -5,8 +5,8 @@
 mod support;
 
 use agent::optim::Algorithm;
-use launch::faults::{FaultKind, FaultPlan, Kill, Target};
-use launch::inprocess::{self, Quiet};
+use engine::faults::{FaultKind, FaultPlan, Kill, Target};
+use engine::inprocess::{self, Quiet};
 use support::runs::experiment;
 
 fn plan(kills: &[(Target, u32, Option<f64>)]) -> FaultPlan {
@@ -18,7 +18,7 @@ fn plan(kills: &[(Target, u32, Option<f64>)]) -> FaultPlan {
     }
 }
 
-fn short(name: &str, algorithm: &Algorithm, iterations: u32) -> launch::Experiment {
+fn short(name: &str, algorithm: &Algorithm, iterations: u32) -> engine::Experiment {
     experiment("quick", name, |e| {
         e.arena.evaluation_seconds = 2.0;
         e.learning.optimizer.pso.iterations = Some(iterations);

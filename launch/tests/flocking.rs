@@ -9,11 +9,11 @@ mod support;
 use std::collections::BTreeMap;
 
 use agent::session::Team;
+use engine::evaluate::{self, FINAL_SALT};
+use engine::experiment::FinalTest;
+use engine::inprocess::{self, Observer, Quiet, RoundSummary};
+use engine::shutdown::Shutdown;
 use fitness::MetricKind;
-use launch::evaluate::{self, FINAL_SALT};
-use launch::experiment::FinalTest;
-use launch::inprocess::{self, Observer, Quiet, RoundSummary};
-use launch::shutdown::Shutdown;
 use protocol::{CandidateId, RobotId, Stats};
 use support::runs::experiment;
 
@@ -47,7 +47,7 @@ impl Reports {
 
 /// Table 9.1's homogeneous flocking, shortened: 8 particles, 15 iterations
 /// of 3 s evaluations, four per sample.
-fn homogeneous(repeats: u32) -> launch::Experiment {
+fn homogeneous(repeats: u32) -> engine::Experiment {
     experiment("table-9.1-homogeneous", "test-four-fold", |e| {
         e.seed = 11;
         e.arena.evaluation_seconds = 3.0;
@@ -125,7 +125,7 @@ fn a_four_fold_sample_is_the_mean_of_four_re_placed_evaluations() {
 
 /// Table 9.1's heterogeneous flocking, shortened: 8 particles (two per
 /// robot), 3 iterations of 3 s evaluations, two per sample.
-fn heterogeneous() -> launch::Experiment {
+fn heterogeneous() -> engine::Experiment {
     experiment("table-9.1-heterogeneous", "test-group", |e| {
         e.seed = 4;
         e.arena.evaluation_seconds = 3.0;
@@ -224,7 +224,7 @@ fn the_group_test_and_its_options_are_checked() {
     let err = e.validate().unwrap_err().to_string();
     assert!(err.contains("repeats-per-sample is 0"), "{err}");
     // The budget counts every repeat: a quarter of the thesis' time without them.
-    let four = launch::Experiment::preset("table-9.1-heterogeneous").unwrap();
+    let four = engine::Experiment::preset("table-9.1-heterogeneous").unwrap();
     let mut one = four.clone();
     one.learning.repeats_per_sample = 1;
     assert_eq!(four.budget().evaluations, 4 * one.budget().evaluations);

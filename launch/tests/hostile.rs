@@ -11,8 +11,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use agent::session::AgentSession;
-use launch::Experiment;
-use launch::inprocess::{self, Quiet};
+use engine::Experiment;
+use engine::inprocess::{self, Quiet};
 use net::zenoh::qos::CongestionControl;
 use net::{Bus, Mode, ZenohArgs};
 use protocol::codec::MAX_FRAME;

@@ -6,9 +6,9 @@ mod support;
 
 use std::time::Duration;
 
-use launch::rundir::PoolFile;
-use launch::shutdown::Shutdown;
-use launch::study::{self, Shard, Study, StudyDir};
+use engine::rundir::PoolFile;
+use engine::shutdown::Shutdown;
+use study::{Shard, Study, StudyDir};
 use support::runs::{Mode, TempDir, assert_same_learning, experiment, swarm_run};
 
 const TIMEOUT: Duration = Duration::from_secs(180);
@@ -48,7 +48,7 @@ fn a_run_started_from_another_starts_from_its_last_state_in_both_modes() {
     });
     let b = swarm_run(&second, Mode::InProcess, tmp.path(), TIMEOUT);
     // Its resolved experiment holds the pool exactly.
-    let resolved = launch::Experiment::from_file(&b.dir.join("experiment.toml")).unwrap();
+    let resolved = engine::Experiment::from_file(&b.dir.join("experiment.toml")).unwrap();
     assert_eq!(resolved.learning.initial_pool.as_ref(), Some(&pool.particles));
     // The pool decides the start: the same run without it learns otherwise.
     let mut fresh = second.clone();
@@ -62,7 +62,7 @@ fn a_run_started_from_another_starts_from_its_last_state_in_both_modes() {
     // Not a pool: said with the path.
     let bad = experiment("quick", "init-from-bad", |e| e.learning.init_from = Some(tmp.path().display().to_string()));
     let path = support::runs::write_experiment(tmp.path(), &bad);
-    let err = launch::Experiment::from_file(&path).unwrap_err().to_string();
+    let err = engine::Experiment::from_file(&path).unwrap_err().to_string();
     assert!(err.contains("learning.init-from") && err.contains("pool.json"), "{err}");
 }
 

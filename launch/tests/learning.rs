@@ -7,10 +7,10 @@ mod support;
 use std::time::Duration;
 
 use agent::optim::{Group, IterationRecord};
-use launch::evaluate::evaluate;
-use launch::inprocess::{self, Observer, Quiet, RoundSummary};
-use launch::rundir::Weights;
-use launch::statistics::{MannWhitney, mann_whitney};
+use engine::evaluate::evaluate;
+use engine::inprocess::{self, Observer, Quiet, RoundSummary};
+use engine::rundir::Weights;
+use study::statistics::{MannWhitney, mann_whitney};
 use support::runs::{Mode, TempDir, experiment, swarm_run};
 
 /// Router port of this test (each test has its own, so tests run in parallel).

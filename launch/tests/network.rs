@@ -6,10 +6,10 @@ mod support;
 use std::time::{Duration, Instant};
 
 use agent::optim::AlgorithmKind;
-use launch::Experiment;
-use launch::inprocess::{self, Quiet};
-use launch::system::Role;
+use engine::Experiment;
+use engine::inprocess::{self, Quiet};
 use net::{Bus, Mode, ZenohArgs};
+use orchestra::system::Role;
 use protocol::KeySpace;
 use support::process::{Exit, Proc, swarm};
 use support::roles::{Heard, Roles, Watcher, loopback};
@@ -30,7 +30,7 @@ fn short(name: &str, seed: u64, iterations: u32, algorithm: AlgorithmKind) -> Ex
 
 /// Checks a distributed run against the in-process run of `exp`.
 fn assert_as_in_process(exp: &Experiment, heard: &Heard) {
-    let run_end = heard.run_end.expect("run end");
+    let run_end = heard.run_end().expect("run end");
     assert!(run_end.completed, "{} did not complete: {run_end:?}", exp.name);
     let in_process = inprocess::run(exp, &mut Quiet).expect("in-process run");
     assert!(!in_process.history.is_empty());
@@ -275,7 +275,7 @@ async fn a_terminated_arena_ends_the_run_cleanly() {
         .until_histories(exp.robots, tokio::time::Instant::now() + Duration::from_secs(30))
         .await
         .unwrap_or_else(|e| panic!("{e}\n{}", roles.logs()));
-    let end = heard.run_end.expect("a run end");
+    let end = heard.run_end().expect("a run end");
     assert!(!end.completed, "stopped, not completed: {end:?}");
     assert!(end.rounds >= 1, "the round in progress was finished: {end:?}");
     roles.wait_success(Instant::now() + Duration::from_secs(20));

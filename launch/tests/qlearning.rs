@@ -6,11 +6,11 @@
 mod support;
 
 use agent::qlearn::{Decay, LearnerKind};
-use launch::Experiment;
-use launch::evaluate::evaluate;
-use launch::faults::{FaultKind, FaultPlan, Kill, Target};
-use launch::inprocess::{self, Quiet};
-use launch::statistics::mann_whitney;
+use engine::Experiment;
+use engine::evaluate::evaluate;
+use engine::faults::{FaultKind, FaultPlan, Kill, Target};
+use engine::inprocess::{self, Quiet};
+use study::statistics::mann_whitney;
 use support::runs::experiment;
 
 fn q_experiment(name: &str, learner: LearnerKind, robots: usize, seconds: f64, t_e: f64) -> Experiment {

@@ -15,10 +15,10 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use launch::Experiment;
-use launch::inprocess::{self, Quiet};
-use launch::secure::{Credentials, Subject};
+use engine::Experiment;
+use engine::inprocess::{self, Quiet};
 use net::{Bus, Mode, ZenohArgs};
+use orchestra::secure::{Credentials, Subject};
 use protocol::{AgentHistory, Control, KeySpace, Message, Progress, RoundStart, RunEnd, WheelCommand, WheelSpeeds};
 use support::process::swarm;
 use support::roles::Roles;
@@ -132,7 +132,7 @@ async fn nobody_without_a_certificate_of_the_experiments_ca_opens_a_session() {
     }
 
     // A certificate of another CA (its own CA trusted, or ours).
-    let other = launch::secure::make_credentials(&dir.path().join("other-ca"), exp.robots, &[]).unwrap();
+    let other = orchestra::secure::make_credentials(&dir.path().join("other-ca"), exp.robots, &[]).unwrap();
     assert!(!opens(client(&endpoint, &other, Subject::Agent(1)), &keys).await, "another CA's agent opened a session");
     let mixed = ZenohArgs { tls_ca: Some(files.ca()), ..client(&endpoint, &other, Subject::Agent(1)) };
     assert!(!opens(mixed, &keys).await, "another CA's certificate, trusting ours, opened a session");

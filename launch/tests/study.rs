@@ -7,8 +7,8 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use launch::shutdown::Shutdown;
-use launch::study::{self, RunRecord, Shard, Study, StudyDir};
+use engine::shutdown::Shutdown;
+use study::{RunRecord, Shard, Study, StudyDir};
 use support::process::{Proc, swarm, tail};
 use support::runs::{Mode, TempDir, swarm_run};
 
@@ -235,9 +235,9 @@ fn a_bad_study_is_refused_with_the_field_and_the_value() {
 /// controllers, and more obstacles make its task harder (figure 11.4).
 #[test]
 fn the_potential_field_beats_random_controllers_and_suffers_from_obstacles() {
-    use launch::evaluate::evaluate;
-    use launch::statistics::mann_whitney;
+    use engine::evaluate::evaluate;
     use rand::Rng;
+    use study::statistics::mann_whitney;
     let arena = |obstacles: u32| {
         support::runs::experiment("table-11.3-ocbad", "potential-field-test", |e| {
             e.arena.environment = arena::session::EnvironmentSpec::Preset(format!("cylinders-2m:{obstacles}"));
@@ -245,7 +245,7 @@ fn the_potential_field_beats_random_controllers_and_suffers_from_obstacles() {
         })
     };
     let field = agent::controllers::potential_field::PotentialField::TUNED.to_vec();
-    let quiet = &mut launch::inprocess::Quiet;
+    let quiet = &mut engine::inprocess::Quiet;
     let empty = evaluate(&arena(0), &field, 20, 1, quiet).unwrap();
     let cluttered = evaluate(&arena(15), &field, 20, 1, quiet).unwrap();
     let mut rng = protocol::rng_for(7, protocol::Stream::Optimizer, 0, 0);
@@ -273,22 +273,22 @@ fn an_experiment_names_an_arena_file_and_a_bad_inline_arena_names_its_field() {
     let room = arena::Environment::preset("medium-cylinders").unwrap();
     std::fs::create_dir_all(tmp.path().join("arena")).unwrap();
     std::fs::write(tmp.path().join("arena/room.toml"), room.to_toml()).unwrap();
-    let mut text = launch::Experiment::preset("quick").unwrap().to_toml();
+    let mut text = engine::Experiment::preset("quick").unwrap().to_toml();
     text = text.replace("environment = \"square-1m\"", "environment = \"arena/room.toml\"");
     let path = tmp.path().join("exp.toml");
     std::fs::write(&path, &text).unwrap();
-    let exp = launch::Experiment::from_file(&path).unwrap();
+    let exp = engine::Experiment::from_file(&path).unwrap();
     assert_eq!(exp.arena.environment, arena::session::EnvironmentSpec::Inline(Box::new(room)), "read inline");
     // A missing file names itself.
     std::fs::write(&path, text.replace("arena/room.toml", "arena/nowhere.toml")).unwrap();
-    let err = launch::Experiment::from_file(&path).unwrap_err().to_string();
+    let err = engine::Experiment::from_file(&path).unwrap_err().to_string();
     assert!(err.contains("nowhere.toml"), "{err}");
     // A malformed inline environment names the wrong field.
     let inline = text.replace(
         "environment = \"arena/room.toml\"",
         "environment = { name = \"x\", bounds = { kind = \"square\", side = 1.0 }, colour = \"red\" }",
     );
-    let err = launch::Experiment::from_toml(&inline, "test").unwrap_err().to_string();
+    let err = engine::Experiment::from_toml(&inline, "test").unwrap_err().to_string();
     assert!(err.contains("colour") && !err.contains("untagged"), "{err}");
 }
 

@@ -15,7 +15,7 @@ use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use launch::Experiment;
+use engine::Experiment;
 use support::process::{Proc, swarm, tail};
 use support::runs::{Mode, TempDir, assert_same_learning, experiment, swarm_run, swarm_run_full};
 

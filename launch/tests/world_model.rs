@@ -32,10 +32,10 @@ use std::path::PathBuf;
 use agent::controllers::ControllerKind;
 use agent::controllers::potential_field::PotentialField;
 use arena::{Environment, World, WorldConfig};
-use launch::Experiment;
-use launch::inprocess::Quiet;
-use launch::statistics::ks_two_sample;
+use engine::Experiment;
+use engine::inprocess::Quiet;
 use serde::{Deserialize, Serialize};
+use study::statistics::ks_two_sample;
 
 /// The arenas of the fixture.
 const ARENAS: [&str; 3] = ["square-1m", "cylinders-2m:15", "corridor"];
@@ -127,7 +127,7 @@ kind = "pbest"
 /// The fitness of `EVALUATIONS` evaluations of `params` in `arena`.
 fn samples(controller: &str, params: &[f64], arena: &str) -> Vec<f64> {
     let exp = experiment(controller, arena);
-    launch::evaluate::evaluate(&exp, params, EVALUATIONS, 0, &mut Quiet).expect("evaluate").samples
+    engine::evaluate::evaluate(&exp, params, EVALUATIONS, 0, &mut Quiet).expect("evaluate").samples
 }
 
 /// The potential field's poses in `arena`, every `TRAJECTORY_EVERY` steps;
@@ -144,7 +144,7 @@ fn trajectory(arena: &str, nudge: bool) -> Vec<[f64; 3]> {
         (0..4).map(|_| ControllerKind::PotentialField.build(&PotentialField::TUNED).expect("a controller")).collect();
     let mut poses = Vec::new();
     for step in 1..=TRAJECTORY_STEPS {
-        launch::simulate::run(&mut world, &mut controllers, 1, &mut []);
+        engine::simulate::run(&mut world, &mut controllers, 1, &mut []);
         if step.is_multiple_of(TRAJECTORY_EVERY) {
             poses.extend(world.truth().robots.iter().map(|r| [r.pose.x, r.pose.y, r.pose.theta]));
         }

@@ -56,6 +56,20 @@ pub struct Behaviour {
     pub sign_changes: f64,
 }
 
+impl Behaviour {
+    /// The behaviour in one line, as `swarm sim` prints it.
+    pub fn line(&self) -> String {
+        format!(
+            "behaviour:  median step {:.3} m/s, median step angle {:.1} deg, travelling in {:.0} % of 1 s windows, \
+             command sign changes on {:.1} % of steps",
+            self.median_step_length,
+            self.median_step_angle,
+            100.0 * self.travelling,
+            100.0 * self.sign_changes
+        )
+    }
+}
+
 /// Records the tracks of every robot and round it observes.
 #[derive(Clone, Debug, Default)]
 pub struct Tracks {

@@ -17,8 +17,9 @@
 //!   median and the Mann-Whitney U test.
 //! - `behaviour`: section 5.3's step length and angle analysis of
 //!   trajectories, and the signs of a vibrating controller.
-//! - `benchmark`: the noisy benchmark objective and `FunctionRun`, a
-//!   study cell on a function (chapter 10).
+//! - `function_runs`: optimiser runs on the noisy benchmark functions:
+//!   the objective, `FunctionRun` (a study cell on a function, chapter
+//!   10), `OneRun` (`swarm bench-fn`) and `Table` (`swarm bench-fn-table`).
 //!
 //! It builds on the `engine` crate and the `plot` crate only: no network,
 //! no web server, no certificates.
@@ -34,8 +35,9 @@
 //! | `plots/*.png` | `swarm study plot` |
 
 pub mod behaviour;
-pub mod benchmark;
 pub mod figures;
+pub mod function_runs;
+pub mod overview;
 pub mod parallel;
 pub mod report;
 pub mod spec;
@@ -311,7 +313,7 @@ pub const CURVE_POINTS: usize = 200;
 fn run_function(
     study: &Study,
     key: RunKey,
-    f: &crate::benchmark::FunctionRun,
+    f: &crate::function_runs::FunctionRun,
     shutdown: &Shutdown,
     started: Instant,
 ) -> Result<RunRecord, StudyRunError> {

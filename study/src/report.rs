@@ -315,7 +315,8 @@ fn write_comparisons(out: &mut String, study: &Study, records: &[RunRecord]) {
             })
             .collect()
     };
-    let median = |v: &[f64]| crate::statistics::Describe::of(v).map(|d| f3(d.median)).unwrap_or_else(|| "-".into());
+    let median =
+        |v: &[f64]| crate::statistics::SampleSummary::of(v).map(|d| f3(d.median)).unwrap_or_else(|| "-".into());
     let mut lines = Vec::new();
     for a in &study.cells {
         for b in study.cells.iter().filter(|b| b.index > a.index && b.point == a.point) {

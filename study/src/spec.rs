@@ -45,7 +45,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::benchmark::FunctionRun;
+use crate::function_runs::FunctionRun;
 use engine::experiment::{EvaluationConfig, Experiment};
 
 /// A study, as its file says it.

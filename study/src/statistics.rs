@@ -37,7 +37,7 @@ pub struct MannWhitney {
 /// extremes and quartiles (linear interpolation between order statistics,
 /// numpy's and R's default "type 7"), the numbers behind a box plot.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
-pub struct Describe {
+pub struct SampleSummary {
     pub n: usize,
     pub mean: f64,
     pub sd: f64,
@@ -48,9 +48,9 @@ pub struct Describe {
     pub max: f64,
 }
 
-impl Describe {
+impl SampleSummary {
     /// The summary of `values` (NaNs are left out); `None` when nothing is left.
-    pub fn of(values: &[f64]) -> Option<Describe> {
+    pub fn of(values: &[f64]) -> Option<SampleSummary> {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
         if v.is_empty() {
             return None;
@@ -59,7 +59,7 @@ impl Describe {
         let n = v.len();
         let mean = v.iter().sum::<f64>() / n as f64;
         let sd = if n > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { 0.0 };
-        Some(Describe {
+        Some(SampleSummary {
             n,
             mean,
             sd,
@@ -72,8 +72,12 @@ impl Describe {
     }
 }
 
+/// The summary's former name, kept only for `figures` (whose edits are
+/// another change's); new code says [`SampleSummary`].
+pub type Describe = SampleSummary;
+
 /// The median of `values`, the mean of the two middle values for an even
-/// count ([`quantile_sorted`] at 0.5, so a [`Describe`]'s median is the
+/// count ([`quantile_sorted`] at 0.5, so a [`SampleSummary`]'s median is the
 /// same number), in `f64::total_cmp`'s order; `None` for no values, so
 /// each caller says what an empty sample means. The one median of the
 /// workspace.
@@ -88,7 +92,7 @@ pub fn median(values: &[f64]) -> Option<f64> {
 
 /// The `q`-quantile of sorted, non-empty `sorted` by linear interpolation
 /// (type 7); it panics on an empty slice (callers check, as [`median`]
-/// and [`Describe::of`] do).
+/// and [`SampleSummary::of`] do).
 pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
     let lo = h.floor() as usize;
@@ -273,7 +277,7 @@ mod tests {
         assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
         assert_eq!(median(&[7.0]), Some(7.0));
         assert_eq!(median(&[]), None);
-        let d = Describe::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+        let d = SampleSummary::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
         assert_eq!(Some(d.median), median(&[4.0, 1.0, 3.0, 2.0]), "one median");
     }
 
@@ -404,14 +408,14 @@ mod tests {
     /// `np.std(v, ddof=1)` for v = [7, 1, 3, 9, 4, 4].
     #[test]
     fn describe_agrees_with_numpy() {
-        let d = Describe::of(&[7.0, 1.0, 3.0, 9.0, 4.0, 4.0]).unwrap();
+        let d = SampleSummary::of(&[7.0, 1.0, 3.0, 9.0, 4.0, 4.0]).unwrap();
         assert_eq!(d.n, 6);
         assert!(close(d.mean, 4.666_666_666_666_667, 1e-12));
         assert!(close(d.sd, 2.875_181_153_713_063_7, 1e-12), "{d:?}");
         assert_eq!((d.min, d.q1, d.median, d.q3, d.max), (1.0, 3.25, 4.0, 6.25, 9.0));
-        let one = Describe::of(&[2.5, f64::NAN]).unwrap();
+        let one = SampleSummary::of(&[2.5, f64::NAN]).unwrap();
         assert_eq!((one.n, one.sd, one.q1, one.q3), (1, 0.0, 2.5, 2.5));
-        assert!(Describe::of(&[]).is_none());
+        assert!(SampleSummary::of(&[]).is_none());
     }
 
     #[test]

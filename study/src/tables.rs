@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use super::{RunRecord, Study};
-use crate::statistics::Describe;
+use crate::statistics::SampleSummary;
 use engine::evaluate::rmse_over_runs;
 
 /// What the runs of one cell show.
@@ -16,18 +16,18 @@ pub struct CellSummary {
     /// Runs finished.
     pub n: usize,
     /// The final bests' ground truth (the a posteriori mean of each run).
-    pub truth: Option<Describe>,
+    pub truth: Option<SampleSummary>,
     /// The final estimates.
-    pub estimate: Option<Describe>,
+    pub estimate: Option<SampleSummary>,
     /// Equation 12.1 over the cell's runs.
     pub rmse: Option<f64>,
     /// Each cross test's means over runs, by name.
-    pub cross: BTreeMap<String, Describe>,
+    pub cross: BTreeMap<String, SampleSummary>,
     /// The Q-learners' final performance while learning (measure
     /// `learning`, `RunRecord::learning`).
-    pub learning: Option<Describe>,
+    pub learning: Option<SampleSummary>,
     /// Wall seconds per run.
-    pub wall: Option<Describe>,
+    pub wall: Option<SampleSummary>,
 }
 
 /// The summary of every cell of `study` from `records` (cells without a
@@ -45,7 +45,7 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
             for t in &study.spec.cross_tests {
                 let values: Vec<f64> =
                     mine.iter().filter_map(|r| r.cross.iter().find(|c| c.name == t.name).map(|c| c.mean)).collect();
-                if let Some(d) = Describe::of(&values) {
+                if let Some(d) = SampleSummary::of(&values) {
                     cross.insert(t.name.clone(), d);
                 }
             }
@@ -55,12 +55,12 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
                 cell: cell.index,
                 label: cell.label.clone(),
                 n: mine.len(),
-                truth: Describe::of(&truths),
-                estimate: Describe::of(&estimates),
+                truth: SampleSummary::of(&truths),
+                estimate: SampleSummary::of(&estimates),
                 rmse: rmse_over_runs(&pairs),
                 cross,
-                learning: Describe::of(&learning),
-                wall: Describe::of(&wall),
+                learning: SampleSummary::of(&learning),
+                wall: SampleSummary::of(&wall),
             }
         })
         .collect()

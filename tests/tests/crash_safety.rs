@@ -39,7 +39,7 @@ use std::time::{Duration, Instant};
 use agent::optim::{CheckpointError, Group};
 use agent::store::read_checkpoint;
 use crash_writer::{BEST, BULK, CONTROLLER, MAX_GENERATIONS, ROBOT, SUMMARY, checkpoint_file, generation_seed};
-use launch::rundir::Weights;
+use engine::rundir::Weights;
 use protocol::{Stream, rng_for};
 use rand::Rng;
 use tests::TempDir;

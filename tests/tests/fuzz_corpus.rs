@@ -230,7 +230,7 @@ fn seeds() -> Vec<(String, String, Vec<u8>)> {
         out.push((format!("decode_{kind}"), format!("seed-{i}"), frame[3..].to_vec()));
         out.push(("decode".into(), format!("seed-{kind}-{i}"), frame));
     }
-    let exp = launch::Experiment::preset("quick").unwrap();
+    let exp = engine::Experiment::preset("quick").unwrap();
     for robot in [0u16, 1] {
         let session = agent::session::AgentSession::new(robot, exp.robots, exp.seed, &exp.learning).unwrap();
         let checkpoint = session.checkpoint().unwrap();
@@ -300,7 +300,7 @@ fn the_committed_seeds_are_current_and_accepted() {
     for m in samples() {
         assert_eq!(decode(&encode(&m)), Ok(m.clone()), "sample {m:?}");
     }
-    let exp = launch::Experiment::preset("quick").unwrap();
+    let exp = engine::Experiment::preset("quick").unwrap();
     let bytes = std::fs::read(corpus().join("checkpoint/seed-robot-1")).unwrap();
     assert!(agent::session::AgentSession::resume(1, exp.robots, exp.seed, &exp.learning, &bytes).is_ok());
     let bytes = std::fs::read(corpus().join("resume_point/seed-robot-1")).unwrap();

@@ -164,8 +164,20 @@ fn cores_use_no_sockets_threads_clocks_files_or_global_randomness() {
 fn only_the_codec_makes_bytes() {
     let root = workspace();
     let mut files = Vec::new();
-    for krate in ["protocol", "fitness", "net", "arena", "agent", "engine", "roles", "plot", "study", "view", "launch"]
-    {
+    for krate in [
+        "protocol",
+        "fitness",
+        "net",
+        "arena",
+        "agent",
+        "engine",
+        "roles",
+        "plot",
+        "study",
+        "view",
+        "orchestra",
+        "launch",
+    ] {
         rust_files(&root.join(krate).join("src"), &mut files);
     }
     let allowed = ["protocol/src/codec.rs", "agent/src/optim/checkpoint.rs"];
@@ -182,7 +194,9 @@ fn only_the_codec_makes_bytes() {
 fn only_net_talks_to_zenoh() {
     let root = workspace();
     let mut files = Vec::new();
-    for krate in ["protocol", "fitness", "arena", "agent", "engine", "roles", "plot", "study", "view", "launch"] {
+    for krate in
+        ["protocol", "fitness", "arena", "agent", "engine", "roles", "plot", "study", "view", "orchestra", "launch"]
+    {
         rust_files(&root.join(krate).join("src"), &mut files);
     }
     let offences: Vec<String> =

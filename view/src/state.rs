@@ -8,6 +8,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use agent::session::Hosting;
+use engine::watch::RunWatch;
 use protocol::{ArenaLayout, ChangeKind, IR_SENSOR_POSES, KeySpace, Message, Progress, RingChange, RobotId, RunEnd};
 use serde::Serialize;
 
@@ -155,6 +156,10 @@ pub struct ViewState {
     /// Where each IR sensor sits on the robot (x, y, yaw), for the marker
     /// of the most active one (`protocol::IR_SENSOR_POSES`).
     pub sensors: Vec<[f64; 3]>,
+    /// The run as every watcher of it hears it (`engine::watch`): rounds
+    /// ended, progress, bests, the run's end.
+    #[serde(skip)]
+    watch: RunWatch,
 }
 
 impl ViewState {
@@ -179,6 +184,7 @@ impl ViewState {
             frames: 0,
             other_experiments: BTreeSet::new(),
             sensors: IR_SENSOR_POSES.iter().map(|p| [p.x, p.y, p.yaw]).collect(),
+            watch: RunWatch::default(),
         }
     }
 
@@ -295,10 +301,14 @@ impl ViewState {
                     retired: s.retired.clone(),
                 });
             }
-            Message::RoundEnd(e) => self.rounds_ended = self.rounds_ended.max(e.round + 1),
+            Message::RoundEnd(e) => {
+                self.watch.take(Message::RoundEnd(e.clone()));
+                self.rounds_ended = self.watch.rounds;
+            }
             Message::Progress(p) => return self.progress(p),
             Message::RunEnd(e) => {
-                self.run_end = Some(*e);
+                self.watch.take(Message::RunEnd(*e));
+                self.run_end = self.watch.run_end;
                 let how = if e.completed { "completed" } else { "stopped" };
                 self.happened(at, format!("run {how} after {} rounds", e.rounds));
             }
@@ -311,19 +321,21 @@ impl ViewState {
     /// iteration (the least of the robots' that report) advances, and
     /// that point follows the swarm's best while it stays there.
     fn progress(&mut self, p: &Progress) -> bool {
+        self.watch.take(Message::Progress(*p));
         let info = self.robots.entry(p.robot).or_default();
         info.iteration = Some(p.iteration);
         info.evaluations = p.evaluations;
-        if p.best_samples > 0 {
-            info.best = Some(p.best_estimate);
-            info.samples = p.best_samples;
+        if let Some(&(best, samples)) = self.watch.bests.get(&p.robot) {
+            info.best = Some(best);
+            info.samples = samples;
         }
-        let reporting = self.robots.values().filter(|r| !r.retired && (r.alive || !r.seen));
-        let Some(iteration) = reporting.filter_map(|r| r.iteration).min() else { return true };
-        let evaluations = self.robots.values().map(|r| r.evaluations).sum();
-        let best =
-            self.robots.values().filter_map(|r| r.best.map(|b| (b, r.samples))).max_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((best, samples)) = best else { return true };
+        // The robots that report: not retired, and alive (or never seen by
+        // liveliness, as in a replay).
+        let robots = &self.robots;
+        let reporting = |r| robots.get(&r).is_some_and(|i: &RobotInfo| !i.retired && (i.alive || !i.seen));
+        let Some(iteration) = self.watch.swarm_iteration(reporting) else { return true };
+        let evaluations = self.watch.evaluations();
+        let Some((best, samples)) = self.watch.best() else { return true };
         let point = CurvePoint { iteration, evaluations, best, samples, truth: None };
         match self.curve.last_mut() {
             // The swarm is still in this iteration: its point gets better.

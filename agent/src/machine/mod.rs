@@ -7,7 +7,7 @@
 //! listen to, checkpoints to write, the end of the run). What to wait for
 //! next, when to give up, what an arena's loss means: all of it is decided
 //! here. The agent process (`crate::node`) and the in-process engine
-//! (`launch::engine`) are thin drivers over them.
+//! (`engine::inprocess`) are thin drivers over them.
 //!
 //! # Modules
 //! `agent` holds [`AgentMachine`], `coordinator` [`CoordinatorMachine`];

@@ -1,7 +1,7 @@
 //! Helpers shared by the optimiser tests.
 #![allow(dead_code)]
 
-use agent::benchfn::{Function, Noise, NoisyFunction};
+use agent::noisy_functions::{Function, Noise, NoisyFunction};
 use agent::optim::{Algorithm, AlgorithmKind, Executor, OptimizerConfig, Outcome, PsoConfig, Stop};
 
 /// A small optimiser of 5 dimensions for the state-machine tests: budgets

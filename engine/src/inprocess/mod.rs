@@ -31,14 +31,13 @@ use protocol::{AgentHistory, Learner, Message, RobotId, RoundEnd, RoundReport, W
 use crate::experiment::Experiment;
 
 mod kills;
-mod observe;
 
 use crate::faults::{Clock, FaultPlan, FaultSchedule};
+use crate::observe::Steps;
+pub use crate::observe::{Observer, Quiet, RoundSummary};
 pub use crate::outcome::RunOutcome;
 use crate::outcome::{assemble, checkpoint_history, learnt, simulated_seconds};
 use crate::shutdown::Shutdown;
-use observe::Steps;
-pub use observe::{Observer, Quiet, RoundSummary};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]

@@ -10,7 +10,7 @@
 //!   network options in the test's hands, and a watcher that listens to an
 //!   experiment's keys like the launcher does.
 //!
-//! Statistical claims about learning use `launch::statistics`' Mann-Whitney
+//! Statistical claims about learning use `study::statistics`' Mann-Whitney
 //! U test, so that they do not hang on one lucky number.
 #![allow(dead_code)]
 

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use agent::optim::IterationRecord;
-use launch::Experiment;
-use launch::system::Role;
+use engine::Experiment;
+use engine::watch::RunWatch;
 use net::{Bus, Mode, ZenohArgs};
+use orchestra::system::Role;
 use protocol::{AgentHistory, KeySpace, Message, RobotId, RoundReport, RunEnd};
 use tokio::time::Instant;
 
@@ -144,14 +145,14 @@ impl Roles {
     }
 }
 
-/// What a [`Watcher`] heard of one experiment.
+/// What a [`Watcher`] heard of one experiment: the run as the launcher
+/// watches it (`RunWatch`), and every round report.
 #[derive(Debug, Default)]
 pub struct Heard {
     /// Every round report, with the key it came on.
     pub reports: Vec<(String, RoundReport)>,
-    /// Every learner's history, in arrival order.
-    pub histories: Vec<AgentHistory>,
-    pub run_end: Option<RunEnd>,
+    /// Histories, the run's end, progress.
+    pub watch: RunWatch,
     /// Messages seen under the prefix that belong to it (a sanity count).
     pub messages: u64,
 }
@@ -159,12 +160,18 @@ pub struct Heard {
 impl Heard {
     /// The swarm's history from the learners' (the launcher's rule).
     pub fn swarm_history(&self) -> Vec<IterationRecord> {
-        agent::session::swarm_history(&self.histories)
+        let histories: Vec<AgentHistory> = self.watch.histories.values().cloned().collect();
+        agent::session::swarm_history(&histories)
     }
 
     /// Evaluations the robots ran for the optimiser.
     pub fn evaluations(&self) -> u64 {
-        self.histories.iter().filter(|h| !h.is_coordinator()).map(|h| h.evaluations).sum()
+        self.watch.history_evaluations()
+    }
+
+    /// The run's end, if it was heard.
+    pub fn run_end(&self) -> Option<RunEnd> {
+        self.watch.run_end
     }
 }
 
@@ -209,7 +216,7 @@ impl Watcher {
         let mut heard = Heard::default();
         let robot_of = |key: &str| self.bus.keys().robot_of(key);
         loop {
-            if heard.histories.len() >= learners && heard.run_end.is_some() {
+            if heard.watch.histories.len() >= learners && heard.watch.run_end.is_some() {
                 break;
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -217,8 +224,8 @@ impl Watcher {
                 self.bus.close().await;
                 return Err(format!(
                     "after the deadline: run end {:?}, {} of {learners} histories, {} reports",
-                    heard.run_end,
-                    heard.histories.len(),
+                    heard.watch.run_end,
+                    heard.watch.histories.len(),
                     heard.reports.len()
                 ));
             }
@@ -231,9 +238,7 @@ impl Watcher {
                     assert_eq!(robot_of(&m.key), Some(r.robot), "report of robot {} on key {}", r.robot, m.key);
                     heard.reports.push((m.key, r));
                 }
-                Message::History(h) => heard.histories.push(h),
-                Message::RunEnd(e) => heard.run_end = Some(e),
-                _ => {}
+                message => heard.watch.take(message),
             }
         }
         self.bus.close().await;

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use launch::Experiment;
+use engine::Experiment;
 
 use super::process::{Proc, swarm, tail};
 #[allow(unused_imports)]

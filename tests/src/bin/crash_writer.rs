@@ -17,7 +17,7 @@
 //! * `DIR/best.json`: the best candidate as [`Weights`] of a brait10
 //!   controller (the search space has its dimension), once there is one.
 //!
-//! (A [`RunDir`](launch::rundir::RunDir) refuses a directory that already
+//! (A [`RunDir`](engine::rundir::RunDir) refuses a directory that already
 //! holds a `summary.json`, and every restarted writer reuses `DIR`, so the
 //! files are written with the `write_atomic` that `RunDir::write` calls.)
 //!
@@ -32,11 +32,11 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use agent::benchfn::{Function, Noise, NoisyFunction};
 use agent::controllers::ControllerKind;
+use agent::noisy_functions::{Function, Noise, NoisyFunction};
 use agent::optim::{AlgorithmKind, Group, OptimizerConfig, PsoConfig};
 use agent::store::{checkpoint_path, write_atomic};
-use launch::rundir::Weights;
+use engine::rundir::Weights;
 use protocol::{Stream, rng_for};
 use rand::Rng;
 

@@ -39,7 +39,7 @@ pub struct Quiet;
 impl Observer for Quiet {}
 
 /// The arena's view of an observer that watches steps.
-pub(super) struct Steps<'a>(pub(super) &'a mut dyn Observer);
+pub(crate) struct Steps<'a>(pub(crate) &'a mut dyn Observer);
 impl StepWatch for Steps<'_> {
     fn step(&mut self, truth: &GroundTruth, readings: &[SensorReading], commands: &[WheelCommand]) {
         self.0.step(truth, readings, commands);

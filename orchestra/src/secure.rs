@@ -35,7 +35,7 @@ use agent::session::AgentSession;
 use protocol::{KeySpace, RobotId};
 use serde_json::{Value, json};
 
-use crate::experiment::Experiment;
+use engine::experiment::Experiment;
 
 /// A process's identity in a secured swarm: its certificate's common name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]

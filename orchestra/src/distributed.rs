@@ -14,21 +14,21 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use launch::experiment::Experiment;
-use launch::faults::{Clock, FaultPlan, FaultSchedule, Target, When, unix_ms};
-use launch::outcome::{RunOutcome, assemble, simulated_seconds};
+use engine::experiment::Experiment;
+use engine::faults::{Clock, FaultPlan, FaultSchedule, Target, When, unix_ms};
+use engine::outcome::{RunOutcome, assemble, simulated_seconds};
 use net::{Bus, Mode, Qos, ZenohArgs};
 use protocol::{AgentHistory, KeySpace, Learner, Message, RobotId};
 use serde::Serialize;
 use tokio::time::Instant;
 
-use crate::run::{RunArgs, RunProgress, finish_run, start_run};
-use launch::secure::{Credentials, Neighbours, Subject};
-use launch::shutdown::Shutdown;
-use launch::system::System;
-pub use launch::system::{free_port, peak_rss_kb};
-use launch::transport::{Link, Transport};
-use launch::watch::RunWatch;
+use crate::run::{RunOptions, RunProgress, finish_run, start_run};
+use crate::secure::{Credentials, Neighbours, Subject};
+use crate::system::System;
+use crate::system::free_port;
+use crate::transport::{Link, Transport};
+use engine::shutdown::Shutdown;
+use engine::watch::RunWatch;
 
 /// Facts of a distributed run beyond its outcome (`summary.json`'s `extra`).
 #[derive(Serialize)]
@@ -58,6 +58,18 @@ pub struct Timing {
 }
 
 impl Timing {
+    /// The timing of a run from when each round started and ended (by
+    /// round) and when the run ended.
+    pub fn of(starts: &BTreeMap<u64, f64>, ends: &BTreeMap<u64, f64>, run_end: f64) -> Timing {
+        let timed: Vec<f64> = ends.iter().filter_map(|(r, end)| starts.get(r).map(|start| end - start)).collect();
+        Timing {
+            first_round_start: starts.values().copied().reduce(f64::min),
+            run_end,
+            stepping: timed.iter().sum(),
+            rounds_timed: timed.len() as u64,
+        }
+    }
+
     /// Wall-clock seconds of the learning phase: first round start to run end.
     pub fn learning_seconds(&self) -> f64 {
         self.run_end - self.first_round_start.unwrap_or(0.0)
@@ -65,7 +77,7 @@ impl Timing {
 }
 
 /// `swarm run` (distributed).
-pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
+pub fn run(args: &RunOptions) -> anyhow::Result<()> {
     if args.secure && args.view.is_some() {
         anyhow::bail!("--view cannot watch a --secure run yet: the viewer has no certificate; run without one of them");
     }
@@ -75,10 +87,10 @@ pub fn run_distributed(args: &RunArgs) -> anyhow::Result<()> {
         None => free_port()?,
     };
     let tls = if args.secure {
-        let tls = launch::secure::make_credentials(&run.path().join("certs"), exp.robots, &[])?;
+        let tls = crate::secure::make_credentials(&run.path().join("certs"), exp.robots, &[])?;
         // Faults change the ring during the run: any robot may become a neighbour.
         let neighbours = if plan.is_empty() { Neighbours::Ring } else { Neighbours::Any };
-        launch::secure::write_access_control(&tls, &exp, neighbours)?;
+        crate::secure::write_access_control(&tls, &exp, neighbours)?;
         Some(tls)
     } else {
         None
@@ -171,7 +183,7 @@ pub struct Launch {
     /// certificate, the router with its access control) when given.
     pub tls: Option<Credentials>,
     /// The Zenoh link between the processes (`auto`: the fastest correct
-    /// one, `launch::transport`).
+    /// one, `crate::transport`).
     pub transport: Transport,
 }
 
@@ -197,7 +209,7 @@ pub(crate) fn checkpoint_history(exp: &Experiment, dir: &Path, robot: RobotId) -
     else {
         return Ok(None);
     };
-    let history = launch::outcome::checkpoint_history(exp, robot, &bytes)
+    let history = engine::outcome::checkpoint_history(exp, robot, &bytes)
         .with_context(|| format!("checkpoint {}", path.display()))?;
     Ok(Some(history))
 }
@@ -496,13 +508,7 @@ async fn drive(
     if shutdown.requested() {
         progress.bar().println("stopped on request: the results cover the iterations completed so far");
     }
-    let timed: Vec<f64> = ends.iter().filter_map(|(r, end)| starts.get(r).map(|start| end - start)).collect();
-    let timing = Timing {
-        first_round_start: starts.values().copied().reduce(f64::min),
-        run_end: run_end_at,
-        stepping: timed.iter().sum(),
-        rounds_timed: timed.len() as u64,
-    };
+    let timing = Timing::of(&starts, &ends, run_end_at);
     let extra = RunFacts {
         endpoint: system.endpoint.clone(),
         max_rss_kb: system.memory(),

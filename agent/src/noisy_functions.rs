@@ -135,7 +135,7 @@ impl fmt::Display for Function {
 
 /// Why a benchmark description was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum BenchFnError {
+pub enum NoisyFunctionError {
     #[error("unknown function '{0}' (expected sphere, rosenbrock, rastrigin or griewank)")]
     UnknownFunction(String),
     #[error("invalid noise '{text}': {reason}")]
@@ -147,13 +147,13 @@ pub enum BenchFnError {
 }
 
 impl FromStr for Function {
-    type Err = BenchFnError;
+    type Err = NoisyFunctionError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Function::ALL
             .into_iter()
             .find(|f| f.name() == s.trim().to_ascii_lowercase())
-            .ok_or_else(|| BenchFnError::UnknownFunction(s.to_string()))
+            .ok_or_else(|| NoisyFunctionError::UnknownFunction(s.to_string()))
     }
 }
 
@@ -262,13 +262,13 @@ impl fmt::Display for Noise {
 }
 
 impl FromStr for Noise {
-    type Err = BenchFnError;
+    type Err = NoisyFunctionError;
 
     /// Reads `none`, `gauss:SIGMA` (sigma >= 0) or `bernoulli:P:A` (p in
     /// [0, 1], any finite amplitude).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = |reason: &str| BenchFnError::InvalidNoise { text: s.to_string(), reason: reason.to_string() };
-        let number = |field: &str, text: &str| -> Result<f64, BenchFnError> {
+        let bad = |reason: &str| NoisyFunctionError::InvalidNoise { text: s.to_string(), reason: reason.to_string() };
+        let number = |field: &str, text: &str| -> Result<f64, NoisyFunctionError> {
             match text.trim().parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
                 _ => Err(bad(&format!("{field} must be a number"))),
@@ -316,12 +316,12 @@ pub struct NoisyFunction {
 
 impl NoisyFunction {
     /// A normalised noisy function (section 10.2).
-    pub fn new(function: Function, dim: usize, initial_range: f64, noise: Noise) -> Result<Self, BenchFnError> {
+    pub fn new(function: Function, dim: usize, initial_range: f64, noise: Noise) -> Result<Self, NoisyFunctionError> {
         if dim < function.min_dimension() {
-            return Err(BenchFnError::Dimension { function, dim, min: function.min_dimension() });
+            return Err(NoisyFunctionError::Dimension { function, dim, min: function.min_dimension() });
         }
         if !(initial_range.is_finite() && initial_range > 0.0) {
-            return Err(BenchFnError::InitialRange(initial_range));
+            return Err(NoisyFunctionError::InitialRange(initial_range));
         }
         let max = function.max_on_box(dim, initial_range);
         Ok(Self { function, dim, initial_range, noise, normalize: true, max })
@@ -329,9 +329,9 @@ impl NoisyFunction {
 
     /// The raw function with the given noise, not normalised (values are
     /// clipped below at 0 only when noise is added).
-    pub fn raw(function: Function, dim: usize, noise: Noise) -> Result<Self, BenchFnError> {
+    pub fn raw(function: Function, dim: usize, noise: Noise) -> Result<Self, NoisyFunctionError> {
         if dim < function.min_dimension() {
-            return Err(BenchFnError::Dimension { function, dim, min: function.min_dimension() });
+            return Err(NoisyFunctionError::Dimension { function, dim, min: function.min_dimension() });
         }
         Ok(Self { function, dim, initial_range: 1.0, noise, normalize: false, max: 1.0 })
     }

@@ -13,10 +13,10 @@ use protocol::RobotId;
 use tokio::process::{Child, Command};
 use tokio::time::Instant;
 
-use crate::experiment::Experiment;
-use crate::faults::Target;
 use crate::secure::{Credentials, Subject};
 use crate::transport::Link;
+use engine::experiment::Experiment;
+use engine::faults::Target;
 
 /// How long a router of its own gets to listen.
 const ROUTER_LISTENS: Duration = Duration::from_secs(20);
@@ -419,6 +419,19 @@ impl System {
         }
         memory
     }
+}
+
+/// `swarm router`: a bare Zenoh router (what a run starts when the arena
+/// may be killed, so that the network outlives it), until a signal.
+pub fn run_router(zenoh: &net::ZenohArgs) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    runtime.block_on(async {
+        let keys = protocol::KeySpace::new("router")?;
+        let bus = net::Bus::open(zenoh, net::Mode::Router, keys).await?;
+        tokio::signal::ctrl_c().await?;
+        bus.close().await;
+        Ok(())
+    })
 }
 
 #[cfg(test)]
