@@ -15,7 +15,7 @@ use super::spec::{PanelBy, Per, PlotSpec, value_text};
 use super::tables::summarise;
 use super::{PlotKind, RunRecord, Study, StudyDir, StudyRunError};
 use crate::behaviour::{Tracks, step_points};
-use crate::statistics::Describe;
+use crate::statistics::SampleSummary;
 use engine::evaluate;
 use engine::inprocess::Observer;
 use plot::{ArenaDrawing, Band, Bar, BoxStats, SweepSeries};
@@ -208,7 +208,7 @@ fn draw_one(
             let mut points = Vec::new();
             for c in &cells {
                 let values = values_of(records, c.index, spec);
-                if let Some(d) = Describe::of(&values) {
+                if let Some(d) = SampleSummary::of(&values) {
                     boxes.push(box_stats(short_label_in(study, c.index, &cells), &d));
                     points.push(values);
                 }
@@ -238,7 +238,7 @@ fn draw_one(
                     .iter()
                     .filter_map(|r| {
                         let samples = r.final_truth.as_ref().map(|t| t.samples.clone()).unwrap_or_default();
-                        Describe::of(&samples).map(|d| box_stats(format!("{}", r.key.seed), &d))
+                        SampleSummary::of(&samples).map(|d| box_stats(format!("{}", r.key.seed), &d))
                     })
                     .collect();
                 if boxes.is_empty() {
@@ -260,7 +260,8 @@ fn draw_one(
             let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
             for c in &cells {
                 let Some(xv) = c.number_of(x) else { continue };
-                let Some(t) = Describe::of(&values_of(records, c.index, &PlotSpec { per: Per::Run, ..spec.clone() }))
+                let Some(t) =
+                    SampleSummary::of(&values_of(records, c.index, &PlotSpec { per: Per::Run, ..spec.clone() }))
                 else {
                     continue;
                 };
@@ -548,7 +549,7 @@ fn axis_label(field: &str) -> String {
     }
 }
 
-fn box_stats(label: String, d: &Describe) -> BoxStats {
+fn box_stats(label: String, d: &SampleSummary) -> BoxStats {
     BoxStats { label, n: d.n, min: d.min, q1: d.q1, median: d.median, q3: d.q3, max: d.max }
 }
 
@@ -604,7 +605,7 @@ fn band(
         if values.len() < runs.len() {
             continue;
         }
-        let d = Describe::of(&values)?;
+        let d = SampleSummary::of(&values)?;
         x.push(match axis {
             CurveX::Iteration => i as f64 + 1.0,
             CurveX::Evaluations | CurveX::Seconds => evaluations / values.len() as f64,
