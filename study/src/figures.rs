@@ -159,7 +159,7 @@ fn draw_one(
             let mut curves: Vec<Curve> = Vec::new();
             for c in &cells {
                 let runs: Vec<&RunRecord> = records.iter().filter(|r| r.key.cell == c.index).collect();
-                let measures: [(&str, &str, Option<(Vec<f64>, Vec<f64>, Vec<f64>)>); 3] = [
+                let measures: [(&str, &str, Option<MeanBand>); 3] = [
                     (
                         "estimate",
                         "estimate",
@@ -408,6 +408,9 @@ fn draw_one(
     Ok(vec![path])
 }
 
+/// x, mean and sd over runs per x of a learning curve.
+type MeanBand = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// One learning curve of a cell: which measure, its legend name, its band.
 struct Curve {
     cell: usize,
@@ -581,11 +584,7 @@ impl CurveX {
     }
 }
 
-fn band(
-    runs: &[&RunRecord],
-    axis: CurveX,
-    value: impl Fn(&super::CurvePoint) -> Option<f64>,
-) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+fn band(runs: &[&RunRecord], axis: CurveX, value: impl Fn(&super::CurvePoint) -> Option<f64>) -> Option<MeanBand> {
     let mut by_iteration: BTreeMap<u32, (Vec<f64>, f64)> = BTreeMap::new();
     for r in runs {
         let total = r.curve.last().map_or(0, |p| p.evaluations).max(1) as f64;
