@@ -62,7 +62,7 @@ fn learns_a_physical_behaviour(robots: usize) {
             travellers += 1;
         }
         if best.is_none_or(|(f, _)| final_truth > f) {
-            best = Some((final_truth, b.clone()));
+            best = Some((final_truth, b));
         }
         behaviours.push(b);
     }
