@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use orchestra::compose::ComposeOptions;
 
-use crate::run::ExperimentArgs;
+use orchestra::run::ExperimentChoice;
 
 /// Command line of `swarm compose`.
 #[derive(clap::Args, Debug, Clone)]
@@ -13,7 +13,7 @@ pub struct ComposeArgs {
     /// directory on this host (the results land there), `--lease-ms` goes
     /// to every role.
     #[command(flatten)]
-    pub experiment: ExperimentArgs,
+    pub experiment: ExperimentChoice,
     /// The image every service runs (`deploy/build-image.sh` builds it).
     #[arg(long, default_value = "swarm:latest")]
     pub image: String,
@@ -49,7 +49,7 @@ pub struct ComposeArgs {
 impl ComposeArgs {
     pub fn options(&self) -> ComposeOptions {
         ComposeOptions {
-            experiment: self.experiment.choice(),
+            experiment: self.experiment.clone(),
             image: self.image.clone(),
             give_up_ms: self.give_up_ms,
             publish: self.publish,

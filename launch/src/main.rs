@@ -40,9 +40,9 @@ enum Command {
     /// Simulate robots with a fixed controller and write their trajectories
     Sim(sim_cmd::SimArgs),
     /// Run one optimiser on a noisy benchmark function
-    BenchFn(bench_fn::BenchFnArgs),
+    BenchFn(study::function_runs::OneRun),
     /// The noisy benchmark table of the five algorithms
-    BenchFnTable(bench_fn::BenchTableArgs),
+    BenchFnTable(study::function_runs::Table),
     /// Measure the transport, the distributed loop and the in-process engine
     Bench(bench::BenchArgs),
     /// Watch a running experiment in a web page, or replay a finished run

@@ -4,39 +4,20 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use engine::shutdown::Shutdown;
 use indicatif::{ProgressBar, ProgressStyle};
 use study::overview::{self, StudyRequest};
-use study::tables;
 
 #[derive(clap::Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct StudyArgs {
     #[command(subcommand)]
     pub action: Option<Action>,
-    /// A shipped study (see `swarm study --list`).
-    #[arg(long, conflicts_with = "config")]
-    pub preset: Option<String>,
-    /// A study TOML file.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub request: StudyRequest,
     /// List the shipped studies.
     #[arg(long)]
     pub list: bool,
-    /// Runs per cell [default: the study's].
-    #[arg(long)]
-    pub runs: Option<u32>,
-    /// Runs at a time, one per worker thread [default: every core].
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Study directory [default: studies/<name>].
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Run only the K-th of M slices (for a cluster's job array; join the
-    /// slices with `swarm study merge`).
-    #[arg(long, value_name = "K/M")]
-    pub shard: Option<String>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -80,19 +61,6 @@ pub enum Action {
     },
 }
 
-impl StudyArgs {
-    fn request(&self) -> StudyRequest {
-        StudyRequest {
-            preset: self.preset.clone(),
-            config: self.config.clone(),
-            runs: self.runs,
-            jobs: self.jobs,
-            out: self.out.clone(),
-            shard: self.shard.clone(),
-        }
-    }
-}
-
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     match &args.action {
         Some(Action::Plot { dir }) => {
@@ -109,13 +77,6 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             return Ok(());
         }
         Some(Action::Claims { studies }) => {
-            let all: Vec<PathBuf>;
-            let studies = if studies.is_empty() {
-                all = study::STUDIES.iter().map(|p| PathBuf::from(p.name)).collect();
-                &all
-            } else {
-                studies
-            };
             print!("{}", study::report::claims(studies)?);
             return Ok(());
         }
@@ -125,13 +86,12 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         print!("{}", overview::list()?);
         return Ok(());
     }
-    let request = args.request();
-    let study = request.study()?;
+    let study = args.request.study()?;
     if args.dry_run {
         print!("{}", overview::dry_run(&study));
         return Ok(());
     }
-    let opened = request.open(study)?;
+    let opened = args.request.open(study)?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(opened.total as u64) };
     bar.set_style(
         ProgressStyle::with_template(
@@ -150,20 +110,8 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         let truth = p.record.truth().map(|t| format!("{t:.3}")).unwrap_or_else(|| "-".into());
         bar.set_message(format!("| last: {} seed {} truth {truth}", p.record.label, p.record.key.seed));
     };
-    let (study, dir) = (&opened.study, &opened.dir);
-    let executed = study::execute(study, dir, opened.shard, opened.jobs, &shutdown, &on_progress);
+    let executed = study::execute(&opened.study, &opened.dir, opened.shard, opened.jobs, &shutdown, &on_progress);
     bar.finish_and_clear();
-    let records = dir.records(study);
-    let summaries = tables::write_all(dir, study, &records).context("cannot write the study's tables")?;
-    let executed = executed?;
-    print!("{}", overview::summary(&opened, &executed, &summaries));
-    if records.len() == study.runs().len() && !args.no_plots && !study.spec.plots.is_empty() {
-        let written = study::figures::draw(dir, study, &records)?;
-        println!("plots:        {} in {}", written.len(), dir.path().join("plots").display());
-    }
-    println!("results:      {} ({:.1} MB)", dir.path().display(), dir.size() as f64 / 1e6);
-    if executed.left > 0 {
-        println!("stopped:      start the same command again to run the {} runs left", executed.left);
-    }
+    print!("{}", overview::finish(&opened, executed, !args.no_plots)?);
     Ok(())
 }

@@ -365,6 +365,33 @@ fn more_runs_grow_a_finished_study_and_a_shard_is_checked() {
     assert_eq!(Shard::parse("2/3").unwrap().select(&four.runs()).len(), 3, "every 3rd of 8 runs from the 2nd");
 }
 
+/// What a start prints after its runs (`study::overview::finish`): the
+/// tables even when a run failed (the failure comes back after them), the
+/// plots only once every run is done, and where the results are.
+#[test]
+fn a_start_ends_with_its_tables_then_its_plots_once_complete() {
+    use study::overview::{StudyRequest, finish};
+    let tmp = TempDir::new("study-finish");
+    let out = tmp.path().join("out");
+    let request = StudyRequest { out: Some(out.clone()), jobs: Some(2), ..Default::default() };
+    let study = Study::from_toml(FUNCTION_STUDY, "test", tmp.path()).unwrap();
+    let opened = request.open(study).unwrap();
+    let failed = study::StudyRunError::Function { label: "std".into(), seed: 3, reason: "boom".into() };
+    let e = finish(&opened, Err(failed), true).unwrap_err().to_string();
+    assert!(e.contains("run std, seed 3 failed: boom"), "{e}");
+    assert!(out.join("runs.csv").exists(), "the tables are written before the error comes back");
+    assert!(!out.join("plots").exists(), "no plots of an unfinished study");
+    let done = study::execute(&opened.study, &opened.dir, Shard::ALL, 2, &Shutdown::new(), &|_| {});
+    let text = finish(&opened, done, true).unwrap();
+    assert!(text.contains("runs:         8 finished now"), "{text}");
+    assert!(text.contains(&format!("plots:        2 in {}", out.join("plots").display())), "{text}");
+    assert!(text.contains(&format!("results:      {}", out.display())), "{text}");
+    assert!(!text.contains("stopped:"), "{text}");
+    let text =
+        finish(&opened, Ok(study::Executed { finished: 0, skipped: 8, left: 3, wall_seconds: 0.0 }), false).unwrap();
+    assert!(!text.contains("plots:") && text.contains("the 3 runs left"), "{text}");
+}
+
 /// Chapter 10's benchmark functions through the study machinery.
 const FUNCTION_STUDY: &str = r#"
 name = "test-functions"

@@ -21,25 +21,44 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 /// Which experiment a command runs, with the command line's overrides,
 /// where its results go and the network's lease: what `swarm run` and
-/// `swarm compose` share.
-#[derive(Debug, Clone, Default)]
+/// `swarm compose` share (clap's derive, flattened into both, so each
+/// option is documented once).
+#[derive(clap::Args, Debug, Clone, Default)]
 pub struct ExperimentChoice {
-    /// A shipped experiment (`engine::PRESETS`).
+    /// A shipped experiment (see `swarm presets`).
+    #[arg(long, conflicts_with = "config", required_unless_present = "config")]
     pub preset: Option<String>,
     /// An experiment TOML file.
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    /// The number of robots (it also sets the flocking metrics' flock size).
+    /// Override the number of robots (one agent each). It also sets the
+    /// flocking metrics' flock size (`metric-config.flock_size`, N_rob of
+    /// section 9.1.1) to the same number, since the flock is the robots in
+    /// the arena.
+    #[arg(long)]
     pub robots: Option<usize>,
+    /// Override the seed.
+    #[arg(long)]
     pub seed: Option<u64>,
-    /// Run directory [default: runs/<name>-seed<S>-<unix time>].
+    /// Run directory, created with the experiment in it [default:
+    /// runs/<name>-seed<S>-<unix time>].
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Also evaluate the best of every K-th iteration.
+    /// Also evaluate the best of every K-th iteration (100 times by default)
+    /// and report the RMSE between estimates and ground truth.
+    #[arg(long, value_name = "K")]
     pub ground_truth_every: Option<u32>,
-    /// Evaluations of the final best.
+    /// Evaluations of the final best [default: the experiment's, 40].
+    #[arg(long)]
     pub final_evaluations: Option<u32>,
-    /// Start from the final particles of an earlier run (`[learning] init-from`).
+    /// Start from the final particles of an earlier run (its run directory
+    /// or its pool.json): section 5.7's simulate-and-transfer
+    /// (`[learning] init-from`).
+    #[arg(long, value_name = "RUN_DIR")]
     pub init_from: Option<PathBuf>,
-    /// Zenoh lease of every process, ms.
+    /// Zenoh lease of every process, ms: how soon a hung or cut-off
+    /// process counts as gone [default: zenoh's, 10 s].
+    #[arg(long, value_name = "MS")]
     pub lease_ms: Option<u64>,
 }
 

@@ -157,18 +157,24 @@ impl FunctionRun {
 }
 
 /// PSO parameters of `swarm bench-fn` and `swarm bench-fn-table`; the
-/// command line's defaults are table 10.2's.
-#[derive(Clone, Debug, PartialEq)]
+/// command line's defaults are table 10.2's. The command line is these
+/// fields (clap's derive), so each is documented once.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
 pub struct Pso {
     /// Population size N_p.
+    #[arg(long, default_value_t = 24)]
     pub population: usize,
-    /// Ring neighbourhood size N_n, the particle included.
+    /// Ring neighbourhood size N_n, the particle included (3, 7, 15, 24 in chapter 12).
+    #[arg(long, default_value_t = 3)]
     pub neighbourhood: usize,
     /// Inertia w_I.
+    #[arg(long, default_value_t = 0.8)]
     pub inertia: f64,
     /// Initial range X_init (also the normalisation box).
+    #[arg(long, default_value_t = 5.12)]
     pub initial_range: f64,
     /// Split the particles over this many groups, as over robots (results are identical).
+    #[arg(long, default_value_t = 1)]
     pub robots: usize,
 }
 
@@ -186,19 +192,34 @@ impl Pso {
     }
 }
 
-/// One optimiser run on a function (`swarm bench-fn`).
-#[derive(Clone, Debug, PartialEq)]
+/// One optimiser run on a function (`swarm bench-fn`): prints, per
+/// iteration, a CSV line with the evaluations used, the best candidate as
+/// the algorithm believes it, its estimated value and sample count, and its
+/// noise-free value; then a final `# final noise-free value: V` line.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
 pub struct OneRun {
+    /// Benchmark function: sphere, rosenbrock, rastrigin or griewank.
+    #[arg(long)]
     pub function: Function,
     /// Dimension D.
+    #[arg(long, default_value_t = 24)]
     pub dim: usize,
+    /// Noise: none, gauss:SIGMA (eq 10.1) or bernoulli:P:A (eq 10.2).
+    #[arg(long, default_value = "none")]
     pub noise: Noise,
+    /// Algorithm: std, rep, pbest, ocbac or ocbad (thesis parameters, tables 11.2 and 11.3).
+    #[arg(long, default_value = "std")]
     pub algorithm: AlgorithmKind,
     /// Evaluation budget; the algorithm runs as many whole iterations as fit.
+    #[arg(long, default_value_t = 96_000)]
     pub evaluations: u64,
+    /// Run seed.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The raw function, not normalised to [0, 1].
+    /// Use the raw function, not normalised to [0, 1] (table 5.1's noise-free runs).
+    #[arg(long)]
     pub raw: bool,
+    #[command(flatten)]
     pub pso: Pso,
 }
 
@@ -270,24 +291,38 @@ impl OneRun {
 /// The noisy benchmark table (`swarm bench-fn-table`): the median
 /// noise-free final value of every algorithm for every function and noise
 /// model, over seeds (chapter 10's setting: table 10.2 parameters, equal
-/// evaluation budgets).
-#[derive(Clone, Debug, PartialEq)]
+/// evaluation budgets). Progress goes to stderr.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
 pub struct Table {
-    /// Functions (rows).
+    /// Functions (rows), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "sphere,rosenbrock")]
     pub functions: Vec<Function>,
-    /// Noise models (rows).
+    /// Noise models (rows), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "gauss:0,gauss:0.01,gauss:0.05,gauss:0.1,bernoulli:0.01:-1,bernoulli:0.01:-0.5,bernoulli:0.01:0.5,bernoulli:0.01:1"
+    )]
     pub noises: Vec<Noise>,
-    /// Algorithms (columns).
+    /// Algorithms (columns), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "std,rep,pbest,ocbac,ocbad")]
     pub algorithms: Vec<AlgorithmKind>,
     /// Dimension D.
+    #[arg(long, default_value_t = 24)]
     pub dim: usize,
     /// Evaluation budget of every run.
+    #[arg(long, default_value_t = 96_000)]
     pub evaluations: u64,
-    /// Seeds per cell (first_seed, first_seed + 1, ...); every algorithm gets the same seeds.
+    /// Seeds per cell (first-seed, first-seed + 1, ...); every algorithm gets the same seeds.
+    #[arg(long, default_value_t = 10)]
     pub seeds: u64,
+    /// The first seed of every cell.
+    #[arg(long, default_value_t = 0)]
     pub first_seed: u64,
     /// Runs in parallel.
+    #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    #[command(flatten)]
     pub pso: Pso,
 }
 

@@ -29,20 +29,28 @@ pub enum RequestError {
     Run(#[from] StudyRunError),
 }
 
-/// The study a command line names, with its overrides.
-#[derive(Clone, Debug, Default)]
+/// The study a command line names, with its overrides: `swarm study`'s
+/// options (clap's derive, so each is documented once).
+#[derive(clap::Args, Clone, Debug, Default)]
 pub struct StudyRequest {
-    /// A shipped study ([`crate::STUDIES`]).
+    /// A shipped study (see `swarm study --list`).
+    #[arg(long, conflicts_with = "config")]
     pub preset: Option<String>,
     /// A study TOML file.
+    #[arg(long)]
     pub config: Option<PathBuf>,
     /// Runs per cell [default: the study's].
+    #[arg(long)]
     pub runs: Option<u32>,
-    /// Runs at a time [default: every core].
+    /// Runs at a time, one per worker thread [default: every core].
+    #[arg(long)]
     pub jobs: Option<usize>,
     /// Study directory [default: studies/<name>].
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Only the K-th of M slices (`K/M`).
+    /// Run only the K-th of M slices (for a cluster's job array; join the
+    /// slices with `swarm study merge`).
+    #[arg(long, value_name = "K/M")]
     pub shard: Option<String>,
 }
 
@@ -90,6 +98,29 @@ impl StudyRequest {
         let done = runs.iter().filter(|k| dir.is_done(**k)).count();
         Ok(Opened { total: runs.len(), done, study, dir, shard, jobs })
     }
+}
+
+/// Everything after a start's runs, in order: the tables of every
+/// finished run (written even when the start failed part way, so that
+/// nothing finished is lost), the summary, the plots once the study is
+/// complete (unless `plots` is false), where the results are and what is
+/// left. Returns the text to print; `executed` is the start's outcome,
+/// whose error comes back after the tables are written.
+pub fn finish(opened: &Opened, executed: Result<Executed, StudyRunError>, plots: bool) -> Result<String, RequestError> {
+    let (study, dir) = (&opened.study, &opened.dir);
+    let records = dir.records(study);
+    let summaries = tables::write_all(dir, study, &records).map_err(RequestError::Tables)?;
+    let executed = executed?;
+    let mut text = summary(opened, &executed, &summaries);
+    if records.len() == study.runs().len() && plots && !study.spec.plots.is_empty() {
+        let written = crate::figures::draw(dir, study, &records)?;
+        text.push_str(&format!("plots:        {} in {}\n", written.len(), dir.path().join("plots").display()));
+    }
+    text.push_str(&format!("results:      {} ({:.1} MB)\n", dir.path().display(), dir.size() as f64 / 1e6));
+    if executed.left > 0 {
+        text.push_str(&format!("stopped:      start the same command again to run the {} runs left\n", executed.left));
+    }
+    Ok(text)
 }
 
 /// After running: the tables written, and what this start did per cell.

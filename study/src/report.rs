@@ -117,7 +117,15 @@ fn notes(study: &Study) -> String {
 /// their runs: each argument is a study directory or, when there is no
 /// such directory, a shipped preset named by the path's last part (so the
 /// report's own arguments give its table on a machine without the runs).
+/// No argument: every shipped study, in [`crate::STUDIES`]' order.
 pub fn claims(studies: &[PathBuf]) -> Result<String, StudyRunError> {
+    let shipped: Vec<PathBuf>;
+    let studies = if studies.is_empty() {
+        shipped = crate::STUDIES.iter().map(|p| PathBuf::from(p.name)).collect();
+        &shipped
+    } else {
+        studies
+    };
     let mut specs = Vec::with_capacity(studies.len());
     for path in studies {
         let study = if path.join("study.toml").exists() {

@@ -110,21 +110,53 @@ struct QAgent {
     reward: ObstacleAvoidance,
 }
 
+/// What kind of agent a robot is in a learning run: it holds exactly what
+/// that kind needs, so no combination of optional fields can say two things.
+enum Role {
+    /// Hosts its share of the swarm's particles (ring PSO / OCBA, or
+    /// ocbaC's central machine): the distributed algorithms 3.1 and 3.2.
+    Particles(Group),
+    /// Runs what a coordinator assigns and holds nothing of its own
+    /// (the centralised baselines of section 3.3).
+    Follower,
+    /// Does not learn: always runs these parameters (figure 8.5's control
+    /// robots, `learning.learners` fewer than the robots).
+    Fixed(Vec<f64>),
+    /// A Q-learner instead of particles (section 8.2.2, `learning.learner`).
+    QLearner(QAgent),
+}
+
+impl Role {
+    /// The kind of robot `robot` is: a Q-learner whenever the run learns
+    /// with Q-learning, else fixed beyond the learners, else a follower
+    /// when the algorithm needs a coordinator, else a particle host.
+    fn choose(robot: RobotId, seed: u64, config: &LearningConfig, learners: usize) -> Result<Self, SessionError> {
+        if let Some(params) = config.q_params()? {
+            let reward = config.metric.step_reward(&config.metric_config)?.expect("validated: a per-step reward");
+            let mut init = rng_for(seed, Stream::QLearning, robot as u64, u64::MAX);
+            return Ok(Role::QLearner(QAgent { learner: QLearner::new(params, &mut init), reward }));
+        }
+        if robot as usize >= learners {
+            return Ok(Role::Fixed(config.fixed_params.clone().unwrap_or_default()));
+        }
+        if config.needs_coordinator() {
+            return Ok(Role::Follower);
+        }
+        Ok(Role::Particles(Group::new(&config.optimizer(), seed, robot as usize, learners)?))
+    }
+}
+
 /// One robot's agent in a learning run.
 pub struct AgentSession {
     robot: RobotId,
     robots: usize,
     seed: u64,
-    /// A Q-learner instead of particles (`learning.learner`).
-    q: Option<QAgent>,
     /// The robots that learn, 0..learners: the particles are dealt over
     /// them (all robots unless `learning.learners` says fewer).
     learners: usize,
-    /// A robot that does not learn: the parameters it always runs.
-    fixed: Option<Vec<f64>>,
     config: LearningConfig,
-    /// The robot's particles; `None` for a follower of a coordinator.
-    group: Option<Group>,
+    /// What kind of agent this robot is, with what that kind holds.
+    role: Role,
     /// Robots hosting ring neighbours of this robot's particles, ascending.
     neighbours: Vec<RobotId>,
     assignment: Option<(u64, AssignmentEntry)>,
@@ -158,22 +190,8 @@ impl AgentSession {
         if robot as usize >= robots {
             return Err(SessionError::UnknownRobot { robot, robots });
         }
-        let optimizer = config.optimizer();
         let learners = config.learning_robots(robots);
-        let fixed = (robot as usize >= learners).then(|| config.fixed_params.clone().unwrap_or_default());
-        let q = match config.q_params()? {
-            Some(params) => {
-                let reward = config.metric.step_reward(&config.metric_config)?.expect("validated: a per-step reward");
-                let mut init = rng_for(seed, Stream::QLearning, robot as u64, u64::MAX);
-                Some(QAgent { learner: QLearner::new(params, &mut init), reward })
-            }
-            None => None,
-        };
-        let group = if config.needs_coordinator() || fixed.is_some() || q.is_some() {
-            None
-        } else {
-            Some(Group::new(&optimizer, seed, robot as usize, learners)?)
-        };
+        let role = Role::choose(robot, seed, config, learners)?;
         let metric = match config.metric.scope() {
             Scope::Local => Some(config.metric.build_local(&config.metric_config)?),
             Scope::Global => None,
@@ -182,11 +200,9 @@ impl AgentSession {
             robot,
             robots,
             seed,
-            q,
             learners,
-            fixed,
             config: config.clone(),
-            group,
+            role,
             neighbours: Vec::new(),
             assignment: None,
             prepared: None,
@@ -216,17 +232,19 @@ impl AgentSession {
         checkpoint: &[u8],
     ) -> Result<Self, SessionError> {
         let mut session = Self::new(robot, robots, seed, config)?;
-        if let Some(q) = session.q.as_mut() {
-            q.learner = QLearner::restore_for(checkpoint, &q.learner.params, robot as u64, seed)
-                .map_err(|source| SessionError::Checkpoint { robot, source })?;
-            session.evaluations = q.learner.episodes();
-        }
-        if session.group.is_some() {
-            let group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, session.learners)
-                .map_err(|source| SessionError::Checkpoint { robot, source })?;
-            session.evaluations = group.evaluations();
-            session.group = Some(group);
-            session.neighbours = session.hosts_of_peers();
+        let broken = |source| SessionError::Checkpoint { robot, source };
+        match &mut session.role {
+            Role::QLearner(q) => {
+                q.learner = QLearner::restore_for(checkpoint, &q.learner.params, robot as u64, seed).map_err(broken)?;
+                session.evaluations = q.learner.episodes();
+            }
+            Role::Particles(group) => {
+                *group = Group::restore_for(checkpoint, &config.optimizer(), seed, robot as usize, session.learners)
+                    .map_err(broken)?;
+                session.evaluations = group.evaluations();
+                session.neighbours = session.hosts_of_peers();
+            }
+            Role::Follower | Role::Fixed(_) => {}
         }
         session.in_swarm = false;
         Ok(session)
@@ -294,30 +312,50 @@ impl AgentSession {
     /// between rounds; written after every completed iteration (a
     /// Q-learner's: its learner, after every completed episode).
     pub fn checkpoint(&self) -> Option<Vec<u8>> {
-        if let Some(q) = &self.q {
-            return Some(q.learner.checkpoint(self.robot as u64, self.seed));
+        match &self.role {
+            Role::QLearner(q) => Some(q.learner.checkpoint(self.robot as u64, self.seed)),
+            Role::Particles(group) => Some(group.checkpoint()),
+            Role::Follower | Role::Fixed(_) => None,
         }
-        self.group.as_ref().map(Group::checkpoint)
     }
 
     /// How much this agent has completed that a checkpoint would keep:
     /// iterations of its particles, or a Q-learner's episodes (the agent's
     /// machine checkpoints when it grows).
     pub fn completed(&self) -> usize {
-        match &self.q {
-            Some(q) => q.learner.episodes() as usize,
-            None => self.history().len(),
+        match &self.role {
+            Role::QLearner(q) => q.learner.episodes() as usize,
+            _ => self.history().len(),
         }
     }
 
     /// The robot's Q-learner (`None` for the optimisers), for inspection.
     pub fn q_learner(&self) -> Option<&QLearner> {
-        self.q.as_ref().map(|q| &q.learner)
+        match &self.role {
+            Role::QLearner(q) => Some(&q.learner),
+            _ => None,
+        }
+    }
+
+    /// The robot's Q-learner, to change (`None` for the others).
+    fn q_agent_mut(&mut self) -> Option<&mut QAgent> {
+        match &mut self.role {
+            Role::QLearner(q) => Some(q),
+            _ => None,
+        }
+    }
+
+    /// The robot's particles, to change (`None` for the others).
+    fn group_mut(&mut self) -> Option<&mut Group> {
+        match &mut self.role {
+            Role::Particles(g) => Some(g),
+            _ => None,
+        }
     }
 
     /// Robots hosting the particles this agent's particles still need.
     fn hosts_of_peers(&self) -> Vec<RobotId> {
-        let Some(g) = &self.group else {
+        let Some(g) = self.group() else {
             return Vec::new();
         };
         let mut hosts: Vec<RobotId> = g
@@ -339,21 +377,24 @@ impl AgentSession {
 
     /// The robot's particles (`None` for a follower), for inspection.
     pub fn group(&self) -> Option<&Group> {
-        self.group.as_ref()
+        match &self.role {
+            Role::Particles(g) => Some(g),
+            _ => None,
+        }
     }
 
     /// Whether this robot's particles are out of the ring for good or for
     /// now (retired, waiting to rejoin, or back too late): at the end of a
     /// run their history counts frozen, as a dead agent's.
     pub fn out_of_ring(&self) -> bool {
-        self.group.is_some() && (!self.in_swarm || self.late_for_good)
+        self.group().is_some() && (!self.in_swarm || self.late_for_good)
     }
 
     /// The robots whose particles this agent holds as retired, ascending
     /// (`Ready::retired`): empty out of the ring (its view is out of date
     /// until it is brought back), for followers and for ocbaC.
     pub fn retired_robots(&self) -> Vec<RobotId> {
-        let Some(group) = self.group.as_ref().filter(|g| !g.is_central() && self.in_swarm) else {
+        let Some(group) = self.group().filter(|g| !g.is_central() && self.in_swarm) else {
             return Vec::new();
         };
         let retired = group.retired();
@@ -375,7 +416,7 @@ impl AgentSession {
     /// The first iteration none of this agent's particles has started (what
     /// its Ready reports; see `Group::frontier`).
     pub fn frontier(&self) -> u32 {
-        self.group.as_ref().map_or(0, Group::frontier)
+        self.group().map_or(0, Group::frontier)
     }
 
     /// Applies the ring changes a round's start announces, in order, before
@@ -392,7 +433,7 @@ impl AgentSession {
             let own = change.robot == robot;
             // A follower, or ocbaC's central machine: no ring to change, the
             // coordinator hands work to whoever is there.
-            let ring = self.group.as_ref().filter(|g| !g.is_central());
+            let ring = self.group().filter(|g| !g.is_central());
             match (change.kind, own, ring) {
                 (ChangeKind::Retire, true, _) => self.in_swarm = false,
                 (ChangeKind::Rejoin, true, None) => self.in_swarm = true,
@@ -402,7 +443,7 @@ impl AgentSession {
                     } else if !self.in_swarm {
                         let absent: Vec<u32> =
                             start.retired.iter().filter(|&&r| r != robot).flat_map(|&r| self.particles_of(r)).collect();
-                        self.group.as_mut().expect("checked").fast_forward(change.at, &absent).map_err(fault)?;
+                        self.group_mut().expect("checked").fast_forward(change.at, &absent).map_err(fault)?;
                     }
                     self.in_swarm = true;
                 }
@@ -412,14 +453,14 @@ impl AgentSession {
                 (_, false, Some(_)) if !self.in_swarm => {}
                 (ChangeKind::Retire, false, Some(_)) => {
                     let lost = self.particles_of(change.robot);
-                    self.group.as_mut().expect("checked").retire(&lost, change.at).map_err(fault)?;
+                    self.group_mut().expect("checked").retire(&lost, change.at).map_err(fault)?;
                 }
                 (ChangeKind::Rejoin, false, Some(group)) => {
                     let retired = group.retired();
                     let back: Vec<u32> =
                         self.particles_of(change.robot).into_iter().filter(|p| retired.contains(p)).collect();
                     if !back.is_empty() && change.at < group.iterations() {
-                        self.group.as_mut().expect("checked").rejoin(&back, change.at).map_err(fault)?;
+                        self.group_mut().expect("checked").rejoin(&back, change.at).map_err(fault)?;
                     }
                 }
             }
@@ -438,7 +479,7 @@ impl AgentSession {
     /// and not yet retired here, and a retired one that is back. Empty out
     /// of the ring, for followers and for ocbaC.
     pub fn proposals(&self, alive: &std::collections::BTreeSet<RobotId>) -> Vec<protocol::RingChange> {
-        let Some(group) = self.group.as_ref().filter(|g| !g.is_central() && self.in_swarm) else {
+        let Some(group) = self.group().filter(|g| !g.is_central() && self.in_swarm) else {
             return Vec::new();
         };
         let retired = group.retired();
@@ -475,12 +516,12 @@ impl AgentSession {
     /// Whether this agent runs particles of its own (not a follower, and not
     /// a robot left without particles when N_p < N_rob).
     pub fn owns_particles(&self) -> bool {
-        self.group.as_ref().is_some_and(|g| !g.particles().is_empty())
+        self.group().is_some_and(|g| !g.particles().is_empty())
     }
 
     /// Whether this agent follows a coordinator instead of owning particles.
     pub fn is_follower(&self) -> bool {
-        self.group.is_none() && self.fixed.is_none() && self.q.is_none()
+        matches!(self.role, Role::Follower)
     }
 
     /// Robots whose reports this agent needs before it can prepare the next
@@ -502,10 +543,10 @@ impl AgentSession {
     /// built whole: `alive` (the robots whose agents it knows are alive)
     /// gives the ring changes it proposes (see [`proposals`](Self::proposals)).
     pub fn prepare(&mut self, round: u64, alive: &std::collections::BTreeSet<RobotId>) -> Result<Ready, SessionError> {
-        let job = match &self.group {
-            None if self.q.is_some() => Job::Episode { learn: !self.done() },
-            None if self.fixed.is_some() => Job::Fixed { params: self.fixed.clone().expect("checked") },
-            None => match self.assignment.take() {
+        let job = match &self.role {
+            Role::QLearner(_) => Job::Episode { learn: !self.done() },
+            Role::Fixed(params) => Job::Fixed { params: params.clone() },
+            Role::Follower => match self.assignment.take() {
                 // Nothing to run yet: the robot stands still.
                 Some((r, AssignmentEntry { candidate: None, params, .. })) if r == round => {
                     Job::Filler { candidate: None, params }
@@ -516,7 +557,7 @@ impl AgentSession {
                 _ => return Err(SessionError::NoAssignment { robot: self.robot, round }),
             },
             // A sample part way through its repeats runs first.
-            Some(group) => {
+            Role::Particles(group) => {
                 match self.repeats.order(group.requests()).into_iter().next().filter(|_| !self.late_for_good) {
                     Some(request) => Job::Request(request),
                     None => {
@@ -549,7 +590,7 @@ impl AgentSession {
         let Some((_, job)) = self.prepared.as_ref().filter(|(r, _)| *r == start.round) else {
             return Err(SessionError::WrongRound { robot: self.robot, expected, got: start.round });
         };
-        if let (Job::Episode { learn }, Some(q)) = (job, &self.q) {
+        if let (Job::Episode { learn }, Role::QLearner(q)) = (job, &self.role) {
             self.stepper.idle = false;
             if *learn {
                 // Each episode's action choices: (seed, robot, episode).
@@ -611,11 +652,10 @@ impl AgentSession {
         };
         let evaluation = match &job {
             Job::Request(request) => {
-                let group = self.group.as_mut().expect("requests come from the group");
                 // The report says what this round measured; the optimiser
                 // hears the sample once all its repeats are in.
                 if let Some(sample) = self.repeats.add(request, fitness) {
-                    group.tell(request, sample)?;
+                    self.group_mut().expect("requests come from the group").tell(request, sample)?;
                 }
                 self.evaluations += 1;
                 Some(Evaluation { candidate: request.candidate, fitness })
@@ -629,12 +669,13 @@ impl AgentSession {
                 None
             }
             Job::Episode { learn: true } => {
-                let q = self.q.as_mut().expect("episodes are a Q-learner's");
+                let robot = self.robot;
+                let q = self.q_agent_mut().expect("episodes are a Q-learner's");
                 let l = learning.expect("a learning episode was begun");
                 let serial = q.learner.episodes() as u32;
                 q.learner = l.episode.end(fitness, l.seconds);
                 self.evaluations += 1;
-                Some(Evaluation { candidate: CandidateId { particle: self.robot as u32, serial }, fitness })
+                Some(Evaluation { candidate: CandidateId { particle: robot as u32, serial }, fitness })
             }
             Job::Filler { candidate: None, .. } | Job::Fixed { .. } | Job::Episode { learn: false } => None,
         };
@@ -646,7 +687,7 @@ impl AgentSession {
     }
 
     fn take_updates(&mut self) -> Vec<NeighbourUpdate> {
-        match self.group.as_mut() {
+        match self.group_mut() {
             Some(g) => g.outbox().into_iter().map(|o| o.update).collect(),
             None => Vec::new(),
         }
@@ -655,7 +696,7 @@ impl AgentSession {
     /// Takes another agent's report: hands its updates to this agent's
     /// particles. Returns how many updates were of use here.
     pub fn receive(&mut self, report: &RoundReport) -> Result<usize, SessionError> {
-        let Some(group) = self.group.as_mut() else {
+        let Some(group) = self.group_mut() else {
             return Ok(0);
         };
         let mut used = 0;
@@ -670,21 +711,19 @@ impl AgentSession {
     /// Every particle of this agent has finished (a follower is done when its
     /// coordinator's last assignment said so).
     pub fn done(&self) -> bool {
-        if let Some(q) = &self.q {
-            return q.learner.done();
-        }
-        match &self.group {
-            Some(_) if self.late_for_good => true,
-            Some(g) => g.done(),
+        match &self.role {
+            Role::QLearner(q) => q.learner.done(),
+            Role::Particles(_) if self.late_for_good => true,
+            Role::Particles(g) => g.done(),
             // Nothing of its own to finish: the learners end the run.
-            None if self.fixed.is_some() => true,
-            None => self.coordinator_done,
+            Role::Fixed(_) => true,
+            Role::Follower => self.coordinator_done,
         }
     }
 
     /// Per-iteration history of this agent's particles (empty for followers).
     pub fn history(&self) -> &[IterationRecord] {
-        self.group.as_ref().map(Group::history).unwrap_or(&[])
+        self.group().map(Group::history).unwrap_or(&[])
     }
 
     /// The re-evaluations run while there was nothing to evaluate.
@@ -699,7 +738,7 @@ impl AgentSession {
 
     /// What the launcher shows about this agent.
     pub fn progress(&self, round: u64) -> Progress {
-        if let Some(q) = &self.q {
+        if let Role::QLearner(q) = &self.role {
             return Progress {
                 robot: self.robot,
                 round,
@@ -743,11 +782,10 @@ impl AgentSession {
                 .iter()
                 .map(|g| FillerRecord { round: g.round, candidate: g.candidate, fitness: g.fitness })
                 .collect(),
-            final_state: self.group.as_ref().map(Group::final_state).unwrap_or_default(),
+            final_state: self.group().map(Group::final_state).unwrap_or_default(),
             q_learning: self
-                .q
-                .as_ref()
-                .map(|q| QHistory { rewards: q.learner.rewards.clone(), policy: q.learner.q.params() }),
+                .q_learner()
+                .map(|learner| QHistory { rewards: learner.rewards.clone(), policy: learner.q.params() }),
         }
     }
 }
