@@ -86,6 +86,36 @@ pub struct FunctionRun {
     /// The raw function, not normalised to [0, 1].
     #[serde(default)]
     pub raw: bool,
+    /// Which of the swarm's bests the run reports [default: believed].
+    #[serde(default, skip_serializing_if = "BestReading::is_believed")]
+    pub reading: BestReading,
+}
+
+/// Which of the swarm's bests a function run reports as an iteration's
+/// "best solution": figures 10.4 and 10.5 plot the "fitness of best solution
+/// at each step", noise-free, and do not say which best that is.
+#[derive(serde::Serialize, serde::Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum BestReading {
+    /// The noise-free value of the best the swarm believes in: the personal
+    /// best with the best estimate (for PSO pbest, the mean of its
+    /// re-evaluations), what the algorithm would hand out.
+    #[default]
+    Believed,
+    /// The lowest noise-free value among all particles' personal bests,
+    /// whatever their estimates: the best the swarm holds, seen by someone
+    /// who can evaluate without noise.
+    PersonalBests,
+    /// The noise-free value of the iteration's new position with the best
+    /// estimate (its noisy evaluation, the mean of them for PSO rep): the
+    /// best of the current positions as the swarm sees them.
+    Current,
+}
+
+impl BestReading {
+    fn is_believed(&self) -> bool {
+        *self == BestReading::Believed
+    }
 }
 
 fn default_dim() -> usize {
@@ -110,8 +140,19 @@ pub struct FunctionPoint {
     pub estimate: f64,
     pub samples: u64,
     /// The best's noise-free value (the "ground truth" of a benchmark,
-    /// section 10.2: "there is no need of 1000 a posteriori evaluations").
+    /// section 10.2: "there is no need of 1000 a posteriori evaluations"),
+    /// the best being the one the run's [`BestReading`] names; `estimate`
+    /// and `samples` are always the believed best's.
     pub noise_free: f64,
+}
+
+/// The latest new position of a particle seen in a run's evaluations: its
+/// serial, parameters and the sum and count of its fitness samples.
+struct Current {
+    serial: u32,
+    params: Vec<f64>,
+    sum: f64,
+    count: u64,
 }
 
 impl FunctionRun {
@@ -142,16 +183,53 @@ impl FunctionRun {
         }
         let mut points = Vec::new();
         let mut stopped = false;
-        let outcome = executor.run(&mut f.clone(), |r| {
-            stopped |= stop();
-            points.push(FunctionPoint {
-                iteration: r.iteration,
-                evaluations: r.evaluations,
-                estimate: -r.best.stats.mean,
-                samples: r.best.stats.count,
-                noise_free: f.noise_free(&r.best.params),
-            });
-        })?;
+        // By particle: its newest position (the highest serial; a PSO pbest
+        // re-evaluation names an older one) and its samples.
+        let current: std::cell::RefCell<std::collections::BTreeMap<u32, Current>> = Default::default();
+        let reading = self.reading;
+        let outcome = executor.run_watched(
+            &mut f.clone(),
+            |r, groups| {
+                stopped |= stop();
+                let noise_free = match reading {
+                    BestReading::Believed => f.noise_free(&r.best.params),
+                    BestReading::PersonalBests => groups
+                        .iter()
+                        .flat_map(|g| g.particles().into_iter().filter_map(|p| g.personal_best(p)))
+                        .map(|b| f.noise_free(&b.params))
+                        .fold(f64::INFINITY, f64::min),
+                    BestReading::Current => current
+                        .borrow()
+                        .values()
+                        .map(|c| (c.sum / c.count as f64, &c.params))
+                        .reduce(|a, b| if b.0 > a.0 { b } else { a })
+                        .map_or(f64::NAN, |(_, params)| f.noise_free(params)),
+                };
+                points.push(FunctionPoint {
+                    iteration: r.iteration,
+                    evaluations: r.evaluations,
+                    estimate: -r.best.stats.mean,
+                    samples: r.best.stats.count,
+                    noise_free,
+                });
+            },
+            |request, fitness| {
+                if reading != BestReading::Current {
+                    return;
+                }
+                let id = request.candidate;
+                let mut current = current.borrow_mut();
+                let fresh = || Current { serial: id.serial, params: request.params.clone(), sum: 0.0, count: 0 };
+                let c = current.entry(id.particle).or_insert_with(fresh);
+                if id.serial > c.serial {
+                    *c = fresh();
+                }
+                if id.serial == c.serial {
+                    c.sum += fitness;
+                    c.count += 1;
+                }
+            },
+        )?;
         Ok((!stopped).then_some((points, outcome.evaluations)))
     }
 }
@@ -454,6 +532,50 @@ mod tests {
         let mut again = Vec::new();
         OneRun { pso: Pso { robots: 1, ..args.pso.clone() }, ..args }.run_to(&mut again).unwrap();
         assert_eq!(String::from_utf8(again).unwrap(), text);
+    }
+
+    fn reading_run(noise: &str, reading: BestReading) -> Vec<FunctionPoint> {
+        let text = format!(
+            "function = \"sphere\"\ndim = 4\nnoise = \"{noise}\"\nevaluations = 960\n\
+             optimizer = {{ algorithm = {{ kind = \"pbest\" }}, pso = {{ population = 8 }} }}\n"
+        );
+        let run: FunctionRun = toml::from_str(&text).unwrap();
+        assert_eq!(run.reading, BestReading::Believed);
+        FunctionRun { reading, ..run }.run(3, &|| false).unwrap().unwrap().0
+    }
+
+    #[test]
+    fn the_readings_of_the_best_order_as_they_must() {
+        for noise in ["none", "gauss:0.05"] {
+            let believed = reading_run(noise, BestReading::Believed);
+            let personal = reading_run(noise, BestReading::PersonalBests);
+            let current = reading_run(noise, BestReading::Current);
+            assert_eq!(believed.len(), 60);
+            let mut below = 0;
+            for ((b, p), c) in believed.iter().zip(&personal).zip(&current) {
+                // The same run: only the reported value differs.
+                assert_eq!((b.iteration, b.estimate, b.samples), (p.iteration, p.estimate, p.samples));
+                assert_eq!((b.iteration, b.estimate, b.samples), (c.iteration, c.estimate, c.samples));
+                // The believed best is one of the personal bests. Without
+                // noise it is the best of them, and no current position is
+                // better than its own personal best; with noise a position
+                // better than every personal best can be misjudged.
+                assert!(p.noise_free <= b.noise_free, "{noise} {b:?} {p:?}");
+                if noise == "none" {
+                    assert_eq!(p.noise_free, b.noise_free);
+                    assert!(p.noise_free <= c.noise_free, "{p:?} {c:?}");
+                } else if p.noise_free < b.noise_free {
+                    below += 1;
+                }
+            }
+            // With noise the swarm misjudges its bests at some iterations.
+            assert!(noise == "none" || below > 0, "{noise}");
+            assert!(current.iter().any(|c| c.noise_free > personal[c.iteration as usize].noise_free));
+        }
+        let run: FunctionRun = toml::from_str("function = \"sphere\"\nreading = \"personal-bests\"").unwrap();
+        assert_eq!(run.reading, BestReading::PersonalBests);
+        assert!(!toml::to_string(&FunctionRun { reading: BestReading::Believed, ..run }).unwrap().contains("reading"));
+        assert!(toml::from_str::<FunctionRun>("function = \"sphere\"\nreading = \"best\"").is_err());
     }
 
     #[test]

@@ -138,6 +138,20 @@ impl Executor {
         objective: &mut O,
         mut observer: impl FnMut(&IterationRecord),
     ) -> Result<Outcome, RunError> {
+        self.run_watched(objective, |r, _| observer(r), |_, _| {})
+    }
+
+    /// [`run`](Self::run) that also shows the observer the groups as they
+    /// are when each swarm record completes (their personal bests then are
+    /// those of the record's iteration), and `evaluated` every evaluation
+    /// as it is told: the request and its fitness. What a measure of the
+    /// swarm other than its believed best needs (figure 10.4's readings).
+    pub fn run_watched<O: Objective + ?Sized>(
+        &self,
+        objective: &mut O,
+        mut observer: impl FnMut(&IterationRecord, &[Group]),
+        mut evaluated: impl FnMut(&super::Request, f64),
+    ) -> Result<Outcome, RunError> {
         let config = self.resolved_config()?;
         let mut groups = build_groups(&config, self.seed, self.groups)?;
         let robots = groups.len();
@@ -176,6 +190,7 @@ impl Executor {
                 let mut rng = request.noise(self.seed);
                 let fitness = objective.evaluate(&request.params, &mut rng);
                 performed += 1;
+                evaluated(&request, fitness);
                 groups[g].tell(&request, fitness)?;
             }
             let now: Vec<(usize, NeighbourUpdate, bool)> = mail.drain(..deliver_now).collect();
@@ -193,7 +208,7 @@ impl Executor {
                 groups.iter().zip(&populated).filter(|(_, p)| **p).map(|(g, _)| g.history()).collect();
             let known = history.len();
             extend_merged(&mut history, &histories);
-            history[known..].iter().for_each(&mut observer);
+            history[known..].iter().for_each(|r| observer(r, &groups));
         }
         let mut pool: Vec<protocol::ParticleState> = groups.iter().flat_map(Group::final_state).collect();
         pool.sort_by_key(|s| s.particle);
@@ -222,4 +237,49 @@ pub fn shuffled_step<W, M>(rng: &mut protocol::SimRng, work: &mut Vec<W>, mail: 
         work.truncate(take_work);
     }
     deliver_now
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::Rng;
+
+    use super::*;
+    use crate::optim::{AlgorithmKind, PsoConfig};
+
+    /// The watched run is the plain run, and what it shows agrees with the
+    /// records: every evaluation once, and the best of the groups' personal
+    /// bests is the swarm record's best at each iteration.
+    #[test]
+    fn a_watched_run_shows_every_evaluation_and_the_personal_bests_behind_each_record() {
+        for kind in [AlgorithmKind::Std, AlgorithmKind::Pbest] {
+            let pso = PsoConfig { dimension: 3, population: 6, ..PsoConfig::table_10_2() };
+            let config = OptimizerConfig::new(pso, kind.thesis_default());
+            let executor = Executor::new(config, 7).stop(Stop::Iterations(12));
+            let mut f = |x: &[f64], rng: &mut SimRng| -x.iter().map(|v| v * v).sum::<f64>() + rng.random::<f64>();
+            let plain = executor.run(&mut f, |_| {}).unwrap();
+            let mut told = 0u64;
+            let mut checked = 0;
+            let watched = executor
+                .run_watched(
+                    &mut f,
+                    |record, groups| {
+                        let best = groups
+                            .iter()
+                            .flat_map(|g| g.particles().into_iter().filter_map(|p| g.personal_best(p)))
+                            .reduce(|a, b| if b.beats(&a) { b } else { a })
+                            .unwrap();
+                        assert_eq!(best, record.best, "{kind}, iteration {}", record.iteration);
+                        checked += 1;
+                    },
+                    |request, fitness| {
+                        assert!(fitness.is_finite() && request.params.len() == 3);
+                        told += 1;
+                    },
+                )
+                .unwrap();
+            assert_eq!(watched, plain, "{kind}");
+            assert_eq!(told, plain.evaluations, "{kind}");
+            assert_eq!(checked, 12, "{kind}");
+        }
+    }
 }
