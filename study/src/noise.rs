@@ -121,6 +121,11 @@ fn robots_of(study: &Study, record: &RunRecord) -> usize {
 pub fn distributions<'a>(study: &Study, records: &'a [RunRecord]) -> Vec<Distribution<'a>> {
     let mut out = Vec::new();
     for r in records {
+        // A run without any robot's samples (a benchmark function's run
+        // has no robots at all) holds no distribution.
+        if r.distributions.is_empty() && r.final_truth.as_ref().is_none_or(|t| t.robot_samples.is_empty()) {
+            continue;
+        }
         let robots = robots_of(study, r);
         if r.distributions.is_empty() {
             if let Some(t) = &r.final_truth
@@ -488,5 +493,20 @@ mod tests {
         // A trailing partial evaluation is left out; nothing whole is nothing.
         assert_eq!(spread(&samples[..399], 2).unwrap().evaluations, 199);
         assert_eq!(spread(&[0.5], 2), None);
+    }
+
+    #[test]
+    fn a_benchmark_function_study_has_no_distributions_and_its_report_has_none() {
+        let text = "name = \"f\"\nbase-function = { function = \"sphere\", dim = 3, evaluations = 240 }\n\
+                    runs = 2\nseed = 1\n[grid]\nnoise = [\"gauss:0.1\"]\n";
+        let study = Study::from_toml(text, "test", Path::new(".")).unwrap();
+        let shutdown = engine::shutdown::Shutdown::new();
+        let records: Vec<RunRecord> =
+            study.runs().into_iter().map(|k| crate::run_one(&study, k, None, &shutdown).unwrap()).collect();
+        assert_eq!(records.len(), 2);
+        assert!(distributions(&study, &records).is_empty());
+        let mut out = String::new();
+        write(&mut out, &study, &records);
+        assert!(out.is_empty(), "{out}");
     }
 }
