@@ -395,8 +395,8 @@ fn draw_one(
             plot::landscape(
                 &path,
                 &title(spec, study, "mean performance"),
-                &axis_label(x),
-                &axis_label(y),
+                &spec.x_label.clone().unwrap_or_else(|| axis_label(x)),
+                &spec.y_label.clone().unwrap_or_else(|| axis_label(y)),
                 spec.z_label.as_deref().unwrap_or("fitness (mean of the cell's evaluations)"),
                 &xs,
                 &ys,
