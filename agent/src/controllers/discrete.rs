@@ -20,12 +20,28 @@ use super::{Controller, WheelSpeeds};
 /// proximity sensors' range (10 cm)".
 pub const BINARY_THRESHOLD: f64 = 0.5;
 
+/// The other reading of that threshold: half of the raw response's range.
+/// The real sensor's raw value is 3983 touching and about 7 far away
+/// (`shared/reference/khepera3.md`); half of it, 1992, is the response at
+/// 2.22 cm (between the table's rows at 1.8 cm, 2645, and 2.25 cm, 1945),
+/// a proximity of 1 - 2.22 / 10 = 0.778 in our linear-in-distance units.
+pub const RAW_HALF_THRESHOLD: f64 = 0.778;
+
+/// The threshold at 10 cm, the end of the sensors' range: any reading above
+/// 0 is an obstacle.
+pub const ANY_READING_THRESHOLD: f64 = f64::MIN_POSITIVE;
+
 /// Binary sensors: 1 ("unsafe") for a proximity at or above
 /// [`BINARY_THRESHOLD`], 0 ("safe") below it. The thesis does not say which
 /// side the threshold itself falls on; a reading of exactly 0.5 is counted as
 /// an obstacle.
 pub fn binarize(ir: &[f64; IR_SENSORS]) -> [f64; IR_SENSORS] {
-    ir.map(|v| if v >= BINARY_THRESHOLD { 1.0 } else { 0.0 })
+    binarize_at(ir, BINARY_THRESHOLD)
+}
+
+/// Binary sensors with the threshold `threshold`: 1 at or above it.
+pub fn binarize_at(ir: &[f64; IR_SENSORS], threshold: f64) -> [f64; IR_SENSORS] {
+    ir.map(|v| if v >= threshold { 1.0 } else { 0.0 })
 }
 
 /// The discrete speed sets of section 8.2.1, in units of v_max.
@@ -73,8 +89,11 @@ impl SpeedLevels {
 pub struct DiscreteBrait20 {
     /// The underlying linear controller of equation 8.4.
     pub inner: Brait20,
-    /// Whether the IR inputs are made binary with [`binarize`] first.
+    /// Whether the IR inputs are made binary with [`binarize_at`] first.
     pub binary_sensors: bool,
+    /// The threshold of the binary sensors ([`BINARY_THRESHOLD`] but for
+    /// the other readings of section 8.2.1 that a study tests).
+    pub threshold: f64,
     /// The speed levels the outputs are rounded to.
     pub levels: SpeedLevels,
 }
@@ -85,12 +104,22 @@ impl DiscreteBrait20 {
 
     /// DD: binary sensors, five speed levels.
     pub fn dd(weights: [f64; 20]) -> Self {
-        Self { inner: Brait20::new(weights), binary_sensors: true, levels: SpeedLevels::Five }
+        Self::dd_at(weights, BINARY_THRESHOLD)
+    }
+
+    /// DD with its binary sensors' threshold at `threshold`.
+    pub fn dd_at(weights: [f64; 20], threshold: f64) -> Self {
+        Self { inner: Brait20::new(weights), binary_sensors: true, threshold, levels: SpeedLevels::Five }
     }
 
     /// CD: continuous sensors, three speed levels.
     pub fn cd(weights: [f64; 20]) -> Self {
-        Self { inner: Brait20::new(weights), binary_sensors: false, levels: SpeedLevels::Three }
+        Self {
+            inner: Brait20::new(weights),
+            binary_sensors: false,
+            threshold: BINARY_THRESHOLD,
+            levels: SpeedLevels::Three,
+        }
     }
 }
 
@@ -102,7 +131,7 @@ impl Controller for DiscreteBrait20 {
     fn reset(&mut self) {}
 
     fn step(&mut self, reading: &SensorReading) -> WheelSpeeds {
-        let ir = if self.binary_sensors { binarize(&reading.ir) } else { reading.ir };
+        let ir = if self.binary_sensors { binarize_at(&reading.ir, self.threshold) } else { reading.ir };
         let v = self.inner.linear(&ir);
         WheelSpeeds::new(self.levels.quantize(v.left), self.levels.quantize(v.right))
     }
@@ -117,6 +146,23 @@ mod tests {
     fn binary_threshold_is_half_range() {
         let ir = [0.0, 0.49, 0.5, 0.51, 1.0, 0.2, 0.7, 0.1, 0.0];
         assert_eq!(binarize(&ir), [0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0]);
+        assert_eq!(binarize_at(&ir, RAW_HALF_THRESHOLD), [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(binarize_at(&ir, ANY_READING_THRESHOLD), [0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn the_other_readings_of_the_threshold_change_what_the_controller_sees() {
+        // Left wheel: bias 0 and -1 per sensor; right wheel: bias 1, no weights.
+        let mut w = [0.0; 20];
+        w[1..10].copy_from_slice(&[-1.0; 9]);
+        w[10] = 1.0;
+        let ir = [0.0, 0.0, 0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let left = |mut c: DiscreteBrait20| c.step(&reading(ir)).left;
+        assert_eq!(left(DiscreteBrait20::dd(w)), -1.0);
+        assert_eq!(left(DiscreteBrait20::dd_at(w, RAW_HALF_THRESHOLD)), 0.0);
+        let faint = [0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(DiscreteBrait20::dd(w).step(&reading(faint)).left, 0.0);
+        assert_eq!(DiscreteBrait20::dd_at(w, ANY_READING_THRESHOLD).step(&reading(faint)).left, -1.0);
     }
 
     #[test]

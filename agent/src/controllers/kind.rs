@@ -35,6 +35,15 @@ pub enum ControllerKind {
     Brait20Dd,
     /// Section 8.2.1, CD: brait20 with 3 speed levels.
     Brait20Cd,
+    /// DD with the other reading of section 8.2.1's threshold: 0.5 of the
+    /// raw response's range rather than of the distance range, an obstacle
+    /// from 2.2 cm ([`RAW_HALF_THRESHOLD`](super::discrete::RAW_HALF_THRESHOLD)).
+    Brait20DdRaw,
+    /// DD with the threshold at 10 cm, the sensors' whole range (the
+    /// parenthesis of section 8.2.1 read as the half itself): anything
+    /// sensed is an obstacle.
+    #[serde(rename = "brait20-dd-10cm")]
+    Brait20Dd10cm,
     /// Equation 7.6: two sigmoid units, 20 parameters.
     Ann20,
     /// Equations 4.5 / 7.7: two recurrent sigmoid units, 24 parameters.
@@ -75,13 +84,15 @@ pub enum ControllerError {
 
 impl ControllerKind {
     /// Every kind, in the order of the thesis' chapters.
-    pub const ALL: [ControllerKind; 13] = [
+    pub const ALL: [ControllerKind; 15] = [
         ControllerKind::Brait2a,
         ControllerKind::Brait2b,
         ControllerKind::Brait10,
         ControllerKind::Brait20,
         ControllerKind::Brait20Dd,
         ControllerKind::Brait20Cd,
+        ControllerKind::Brait20DdRaw,
+        ControllerKind::Brait20Dd10cm,
         ControllerKind::Ann20,
         ControllerKind::Ann24,
         ControllerKind::Flock26,
@@ -100,6 +111,8 @@ impl ControllerKind {
             ControllerKind::Brait20 => "brait20",
             ControllerKind::Brait20Dd => "brait20-dd",
             ControllerKind::Brait20Cd => "brait20-cd",
+            ControllerKind::Brait20DdRaw => "brait20-dd-raw",
+            ControllerKind::Brait20Dd10cm => "brait20-dd-10cm",
             ControllerKind::Ann20 => "ann20",
             ControllerKind::Ann24 => "ann24",
             ControllerKind::Flock26 => "flock26",
@@ -117,7 +130,10 @@ impl ControllerKind {
             ControllerKind::Brait2b => Brait2b::PARAMS,
             ControllerKind::Brait10 => Brait10::PARAMS,
             ControllerKind::Brait20 => Brait20::PARAMS,
-            ControllerKind::Brait20Dd | ControllerKind::Brait20Cd => DiscreteBrait20::PARAMS,
+            ControllerKind::Brait20Dd
+            | ControllerKind::Brait20Cd
+            | ControllerKind::Brait20DdRaw
+            | ControllerKind::Brait20Dd10cm => DiscreteBrait20::PARAMS,
             ControllerKind::Ann20 => Ann20::PARAMS,
             ControllerKind::Ann24 => Ann24::PARAMS,
             ControllerKind::Flock26 => Flock26::PARAMS,
@@ -166,6 +182,12 @@ impl ControllerKind {
             ControllerKind::Brait20 => Box::new(Brait20::new(arr(params))),
             ControllerKind::Brait20Dd => Box::new(DiscreteBrait20::dd(arr(params))),
             ControllerKind::Brait20Cd => Box::new(DiscreteBrait20::cd(arr(params))),
+            ControllerKind::Brait20DdRaw => {
+                Box::new(DiscreteBrait20::dd_at(arr(params), super::discrete::RAW_HALF_THRESHOLD))
+            }
+            ControllerKind::Brait20Dd10cm => {
+                Box::new(DiscreteBrait20::dd_at(arr(params), super::discrete::ANY_READING_THRESHOLD))
+            }
             ControllerKind::Ann20 => Box::new(Ann20::new(arr(params))),
             ControllerKind::Ann24 => Box::new(Ann24::new(arr(params))),
             ControllerKind::Flock26 => Box::new(Flock26::new(arr(params))),
@@ -237,6 +259,8 @@ mod tests {
             ("brait20", 20),
             ("brait20-dd", 20),
             ("brait20-cd", 20),
+            ("brait20-dd-raw", 20),
+            ("brait20-dd-10cm", 20),
             ("ann20", 20),
             ("ann24", 24),
             ("flock26", 26),
