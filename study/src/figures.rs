@@ -395,8 +395,8 @@ fn draw_one(
             plot::landscape(
                 &path,
                 &title(spec, study, "mean performance"),
-                &spec.x_label.clone().unwrap_or_else(|| axis_label(x)),
-                &spec.y_label.clone().unwrap_or_else(|| axis_label(y)),
+                &landscape_label(spec.x_label.as_deref(), x),
+                &landscape_label(spec.y_label.as_deref(), y),
                 spec.z_label.as_deref().unwrap_or("fitness (mean of the cell's evaluations)"),
                 &xs,
                 &ys,
@@ -539,6 +539,11 @@ fn measure_label(spec: &PlotSpec) -> String {
 }
 
 /// An axis label for a swept field, with its unit where it has one.
+/// A landscape axis' label: the preset's, else the swept field's.
+fn landscape_label(given: Option<&str>, field: &str) -> String {
+    given.map_or_else(|| axis_label(field), str::to_string)
+}
+
 fn axis_label(field: &str) -> String {
     match field {
         "arena.evaluation-seconds" => "evaluation time t_e (s)".into(),
@@ -684,4 +689,16 @@ fn arena_drawing(env: &Environment, cylinders: &[Cylinder], tracks: &[(String, V
         }
     }
     ArenaDrawing { bounds, walls, circles }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_landscape_axis_takes_the_presets_label_else_the_fields() {
+        assert_eq!(landscape_label(Some("repulsion gain r"), "learning.params.1"), "repulsion gain r");
+        assert_eq!(landscape_label(None, "learning.params.1"), "parameter w1");
+        assert_eq!(landscape_label(None, "robots"), "robots N_rob");
+    }
 }
