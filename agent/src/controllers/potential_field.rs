@@ -40,7 +40,10 @@ impl PotentialField {
     pub const PARAMS: usize = 3;
 
     /// The hand-tuned gains (study `potential-field-tuning`: the best of its
-    /// grid on equation 4.1 among 15 cylinders, 4 robots, 30 s).
+    /// grid on equation 4.1 among 15 cylinders, 4 robots, 30 s). A finer
+    /// grid over all three gains (`potential-field-tuning-fine`) found none
+    /// better once its best were rerun with fresh seeds
+    /// (`potential-field-check`).
     pub const TUNED: [f64; Self::PARAMS] = [1.0, 2.0, 4.0];
 
     pub fn new(p: [f64; Self::PARAMS]) -> Self {
