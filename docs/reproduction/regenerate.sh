@@ -11,7 +11,7 @@ swarm="${SWARM:-target/release/swarm}"
 # name runs-per-cell, in the order of the thesis' chapters
 studies=(
   "fig-5.1 3"
-  "fig-5.2-te-small 2"
+  "fig-5.2-te-small 10"
   "fig-5.2-np-small 2"
   "fig-5.2-ni-small 2"
   "fig-5.3-small 2"
