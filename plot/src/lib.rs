@@ -563,6 +563,14 @@ pub fn histograms(
     render(path, &HistogramsFigure { title, x_label, panels: &shown, x_range, columns, size })
 }
 
+/// The top of a histogram figure's shared y axis from its tallest bar and
+/// its tallest normal curve: the curves may raise it by a quarter at most,
+/// so that one sample with almost no spread (a spike of a curve) cannot
+/// flatten every other panel's bars; a taller curve is clipped.
+fn histogram_top(bars: f64, curves: f64) -> f64 {
+    curves.min(1.25 * bars).max(bars).min(1.0)
+}
+
 struct HistogramPanel {
     label: String,
     fractions: Vec<f64>,
@@ -595,8 +603,8 @@ impl Figure for HistogramsFigure<'_> {
         let top = self.panels.iter().flat_map(|p| p.fractions.iter().copied()).fold(0.0f64, f64::max);
         // The normal density as a fraction per bin, at its peak.
         let peak = |p: &HistogramPanel| if p.sd > 0.0 { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 };
-        let top = self.panels.iter().map(peak).fold(top, f64::max).min(1.0);
-        let y = Axis::new(0.0, top * 1.1, 5);
+        let curves = self.panels.iter().map(peak).fold(0.0, f64::max);
+        let y = Axis::new(0.0, histogram_top(top, curves) * 1.1, 5);
         let x = Axis::new(lo, hi, 5);
         for (panel, cell) in self.panels.iter().zip(cells.iter()) {
             let (head, body) = cell.split_vertically(26);
@@ -2679,6 +2687,14 @@ mod tests {
         let error = learning_curves(Path::new("/nonexistent-dir/x/curves.png"), "t", "x", "y", &curves(5)).unwrap_err();
         assert!(matches!(error, PlotError::Draw { .. }), "{error}");
         assert!(error.to_string().starts_with("cannot draw /nonexistent-dir/x/curves.png"), "{error}");
+    }
+
+    #[test]
+    fn a_spiky_normal_curve_does_not_set_the_histograms_axis() {
+        assert_eq!(histogram_top(0.4, 0.3), 0.4);
+        assert_eq!(histogram_top(0.4, 0.45), 0.45);
+        assert_eq!(histogram_top(0.4, 30.0), 0.5);
+        assert_eq!(histogram_top(0.9, 30.0), 1.0);
     }
 
     #[test]
