@@ -242,6 +242,11 @@ pub struct World {
     /// Bounding walls and fixtures (the first four are the walls when
     /// bounded).
     fixed: Vec<Shape>,
+    /// The inner faces of the bounding walls, in the order of `fixed`'s
+    /// first shapes (outward unit normal, offset; empty when unbounded):
+    /// what the IR rays of a robot inside the arena meet of them
+    /// ([`Target::Face`]).
+    faces: Vec<([f64; 2], f64)>,
     /// The obstacles kept for every round when the layout is fixed.
     kept: Option<Vec<Cylinder>>,
     /// The start poses kept for every round when the poses are fixed.
@@ -290,6 +295,11 @@ impl World {
     pub fn new(config: WorldConfig, seed: u64) -> Result<World, ArenaError> {
         config.validate()?;
         let fixed = config.environment.fixed_shapes();
+        // The order of `Environment::fixed_shapes`' walls: top, bottom,
+        // right, left.
+        let faces = config.environment.interior().map_or(vec![], |[x0, y0, x1, y1]| {
+            vec![([0.0, 1.0], y1), ([0.0, -1.0], -y0), ([1.0, 0.0], x1), ([-1.0, 0.0], -x0)]
+        });
         let n = config.robots;
         let (kept, kept_poses) = if config.fixed_layout || config.fixed_poses {
             let layout =
@@ -318,6 +328,7 @@ impl World {
             touch_robots: Vec::new(),
             touch_start: Vec::with_capacity(n + 1),
             fixed,
+            faces,
             kept,
             kept_poses,
             shapes: vec![],
@@ -561,6 +572,13 @@ impl World {
         for &k in self.ir_grid.near(p) {
             let shape = &self.shapes[k as usize];
             if shape.clear_of(p, ir_reach) {
+                continue;
+            }
+            if let Some(&(n, offset)) = self.faces.get(k as usize) {
+                targets.push(Target::Face {
+                    normal: [cos * n[0] + sin * n[1], -sin * n[0] + cos * n[1]],
+                    offset: offset - (n[0] * p[0] + n[1] * p[1]),
+                });
                 continue;
             }
             targets.push(match *shape {

@@ -72,7 +72,29 @@ pub(crate) enum Target {
         axis: [f64; 2],
         half: [f64; 2],
     },
+    /// The inner face of a bounding wall, seen from inside the arena: the
+    /// points x with `normal . x = offset` (`normal` a unit vector pointing
+    /// out of the arena). Within a bounded arena's interior the four faces
+    /// stand for the four wall boxes exactly: a ray from inside leaves the
+    /// interior through the nearest face it meets, into the wall behind it
+    /// (the walls overlap at the corners), which is where the boxes' first
+    /// hit is; a sensor beyond a face (a body pressed into the wall within
+    /// the contact tolerance) is inside that wall's box, distance 0.
+    Face {
+        normal: [f64; 2],
+        offset: f64,
+    },
 }
+
+/// sin and cos of the rays' largest angle off a sensor's axis (15 degrees,
+/// [`RAY_ANGLES_DEGREES`]): a disc wholly beyond the lines at that angle
+/// meets none of the sensor's rays.
+const WEDGE_SIN: f64 = 0.258_819_045_102_520_74;
+const WEDGE_COS: f64 = 0.965_925_826_289_068_3;
+
+/// What the wedge test adds to a disc's radius, metres: rounding in the
+/// test must never reject a disc a ray would graze.
+const WEDGE_MARGIN: f64 = 1e-9;
 
 impl Rig {
     pub fn new() -> Rig {
@@ -101,11 +123,12 @@ impl Rig {
     ///
     /// Everything is in the robot's frame, where the rays are constants. A
     /// target is skipped for a sensor when it lies wholly behind the
-    /// sensor (every ray points forwards, within 15 degrees of the axis) or
-    /// farther than a ray reaches; otherwise each ray is cast (closed form,
-    /// [`geometry::ray_disc_with`], [`geometry::ray_box`]) up to the nearest
-    /// hit so far. Targets are taken in order for every sensor, as the
-    /// world hands them over.
+    /// sensor (every ray points forwards, within 15 degrees of the axis),
+    /// farther than a ray reaches, or (a disc) wholly beside the wedge the
+    /// rays span; otherwise each ray is cast (closed form,
+    /// [`geometry::ray_disc_with`], [`geometry::ray_box`], a division for a
+    /// face) up to the nearest hit so far. Targets are taken in order for
+    /// every sensor, as the world hands them over.
     pub fn scan(&self, targets: &[Target]) -> [Option<f64>; protocol::IR_SENSORS] {
         let mut best = [IR_RAY_LENGTH; protocol::IR_SENSORS];
         let mut hit = [false; protocol::IR_SENSORS];
@@ -123,6 +146,16 @@ impl Rig {
                         let pp = p[0] * p[0] + p[1] * p[1];
                         let far = (best[s] + radius) * (best[s] + radius);
                         if pp > far {
+                            continue;
+                        }
+                        // Beside the sensor's wedge of rays: the disc's
+                        // centre lies farther than its radius beyond the
+                        // boundary line on its side (a = how far ahead, l =
+                        // how far aside; the wedge's points have
+                        // l cos 15 - a sin 15 <= 0).
+                        let ahead = -(p[0] * u[0] + p[1] * u[1]);
+                        let aside = (p[0] * u[1] - p[1] * u[0]).abs();
+                        if aside * WEDGE_COS - ahead * WEDGE_SIN > radius + WEDGE_MARGIN {
                             continue;
                         }
                         let c = pp - r2;
@@ -159,6 +192,31 @@ impl Rig {
                         for r in 0..RAYS_PER_SENSOR {
                             if let Some(t) = geometry::ray_box(o, rot(self.dirs[s][r]), half, best[s]) {
                                 best[s] = t;
+                                hit[s] = true;
+                            }
+                        }
+                    }
+                }
+                Target::Face { normal: n, offset } => {
+                    for s in 0..protocol::IR_SENSORS {
+                        // How far the face lies ahead of the sensor, along
+                        // its normal.
+                        let gap = offset - (n[0] * self.origins[s][0] + n[1] * self.origins[s][1]);
+                        if gap > best[s] {
+                            continue;
+                        }
+                        if gap <= 0.0 {
+                            best[s] = 0.0;
+                            hit[s] = true;
+                            continue;
+                        }
+                        for r in 0..RAYS_PER_SENSOR {
+                            let d = self.dirs[s][r];
+                            // Closing speed: the ray meets the face at
+                            // gap / towards, if that is nearer than the best.
+                            let towards = n[0] * d[0] + n[1] * d[1];
+                            if gap < best[s] * towards {
+                                best[s] = gap / towards;
                                 hit[s] = true;
                             }
                         }
@@ -370,7 +428,65 @@ mod tests {
         assert!(xs.iter().all(|x| (0.0..=1.0).contains(x)));
     }
 
+    /// Every ray of `rig` cast against every shape, without culling: the
+    /// reference the scan's shortcuts must agree with.
+    fn brute_force(rig: &Rig, shapes: &[geometry::Shape]) -> [Option<f64>; protocol::IR_SENSORS] {
+        std::array::from_fn(|s| {
+            let mut best: Option<f64> = None;
+            for dir in rig.dirs[s] {
+                for shape in shapes {
+                    if let Some(t) = shape.cast_ray(rig.origins[s], dir, IR_RAY_LENGTH) {
+                        best = Some(best.map_or(t, |b: f64| b.min(t)));
+                    }
+                }
+            }
+            best
+        })
+    }
+
     proptest! {
+        /// The robot at the origin facing +x (robot and world frames are
+        /// one) in a square arena with discs around it: the scan, with its
+        /// wedge test and the walls as faces, finds what casting every ray
+        /// at every wall box and disc finds.
+        #[test]
+        fn the_scan_finds_what_every_ray_cast_finds(
+            side in 0.14f64..0.6,
+            shift in (-0.2f64..0.2, -0.2f64..0.2),
+            discs in prop::collection::vec((-0.3f64..0.3, -0.3f64..0.3, 0.005f64..0.15), 0..6),
+        ) {
+            // The arena's interior holds the robot's body (radius 0.064
+            // around (0.0035, 0)); walls 2 cm thick overlap at the corners.
+            let h = 0.5 * side;
+            let (cx, cy) = (shift.0.clamp(-h + 0.07, h - 0.07), shift.1.clamp(-h + 0.07, h - 0.07));
+            let (x0, y0, x1, y1) = (cx - h, cy - h, cx + h, cy + h);
+            let t = 0.02;
+            let walls = [
+                geometry::Shape::rectangle([cx, y1 + 0.5 * t], [h + t, 0.5 * t], 0.0),
+                geometry::Shape::rectangle([cx, y0 - 0.5 * t], [h + t, 0.5 * t], 0.0),
+                geometry::Shape::rectangle([x1 + 0.5 * t, cy], [0.5 * t, h + t], 0.0),
+                geometry::Shape::rectangle([x0 - 0.5 * t, cy], [0.5 * t, h + t], 0.0),
+            ];
+            let faces = [([0.0, 1.0], y1), ([0.0, -1.0], -y0), ([1.0, 0.0], x1), ([-1.0, 0.0], -x0)];
+            let rig = Rig::new();
+            let mut shapes = walls.to_vec();
+            let mut targets: Vec<Target> =
+                faces.iter().map(|&(normal, offset)| Target::Face { normal, offset }).collect();
+            for &(x, y, r) in &discs {
+                shapes.push(geometry::Shape::circle([x, y], r));
+                targets.push(Target::Disc { centre: [x, y], radius: r });
+            }
+            let scanned = rig.scan(&targets);
+            let reference = brute_force(&rig, &shapes);
+            for s in 0..protocol::IR_SENSORS {
+                match (scanned[s], reference[s]) {
+                    (Some(a), Some(b)) => prop_assert!((a - b).abs() < 1e-12, "sensor {s}: {a} against {b}"),
+                    (None, None) => {}
+                    (a, b) => prop_assert!(false, "sensor {s}: {a:?} against {b:?}"),
+                }
+            }
+        }
+
         #[test]
         fn inversion_undoes_the_response(d in 0.0f64..0.4455) {
             let (raw, _) = raw_response(d);
