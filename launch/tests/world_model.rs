@@ -19,8 +19,10 @@
 //! * the fitness of 1,000 evaluations (equation 4.1, 30 s, 4 robots) of three
 //!   controllers (a learnt brait20, a learnt ann24, the tuned potential field)
 //!   in three arenas (square-1m, cylinders-2m:15, corridor) is distributed as
-//!   the recorded one: a two-sample Kolmogorov-Smirnov test per cell, p >
-//!   0.05, and the same mean to within [`MEAN_BOUND`].
+//!   the recorded one: a two-sample Kolmogorov-Smirnov test per cell at the
+//!   family-wise 5 % level ([`KS_LEVEL`]), and the same mean to within
+//!   [`MEAN_BOUND`]. The test can fail: a world without wheel noise is told
+//!   apart ([`a_world_without_wheel_noise_is_told_apart`]).
 //!
 //! A change that is meant to change the model (new physics, other noise)
 //! records the fixture anew, and says so in its commit:
@@ -67,6 +69,17 @@ const LATE_BOUND: f64 = 1e-6;
 /// Largest difference between the recorded mean fitness of a cell and
 /// today's: a tenth of the smallest sd over runs the studies report (0.02).
 const MEAN_BOUND: f64 = 0.002;
+
+/// The level of each cell's Kolmogorov-Smirnov test: 5 % over the nine
+/// cells (Bonferroni). A world that only rounds differently decorrelates
+/// every noisy trajectory from the recorded one, so each cell's p is then
+/// uniform in (0, 1), and nine tests at 5 % each would fail a faithful world
+/// 37 % of the time. The IR scan's faces met it: brait20 in the corridor
+/// gave D = 0.061, p = 0.046 against the recording (means 0.1660 and
+/// 0.1671), while the faces' world against the boxes' on the same seeds
+/// gave p = 0.57, 0.14 and 0.60 for three sets of 1,000 evaluations
+/// (means within 0.0007).
+const KS_LEVEL: f64 = 0.05 / 9.0;
 
 /// What the fixture records.
 #[derive(Serialize, Deserialize, Debug)]
@@ -216,7 +229,7 @@ fn fitness_distributions_match_the_recorded_ones() {
                 let ks = ks_two_sample(&today, before);
                 let (m0, m1) = (mean(before), mean(&today));
                 eprintln!("{key}: mean {m0:.4} recorded, {m1:.4} today; KS D = {:.4}, p = {:.3}", ks.d, ks.p);
-                assert!(ks.p > 0.05, "{key}: fitness distribution changed (KS D = {}, p = {})", ks.d, ks.p);
+                assert!(ks.p > KS_LEVEL, "{key}: fitness distribution changed (KS D = {}, p = {})", ks.d, ks.p);
                 assert!((m0 - m1).abs() <= MEAN_BOUND, "{key}: mean fitness moved from {m0} to {m1}");
             }
             all.insert(key, today);
@@ -231,4 +244,29 @@ fn fitness_distributions_match_the_recorded_ones() {
         };
         std::fs::write(fixture_path(), serde_json::to_string(&fixture).expect("json") + "\n").expect("write fixture");
     }
+}
+
+/// The distribution test has the power to see a world that plays
+/// differently: ann24 among the cylinders with the wheels' noise and slip
+/// switched off (D = 0.23, p = 5e-23 when this was written). Its
+/// power is bounded by the spread of one evaluation, which placement
+/// dominates; when this was written these were not told apart at
+/// [`KS_LEVEL`]: ideal motors for the same ann24 (D = 0.072, p = 0.011),
+/// half the torque for the potential field (D = 0.059, p = 0.059), and, with
+/// 10 s evaluations of another ann24, three times the IR noise (D = 0.044),
+/// three times the slip (D = 0.022) or 20 % less torque (D = 0.036).
+#[test]
+fn a_world_without_wheel_noise_is_told_apart() {
+    if writing() {
+        return;
+    }
+    let fixture = read_fixture();
+    let (controller, arena) = ("ann24", "cylinders-2m:15");
+    let mut exp = experiment(controller, arena);
+    exp.arena.noise.wheel_speed = 0.0;
+    exp.arena.noise.wheel_slip = 0.0;
+    let params = &fixture.controllers[controller];
+    let changed = engine::evaluate::evaluate(&exp, params, EVALUATIONS, 0, &mut Quiet).expect("evaluate").samples;
+    let ks = ks_two_sample(&changed, &fixture.samples[&format!("{controller}/{arena}")]);
+    assert!(ks.p < KS_LEVEL, "a world without wheel noise went unseen: KS D = {}, p = {}", ks.d, ks.p);
 }
