@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::MetricError;
 use crate::aggregation::Aggregation;
-use crate::obstacle::SpeedSource;
+use crate::obstacle::{Combination, SpeedSource};
 
 /// Which wheel speeds the obstacle-avoidance metrics (equations 4.2, 4.3,
 /// 6.1, 8.2) score: see [`crate::obstacle`], section "Which speeds".
@@ -48,6 +48,12 @@ pub struct MetricConfig {
     /// Which wheel speeds `v_l`, `v_r` the obstacle-avoidance metrics score:
     /// `measured` (default) or `commanded`.
     pub speeds: Speeds,
+    /// How the obstacle-avoidance metrics (equations 4.1, 6.1, 8.1) combine
+    /// their factors over an evaluation: `per-step-product` (default,
+    /// section 4.1's text) or `product-of-averages` (equations 4.2-4.4 as
+    /// written); see [`crate::obstacle`], "Averaging". The flocking metrics
+    /// ignore it.
+    pub combination: Combination,
 }
 
 impl Default for MetricConfig {
@@ -59,6 +65,7 @@ impl Default for MetricConfig {
             flocking_1: Aggregation::FLOCKING_1,
             flocking_2: Aggregation::FLOCKING_2,
             speeds: Speeds::Measured,
+            combination: Combination::PerStepProduct,
         }
     }
 }

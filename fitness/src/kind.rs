@@ -123,15 +123,14 @@ impl MetricKind {
     /// or the kind is global.
     pub fn build_local(self, config: &MetricConfig) -> Result<Box<dyn LocalMetric>, MetricError> {
         config.validate()?;
+        if let Some(metric) = self.obstacle_avoidance(config) {
+            return Ok(Box::new(metric));
+        }
         Ok(match self {
-            MetricKind::ObstacleAvoidance => Box::new(ObstacleAvoidance::floreano_mondada(config.speed_source())),
-            MetricKind::ObstacleAvoidanceForward => Box::new(ObstacleAvoidance::forward_only(config.speed_source())),
-            MetricKind::TwoFactor => Box::new(ObstacleAvoidance::two_factor(config.speed_source())),
             MetricKind::FlockingLocal1 => Box::new(FlockingLocal1::new(config)),
             MetricKind::FlockingLocal2 => Box::new(FlockingLocal2::new(config)),
-            MetricKind::FlockingGlobal1 | MetricKind::FlockingGlobal2 => {
-                return Err(MetricError::WrongScope { kind: self, scope: Scope::Global, wanted: Scope::Local });
-            }
+            // The global flocking metrics (the obstacle-avoidance ones are built above).
+            _ => return Err(MetricError::WrongScope { kind: self, scope: Scope::Global, wanted: Scope::Local }),
         })
     }
 
@@ -140,12 +139,20 @@ impl MetricKind {
     /// ([`ObstacleAvoidance::reward`]), the flocking ones do not.
     pub fn step_reward(self, config: &MetricConfig) -> Result<Option<ObstacleAvoidance>, MetricError> {
         config.validate()?;
-        Ok(match self {
-            MetricKind::ObstacleAvoidance => Some(ObstacleAvoidance::floreano_mondada(config.speed_source())),
-            MetricKind::ObstacleAvoidanceForward => Some(ObstacleAvoidance::forward_only(config.speed_source())),
-            MetricKind::TwoFactor => Some(ObstacleAvoidance::two_factor(config.speed_source())),
-            _ => None,
-        })
+        Ok(self.obstacle_avoidance(config))
+    }
+
+    /// The obstacle-avoidance metric of this kind, empty, with the
+    /// configuration's speeds and combination; `None` for the flocking ones.
+    fn obstacle_avoidance(self, config: &MetricConfig) -> Option<ObstacleAvoidance> {
+        let speeds = config.speed_source();
+        let metric = match self {
+            MetricKind::ObstacleAvoidance => ObstacleAvoidance::floreano_mondada(speeds),
+            MetricKind::ObstacleAvoidanceForward => ObstacleAvoidance::forward_only(speeds),
+            MetricKind::TwoFactor => ObstacleAvoidance::two_factor(speeds),
+            _ => return None,
+        };
+        Some(metric.combined(config.combination))
     }
 
     /// Builds a global metric, empty. Fails if the configuration is invalid

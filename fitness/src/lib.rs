@@ -32,7 +32,7 @@ pub use config::{MetricConfig, Speeds};
 pub use flocking::{FlockingGlobal1, FlockingGlobal2, FlockingLocal1, FlockingLocal2};
 pub use inter_robot::InterRobot;
 pub use kind::{MetricKind, Scope};
-pub use obstacle::{ObstacleAvoidance, SpeedSource};
+pub use obstacle::{Combination, ObstacleAvoidance, SpeedSource};
 
 /// A metric one robot computes on board from its own measurements.
 pub trait LocalMetric: Send {

@@ -3,7 +3,7 @@
 //! going backwards (equation 6.1 replacing 4.2), and the two-factor metric of
 //! equation 8.1.
 //!
-//! # Averaging: per-step product, not product of averages
+//! # Averaging: per-step product by default, product of averages as an option
 //!
 //! Equations 4.2-4.4 are written as time averages of each factor, which read
 //! alone would make equation 4.1 a product of averages. The text right after
@@ -11,7 +11,7 @@
 //! step and then the product is averaged for the total number of time steps
 //! in the evaluation period" (section 4.1), and explains why ("the robot
 //! getting stuck is much more heavily penalized than a single instantaneous
-//! collision"). So
+//! collision"). So the default ([`Combination::PerStepProduct`]) is
 //!
 //! ```text
 //! f = 1/N_e * sum_k V_k * (1 - sqrt(T_k)) * (1 - i_max,k)
@@ -23,6 +23,20 @@
 //! reward of the Q-learning comparison, section 8.2.2, which only makes sense
 //! per step). The factor averages of equations 4.2-4.4 are still available
 //! from [`ObstacleAvoidance::factors`], for reporting.
+//!
+//! The equations' literal reading, [`Combination::ProductOfAverages`]
+//! (`combination = "product-of-averages"` in [`crate::MetricConfig`]), is
+//! the product of the averaged factors, `f = f_v * (1 - sqrt(f_t)) * (1 -
+//! f_i)` with `f_v`, `f_t`, `f_i` of equations 4.2-4.4 (or 6.1, 8.2-8.3).
+//! The two differ in two ways. The square root of the turn factor is taken
+//! after averaging, so a robot that turns sharply for a few steps pays more
+//! (turning fully for 5 % of the time costs `sqrt(0.05)` = 22 % instead of
+//! 5 %), while going back and forth in a straight line costs nothing under
+//! either; and speed, turn and proximity no longer meet step by step, so
+//! being fast away from obstacles does not make up for being slow near
+//! them. Over a single step the two are the same number, so a Q-learner's
+//! per-step reward ([`ObstacleAvoidance::reward`]) is one reading or the
+//! other alike.
 //!
 //! # Which speeds
 //!
@@ -48,6 +62,7 @@
 //! is near 0.
 
 use protocol::{IR_SENSORS, SensorReading};
+use serde::{Deserialize, Serialize};
 
 use crate::LocalMetric;
 
@@ -102,6 +117,20 @@ impl SpeedFactor {
     }
 }
 
+/// How the per-step factors of equation 4.1 (or 6.1, 8.1) make one fitness
+/// over an evaluation (see the module documentation, "Averaging").
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Combination {
+    /// The mean over the steps of each step's product of factors (the
+    /// default: section 4.1's text, "the product is averaged").
+    #[default]
+    PerStepProduct,
+    /// The product of the factors' time averages (equations 4.2-4.4 as
+    /// written, multiplied by equation 4.1).
+    ProductOfAverages,
+}
+
 /// Time averages of the three factors of equation 4.1 over the steps seen so
 /// far (equations 4.2-4.4, or 6.1 for the speed factor), for reporting.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -125,6 +154,8 @@ pub struct ObstacleAvoidance {
     pub turn_factor: bool,
     /// Commanded or measured wheel speeds.
     pub speeds: SpeedSource,
+    /// Per-step product (the default) or product of averages.
+    pub combination: Combination,
     steps: u64,
     /// Sum of the per-step products.
     product_sum: f64,
@@ -140,6 +171,7 @@ impl ObstacleAvoidance {
             speed_factor,
             turn_factor,
             speeds,
+            combination: Combination::PerStepProduct,
             steps: 0,
             product_sum: 0.0,
             speed_sum: 0.0,
@@ -161,6 +193,11 @@ impl ObstacleAvoidance {
     /// Equation 8.1: `f = f_v * (1 - f_i)`, speed factor 8.2 (section 8.2).
     pub fn two_factor(speeds: SpeedSource) -> Self {
         Self::with(SpeedFactor::Absolute, false, speeds)
+    }
+
+    /// The same metric with its factors combined by `combination`.
+    pub fn combined(self, combination: Combination) -> Self {
+        Self { combination, ..self }
     }
 
     /// Number of steps observed (N_e so far).
@@ -191,12 +228,19 @@ impl ObstacleAvoidance {
         self.step_value(left, right, max_proximity(&reading.ir)).0.clamp(0.0, 1.0)
     }
 
-    /// The per-step fitness for one (already clamped) command and proximity.
+    /// The per-step fitness for one (already clamped) command and proximity,
+    /// with the step's speed, turn and proximity factors.
     fn step_value(&self, left: f64, right: f64, i_max: f64) -> (f64, f64, f64, f64) {
         let v = self.speed_factor.of(left, right);
         let t = (left - right).abs() / 2.0;
-        let turn = if self.turn_factor { 1.0 - t.sqrt() } else { 1.0 };
-        (v * turn * (1.0 - i_max), v, t, i_max)
+        (self.product(v, t, i_max), v, t, i_max)
+    }
+
+    /// Equation 4.1 (or 6.1, 8.1) of a speed, turn and proximity factor:
+    /// one step's, or the averages of equations 4.2-4.4.
+    fn product(&self, speed: f64, turn: f64, proximity: f64) -> f64 {
+        let turn = if self.turn_factor { 1.0 - turn.sqrt() } else { 1.0 };
+        speed * turn * (1.0 - proximity)
     }
 }
 
@@ -215,13 +259,24 @@ impl LocalMetric for ObstacleAvoidance {
         self.proximity_sum += i;
     }
 
-    /// The mean per-step product, in [0, 1]; 0 before the first step.
+    /// The mean per-step product, or the product of the mean factors
+    /// ([`Combination`]), in [0, 1]; 0 before the first step.
     fn value(&self) -> f64 {
-        if self.steps == 0 { 0.0 } else { (self.product_sum / self.steps as f64).clamp(0.0, 1.0) }
+        if self.steps == 0 {
+            return 0.0;
+        }
+        let f = match self.combination {
+            Combination::PerStepProduct => self.product_sum / self.steps as f64,
+            Combination::ProductOfAverages => {
+                let ObstacleFactors { speed, turn, proximity } = self.factors();
+                self.product(speed, turn, proximity)
+            }
+        };
+        f.clamp(0.0, 1.0)
     }
 
     fn reset(&mut self) {
-        *self = Self::with(self.speed_factor, self.turn_factor, self.speeds);
+        *self = Self::with(self.speed_factor, self.turn_factor, self.speeds).combined(self.combination);
     }
 }
 
@@ -389,6 +444,76 @@ mod tests {
         }
         assert_eq!(m.value(), 0.5);
         assert_eq!(m.factors(), ObstacleFactors { speed: 0.5, turn: 0.0, proximity: 0.5 });
+        // The same steps under the equations' literal reading: 0.25.
+        let mut a = ObstacleAvoidance::floreano_mondada(C).combined(Combination::ProductOfAverages);
+        for _ in 0..20 {
+            a.observe(&reading(CLEAR), 1.0, 1.0);
+            a.observe(&reading(wall), 0.0, 0.0);
+        }
+        assert_eq!(a.value(), 0.25);
+        assert_eq!(a.factors(), m.factors());
+    }
+
+    /// Feeds `steps` (command, proximity of the nearest obstacle) to a fresh
+    /// eq 4.1 combined both ways: (per-step product, product of averages).
+    fn both_ways(steps: &[((f64, f64), f64)]) -> (f64, f64) {
+        let mut per_step = ObstacleAvoidance::floreano_mondada(C);
+        let mut averages = ObstacleAvoidance::floreano_mondada(C).combined(Combination::ProductOfAverages);
+        for &((left, right), near) in steps {
+            let mut ir = CLEAR;
+            ir[0] = near;
+            per_step.observe(&reading(ir), left, right);
+            averages.observe(&reading(ir), left, right);
+        }
+        (per_step.value(), averages.value())
+    }
+
+    #[test]
+    fn product_of_averages_costs_turning_more_than_reversing() {
+        // A forward-only robot in the open: 95 steps straight at full speed,
+        // then 5 steps pivoting on one wheel (V = T = 0.5). Per step:
+        // (95 + 5 x 0.5 (1 - sqrt 0.5)) / 100. Averaged factors: f_v =
+        // 0.975, f_t = 0.025, f = 0.975 (1 - sqrt 0.025).
+        let mut turning = vec![((1.0, 1.0), 0.0); 95];
+        turning.extend([((1.0, 0.0), 0.0); 5]);
+        let (per_step, averages) = both_ways(&turning);
+        assert!((per_step - (95.0 + 5.0 * 0.5 * (1.0 - 0.5f64.sqrt())) / 100.0).abs() < 1e-12, "{per_step}");
+        assert!((averages - 0.975 * (1.0 - 0.025f64.sqrt())).abs() < 1e-12, "{averages}");
+        assert!(per_step - averages > 0.13, "{per_step} {averages}");
+        // A recurrent robot that reverses instead: 95 steps forward, 2
+        // stopped, 3 backward. No turn and no obstacle: both readings are
+        // the mean speed, 0.98.
+        let mut reversing = vec![((1.0, 1.0), 0.0); 95];
+        reversing.extend([((0.0, 0.0), 0.0); 2]);
+        reversing.extend([((-1.0, -1.0), 0.0); 3]);
+        let (per_step, averages) = both_ways(&reversing);
+        assert!((per_step - 0.98).abs() < 1e-12 && (averages - 0.98).abs() < 1e-12, "{per_step} {averages}");
+        // Slowing down near obstacles: half the steps at full speed in the
+        // open, half at 0.2 with an obstacle at proximity 0.5. Per step:
+        // (1 + 0.2 x 0.5) / 2 = 0.55; averaged: 0.6 x (1 - 0.25) = 0.45.
+        let slowing: Vec<_> = (0..40).map(|k| if k % 2 == 0 { ((1.0, 1.0), 0.0) } else { ((0.2, 0.2), 0.5) }).collect();
+        let (per_step, averages) = both_ways(&slowing);
+        assert!((per_step - 0.55).abs() < 1e-12 && (averages - 0.45).abs() < 1e-12, "{per_step} {averages}");
+    }
+
+    #[test]
+    fn one_step_is_the_same_number_either_way() {
+        let mut r = reading([0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.7]);
+        r.wheel_travel = [0.9 * FULL, 0.2 * FULL];
+        for m in [
+            ObstacleAvoidance::floreano_mondada(M),
+            ObstacleAvoidance::forward_only(M),
+            ObstacleAvoidance::two_factor(M),
+        ] {
+            let mut per_step = m.clone();
+            let mut averages = m.clone().combined(Combination::ProductOfAverages);
+            per_step.observe(&r, 0.0, 0.0);
+            averages.observe(&r, 0.0, 0.0);
+            assert!(per_step.value() > 0.0);
+            assert!((per_step.value() - averages.value()).abs() < 1e-15);
+            // A Q-learner's reward is that one-step value.
+            assert!((averages.reward(&r, 0.0, 0.0) - averages.value()).abs() < 1e-15);
+        }
     }
 
     #[test]
@@ -402,5 +527,10 @@ mod tests {
         m.observe(&reading(CLEAR), 0.5, 0.5);
         assert_eq!(m.value(), 0.5);
         assert_eq!(m.speed_factor, SpeedFactor::ForwardOnly);
+        // The combination survives a reset.
+        let mut a = ObstacleAvoidance::floreano_mondada(C).combined(Combination::ProductOfAverages);
+        a.observe(&reading(CLEAR), 1.0, 1.0);
+        a.reset();
+        assert_eq!(a.combination, Combination::ProductOfAverages);
     }
 }

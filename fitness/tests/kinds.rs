@@ -1,6 +1,7 @@
 //! Metric names, building, and the configuration's thesis defaults.
 
-use fitness::{Aggregation, MetricConfig, MetricError, MetricKind, Scope};
+use fitness::{Aggregation, Combination, LocalMetric, MetricConfig, MetricError, MetricKind, Scope, Speeds};
+use protocol::SensorReading;
 use serde::{Deserialize, Serialize};
 
 #[derive(Serialize, Deserialize, Debug, PartialEq)]
@@ -70,7 +71,43 @@ fn defaults_are_the_thesis_values() {
     assert_eq!(cfg.flock_size, 4); // chapter 9
     assert_eq!(cfg.flocking_1, Aggregation { weights: [0.25, 0.5, 0.25], s: 0.0 }); // section 9.2
     assert_eq!(cfg.flocking_2, Aggregation { weights: [0.4, 0.5, 0.1], s: 0.0 }); // section 9.3.3
+    assert_eq!(cfg.speeds, Speeds::Measured);
+    assert_eq!(cfg.combination, Combination::PerStepProduct); // section 4.1: "the product is averaged"
     assert!(cfg.validate().is_ok());
+}
+
+#[test]
+fn the_combination_is_read_and_reaches_the_metrics() {
+    let text =
+        "metric = \"obstacle-avoidance\"\n[metrics]\nspeeds = \"commanded\"\ncombination = \"product-of-averages\"\n";
+    let e: Experiment = toml::from_str(text).unwrap();
+    assert_eq!(e.metrics.combination, Combination::ProductOfAverages);
+    let back: Experiment = toml::from_str(&toml::to_string(&e).unwrap()).unwrap();
+    assert_eq!(back, e);
+    // Half the steps at full speed in the open, half stopped against a wall:
+    // 1/2 per step, 0.5 x 1 x 0.5 as a product of averages.
+    let clear = SensorReading::default();
+    let wall = SensorReading { ir: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0], ..Default::default() };
+    let per_step = MetricConfig { speeds: Speeds::Commanded, ..MetricConfig::default() };
+    for (config, expected) in [(&per_step, 0.5), (&e.metrics, 0.25)] {
+        let mut m = MetricKind::ObstacleAvoidance.build_local(config).unwrap();
+        let mut reward = MetricKind::ObstacleAvoidance.step_reward(config).unwrap().unwrap();
+        for _ in 0..10 {
+            m.observe(&clear, 1.0, 1.0);
+            m.observe(&wall, 0.0, 0.0);
+            reward.observe(&clear, 1.0, 1.0);
+            reward.observe(&wall, 0.0, 0.0);
+        }
+        assert_eq!(m.value(), expected);
+        assert_eq!(reward.value(), expected);
+    }
+    // An unknown reading is refused, naming the value and the valid ones.
+    let err = toml::from_str::<Experiment>("metric = \"two-factor\"\n[metrics]\ncombination = \"mean\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("unknown variant `mean`"), "{err}");
+    assert!(err.contains("per-step-product") && err.contains("product-of-averages"), "{err}");
+    assert!(err.contains("combination"), "{err}");
 }
 
 #[test]

@@ -6,7 +6,8 @@
 use std::f64::consts::PI;
 
 use fitness::{
-    Aggregation, GlobalMetric, LocalMetric, MetricConfig, MetricKind, ObstacleAvoidance, Scope, SpeedSource,
+    Aggregation, Combination, GlobalMetric, LocalMetric, MetricConfig, MetricKind, ObstacleAvoidance, Scope,
+    SpeedSource,
 };
 use proptest::prelude::*;
 use protocol::{Pose, RabObservation, SensorReading};
@@ -63,12 +64,15 @@ fn aggregation() -> impl Strategy<Value = Aggregation> {
 }
 
 fn config() -> impl Strategy<Value = MetricConfig> {
-    (1usize..7, aggregation(), aggregation()).prop_map(|(flock_size, flocking_1, flocking_2)| MetricConfig {
-        flock_size,
-        flocking_1,
-        flocking_2,
-        ..MetricConfig::default()
-    })
+    (1usize..7, aggregation(), aggregation(), any::<bool>()).prop_map(
+        |(flock_size, flocking_1, flocking_2, averages)| MetricConfig {
+            flock_size,
+            flocking_1,
+            flocking_2,
+            combination: if averages { Combination::ProductOfAverages } else { Combination::PerStepProduct },
+            ..MetricConfig::default()
+        },
+    )
 }
 
 fn in_unit(v: f64) -> bool {
@@ -103,23 +107,41 @@ proptest! {
     }
 
     /// Equation 6.1 only lowers the speed factor of 4.2, and 8.1 only drops
-    /// 4.1's turn penalty, so on any trace 6.1 <= 4.1 <= 8.1.
+    /// 4.1's turn penalty, so on any trace 6.1 <= 4.1 <= 8.1, whichever way
+    /// the factors are combined.
     #[test]
     fn obstacle_variants_are_ordered(trace in local_trace()) {
         for speeds in [SpeedSource::Commanded, SpeedSource::Measured { step_distance: 0.008 }] {
-            let mut forward = ObstacleAvoidance::forward_only(speeds);
-            let mut classic = ObstacleAvoidance::floreano_mondada(speeds);
-            let mut two = ObstacleAvoidance::two_factor(speeds);
-            for (r, l, rt) in &trace {
-                forward.observe(r, *l, *rt);
-                classic.observe(r, *l, *rt);
-                two.observe(r, *l, *rt);
+            for combination in [Combination::PerStepProduct, Combination::ProductOfAverages] {
+                let mut forward = ObstacleAvoidance::forward_only(speeds).combined(combination);
+                let mut classic = ObstacleAvoidance::floreano_mondada(speeds).combined(combination);
+                let mut two = ObstacleAvoidance::two_factor(speeds).combined(combination);
+                for (r, l, rt) in &trace {
+                    forward.observe(r, *l, *rt);
+                    classic.observe(r, *l, *rt);
+                    two.observe(r, *l, *rt);
+                }
+                prop_assert!(forward.value() <= classic.value() + 1e-12);
+                prop_assert!(classic.value() <= two.value() + 1e-12);
+                // And the value never exceeds its speed factor's average.
+                prop_assert!(classic.value() <= classic.factors().speed + 1e-12);
             }
-            prop_assert!(forward.value() <= classic.value() + 1e-12);
-            prop_assert!(classic.value() <= two.value() + 1e-12);
-            // And the per-step average never exceeds its speed factor's average.
-            prop_assert!(classic.value() <= classic.factors().speed + 1e-12);
         }
+    }
+
+    /// Without the turn factor and with nothing in sight (eq 8.1 in the
+    /// open), the per-step product and the product of averages are the same
+    /// mean speed: the readings differ only where factors meet.
+    #[test]
+    fn readings_agree_where_only_speed_varies(speeds in proptest::collection::vec((-1.0..1.0, -1.0..1.0), 1..40)) {
+        let clear = SensorReading::default();
+        let mut per_step = ObstacleAvoidance::two_factor(SpeedSource::Commanded);
+        let mut averages = per_step.clone().combined(Combination::ProductOfAverages);
+        for (l, r) in &speeds {
+            per_step.observe(&clear, *l, *r);
+            averages.observe(&clear, *l, *r);
+        }
+        prop_assert!((per_step.value() - averages.value()).abs() < 1e-12);
     }
 
     /// Moving and turning the whole world does not change a global metric:
