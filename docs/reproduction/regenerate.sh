@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates REPRODUCTION.md and its plots from scratch: every study with
-# the runs per cell the committed report used (about 5 hours on two cores; `--runs` of each is what the report used),
+# the runs per cell the committed report used (about 6 hours on two cores; `--runs` of each is what the report used),
 # then the report. Usage: docs/reproduction/regenerate.sh [STUDIES_DIR]
 # (default: studies/). Run it from the repository's root after
 # `cargo build --release`; a study already done in STUDIES_DIR is skipped,
@@ -20,6 +20,7 @@ studies=(
   "fig-5.10 20"
   "fig-6.4-small 5"
   "fig-7.10-small 10"
+  "fig-7.10-hypotheses 10"
   "fig-7.14 1"
   "table-8.4 100"
   "table-8.4-dd-threshold 50"

@@ -95,6 +95,7 @@ studies![
     "fig-6.4-small",
     "fig-7.10",
     "fig-7.10-small",
+    "fig-7.10-hypotheses",
     "fig-7.14",
     "table-8.4",
     "table-8.4-dd-threshold",
