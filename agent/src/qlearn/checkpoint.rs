@@ -13,7 +13,7 @@ use crate::optim::checkpoint::{CheckpointError, seal, unseal};
 /// The first four bytes of a Q-learner's checkpoint.
 pub const MAGIC: [u8; 4] = *b"SWQL";
 /// Its format version.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Body {

@@ -38,19 +38,30 @@
 //!   short is never counted. The step count `k` of the schedules counts the
 //!   actions taken in completed episodes.
 //! * **The schedules' step.** "alpha_{k+1} = alpha_k / 1.0001" is per control
-//!   step (32 ms): only so does the q-table's temperature reach its floor
-//!   (after about 7500 steps, 12 episodes) and the q-network's (20 /
-//!   1.000007^k) fall to 0.08 by 25000 s, where figure 8.7a converges.
-//!   They are computed in closed form, `max(x0 / d^k, floor)`, so a
-//!   resumed learner needs only `k`.
+//!   step (32 ms) by default (`decay-per = "step"`, [`DecayUnit`]): section
+//!   8.2.2 updates "in every step of the simulation", and only so does the
+//!   q-network's temperature (20 / 1.000007^k) fall to 0.08 by 25000 s,
+//!   where figure 8.7a converges. The q-table's temperature then reaches
+//!   its floor after about 7500 steps (240 s, 12 episodes), long before
+//!   figure 8.6a's convergence "at around 8000 seconds"; `decay-per =
+//!   "episode"` and `"second"` are the other readings of `k` (tested in
+//!   study `table-8.4-q-hypotheses`). The schedules are computed in closed
+//!   form, `max(x0 / d^k, floor)`, so a resumed learner needs only its
+//!   counters.
 //! * **Initial values.** The table starts at 0 (every reward is >= 0); the
 //!   network's weights are drawn uniformly in [-0.5, 0.5] (its outputs
 //!   start near 0.5 for every action, no action favoured).
 //! * **Reward scaling for the network.** A sigmoid output lies in (0, 1),
 //!   but with rewards in [0, 1] and gamma = 0.5 the fixed point of equation
-//!   8.5 lies in [0, 2]. The network learns `(1 - gamma) r` instead of `r`:
+//!   8.5 lies in [0, 2]. By default (`network-scaling = "reward"`,
+//!   [`NetworkScaling`]) the network learns `(1 - gamma) r` instead of `r`:
 //!   its fixed point is `(1 - gamma) Q`, in [0, 1], and the greedy action,
-//!   which is what is learnt, is the same. The table learns `r` as it is.
+//!   which is what is learnt, is the same. The Softmax (eq 8.6) then sees
+//!   Q-value gaps `1 - gamma` times those of equation 8.5 with table 8.3's
+//!   T; `"reward-and-temperature"` also multiplies T by `1 - gamma`, so
+//!   that the choice probabilities are those of the unscaled Q-values, and
+//!   `"none"` learns `r` as it is (the sigmoid cannot reach a Q-value above
+//!   1). The table learns `r` as it is.
 //! * **Backpropagation's step.** "The error signal used for the adjustment
 //!   is the difference between the new and old Q-values": the error is
 //!   `Q_new - Q_old = alpha (target - Q_old)`, which already carries the
@@ -100,8 +111,9 @@ impl LearnerKind {
     }
 }
 
-/// A quantity that decays by a constant factor per control step down to a
-/// floor (tables 8.2 and 8.3): `x_k = max(initial / divisor^k, floor)`.
+/// A quantity that decays by a constant factor per step of its schedule
+/// ([`DecayUnit`]) down to a floor (tables 8.2 and 8.3): `x_k =
+/// max(initial / divisor^k, floor)`.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
 pub struct Decay {
@@ -132,6 +144,67 @@ impl Decay {
     }
 }
 
+/// What the `k` of tables 8.2 and 8.3's schedules ("alpha_{k+1} = alpha_k /
+/// 1.0001", "T_{k+1} = T_k / 1.0008") counts (`[learning.q-learning]
+/// decay-per`). The thesis does not name the unit; `alpha = 0 after episode
+/// 1000` (table 8.3) counts episodes whatever this says.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecayUnit {
+    /// Control steps (32 ms), the actions taken: section 8.2.2's update "in
+    /// every step of the simulation" (the default).
+    #[default]
+    Step,
+    /// Completed learning episodes (20 s each): the divisions happen
+    /// between episodes.
+    Episode,
+    /// Whole seconds of simulated learning: the unit of figures 8.6 and 8.7
+    /// (the q-table's T reaches its floor of 0.05 after 7493 s, where
+    /// figure 8.6a converges "at around 8000 seconds").
+    Second,
+}
+
+impl DecayUnit {
+    pub fn name(self) -> &'static str {
+        match self {
+            DecayUnit::Step => "step",
+            DecayUnit::Episode => "episode",
+            DecayUnit::Second => "second",
+        }
+    }
+}
+
+/// How the q-network's sigmoid outputs, in (0, 1), hold the Q-values of
+/// equation 8.5, whose fixed point lies in [0, 1 / (1 - gamma)] for rewards
+/// in [0, 1] (`[learning.q-learning] network-scaling`; the module
+/// documentation says why). The thesis is silent: table 8.3 gives T for
+/// its own Q-values.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum NetworkScaling {
+    /// The network learns `(1 - gamma) r`; the Softmax of equation 8.6 uses
+    /// table 8.3's T on its outputs (the default).
+    #[default]
+    Reward,
+    /// The network learns `(1 - gamma) r` and the Softmax uses `(1 - gamma)
+    /// T`: the choice probabilities of equation 8.6 for the unscaled
+    /// Q-values `output / (1 - gamma)` with table 8.3's T.
+    RewardAndTemperature,
+    /// The network learns `r` as it is: its outputs cannot reach a target
+    /// above 1.
+    None,
+}
+
+impl NetworkScaling {
+    pub fn name(self) -> &'static str {
+        match self {
+            NetworkScaling::Reward => "reward",
+            NetworkScaling::RewardAndTemperature => "reward-and-temperature",
+            NetworkScaling::None => "none",
+        }
+    }
+}
+
 /// The `[learning.q-learning]` section: the length of a run and the
 /// learner's parameters. Every field is optional; an unset one takes the
 /// value of the learner's table (8.2 or 8.3, see [`QParams::of`]).
@@ -154,6 +227,14 @@ pub struct QLearningConfig {
     pub gamma: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature: Option<Decay>,
+    /// What the schedules' `k` counts: `"step"` (the default), `"episode"`
+    /// or `"second"` ([`DecayUnit`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decay_per: Option<DecayUnit>,
+    /// The q-network only: `"reward"` (the default),
+    /// `"reward-and-temperature"` or `"none"` ([`NetworkScaling`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network_scaling: Option<NetworkScaling>,
 }
 
 /// Why a Q-learning configuration is not usable.
@@ -165,6 +246,8 @@ pub enum QConfigError {
     Gamma(f64),
     #[error("q-learning.seconds must be positive and finite, got {0}")]
     Seconds(f64),
+    #[error("q-learning.network-scaling is the q-network's, got \"{scaling}\" for learner {learner}")]
+    NetworkScaling { scaling: &'static str, learner: &'static str },
 }
 
 /// A learner's parameters, resolved from [`QLearningConfig`] and its
@@ -177,6 +260,8 @@ pub struct QParams {
     pub alpha_zero_after: Option<u64>,
     pub gamma: f64,
     pub temperature: Decay,
+    pub decay_per: DecayUnit,
+    pub network_scaling: NetworkScaling,
 }
 
 impl QParams {
@@ -190,6 +275,8 @@ impl QParams {
         alpha_zero_after: None,
         gamma: 0.5,
         temperature: Decay { initial: 20.0, divisor: 1.0008, floor: 0.05 },
+        decay_per: DecayUnit::Step,
+        network_scaling: NetworkScaling::Reward,
     };
 
     /// Table 8.3: alpha from 1 divided by 1.000001 per step, 0 after
@@ -202,6 +289,8 @@ impl QParams {
         alpha_zero_after: Some(1000),
         gamma: 0.5,
         temperature: Decay { initial: 20.0, divisor: 1.000007, floor: 0.0 },
+        decay_per: DecayUnit::Step,
+        network_scaling: NetworkScaling::Reward,
     };
 
     /// The parameters of `kind` (a Q-learner) with `config`'s overrides.
@@ -217,7 +306,12 @@ impl QParams {
             alpha_zero_after: config.alpha_zero_after.or(base.alpha_zero_after),
             gamma: config.gamma.unwrap_or(base.gamma),
             temperature: config.temperature.unwrap_or(base.temperature),
+            decay_per: config.decay_per.unwrap_or(base.decay_per),
+            network_scaling: config.network_scaling.unwrap_or(base.network_scaling),
         };
+        if let (Some(scaling), false) = (config.network_scaling, kind == LearnerKind::QNetwork) {
+            return Err(QConfigError::NetworkScaling { scaling: scaling.name(), learner: kind.name() });
+        }
         p.alpha.validate("alpha")?;
         p.temperature.validate("temperature")?;
         if !(p.gamma.is_finite() && (0.0..1.0).contains(&p.gamma)) {
@@ -245,11 +339,48 @@ impl QParams {
         start.min(episodes.saturating_sub(1))..episodes
     }
 
-    /// The learning rate at step `k` of episode `episode` (from 0).
+    /// The schedules' `k` ([`DecayUnit`]) after `steps` actions in
+    /// `episodes` completed episodes and `seconds` of simulated learning.
+    pub fn schedule_k(&self, steps: u64, episodes: u64, seconds: f64) -> u64 {
+        match self.decay_per {
+            DecayUnit::Step => steps,
+            DecayUnit::Episode => episodes,
+            // Whole seconds; the margin keeps a sum of 0.032 s steps that
+            // should be 20 at 20, not 19.
+            DecayUnit::Second => (seconds + 1e-6).floor().max(0.0) as u64,
+        }
+    }
+
+    /// The learning rate at schedule step `k` of episode `episode` (from 0).
     pub fn alpha_at(&self, k: u64, episode: u64) -> f64 {
         match self.alpha_zero_after {
             Some(n) if episode >= n => 0.0,
             _ => self.alpha.at(k),
+        }
+    }
+
+    /// The temperature of equation 8.6 at schedule step `k` for this
+    /// learner's Q-values: table 8.2's or 8.3's T, times `1 - gamma` for a
+    /// network that learns scaled rewards with
+    /// [`NetworkScaling::RewardAndTemperature`].
+    pub fn temperature_at(&self, k: u64) -> f64 {
+        let t = self.temperature.at(k);
+        match (self.kind, self.network_scaling) {
+            (LearnerKind::QNetwork, NetworkScaling::RewardAndTemperature) => t * (1.0 - self.gamma),
+            _ => t,
+        }
+    }
+
+    /// The reward this learner's Q-function learns for a step's reward `r`
+    /// (equation 8.1): `r` for the table, `(1 - gamma) r` for the network
+    /// unless its scaling is [`NetworkScaling::None`] (the module
+    /// documentation says why).
+    pub fn learnt_reward(&self, r: f64) -> f64 {
+        match (self.kind, self.network_scaling) {
+            (LearnerKind::QNetwork, NetworkScaling::Reward | NetworkScaling::RewardAndTemperature) => {
+                (1.0 - self.gamma) * r
+            }
+            _ => r,
         }
     }
 }
@@ -349,16 +480,16 @@ impl QFunction {
         }
     }
 
-    /// Equation 8.5 for the pair (`state`, `action`) given `reward` and the
-    /// next state's largest Q-value (for the network, with the reward
-    /// scaled by `1 - gamma` and one backpropagation step on the error,
-    /// see the module documentation).
+    /// Equation 8.5 for the pair (`state`, `action`) given `reward` (as
+    /// the Q-function learns it, [`QParams::learnt_reward`]) and the next
+    /// state's largest Q-value (for the network, one backpropagation step
+    /// on the error, see the module documentation).
     pub fn update(&mut self, state: &State, action: usize, reward: f64, next_max: f64, alpha: f64, gamma: f64) {
         match (self, state) {
             (QFunction::Table(t), State::Binary(s)) => t.update(*s, action, reward, next_max, alpha, gamma),
             (QFunction::Network(n), State::Continuous(x)) => {
                 let old = n.forward(x)[action];
-                let new = q_target(old, alpha, (1.0 - gamma) * reward, gamma, next_max);
+                let new = q_target(old, alpha, reward, gamma, next_max);
                 n.train(x, action, new);
             }
             _ => unreachable!("a state comes from its own Q-function"),
@@ -421,9 +552,10 @@ impl QLearner {
     }
 
     /// One episode of learning from this state, on a copy ([`Episode::end`]
-    /// gives the learner after it). `rng` draws its action choices.
-    pub fn episode(&self, rng: SimRng) -> Episode {
-        Episode { learner: self.clone(), rng, previous: None, steps: 0 }
+    /// gives the learner after it). `rng` draws its action choices;
+    /// `step_seconds` is the control step (for `decay-per = "second"`).
+    pub fn episode(&self, rng: SimRng, step_seconds: f64) -> Episode {
+        Episode { learner: self.clone(), rng, previous: None, steps: 0, step_seconds }
     }
 }
 
@@ -435,6 +567,7 @@ pub struct Episode {
     rng: SimRng,
     previous: Option<(State, usize)>,
     steps: u64,
+    step_seconds: f64,
 }
 
 impl Episode {
@@ -445,17 +578,18 @@ impl Episode {
     /// returns its wheel speeds.
     pub fn step(&mut self, reading: &SensorReading, reward: Option<f64>) -> WheelSpeeds {
         let learner = &mut self.learner;
-        let k = learner.steps + self.steps;
         let episode = learner.episodes();
+        let seconds = learner.seconds + self.steps as f64 * self.step_seconds;
+        let k = learner.params.schedule_k(learner.steps + self.steps, episode, seconds);
         let state = learner.q.state(reading);
         if let (Some((s, a)), Some(r)) = (self.previous.take(), reward) {
             let next = learner.q.values(&state);
             let next_max = next[greedy(&next)];
             let alpha = learner.params.alpha_at(k, episode);
-            learner.q.update(&s, a, r, next_max, alpha, learner.params.gamma);
+            learner.q.update(&s, a, learner.params.learnt_reward(r), next_max, alpha, learner.params.gamma);
         }
         let values = learner.q.values(&state);
-        let action = select(&values, learner.params.temperature.at(k), &mut self.rng);
+        let action = select(&values, learner.params.temperature_at(k), &mut self.rng);
         self.previous = Some((state, action));
         self.steps += 1;
         action_speeds(learner.q.levels(), action)
@@ -550,6 +684,114 @@ mod tests {
     }
 
     #[test]
+    fn the_decay_unit_and_the_network_scaling_are_options() {
+        // Read from the experiment's TOML, kebab-case; unset, the tables'.
+        let c: QLearningConfig =
+            toml::from_str("decay-per = \"episode\"\nnetwork-scaling = \"reward-and-temperature\"").unwrap();
+        assert_eq!(c.decay_per, Some(DecayUnit::Episode));
+        let p = QParams::of(LearnerKind::QNetwork, &c).unwrap();
+        assert_eq!((p.decay_per, p.network_scaling), (DecayUnit::Episode, NetworkScaling::RewardAndTemperature));
+        assert_eq!(QParams::TABLE_8_2.decay_per, DecayUnit::Step);
+        assert_eq!(QParams::TABLE_8_3.network_scaling, NetworkScaling::Reward);
+        let c: QLearningConfig = toml::from_str("decay-per = \"second\"").unwrap();
+        assert_eq!(QParams::of(LearnerKind::QTable, &c).unwrap().decay_per, DecayUnit::Second);
+        assert!(toml::from_str::<QLearningConfig>("decay-per = \"minute\"").is_err());
+        assert!(toml::from_str::<QLearningConfig>("network-scaling = \"half\"").is_err());
+        // The table has no network to scale: refused, naming field and value.
+        let c = QLearningConfig { network_scaling: Some(NetworkScaling::None), ..Default::default() };
+        assert_eq!(
+            QParams::of(LearnerKind::QTable, &c).unwrap_err().to_string(),
+            "q-learning.network-scaling is the q-network's, got \"none\" for learner q-table"
+        );
+    }
+
+    #[test]
+    fn the_schedule_counts_steps_episodes_or_seconds() {
+        let with = |decay_per| QParams { decay_per, ..QParams::TABLE_8_2 };
+        // 2 episodes of 625 steps (40 s) and 100 steps into the third.
+        let (steps, episodes, seconds) = (1350, 2, 40.0 + 100.0 * 0.032);
+        assert_eq!(with(DecayUnit::Step).schedule_k(steps, episodes, seconds), 1350);
+        assert_eq!(with(DecayUnit::Episode).schedule_k(steps, episodes, seconds), 2);
+        assert_eq!(with(DecayUnit::Second).schedule_k(steps, episodes, seconds), 43);
+        // A sum of 0.032 s steps a hair below a whole second still counts it.
+        let twenty: f64 = (0..625).map(|_| 0.032).sum();
+        assert_eq!(with(DecayUnit::Second).schedule_k(625, 1, twenty), 20);
+        // Per second, table 8.2's T reaches its floor at 7493 s (episode 375),
+        // per episode it is still 20 / 1.0008^1000 = 8.99 after 1000 episodes.
+        let p = with(DecayUnit::Second);
+        assert!(p.temperature_at(p.schedule_k(0, 374, 7492.0)) > 0.05);
+        assert_eq!(p.temperature_at(p.schedule_k(0, 375, 7493.0)), 0.05);
+        let e = with(DecayUnit::Episode);
+        assert!((e.temperature_at(e.schedule_k(625_000, 1000, 20_000.0)) - 8.99).abs() < 0.01);
+    }
+
+    #[test]
+    fn an_episode_decays_by_its_unit() {
+        // The first update of an episode uses alpha at the schedule's k: per
+        // step k = 1 (one action taken), per episode or second k = 0 in the
+        // first episode, so alpha = 1 and Q = r exactly.
+        let clear = reading([0.0; IR_SENSORS]);
+        let first_q = |decay_per, episodes: usize| {
+            let params = QParams { decay_per, ..QParams::TABLE_8_2 };
+            let mut learner = QLearner::new(params, &mut rng_for(1, Stream::QLearning, 0, u64::MAX));
+            for _ in 0..episodes {
+                learner = learner.episode(rng_for(1, Stream::QLearning, 0, 9), 0.032).end(0.0, 20.0);
+            }
+            let mut ep = learner.episode(rng_for(1, Stream::QLearning, 0, 0), 0.032);
+            let s0 = ep.step(&clear, None);
+            ep.step(&clear, Some(0.8));
+            let QFunction::Table(t) = &ep.learner().q else { unreachable!() };
+            let levels = SpeedLevels::Five.values();
+            let i = |v: f64| levels.iter().position(|&l| l == v).unwrap();
+            t.values(0)[i(s0.left) * 5 + i(s0.right)]
+        };
+        let a = QParams::TABLE_8_2.alpha;
+        assert!((first_q(DecayUnit::Step, 0) - a.at(1) * 0.8).abs() < 1e-12);
+        assert_eq!(first_q(DecayUnit::Episode, 0), 0.8);
+        assert_eq!(first_q(DecayUnit::Second, 0), 0.8);
+        // After 3 empty episodes of 20 s: k = 3 per episode, 60 per second.
+        assert!((first_q(DecayUnit::Episode, 3) - a.at(3) * 0.8).abs() < 1e-12);
+        assert!((first_q(DecayUnit::Second, 3) - a.at(60) * 0.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_network_scaling_sets_the_learnt_reward_and_the_temperature() {
+        let with = |network_scaling| QParams { network_scaling, ..QParams::TABLE_8_3 };
+        let t = QParams::TABLE_8_3.temperature.at(1000);
+        assert_eq!(with(NetworkScaling::Reward).learnt_reward(0.8), 0.4);
+        assert_eq!(with(NetworkScaling::Reward).temperature_at(1000), t);
+        assert_eq!(with(NetworkScaling::RewardAndTemperature).learnt_reward(0.8), 0.4);
+        assert_eq!(with(NetworkScaling::RewardAndTemperature).temperature_at(1000), 0.5 * t);
+        assert_eq!(with(NetworkScaling::None).learnt_reward(0.8), 0.8);
+        assert_eq!(with(NetworkScaling::None).temperature_at(1000), t);
+        // The table learns r with its own T whatever the (unused) field says.
+        assert_eq!(QParams::TABLE_8_2.learnt_reward(0.8), 0.8);
+        // Scaled outputs under the scaled T choose as the unscaled Q-values
+        // of eq 8.5 under table 8.3's T; under the unscaled T they explore
+        // more (the best action less likely).
+        let q = [1.2, 0.6, 0.9];
+        let unscaled = softmax(&q, 0.3);
+        let half: Vec<f64> = q.iter().map(|v| 0.5 * v).collect();
+        let scaled = softmax(&half, 0.5 * 0.3);
+        for (a, b) in unscaled.iter().zip(&scaled) {
+            assert!((a - b).abs() < 1e-12);
+        }
+        assert!(softmax(&half, 0.3)[0] < unscaled[0]);
+        // One update of the network moves the selected output towards
+        // (1 - alpha) Q + alpha (learnt reward + gamma max Q').
+        let net = QLearner::new(QParams::TABLE_8_3, &mut rng_for(2, Stream::QLearning, 0, u64::MAX));
+        let x = State::Continuous([0.0; IR_SENSORS]);
+        let before = net.q.values(&x)[4];
+        let moved = |reward: f64| {
+            let mut q = net.q.clone();
+            q.update(&x, 4, reward, 0.0, 0.5, 0.5);
+            q.values(&x)[4] - before
+        };
+        // Target (1 - 0.5) before + 0.5 r: r = 0.8 pulls harder than r = 0.4.
+        assert!(moved(0.8) > moved(0.4));
+    }
+
+    #[test]
     fn softmax_is_equation_8_6() {
         // T = 1, Q = (0, ln 2, ln 3): e^Q = (1, 2, 3), p = (1/6, 2/6, 3/6).
         let p = softmax(&[0.0, 2f64.ln(), 3f64.ln()], 1.0);
@@ -621,7 +863,7 @@ mod tests {
     fn an_episode_updates_the_previous_pair_and_counts_its_steps() {
         let params = QParams::TABLE_8_2;
         let learner = QLearner::new(params, &mut rng_for(1, Stream::QLearning, 0, u64::MAX));
-        let mut ep = learner.episode(rng_for(1, Stream::QLearning, 0, 0));
+        let mut ep = learner.episode(rng_for(1, Stream::QLearning, 0, 0), 0.032);
         let clear = reading([0.0; IR_SENSORS]);
         let s0 = ep.step(&clear, None);
         // The first step has nothing to update.

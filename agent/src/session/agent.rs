@@ -596,7 +596,7 @@ impl AgentSession {
                 // Each episode's action choices: (seed, robot, episode).
                 let rng = rng_for(self.seed, Stream::QLearning, self.robot as u64, q.learner.episodes());
                 self.stepper.learning = Some(Learning {
-                    episode: q.learner.episode(rng),
+                    episode: q.learner.episode(rng, start.step_seconds),
                     reward: q.reward.clone(),
                     previous: None,
                     seconds: start.steps as f64 * start.step_seconds,
