@@ -37,6 +37,12 @@ pub struct RunOutcome {
     /// 9.3b, 9.11b).
     #[serde(default)]
     pub global: Vec<Option<f64>>,
+    /// A Q-learning run's rewards robot by robot: each robot's mean reward
+    /// per episode over the history's episodes
+    /// (`agent::session::q_robot_rewards`), for section 8.2.2's "final
+    /// performance of each robot". Empty for the optimisers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub q_rewards: Vec<Vec<f64>>,
 }
 
 impl RunOutcome {
@@ -90,7 +96,18 @@ pub fn assemble(
         })
         .collect();
     let global = agent::session::global_curve(&history, histories, dead);
-    RunOutcome { history, rounds, evaluations, fillers, simulated_seconds, faults, pool: pool(histories, dead), global }
+    let q_rewards = agent::session::q_robot_rewards(histories, dead);
+    RunOutcome {
+        history,
+        rounds,
+        evaluations,
+        fillers,
+        simulated_seconds,
+        faults,
+        pool: pool(histories, dead),
+        global,
+        q_rewards,
+    }
 }
 
 /// The swarm's final particles: each particle's state from the learner that

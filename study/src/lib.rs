@@ -159,6 +159,13 @@ pub struct RunRecord {
     /// `None` for the optimisers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learning: Option<f64>,
+    /// A Q-learning run's final performance robot by robot, as section
+    /// 8.2.2 defines it ("The final performance of each robot is the
+    /// average of the rewards during the last 200 episodes"): each robot's
+    /// own mean reward over the evaluation episodes, in robot order. Empty
+    /// for the optimisers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub learning_robots: Vec<f64>,
     /// The iteration this run's curve starts at: 0, or for a run that
     /// started from another's particles (`init-from`) where that run's
     /// curve ended, so that the hybrid run of figure 5.10 reads on.
@@ -290,11 +297,19 @@ pub fn run_one(
     };
     let lineup = (post.final_best.is_some() && exp.evaluation.test == engine::experiment::FinalTest::Group)
         .then(|| post.lineup.clone());
-    let learning = exp.learning.q_params().ok().flatten().and_then(|q| {
-        let span = q.evaluation_episodes(outcome.history.len());
+    let span = learning_span(&exp, outcome.history.len());
+    let learning = span.clone().and_then(|span| {
         let rewards: Vec<f64> = outcome.history[span].iter().map(|r| r.best.stats.mean).collect();
-        (!rewards.is_empty()).then(|| rewards.iter().sum::<f64>() / rewards.len() as f64)
+        statistics::SampleSummary::of(&rewards).map(|d| d.mean)
     });
+    let learning_robots = match span {
+        Some(span) => outcome
+            .q_rewards
+            .iter()
+            .filter_map(|r| statistics::SampleSummary::of(r.get(span.clone()).unwrap_or_default()).map(|d| d.mean))
+            .collect(),
+        None => Vec::new(),
+    };
     let (final_estimate, final_samples, best_params, final_truth) = match post.final_best {
         Some((best, truth)) => (Some(best.stats.mean), best.stats.count, best.params, Some(truth)),
         None => (None, 0, Vec::new(), None),
@@ -314,10 +329,19 @@ pub fn run_one(
         curve,
         cross,
         learning,
+        learning_robots,
         first_iteration,
         distributions: post.truths.iter().filter(|t| !t.robot_samples.is_empty()).cloned().collect(),
         pool: study.is_source(key.cell).then(|| outcome.pool_file(&exp)),
     })
+}
+
+/// The episodes (history records) of a Q-learning run of `exp` with
+/// `episodes` episodes whose rewards are its final performance as the
+/// thesis measures it (`agent::qlearn::QParams::evaluation_episodes`);
+/// `None` for the optimisers.
+pub fn learning_span(exp: &engine::experiment::Experiment, episodes: usize) -> Option<std::ops::Range<usize>> {
+    exp.learning.q_params().ok().flatten().map(|q| q.evaluation_episodes(episodes))
 }
 
 /// Most iterations a function run's record keeps in its curve.
@@ -381,6 +405,7 @@ fn run_function(
         curve,
         cross: Vec::new(),
         learning: None,
+        learning_robots: Vec::new(),
         first_iteration: 0,
         distributions: Vec::new(),
         pool: None,
@@ -417,6 +442,7 @@ fn evaluate_set(
         curve: Vec::new(),
         cross,
         learning: None,
+        learning_robots: Vec::new(),
         first_iteration: 0,
         distributions: Vec::new(),
         pool: None,

@@ -218,13 +218,15 @@ fn write_study(
     let learning = summaries.iter().any(|c| c.learning.is_some());
     let _ = write!(out, "| cell | n | truth mean ± sd | median [q1, q3] | estimate | RMSE |");
     if learning {
-        let _ = write!(out, " learning mean ± sd |");
+        // Three spreads of it: over runs (the ± sd), over every robot of
+        // every run, over runs episode by episode (`CellSummary`).
+        let _ = write!(out, " learning mean ± sd | learning sd of robots | learning sd of episodes |");
     }
     for c in &cross {
         let _ = write!(out, " in {c} |");
     }
     let _ = writeln!(out);
-    let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len() + learning as usize));
+    let _ = writeln!(out, "|---|---|---|---|---|---|{}", "---|".repeat(cross.len() + 3 * learning as usize));
     // A large grid (a landscape) shows its best and worst cells; the whole
     // table is the directory's summary.csv.
     let shown: Vec<&CellSummary> = if summaries.len() > MAX_CELLS {
@@ -251,7 +253,9 @@ fn write_study(
         let _ = write!(out, "| {} | {} | {truth} | {quart} | {est} | {rmse} |", table_label(study, c.cell), c.n);
         if learning {
             let v = c.learning.map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());
-            let _ = write!(out, " {v} |");
+            let robots = c.learning_robots.map(|d| format!("{} (n {})", f3(d.sd), d.n)).unwrap_or_else(|| "-".into());
+            let episodes = c.learning_episode_sd.map(f3).unwrap_or_else(|| "-".into());
+            let _ = write!(out, " {v} | {robots} | {episodes} |");
         }
         for name in &cross {
             let v = c.cross.get(*name).map(|d| format!("{} ± {}", f3(d.mean), f3(d.sd))).unwrap_or_else(|| "-".into());

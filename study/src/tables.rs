@@ -26,6 +26,15 @@ pub struct CellSummary {
     /// The Q-learners' final performance while learning (measure
     /// `learning`, `RunRecord::learning`).
     pub learning: Option<SampleSummary>,
+    /// The same measure robot by robot, every robot of every run
+    /// (`RunRecord::learning_robots`: section 8.2.2's "final performance
+    /// of each robot").
+    pub learning_robots: Option<SampleSummary>,
+    /// The spread of single episodes' rewards over the evaluation
+    /// episodes: at each, the sd over the cell's runs of the episode's mean
+    /// reward (what the bands of figures 8.6 and 8.7 show), averaged over
+    /// the episodes. `None` below two runs or without Q-learning.
+    pub learning_episode_sd: Option<f64>,
     /// Wall seconds per run.
     pub wall: Option<SampleSummary>,
 }
@@ -51,6 +60,7 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
             }
             let wall: Vec<f64> = mine.iter().map(|r| r.wall_seconds).collect();
             let learning: Vec<f64> = mine.iter().filter_map(|r| r.learning).collect();
+            let robots: Vec<f64> = mine.iter().flat_map(|r| r.learning_robots.iter().copied()).collect();
             CellSummary {
                 cell: cell.index,
                 label: cell.label.clone(),
@@ -60,10 +70,27 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
                 rmse: rmse_over_runs(&pairs),
                 cross,
                 learning: SampleSummary::of(&learning),
+                learning_robots: SampleSummary::of(&robots),
+                learning_episode_sd: episode_sd(study, &mine),
                 wall: SampleSummary::of(&wall),
             }
         })
         .collect()
+}
+
+/// [`CellSummary::learning_episode_sd`] of one cell's `runs`: episode t of
+/// every run's evaluation episodes (`super::learning_span`) side by side.
+fn episode_sd(study: &Study, runs: &[&RunRecord]) -> Option<f64> {
+    let mut by_episode: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for r in runs {
+        let Some(span) = super::learning_span(&study.experiment(r.key), r.curve.len()) else { continue };
+        for t in span {
+            by_episode.entry(t).or_default().push(r.curve[t].estimate);
+        }
+    }
+    let sds: Vec<f64> =
+        by_episode.values().filter(|v| v.len() > 1).filter_map(|v| SampleSummary::of(v).map(|d| d.sd)).collect();
+    SampleSummary::of(&sds).map(|d| d.mean)
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -198,6 +225,8 @@ pub fn summary_csv(study: &Study, summaries: &[CellSummary]) -> String {
             "wall_seconds_mean",
             "learning_mean",
             "learning_sd",
+            "learning_robot_sd",
+            "learning_episode_sd",
         ]
         .map(String::from),
     );
@@ -226,6 +255,8 @@ pub fn summary_csv(study: &Study, summaries: &[CellSummary]) -> String {
             opt(s.wall.map(|d| d.mean)),
             opt(s.learning.map(|d| d.mean)),
             opt(s.learning.map(|d| d.sd)),
+            opt(s.learning_robots.map(|d| d.sd)),
+            opt(s.learning_episode_sd),
         ]);
         for c in &study.spec.cross_tests {
             let d = s.cross.get(&c.name);
@@ -244,4 +275,85 @@ pub fn write_all(dir: &super::StudyDir, study: &Study, records: &[RunRecord]) ->
     engine::rundir::write_atomic(&dir.path().join("curves.csv"), curves_csv(records).as_bytes())?;
     engine::rundir::write_atomic(&dir.path().join("summary.csv"), summary_csv(study, &summaries).as_bytes())?;
     Ok(summaries)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CurvePoint, RunKey};
+
+    /// A Q-table run of 10 episodes (its evaluation episodes: the last 2)
+    /// whose episode t has mean reward `rewards(t)`.
+    fn q_run(cell: usize, seed: u64, rewards: impl Fn(usize) -> f64, robots: Vec<f64>) -> RunRecord {
+        let curve = (0..10)
+            .map(|t| CurvePoint {
+                iteration: t as u32,
+                evaluations: t as u64 + 1,
+                estimate: rewards(t),
+                samples: 1,
+                truth_mean: None,
+                truth_sd: None,
+                global: None,
+            })
+            .collect();
+        RunRecord {
+            key: RunKey { cell, seed },
+            label: String::new(),
+            iterations: 10,
+            evaluations: 10,
+            simulated_seconds: 200.0,
+            wall_seconds: 1.0,
+            final_estimate: None,
+            final_samples: 0,
+            final_truth: None,
+            best_params: Vec::new(),
+            lineup: None,
+            curve,
+            cross: Vec::new(),
+            learning: Some((rewards(8) + rewards(9)) / 2.0),
+            learning_robots: robots,
+            first_iteration: 0,
+            distributions: Vec::new(),
+            pool: None,
+        }
+    }
+
+    #[test]
+    fn a_q_learning_cell_has_its_spreads_by_run_robot_and_episode() {
+        let study = Study::from_toml(
+            "name = \"q\"\nbase = \"table-8.4-q-table\"\nruns = 2\nseed = 1\n[grid]\nrobots = [4]\n",
+            "test",
+            std::path::Path::new("."),
+        )
+        .unwrap();
+        // Two runs: episodes 8 and 9 are 0.2 and 0.6 in the first, 0.4 and
+        // 0.4 in the second (earlier episodes, 0.9, are not evaluation ones).
+        let a = q_run(
+            0,
+            1,
+            |t| match t {
+                8 => 0.2,
+                9 => 0.6,
+                _ => 0.9,
+            },
+            vec![0.1, 0.3, 0.5, 0.7],
+        );
+        let b = q_run(0, 2, |t| if t < 8 { 0.9 } else { 0.4 }, vec![0.4, 0.4, 0.4, 0.4]);
+        let s = &summarise(&study, &[a, b])[0];
+        // Over runs: both runs' measure is 0.4, so no spread at all.
+        let runs = s.learning.unwrap();
+        assert_eq!((runs.n, runs.mean, runs.sd), (2, 0.4, 0.0));
+        // Over robots: eight values, sd of (0.1, 0.3, 0.5, 0.7, 0.4 x 4).
+        let robots = s.learning_robots.unwrap();
+        let m = 3.2 / 8.0;
+        let var = [0.1f64, 0.3, 0.5, 0.7, 0.4, 0.4, 0.4, 0.4].iter().map(|x| (x - m).powi(2)).sum::<f64>() / 7.0;
+        assert_eq!(robots.n, 8);
+        assert!((robots.sd - var.sqrt()).abs() < 1e-12, "{robots:?}");
+        // Episode by episode: sd(0.2, 0.4) = sd(0.6, 0.4) = 0.1414.
+        let sd = s.learning_episode_sd.unwrap();
+        assert!((sd - 0.02f64.sqrt()).abs() < 1e-12, "{sd}");
+        // A single run has no spread over runs per episode.
+        let one = q_run(0, 1, |_| 0.5, vec![0.5]);
+        assert_eq!(summarise(&study, &[one])[0].learning_episode_sd, None);
+    }
 }

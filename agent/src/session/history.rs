@@ -98,15 +98,7 @@ pub fn global_curve(
 /// longest dead one's when none is live); a dead agent (`dead`: its last
 /// checkpoint) adds its episodes while it has them, and its last policy.
 pub fn q_history(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<IterationRecord> {
-    let mut by_robot: std::collections::BTreeMap<protocol::RobotId, (&protocol::QHistory, bool)> =
-        std::collections::BTreeMap::new();
-    for (h, live) in histories.iter().map(|h| (h, true)).chain(dead.iter().map(|h| (h, false))) {
-        if let (Some(robot), Some(q)) = (h.robot(), &h.q_learning) {
-            by_robot.entry(robot).or_insert((q, live));
-        }
-    }
-    let live_len = by_robot.values().filter(|(_, live)| *live).map(|(q, _)| q.rewards.len()).min();
-    let len = live_len.unwrap_or_else(|| by_robot.values().map(|(q, _)| q.rewards.len()).max().unwrap_or(0));
+    let (by_robot, len) = q_learners(histories, dead);
     let mut out = Vec::with_capacity(len);
     let mut evaluations = 0u64;
     for t in 0..len {
@@ -126,4 +118,70 @@ pub fn q_history(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<Itera
         });
     }
     out
+}
+
+/// Each Q-learning robot's own mean reward per episode, in robot order, over
+/// the episodes of [`q_history`]'s records (a dead robot's while it has
+/// them): the values its records merge, for section 8.2.2's "final
+/// performance of each robot". Empty when no robot is a Q-learner.
+pub fn q_robot_rewards(histories: &[AgentHistory], dead: &[AgentHistory]) -> Vec<Vec<f64>> {
+    let (by_robot, len) = q_learners(histories, dead);
+    by_robot.values().map(|(q, _)| q.rewards.iter().take(len).copied().collect()).collect()
+}
+
+/// The Q-learners' histories by robot (a live one before a dead one's
+/// checkpoint), each marked live or not, and how many records
+/// [`q_history`] makes of them.
+fn q_learners<'a>(
+    histories: &'a [AgentHistory],
+    dead: &'a [AgentHistory],
+) -> (std::collections::BTreeMap<protocol::RobotId, (&'a protocol::QHistory, bool)>, usize) {
+    let mut by_robot = std::collections::BTreeMap::new();
+    for (h, live) in histories.iter().map(|h| (h, true)).chain(dead.iter().map(|h| (h, false))) {
+        if let (Some(robot), Some(q)) = (h.robot(), &h.q_learning) {
+            by_robot.entry(robot).or_insert((q, live));
+        }
+    }
+    let live_len = by_robot.values().filter(|(_, live)| *live).map(|(q, _)| q.rewards.len()).min();
+    let len = live_len.unwrap_or_else(|| by_robot.values().map(|(q, _)| q.rewards.len()).max().unwrap_or(0));
+    (by_robot, len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{Learner, QHistory};
+
+    fn q(robot: protocol::RobotId, rewards: Vec<f64>) -> AgentHistory {
+        AgentHistory {
+            learner: Learner::Robot(robot),
+            owns_particles: false,
+            retired: false,
+            evaluations: rewards.len() as u64,
+            entries: Vec::new(),
+            fillers: Vec::new(),
+            globals: Vec::new(),
+            final_state: Vec::new(),
+            q_learning: Some(QHistory { rewards, policy: vec![robot as f64] }),
+        }
+    }
+
+    #[test]
+    fn a_q_run_keeps_each_robots_rewards_beside_their_mean() {
+        // Robot 1 handed over first; robot 0 has one episode more than the
+        // shortest live learner, which the records end with.
+        let live = [q(1, vec![0.2, 0.6]), q(0, vec![0.4, 0.8, 0.9])];
+        let records = q_history(&live, &[]);
+        assert_eq!(records.len(), 2);
+        assert!((records[1].best.stats.mean - 0.7).abs() < 1e-12);
+        assert_eq!(records[1].best.params, vec![0.0, 1.0], "policies in robot order");
+        assert_eq!(q_robot_rewards(&live, &[]), vec![vec![0.4, 0.8], vec![0.2, 0.6]]);
+        // A dead robot's checkpoint adds its episodes while it has them.
+        let dead = [q(2, vec![0.1])];
+        assert_eq!(q_robot_rewards(&live, &dead), vec![vec![0.4, 0.8], vec![0.2, 0.6], vec![0.1]]);
+        // No Q-learner: nothing.
+        let mut pso = q(0, Vec::new());
+        pso.q_learning = None;
+        assert!(q_robot_rewards(&[pso], &[]).is_empty());
+    }
 }

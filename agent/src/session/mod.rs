@@ -38,4 +38,4 @@ mod resume;
 pub use agent::{AgentSession, FillerEvaluation, Job};
 pub use config::{Hosting, LearningConfig, SessionError, Team};
 pub use coordinator::Coordinator;
-pub use history::{global_curve, q_history, swarm_history, swarm_history_with_dead};
+pub use history::{global_curve, q_history, q_robot_rewards, swarm_history, swarm_history_with_dead};
