@@ -83,7 +83,8 @@ pub fn summarise(study: &Study, records: &[RunRecord]) -> Vec<CellSummary> {
 fn episode_sd(study: &Study, runs: &[&RunRecord]) -> Option<f64> {
     let mut by_episode: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     for r in runs {
-        let Some(span) = super::learning_span(&study.experiment(r.key), r.curve.len()) else { continue };
+        let cell = study.cells[r.key.cell].subject.experiment();
+        let Some(span) = cell.and_then(|exp| super::learning_span(exp, r.curve.len())) else { continue };
         for t in span {
             by_episode.entry(t).or_default().push(r.curve[t].estimate);
         }
