@@ -100,6 +100,7 @@ studies![
     "table-8.4-dd-threshold",
     "table-8.4-motors",
     "table-8.4-q",
+    "table-8.4-q-hypotheses",
     "fig-8.5",
     "fig-9.4",
     "fig-9.4-small",
