@@ -27,6 +27,7 @@ studies=(
   "table-8.4-motors 50"
   "fig-8.5 100"
   "table-8.4-q 20"
+  "table-8.4-q-hypotheses 20"
   "fig-9.4-small 3"
   "fig-9.6 5"
   "fig-9.12-small 3"
