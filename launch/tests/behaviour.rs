@@ -13,6 +13,12 @@ use study::behaviour::{Behaviour, Tracks};
 use study::statistics::{mann_whitney, median};
 
 const SEEDS: [u64; 6] = [1, 2, 3, 4, 5, 6];
+/// Most steps on which a learnt controller that travels may flip a wheel
+/// command's sign: ann24 reverses between obstacles (thesis figure 7.11),
+/// on 4-15 % of steps in these runs, while the exploit vibrates in place,
+/// flipping on 99-100 % of steps (fig-7.10-hypotheses, ideal motors).
+const TRAVELLER_FLIPS: f64 = 0.25;
+
 /// Evaluations of each candidate for its ground truth.
 const TRUTH_EVALUATIONS: u32 = 8;
 
@@ -58,7 +64,7 @@ fn learns_a_physical_behaviour(robots: usize) {
         last.push(final_truth);
         let b = replay(&exp, end, seed);
         eprintln!("{robots} robots, seed {seed}: initial {:.3} final {final_truth:.3}, {b:?}", initial.last().unwrap());
-        if b.travelling > 0.5 && b.sign_changes < 0.1 {
+        if b.travelling > 0.5 && b.sign_changes < TRAVELLER_FLIPS {
             travellers += 1;
         }
         if best.is_none_or(|(f, _)| final_truth > f) {
