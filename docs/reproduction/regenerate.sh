@@ -41,7 +41,7 @@ studies=(
   "potential-field-tuning-fine 10"
   "potential-field-check 40"
   "fig-11.4 20"
-  "fig-11.6-small 1"
+  "fig-11.6-small 4"
   "fig-11.7 20"
   "fig-12.1 20"
   "table-12.3-small 8"
