@@ -470,10 +470,17 @@ impl World {
 
     /// Finds every robot's candidate neighbours for the current positions,
     /// unless they are known.
+    #[inline]
     fn ensure_neighbours(&mut self) {
-        if self.neighbours_valid {
-            return;
+        if !self.neighbours_valid {
+            self.find_neighbours();
         }
+    }
+
+    /// The work of [`ensure_neighbours`](Self::ensure_neighbours), out of
+    /// line: it runs once per step at most.
+    #[inline(never)]
+    fn find_neighbours(&mut self) {
         let robots = &self.truth.robots;
         self.bodies.clear();
         self.bodies.extend((0..robots.len() as u32).filter(|&j| robots[j as usize].status != RobotStatus::Removed));
@@ -570,15 +577,20 @@ impl World {
         targets.clear();
         let ir_reach = self.rig.reach;
         for &k in self.ir_grid.near(p) {
-            let shape = &self.shapes[k as usize];
-            if shape.clear_of(p, ir_reach) {
+            if let Some(&(n, offset)) = self.faces.get(k as usize) {
+                // The axle's distance to the face, which inside the arena is
+                // its distance to the wall's box.
+                let gap = offset - (n[0] * p[0] + n[1] * p[1]);
+                if gap <= ir_reach {
+                    targets.push(Target::Face {
+                        normal: [cos * n[0] + sin * n[1], -sin * n[0] + cos * n[1]],
+                        offset: gap,
+                    });
+                }
                 continue;
             }
-            if let Some(&(n, offset)) = self.faces.get(k as usize) {
-                targets.push(Target::Face {
-                    normal: [cos * n[0] + sin * n[1], -sin * n[0] + cos * n[1]],
-                    offset: offset - (n[0] * p[0] + n[1] * p[1]),
-                });
+            let shape = &self.shapes[k as usize];
+            if shape.clear_of(p, ir_reach) {
                 continue;
             }
             targets.push(match *shape {
@@ -588,12 +600,15 @@ impl World {
                 }
             });
         }
-        let reach = ir_reach + BODY_RADIUS + BODY_OFFSET;
+        // Every ray starts within `ir_reach` of the axle, and reaches no
+        // farther from it, so a body whose centre lies farther than that
+        // and its radius is out of reach.
+        let reach = ir_reach + BODY_RADIUS;
         for &j in self.candidates(robot) {
-            let q = self.truth.robots[j as usize].pose;
-            let (dx, dy) = (q.x - pose.x, q.y - pose.y);
+            let c = self.centres[j as usize];
+            let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
             if j as usize != robot && dx * dx + dy * dy <= reach * reach {
-                targets.push(Target::Disc { centre: local(self.centres[j as usize]), radius: BODY_RADIUS });
+                targets.push(Target::Disc { centre: [cos * dx + sin * dy, -sin * dx + cos * dy], radius: BODY_RADIUS });
             }
         }
         let distances = if targets.is_empty() { [None; protocol::IR_SENSORS] } else { self.rig.scan(&targets) };
@@ -712,7 +727,12 @@ impl World {
         let ideal = self.config.motors.model == MotorModel::Ideal;
         let substeps = self.substeps;
         let h = dt / substeps as f64;
-        self.neighbours_valid = false;
+        // Up to ALL_PAIRS_MAX robots the candidates are every robot with a
+        // body, whatever the positions: only a change of status (or a
+        // reset) invalidates them.
+        if self.config.robots > ALL_PAIRS_MAX {
+            self.neighbours_valid = false;
+        }
         self.ensure_neighbours();
         for i in 0..n {
             let truth = &mut self.truth.robots[i];

@@ -389,8 +389,24 @@ pub fn reading(distance: Option<f64>, noise: f64, rng: &mut impl RngCore) -> f64
     };
     let z = standard_normal(rng);
     let measured = geometry::positive_part(raw * (1.0 + noise * fraction * z));
+    if measured < RAW_BEYOND_RANGE {
+        // Inverted, a distance beyond IR_RANGE: proximity 0 without the
+        // search.
+        return 0.0;
+    }
     normalize(invert_from(measured, k))
 }
+
+/// Below this raw value the inverted distance lies beyond [`IR_RANGE`], so
+/// the proximity is 0: the mean response at 10 cm (rows 15 and 16 of
+/// [`RESPONSE`] enclose it) less a margin that rounding in the inversion
+/// cannot cross.
+const RAW_BEYOND_RANGE: f64 = {
+    let (a, b) = (RESPONSE[15], RESPONSE[16]);
+    assert!(a.distance < IR_RANGE && IR_RANGE < b.distance);
+    let t = (IR_RANGE - a.distance) / (b.distance - a.distance);
+    (a.raw + t * (b.raw - a.raw)) * (1.0 - 1e-9)
+};
 
 #[cfg(test)]
 mod tests {
@@ -485,6 +501,14 @@ mod tests {
                     (a, b) => prop_assert!(false, "sensor {s}: {a:?} against {b:?}"),
                 }
             }
+        }
+
+        /// What `reading` skips reads 0 the long way too, and just above
+        /// the cut it does not.
+        #[test]
+        fn raw_values_below_the_cut_read_zero(f in 0.0f64..1.0) {
+            prop_assert_eq!(normalize(invert_response(f * RAW_BEYOND_RANGE)), 0.0);
+            prop_assert!(normalize(invert_response(RAW_BEYOND_RANGE * (1.0 + 1e-6 + f))) > 0.0);
         }
 
         #[test]
