@@ -7,7 +7,7 @@
 //! * [`StaticGrid`]: the fixed shapes of a round, each registered in every
 //!   cell within `reach` of its bounding box, so one cell lookup at a robot's
 //!   position returns every shape within `reach` of it, without duplicates.
-//! * [`RobotGrid`]: the robots, sorted by cell, rebuilt every control step;
+//! * [`RobotGrid`]: the robots bucketed by cell, rebuilt every control step;
 //!   a query scans the 3 x 3 cells around a point. It needs no bounds, which
 //!   the unbounded flocking arena requires.
 
@@ -112,12 +112,38 @@ impl StaticGrid {
 
 /// Robots sorted by grid cell. Robots that interact (within the cell size of
 /// each other) are always in neighbouring cells.
+///
+/// Cells are those of side `cell` from the origin, wherever the robots are.
+/// While the robots' cells span a box of at most [`DENSE_CELLS_PER_ROBOT`]
+/// cells a robot (a crowded bounded arena), the box's cells are counted out
+/// in one array (a counting sort: linear in robots and cells, and a query is
+/// three slices); beyond that (robots strewn over an unbounded arena) the
+/// robots are sorted by cell key and a query searches them. Both list a
+/// query's robots in the same order: by row, then column, then index.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct RobotGrid {
     cell: f64,
-    /// (cell key, robot index), sorted.
+    /// Whether the dense layout (`origin`, `nx`, `ny`, `starts`, `items`)
+    /// holds the robots, rather than `entries`.
+    dense: bool,
+    /// Column and row of the dense box's first cell, and its columns and
+    /// rows.
+    origin: (i64, i64),
+    nx: usize,
+    ny: usize,
+    /// The robots of cell c (row major in the box) are
+    /// `items[starts[c]..starts[c + 1]]`, in index order.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+    /// Each robot's (column, row), for the rebuild.
+    coords: Vec<(i64, i64, u32)>,
+    /// (cell key, robot index), sorted, when the box is too sparse.
     entries: Vec<(u64, u32)>,
 }
+
+/// Largest box of cells, per robot (plus a constant), laid out densely.
+const DENSE_CELLS_PER_ROBOT: usize = 16;
+const DENSE_CELLS_EXTRA: usize = 256;
 
 /// Cell coordinates packed into a sortable key: row major, rows of 2^32.
 fn key(ix: i64, iy: i64) -> u64 {
@@ -129,14 +155,54 @@ impl RobotGrid {
     /// `cell`.
     pub fn rebuild(&mut self, cell: f64, positions: impl Iterator<Item = Option<[f64; 2]>>) {
         self.cell = cell;
-        self.entries.clear();
+        self.coords.clear();
+        let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
         for (i, p) in positions.enumerate() {
             if let Some(p) = p {
                 let (ix, iy) = self.coords(p);
-                self.entries.push((key(ix, iy), i as u32));
+                lo = (lo.0.min(ix), lo.1.min(iy));
+                hi = (hi.0.max(ix), hi.1.max(iy));
+                self.coords.push((ix, iy, i as u32));
             }
         }
-        self.entries.sort_unstable();
+        let robots = self.coords.len();
+        let span = |a: i64, b: i64| usize::try_from(b.saturating_sub(a)).ok().and_then(|d| d.checked_add(1));
+        let cells = if robots == 0 {
+            Some((0, 0))
+        } else {
+            span(lo.0, hi.0).zip(span(lo.1, hi.1)).filter(|&(nx, ny)| {
+                nx.checked_mul(ny).is_some_and(|c| c <= DENSE_CELLS_PER_ROBOT * robots + DENSE_CELLS_EXTRA)
+            })
+        };
+        self.dense = cells.is_some();
+        if let Some((nx, ny)) = cells {
+            (self.origin, self.nx, self.ny) = (lo, nx, ny);
+            self.starts.clear();
+            self.starts.resize(nx * ny + 1, 0);
+            for &(ix, iy, _) in &self.coords {
+                self.starts[(iy - lo.1) as usize * nx + (ix - lo.0) as usize + 1] += 1;
+            }
+            for c in 1..self.starts.len() {
+                self.starts[c] += self.starts[c - 1];
+            }
+            // Fill each cell from its start, robots in index order; `starts`
+            // is left shifted by one cell and restored below.
+            self.items.clear();
+            self.items.resize(robots, 0);
+            for &(ix, iy, i) in &self.coords {
+                let c = (iy - lo.1) as usize * nx + (ix - lo.0) as usize;
+                self.items[self.starts[c] as usize] = i;
+                self.starts[c] += 1;
+            }
+            for c in (1..self.starts.len()).rev() {
+                self.starts[c] = self.starts[c - 1];
+            }
+            self.starts[0] = 0;
+        } else {
+            self.entries.clear();
+            self.entries.extend(self.coords.iter().map(|&(ix, iy, i)| (key(ix, iy), i)));
+            self.entries.sort_unstable();
+        }
     }
 
     fn coords(&self, p: [f64; 2]) -> (i64, i64) {
@@ -147,6 +213,38 @@ impl RobotGrid {
     /// of the robots within one cell size of `p`.
     pub fn near(&self, p: [f64; 2], out: &mut Vec<u32>) {
         let (ix, iy) = self.coords(p);
+        if self.dense {
+            for [a, b] in self.dense_ranges(ix, iy) {
+                // A row holds a robot or two: pushes cost less than a copy.
+                for &i in &self.items[a as usize..b as usize] {
+                    out.push(i);
+                }
+            }
+            return;
+        }
+        self.sorted_near(ix, iy, out);
+    }
+
+    /// The ranges of `items` holding the robots of the 3 x 3 cells around
+    /// cell (ix, iy) in the dense layout, row by row (empty rows, and
+    /// columns, outside the box).
+    fn dense_ranges(&self, ix: i64, iy: i64) -> [[u32; 2]; 3] {
+        let mut ranges = [[0; 2]; 3];
+        let (x0, y0) = self.origin;
+        // The columns ix - 1..=ix + 1 within the box, as offsets.
+        let (first, last) = ((ix - 1).max(x0) - x0, (ix + 1).min(x0 + self.nx as i64 - 1) - x0);
+        if first > last {
+            return ranges;
+        }
+        for (r, y) in ((iy - 1).max(y0)..=(iy + 1).min(y0 + self.ny as i64 - 1)).enumerate() {
+            let row = (y - y0) as usize * self.nx;
+            ranges[r] = [self.starts[row + first as usize], self.starts[row + last as usize + 1]];
+        }
+        ranges
+    }
+
+    /// [`near`](Self::near) of the sorted layout, around cell (ix, iy).
+    fn sorted_near(&self, ix: i64, iy: i64, out: &mut Vec<u32>) {
         for y in iy - 1..=iy + 1 {
             let (lo, hi) = (key(ix - 1, y), key(ix + 1, y));
             let start = self.entries.partition_point(|e| e.0 < lo);
@@ -189,6 +287,43 @@ mod tests {
                         prop_assert!(near.contains(&(i as u32)), "missed shape {} at ({}, {})", i, x, y);
                     }
                 }
+            }
+        }
+
+        /// The dense layout and the sorted one list the same robots in the
+        /// same order (the world's contacts depend on it).
+        #[test]
+        fn both_robot_grids_list_the_same_robots_in_order(
+            robots in prop::collection::vec(prop::option::weighted(0.9, (-3.0f64..3.0, -3.0f64..3.0)), 0..80),
+            cell in 0.1f64..1.0,
+            probes in prop::collection::vec((-4.0f64..4.0, -4.0f64..4.0), 1..20),
+            far in 0usize..2,
+        ) {
+            let mut robots: Vec<Option<[f64; 2]>> = robots.into_iter().map(|r| r.map(|(x, y)| [x, y])).collect();
+            if far == 1 && !robots.is_empty() {
+                // One robot far away makes the box too sparse for the dense layout.
+                robots[0] = Some([1e4, -1e4]);
+            }
+            let mut grid = RobotGrid::default();
+            grid.rebuild(cell, robots.iter().copied());
+            // Both layouts are exercised: a box of at most 13 x 13 cells is
+            // dense, one spanning 1e4 m is not.
+            if far == 0 && cell >= 0.5 {
+                prop_assert!(grid.dense);
+            }
+            if far == 1 && robots.iter().flatten().count() >= 2 {
+                prop_assert!(!grid.dense);
+            }
+            let mut sorted = grid.clone();
+            sorted.dense = false;
+            sorted.entries = grid.coords.iter().map(|&(ix, iy, i)| (key(ix, iy), i)).collect();
+            sorted.entries.sort_unstable();
+            let points = robots.iter().flatten().copied().chain(probes.iter().map(|&(x, y)| [x, y]));
+            for p in points {
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                grid.near(p, &mut a);
+                sorted.near(p, &mut b);
+                prop_assert_eq!(a, b);
             }
         }
 
