@@ -62,14 +62,9 @@ pub(crate) fn resolve<'a>(
     statics: impl Iterator<Item = &'a Shape> + Clone,
     others: impl Iterator<Item = Body> + Clone,
 ) -> Outcome {
-    // Most moves touch nothing: then the first sweep below would find no
-    // penetration deeper than the tolerance and keep the centre; say so at
-    // once, without its bookkeeping.
-    if statics.clone().all(|s| s.penetration(centre, BODY_RADIUS, TOLERANCE).is_none())
-        && others.clone().all(|b| disc_penetration(centre, BODY_RADIUS, b.centre, BODY_RADIUS, TOLERANCE).is_none())
-    {
-        return Outcome { centre: Some(centre), contact: false, touched: Vec::new() };
-    }
+    // A move that touches nothing (the world sends none: it keeps them
+    // without the solver) leaves the first sweep below with no penetration
+    // deeper than the tolerance, and the centre as it is.
     let mut out = Outcome { centre: None, contact: false, touched: Vec::new() };
     let mut c = centre;
     let mut near = [Penetration { normal: [0.0; 2], depth: 0.0 }; MAX_NEAR];

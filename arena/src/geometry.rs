@@ -162,6 +162,7 @@ impl Shape {
 
     /// How a disc of `radius` centred at `c` penetrates the shape, or `None`
     /// when they do not overlap by more than `tolerance`.
+    #[inline]
     pub fn penetration(&self, c: [f64; 2], radius: f64, tolerance: f64) -> Option<Penetration> {
         match self {
             Shape::Circle { centre, radius: r } => disc_penetration(c, radius, *centre, *r, tolerance),

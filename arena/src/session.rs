@@ -282,8 +282,10 @@ impl ArenaSession {
     /// The readings of every participant for the current step, in robot order.
     pub fn readings(&mut self) -> &[SensorReading] {
         if self.readings.is_empty() {
-            let ids = self.participants.clone();
-            self.readings = ids.into_iter().map(|r| self.world.sense(r as usize)).collect();
+            // Into the buffer of the last step's readings: no allocation.
+            for &r in &self.participants {
+                self.readings.push(self.world.sense(r as usize));
+            }
         }
         &self.readings
     }

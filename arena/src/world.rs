@@ -288,6 +288,9 @@ pub struct World {
     /// Reused buffer: the shapes and robot bodies a robot's IR rays can
     /// reach this step, in its frame.
     scratch_targets: Vec<Target>,
+    /// Reused buffer: the commands of [`step_with`](Self::step_with), by
+    /// robot.
+    scratch_speeds: Vec<WheelSpeeds>,
 }
 
 impl World {
@@ -349,6 +352,7 @@ impl World {
             rig: Rig::new(),
             substep_travel: vec![[0.0; 2]; n * substeps],
             scratch_targets: Vec::new(),
+            scratch_speeds: Vec::new(),
             config,
             seed,
         };
@@ -828,13 +832,16 @@ impl World {
     /// (the round and step fields are the caller's business). Robots without
     /// a command stand still; commands for unknown robots are ignored.
     pub fn step_with(&mut self, commands: &[WheelCommand]) {
-        let mut speeds = vec![WheelSpeeds::default(); self.config.robots];
+        let mut speeds = std::mem::take(&mut self.scratch_speeds);
+        speeds.clear();
+        speeds.resize(self.config.robots, WheelSpeeds::default());
         for c in commands {
             if let Some(s) = speeds.get_mut(c.robot as usize) {
                 *s = c.speeds;
             }
         }
         self.step(&speeds);
+        self.scratch_speeds = speeds;
     }
 
     /// Finds what each active robot's body may touch during this step,

@@ -70,7 +70,9 @@ use crate::LocalMetric;
 /// sensor, clamped to [0, 1] (NaN counts as 0). Also used by the flocking
 /// collision-avoidance factors (equations 9.3 and 9.5).
 pub fn max_proximity(ir: &[f64; IR_SENSORS]) -> f64 {
-    ir.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f64::max).clamp(0.0, 1.0)
+    // `f64::max` returns the other argument where one is NaN: NaN readings
+    // are skipped without a test of their own.
+    ir.iter().copied().fold(0.0, f64::max).clamp(0.0, 1.0)
 }
 
 /// Where the per-step wheel speeds `v_l,k`, `v_r,k` come from (see the
