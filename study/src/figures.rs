@@ -260,9 +260,12 @@ fn draw_one(
             let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
             for c in &cells {
                 let Some(xv) = c.number_of(x) else { continue };
-                let Some(t) =
-                    SampleSummary::of(&values_of(records, c.index, &PlotSpec { per: Per::Run, ..spec.clone() }))
-                else {
+                // `log-y`: the mean and sd over runs of log10 of the values.
+                let values: Vec<f64> = values_of(records, c.index, &PlotSpec { per: Per::Run, ..spec.clone() })
+                    .into_iter()
+                    .map(|v| if spec.log_y { v.max(1e-300).log10() } else { v })
+                    .collect();
+                let Some(t) = SampleSummary::of(&values) else {
                     continue;
                 };
                 let key = match spec.series.as_deref() {

@@ -90,6 +90,8 @@ studies![
     "fig-5.3-small",
     "fig-5.4",
     "fig-5.4-small",
+    "fig-5.6-np",
+    "fig-5.6-ni",
     "fig-5.10",
     "fig-6.4",
     "fig-6.4-small",

@@ -160,7 +160,8 @@ pub struct PlotSpec {
     /// Logarithmic x axis (sweep).
     #[serde(default)]
     pub log_x: bool,
-    /// Curves: log10 of the values (the mean and sd over runs of the log),
+    /// Curves and sweeps: log10 of the values (the mean and sd over runs of
+    /// the log),
     /// for values over orders of magnitude (chapter 10's functions).
     #[serde(default)]
     pub log_y: bool,
