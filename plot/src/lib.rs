@@ -507,14 +507,19 @@ pub fn histogram_2d(
 pub struct Histogram {
     pub label: String,
     pub values: Vec<f64>,
+    /// A sample without a spread to test (a deterministic evaluation's few distinct values): drawn
+    /// without a normal curve, on a y axis of its own (labelled so), and left out of the others'
+    /// shared axis, whose bars its spikes would otherwise flatten.
+    pub degenerate: bool,
 }
 
 /// Small multiples of histograms over one x range (up to `columns` panels a row, all with the same
 /// bins), each bar the fraction of the panel's finite values in its bin, with the normal density of
 /// the panel's own mean and sd drawn over it as a line (what a one-sample test of normality compares
 /// the sample with). Values outside the range count in the total but are not drawn; each panel is
-/// titled with its label and its count. Fig 10.1 (the distributions of 1000 a posteriori
-/// evaluations of a solution's fitness).
+/// titled with its label and its count. The panels share one y axis, scaled to their bars (and
+/// curves, see [`histogram_top`]); a [`Histogram::degenerate`] panel has its own, without a curve.
+/// Fig 10.1 (the distributions of 1000 a posteriori evaluations of a solution's fitness).
 pub fn histograms(
     path: &Path,
     title: &str,
@@ -552,7 +557,14 @@ pub fn histograms(
             0.0
         };
         let fractions = counts.iter().map(|&c| c as f64 / n).collect();
-        shown.push(HistogramPanel { label: h.label.clone(), fractions, mean, sd, n: finite.len() });
+        shown.push(HistogramPanel {
+            label: h.label.clone(),
+            fractions,
+            mean,
+            sd,
+            n: finite.len(),
+            degenerate: h.degenerate,
+        });
     }
     if shown.is_empty() {
         return Err(empty(path, "no panel has a finite value"));
@@ -571,12 +583,30 @@ fn histogram_top(bars: f64, curves: f64) -> f64 {
     curves.min(1.25 * bars).max(bars).min(1.0)
 }
 
+/// The peak of a panel's normal curve as a fraction per bin of `width`; 0 for a panel drawn
+/// without one (no spread, or degenerate).
+fn normal_peak(p: &HistogramPanel, width: f64) -> f64 {
+    if p.sd > 0.0 && !p.degenerate { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 }
+}
+
+/// The top of each panel's y axis: one shared by the panels that are not degenerate (from their
+/// bars and curves, [`histogram_top`]), and each degenerate panel's own from its bars.
+fn histogram_tops(panels: &[HistogramPanel], width: f64) -> Vec<f64> {
+    let bars = |p: &HistogramPanel| p.fractions.iter().copied().fold(0.0f64, f64::max);
+    let shared = panels.iter().filter(|p| !p.degenerate);
+    let top = shared.clone().map(bars).fold(0.0f64, f64::max);
+    let curves = shared.map(|p| normal_peak(p, width)).fold(0.0, f64::max);
+    let shared_top = histogram_top(top, curves) * 1.1;
+    panels.iter().map(|p| if p.degenerate { (bars(p) * 1.1).min(1.0) } else { shared_top }).collect()
+}
+
 struct HistogramPanel {
     label: String,
     fractions: Vec<f64>,
     mean: f64,
     sd: f64,
     n: usize,
+    degenerate: bool,
 }
 
 struct HistogramsFigure<'a> {
@@ -600,21 +630,18 @@ impl Figure for HistogramsFigure<'_> {
         let (lo, hi) = self.x_range;
         let bins = self.panels[0].fractions.len();
         let width = (hi - lo) / bins as f64;
-        let top = self.panels.iter().flat_map(|p| p.fractions.iter().copied()).fold(0.0f64, f64::max);
-        // The normal density as a fraction per bin, at its peak.
-        let peak = |p: &HistogramPanel| if p.sd > 0.0 { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 };
-        let curves = self.panels.iter().map(peak).fold(0.0, f64::max);
-        let y = Axis::new(0.0, histogram_top(top, curves) * 1.1, 5);
         let x = Axis::new(lo, hi, 5);
-        for (panel, cell) in self.panels.iter().zip(cells.iter()) {
+        for ((panel, cell), top) in self.panels.iter().zip(cells.iter()).zip(histogram_tops(self.panels, width)) {
             let (head, body) = cell.split_vertically(26);
             head.draw(&Text::new(
                 format!("{} (n {})", panel.label, panel.n),
                 ((head.dim_in_pixel().0 / 2) as i32, 6),
                 text_style(LEGEND_SIZE, BLACK, HPos::Center, VPos::Top),
             ))?;
+            let y = Axis::new(0.0, top, 5);
+            let y_desc = if panel.degenerate { "fraction (own scale)" } else { "fraction" };
             let mut chart = build_chart(&body, &x, &y, X_AREA, y_label_area(&y))?;
-            draw_mesh(&mut chart, &x, &y, self.x_label, "fraction")?;
+            draw_mesh(&mut chart, &x, &y, self.x_label, y_desc)?;
             for (i, &f) in panel.fractions.iter().enumerate() {
                 if f <= 0.0 {
                     continue;
@@ -629,12 +656,12 @@ impl Figure for HistogramsFigure<'_> {
                     BOX_EDGE.stroke_width(1),
                 )))?;
             }
-            if panel.sd > 0.0 {
+            if normal_peak(panel, width) > 0.0 {
                 let curve: Vec<(f64, f64)> = (0..=200)
                     .map(|k| {
                         let v = lo + (hi - lo) * k as f64 / 200.0;
                         let z = (v - panel.mean) / panel.sd;
-                        (v, (peak(panel) * (-0.5 * z * z).exp()).min(y.hi))
+                        (v, (normal_peak(panel, width) * (-0.5 * z * z).exp()).min(y.hi))
                     })
                     .collect();
                 chart.draw_series(std::iter::once(PathElement::new(curve, colour(3).stroke_width(2))))?;
@@ -2698,19 +2725,45 @@ mod tests {
     }
 
     #[test]
+    fn a_degenerate_histogram_has_its_own_axis_and_leaves_the_others_theirs() {
+        let panel = |fractions: Vec<f64>, sd: f64, degenerate: bool| HistogramPanel {
+            label: String::new(),
+            fractions,
+            mean: 0.5,
+            sd,
+            n: 100,
+            degenerate,
+        };
+        // Four robots' deterministic values, three of them in one bin.
+        let spikes = panel(vec![0.75, 0.25, 0.0, 0.0], 0.01, true);
+        let spread = panel(vec![0.2, 0.4, 0.3, 0.1], 0.2, false);
+        let tops = histogram_tops(&[spikes, spread], 0.025);
+        assert!((tops[0] - 0.825).abs() < 1e-12, "{tops:?}");
+        assert!((tops[1] - 0.44).abs() < 1e-12, "{tops:?}");
+        // Without a degenerate panel the axis is shared.
+        let a = panel(vec![0.6, 0.4], 0.2, false);
+        let b = panel(vec![0.3, 0.7], 0.2, false);
+        let tops = histogram_tops(&[a, b], 0.025);
+        assert_eq!(tops[0], tops[1]);
+        assert!((tops[0] - 0.77).abs() < 1e-12, "{tops:?}");
+    }
+
+    #[test]
     fn histograms_draw_a_panel_per_sample_with_its_normal_curve() {
         let dir = Scratch::new();
         let panels: Vec<Histogram> = (0..4)
             .map(|p| Histogram {
                 label: format!("iteration {p}"),
                 values: (0..1000).map(|k| 0.3 + 0.1 * p as f64 + 0.2 * (noise(k + 7000 * p) - 0.5)).collect(),
+                // The last one on its own axis, without a curve.
+                degenerate: p == 3,
             })
             .collect();
         let path = dir.file("histograms.png");
         histograms(&path, "Distributions", "fitness", &panels, (0.0, 1.0), 40, 2).unwrap();
         // Two rows of two panels.
         assert_drawn(&path, (WIDTH, TITLE_BAND + 600), 0, 5_000);
-        let nothing = [Histogram { label: "none".into(), values: vec![f64::NAN] }];
+        let nothing = [Histogram { label: "none".into(), values: vec![f64::NAN], degenerate: false }];
         assert!(matches!(
             histograms(&dir.file("none.png"), "t", "x", &nothing, (0.0, 1.0), 10, 2),
             Err(PlotError::Empty { .. })

@@ -352,6 +352,21 @@ fn short_name(study: &Study, c: &super::Cell) -> String {
     }
 }
 
+/// A distribution's panel title, "sd S, KS p P" with the sd of the very
+/// samples drawn (every robot's values pooled, not [`Spread::sd`]'s
+/// within-robot sd), and whether the panel is degenerate: with no spread
+/// at all, or none within a robot (every source of noise off: each robot
+/// repeats its own value), a test of normality has nothing to take, and
+/// the title says "degenerate" instead of a p value.
+fn panel_note(samples: &[f64], spread: &Spread) -> (String, bool) {
+    let pooled = sd(&samples[..spread.evaluations * spread.robots]);
+    if pooled <= 1e-9 || spread.sd <= 1e-9 {
+        (format!("sd {pooled:.3}, degenerate"), true)
+    } else {
+        (format!("sd {pooled:.3}, KS p {}", p_text(spread.ks.p)), false)
+    }
+}
+
 /// The cells a plot is about.
 fn cells_of<'a>(spec: &PlotSpec, study: &'a Study) -> Vec<&'a super::Cell> {
     study.cells.iter().filter(|c| spec.only.as_ref().is_none_or(|o| c.label.contains(o.as_str()))).collect()
@@ -390,12 +405,12 @@ pub fn draw(
                     if !wanted {
                         continue;
                     }
-                    let ks = format!("sd {:.3}, KS p {}", d.spread.sd, p_text(d.spread.ks.p));
+                    let (ks, degenerate) = panel_note(d.samples, &d.spread);
                     let what = match d.iteration {
                         Some(i) => format!("{label}iteration {i}: {ks}"),
                         None => format!("{label}{ks}"),
                     };
-                    panels.push(plot::Histogram { label: what, values: d.samples.to_vec() });
+                    panels.push(plot::Histogram { label: what, values: d.samples.to_vec(), degenerate });
                 }
             }
             if panels.is_empty() {
@@ -493,6 +508,23 @@ mod tests {
         // A trailing partial evaluation is left out; nothing whole is nothing.
         assert_eq!(spread(&samples[..399], 2).unwrap().evaluations, 199);
         assert_eq!(spread(&[0.5], 2), None);
+    }
+
+    #[test]
+    fn a_panel_is_titled_with_the_sd_of_its_samples_and_deterministic_ones_are_degenerate() {
+        let of = |samples: &[f64], robots: usize| panel_note(samples, &spread(samples, robots).unwrap());
+        // Four robots, each repeating its own value: no KS p.
+        let fixed: Vec<f64> = (0..100).flat_map(|_| [0.84, 0.85, 0.86, 0.87]).collect();
+        let (title, degenerate) = of(&fixed, 4);
+        assert!(degenerate);
+        assert_eq!(title, format!("sd {:.3}, degenerate", sd(&fixed)));
+        assert_ne!(title, "sd 0.000, degenerate");
+        assert_eq!(of(&[0.5; 40], 4), ("sd 0.000, degenerate".to_string(), true));
+        // Spread within each robot: the pooled sd, with the KS test's p.
+        let noisy: Vec<f64> = (0..400).map(|k| 0.2 + 0.6 * ((k * 37 % 101) as f64 / 100.0)).collect();
+        let (title, degenerate) = of(&noisy, 4);
+        assert!(!degenerate);
+        assert!(title.starts_with(&format!("sd {:.3}, KS p ", sd(&noisy))), "{title}");
     }
 
     #[test]
