@@ -284,16 +284,18 @@ pub fn learning_curve_panels(
 /// Box plots from precomputed statistics: one box per condition from q1 to q3 with the median, whiskers
 /// to min and max, and the condition's label with its n under the box. Figs 8.3, 11.4, 11.7 and 12.1.
 /// A box with a non-finite statistic is left out (its label stays). With `y_bounds` (the range of a
-/// bounded metric) the axis stays inside it.
+/// bounded metric) the axis stays inside it. `x_label` says what the conditions are, under their
+/// labels (empty: the labels say it themselves, as variants' names do).
 pub fn box_plot(
     path: &Path,
     title: &str,
+    x_label: &str,
     y_label: &str,
     boxes: &[BoxStats],
     y_bounds: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
     start(path)?;
-    box_figure(path, title, y_label, boxes, &[], y_bounds)
+    box_figure(path, title, (x_label, y_label), boxes, &[], y_bounds)
 }
 
 /// [`box_plot`] with each individual value drawn as a small dot over its box, spread sideways by a
@@ -302,6 +304,7 @@ pub fn box_plot(
 pub fn box_plot_with_points(
     path: &Path,
     title: &str,
+    x_label: &str,
     y_label: &str,
     boxes: &[BoxStats],
     points: &[Vec<f64>],
@@ -311,7 +314,7 @@ pub fn box_plot_with_points(
     if points.len() != boxes.len() {
         return Err(bad(path, format!("{} boxes but {} lists of points", boxes.len(), points.len())));
     }
-    box_figure(path, title, y_label, boxes, points, y_bounds)
+    box_figure(path, title, (x_label, y_label), boxes, points, y_bounds)
 }
 
 /// A parameter sweep: mean ± sd error bars against the swept parameter, one line per series (e.g. one per
@@ -1593,7 +1596,7 @@ fn wrap(text: &str, room: i32, size: f64) -> Vec<String> {
 fn box_figure(
     path: &Path,
     title: &str,
-    y_label: &str,
+    (x_label, y_label): (&str, &str),
     boxes: &[BoxStats],
     points: &[Vec<f64>],
     bounds: Option<(f64, f64)>,
@@ -1617,11 +1620,12 @@ fn box_figure(
     if !any && !points.iter().flatten().any(|v| v.is_finite()) {
         return Err(empty(path, "no box has finite statistics"));
     }
-    render(path, &BoxFigure { title, y_label, boxes, points, bounds })
+    render(path, &BoxFigure { title, x_label, y_label, boxes, points, bounds })
 }
 
 struct BoxFigure<'a> {
     title: &'a str,
+    x_label: &'a str,
     y_label: &'a str,
     boxes: &'a [BoxStats],
     points: &'a [Vec<f64>],
@@ -1680,7 +1684,8 @@ impl Figure for BoxFigure<'_> {
             }
         }
         let common_row = if common_n.is_some() { names.size as u32 + 8 } else { 0 };
-        let x_area = names.height() + common_row;
+        let desc_row = if self.x_label.is_empty() { 0 } else { DESC_SIZE as u32 + 10 };
+        let x_area = names.height() + desc_row + common_row;
         let plot_h = (h - x_area - MARGIN.0 - MARGIN.2) as f64;
         let (y, final_area) = category_axes(lo, hi, plot_h, self.bounds);
         let y_area = final_area.max(y_area);
@@ -1725,9 +1730,14 @@ impl Figure for BoxFigure<'_> {
         draw_frame(root, &plot)?;
         let centres: Vec<i32> = (0..n).map(|i| chart.backend_coord(&(i as f64, y.lo)).0).collect();
         names.draw(root, &centres, plot.1.end)?;
+        let middle = (plot.0.start + plot.0.end) / 2;
+        if !self.x_label.is_empty() {
+            let style = text_style(DESC_SIZE, BLACK, HPos::Center, VPos::Top);
+            root.draw(&Text::new(self.x_label.to_string(), (middle, plot.1.end + names.height() as i32 - 4), style))?;
+        }
         if let Some(each) = common_n {
             let style = text_style(names.size, RGBColor(90, 90, 90), HPos::Center, VPos::Top);
-            let at = ((plot.0.start + plot.0.end) / 2, plot.1.end + names.height() as i32 - 4);
+            let at = (middle, plot.1.end + (names.height() + desc_row) as i32 - 4);
             root.draw(&Text::new(format!("n = {each} per box"), at, style))?;
         }
         Ok(())
@@ -2482,7 +2492,7 @@ mod tests {
                 ..boxes().swap_remove(i % 3)
             })
             .collect();
-        box_plot(&path, "Twelve", "fitness", &twelve, None).unwrap();
+        box_plot(&path, "Twelve", "condition", "fitness", &twelve, None).unwrap();
         assert_drawn(&path, (140 + BOX_SLOT * 12, HEIGHT), 0, 15_000);
         // Measured in the embedded font, which drawing has registered.
         let lines = wrap("environment=mixed-cylinders, controller=ann24", 92, 12.0);
@@ -2494,15 +2504,15 @@ mod tests {
     fn box_plots_draw_boxes_and_points() {
         let dir = Scratch::new();
         let path = dir.file("boxes.png");
-        box_plot(&path, "Final fitness", "fitness", &boxes(), None).unwrap();
+        box_plot(&path, "Final fitness", "", "fitness", &boxes(), None).unwrap();
         let plain = assert_drawn(&path, (WIDTH, HEIGHT), 0, 15_000);
         let points: Vec<Vec<f64>> =
             (0..3).map(|i| (0..20).map(|k| 0.55 + 0.15 * noise(k + 20 * i)).collect()).collect();
         let with = dir.file("points.png");
-        box_plot_with_points(&with, "Final fitness", "fitness", &boxes(), &points, None).unwrap();
+        box_plot_with_points(&with, "Final fitness", "", "fitness", &boxes(), &points, None).unwrap();
         let dotted = assert_drawn(&with, (WIDTH, HEIGHT), 0, 15_000);
         assert!(dotted.inked > plain.inked + 500, "dots should add ink: {} against {}", dotted.inked, plain.inked);
-        let error = box_plot_with_points(&with, "t", "y", &boxes(), &points[..2], None).unwrap_err();
+        let error = box_plot_with_points(&with, "t", "", "y", &boxes(), &points[..2], None).unwrap_err();
         assert!(matches!(error, PlotError::BadData { .. }), "{error}");
     }
 
@@ -2510,11 +2520,11 @@ mod tests {
     fn unordered_box_statistics_are_refused() {
         let mut b = boxes();
         b[1].q1 = 0.9;
-        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "y", &b, None).unwrap_err();
+        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "", "y", &b, None).unwrap_err();
         assert!(error.to_string().contains("noise-resistant PSO"), "{error}");
         let nan: Vec<BoxStats> =
             vec![BoxStats { label: "x".into(), n: 0, min: f64::NAN, q1: 0.0, median: 0.0, q3: 0.0, max: 0.0 }];
-        let error = box_plot(Path::new("nan.png"), "t", "y", &nan, None).unwrap_err();
+        let error = box_plot(Path::new("nan.png"), "t", "", "y", &nan, None).unwrap_err();
         assert!(matches!(error, PlotError::Empty { .. }), "{error}");
     }
 

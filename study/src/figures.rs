@@ -103,12 +103,7 @@ fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> Str
         // all its values share ("cylinders-2m:0" .. ":15" are "0" .. "15").
         if terse && varying.len() == 1 {
             let texts: Vec<String> = values_of(k);
-            let mut common = texts.iter().skip(1).fold(texts[0].as_str(), |acc, t| {
-                let n = acc.chars().zip(t.chars()).take_while(|(a, b)| a == b).count();
-                &acc[..acc.char_indices().nth(n).map(|(i, _)| i).unwrap_or(acc.len())]
-            });
-            // Cut at a separator, so that "10" and "15" keep their "1".
-            common = &common[..common.rfind(|ch: char| !ch.is_alphanumeric()).map(|i| i + 1).unwrap_or(0)];
+            let common = common_part(&texts);
             let rest = value.strip_prefix(common).filter(|r| !r.is_empty()).unwrap_or(&value);
             parts.push(rest.to_string());
         } else {
@@ -116,6 +111,49 @@ fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> Str
         }
     }
     if parts.is_empty() { c.variant.clone().unwrap_or_else(|| study.spec.name.clone()) } else { parts.join(", ") }
+}
+
+/// What every text of `texts` starts with, cut after a separator (so that
+/// "10" and "15" keep their "1"): "cylinders-2m:" of "cylinders-2m:0" ..
+/// "cylinders-2m:15".
+fn common_part(texts: &[String]) -> &str {
+    let Some(first) = texts.first() else { return "" };
+    let common = texts.iter().skip(1).fold(first.as_str(), |acc, t| {
+        let n = acc.chars().zip(t.chars()).take_while(|(a, b)| a == b).count();
+        &acc[..acc.char_indices().nth(n).map(|(i, _)| i).unwrap_or(acc.len())]
+    });
+    &common[..common.rfind(|ch: char| !ch.is_alphanumeric()).map(|i| i + 1).unwrap_or(0)]
+}
+
+/// What a categorical axis of `among`'s cells shows, when their terse
+/// labels do not say it: the one grid field that varies among them (of a
+/// single variant), with the part of its values that the labels leave out
+/// ("arena.environment (cylinders-2m:...)" under "0" .. "15"); empty when
+/// the labels name their fields or variants themselves.
+fn category_axis(among: &[&super::Cell]) -> String {
+    let variants: std::collections::BTreeSet<&Option<String>> = among.iter().map(|c| &c.variant).collect();
+    let Some(first) = among.first() else { return String::new() };
+    if variants.len() > 1 {
+        return String::new();
+    }
+    let texts_of = |k: &str| -> Vec<String> {
+        let mut seen: Vec<String> = Vec::new();
+        for t in among.iter().filter_map(|c| c.point.iter().find(|(f, _)| f == k)).map(|(_, v)| value_text(v)) {
+            if !seen.contains(&t) {
+                seen.push(t);
+            }
+        }
+        seen
+    };
+    let varying: Vec<(&String, Vec<String>)> =
+        first.point.iter().map(|(k, _)| (k, texts_of(k))).filter(|(_, texts)| texts.len() > 1).collect();
+    match varying.as_slice() {
+        [(k, texts)] => match common_part(texts) {
+            "" => axis_label(k),
+            common => format!("{} ({common}...)", axis_label(k)),
+        },
+        _ => String::new(),
+    }
 }
 
 /// A field by its last path part; an array index keeps its array's name
@@ -218,12 +256,13 @@ fn draw_one(
                 Per::Evaluation => "per condition, a point per evaluation",
             };
             let y = spec.y_label.clone().unwrap_or_else(|| measure_label(spec));
+            let x = spec.x_label.clone().unwrap_or_else(|| category_axis(&cells));
             let t = title(spec, study, &format!("final performance {what}"));
             // Hundreds of dots a box hide it: then the box alone.
             if points.iter().any(|p| p.len() > MAX_POINTS) {
-                plot::box_plot(&path, &t, &y, &boxes, bounds(study, spec)).map_err(e)?;
+                plot::box_plot(&path, &t, &x, &y, &boxes, bounds(study, spec)).map_err(e)?;
             } else {
-                plot::box_plot_with_points(&path, &t, &y, &boxes, &points, bounds(study, spec)).map_err(e)?;
+                plot::box_plot_with_points(&path, &t, &x, &y, &boxes, &points, bounds(study, spec)).map_err(e)?;
             }
         }
         PlotKind::Distributions | PlotKind::Spread => return crate::noise::draw(out, name, spec, study, records),
@@ -250,7 +289,7 @@ fn draw_one(
                 let t = format!("{label}: the final test of each run's solution ({n} evaluations), by seed");
                 let t = spec.title.as_ref().map(|given| format!("{given}: {label}")).unwrap_or(t);
                 let y = spec.y_label.clone().unwrap_or_else(|| TRUTH.to_string());
-                plot::box_plot(&file, &t, &y, &boxes, bounds(study, spec)).map_err(e)?;
+                plot::box_plot(&file, &t, "run (its seed)", &y, &boxes, bounds(study, spec)).map_err(e)?;
                 files.push(file);
             }
             return Ok(files);
@@ -700,5 +739,25 @@ mod tests {
         assert_eq!(landscape_label(Some("repulsion gain r"), "learning.params.1"), "repulsion gain r");
         assert_eq!(landscape_label(None, "learning.params.1"), "parameter w1");
         assert_eq!(landscape_label(None, "robots"), "robots N_rob");
+    }
+
+    #[test]
+    fn boxes_of_one_varying_field_say_what_their_terse_labels_leave_out() {
+        let study = |grid: &str| {
+            let text = format!("name = \"s\"\nbase = \"quick\"\n[grid]\n{grid}\n");
+            Study::from_toml(&text, "test", std::path::Path::new(".")).unwrap()
+        };
+        let s = study("\"arena.environment\" = [\"cylinders-2m:0\", \"cylinders-2m:5\", \"cylinders-2m:15\"]");
+        let cells: Vec<&super::super::Cell> = s.cells.iter().collect();
+        let labels: Vec<String> = cells.iter().map(|c| short_label_in(&s, c.index, &cells)).collect();
+        assert_eq!(labels, ["0", "5", "15"]);
+        assert_eq!(category_axis(&cells), "arena.environment (cylinders-2m:...)");
+        let s = study("robots = [1, 4]");
+        let cells: Vec<&super::super::Cell> = s.cells.iter().collect();
+        assert_eq!(category_axis(&cells), "robots N_rob");
+        // Two fields: the labels name them.
+        let s = study("robots = [1, 4]\n\"arena.evaluation-seconds\" = [10.0, 20.0]");
+        let cells: Vec<&super::super::Cell> = s.cells.iter().collect();
+        assert_eq!(category_axis(&cells), "");
     }
 }
