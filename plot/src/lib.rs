@@ -284,16 +284,18 @@ pub fn learning_curve_panels(
 /// Box plots from precomputed statistics: one box per condition from q1 to q3 with the median, whiskers
 /// to min and max, and the condition's label with its n under the box. Figs 8.3, 11.4, 11.7 and 12.1.
 /// A box with a non-finite statistic is left out (its label stays). With `y_bounds` (the range of a
-/// bounded metric) the axis stays inside it.
+/// bounded metric) the axis stays inside it. `x_label` says what the conditions are, under their
+/// labels (empty: the labels say it themselves, as variants' names do).
 pub fn box_plot(
     path: &Path,
     title: &str,
+    x_label: &str,
     y_label: &str,
     boxes: &[BoxStats],
     y_bounds: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
     start(path)?;
-    box_figure(path, title, y_label, boxes, &[], y_bounds)
+    box_figure(path, title, (x_label, y_label), boxes, &[], y_bounds)
 }
 
 /// [`box_plot`] with each individual value drawn as a small dot over its box, spread sideways by a
@@ -302,6 +304,7 @@ pub fn box_plot(
 pub fn box_plot_with_points(
     path: &Path,
     title: &str,
+    x_label: &str,
     y_label: &str,
     boxes: &[BoxStats],
     points: &[Vec<f64>],
@@ -311,7 +314,7 @@ pub fn box_plot_with_points(
     if points.len() != boxes.len() {
         return Err(bad(path, format!("{} boxes but {} lists of points", boxes.len(), points.len())));
     }
-    box_figure(path, title, y_label, boxes, points, y_bounds)
+    box_figure(path, title, (x_label, y_label), boxes, points, y_bounds)
 }
 
 /// A parameter sweep: mean ± sd error bars against the swept parameter, one line per series (e.g. one per
@@ -507,14 +510,19 @@ pub fn histogram_2d(
 pub struct Histogram {
     pub label: String,
     pub values: Vec<f64>,
+    /// A sample without a spread to test (a deterministic evaluation's few distinct values): drawn
+    /// without a normal curve, on a y axis of its own (labelled so), and left out of the others'
+    /// shared axis, whose bars its spikes would otherwise flatten.
+    pub degenerate: bool,
 }
 
 /// Small multiples of histograms over one x range (up to `columns` panels a row, all with the same
 /// bins), each bar the fraction of the panel's finite values in its bin, with the normal density of
 /// the panel's own mean and sd drawn over it as a line (what a one-sample test of normality compares
 /// the sample with). Values outside the range count in the total but are not drawn; each panel is
-/// titled with its label and its count. Fig 10.1 (the distributions of 1000 a posteriori
-/// evaluations of a solution's fitness).
+/// titled with its label and its count. The panels share one y axis, scaled to their bars (and
+/// curves, see [`histogram_top`]); a [`Histogram::degenerate`] panel has its own, without a curve.
+/// Fig 10.1 (the distributions of 1000 a posteriori evaluations of a solution's fitness).
 pub fn histograms(
     path: &Path,
     title: &str,
@@ -552,7 +560,14 @@ pub fn histograms(
             0.0
         };
         let fractions = counts.iter().map(|&c| c as f64 / n).collect();
-        shown.push(HistogramPanel { label: h.label.clone(), fractions, mean, sd, n: finite.len() });
+        shown.push(HistogramPanel {
+            label: h.label.clone(),
+            fractions,
+            mean,
+            sd,
+            n: finite.len(),
+            degenerate: h.degenerate,
+        });
     }
     if shown.is_empty() {
         return Err(empty(path, "no panel has a finite value"));
@@ -571,12 +586,30 @@ fn histogram_top(bars: f64, curves: f64) -> f64 {
     curves.min(1.25 * bars).max(bars).min(1.0)
 }
 
+/// The peak of a panel's normal curve as a fraction per bin of `width`; 0 for a panel drawn
+/// without one (no spread, or degenerate).
+fn normal_peak(p: &HistogramPanel, width: f64) -> f64 {
+    if p.sd > 0.0 && !p.degenerate { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 }
+}
+
+/// The top of each panel's y axis: one shared by the panels that are not degenerate (from their
+/// bars and curves, [`histogram_top`]), and each degenerate panel's own from its bars.
+fn histogram_tops(panels: &[HistogramPanel], width: f64) -> Vec<f64> {
+    let bars = |p: &HistogramPanel| p.fractions.iter().copied().fold(0.0f64, f64::max);
+    let shared = panels.iter().filter(|p| !p.degenerate);
+    let top = shared.clone().map(bars).fold(0.0f64, f64::max);
+    let curves = shared.map(|p| normal_peak(p, width)).fold(0.0, f64::max);
+    let shared_top = histogram_top(top, curves) * 1.1;
+    panels.iter().map(|p| if p.degenerate { (bars(p) * 1.1).min(1.0) } else { shared_top }).collect()
+}
+
 struct HistogramPanel {
     label: String,
     fractions: Vec<f64>,
     mean: f64,
     sd: f64,
     n: usize,
+    degenerate: bool,
 }
 
 struct HistogramsFigure<'a> {
@@ -600,21 +633,18 @@ impl Figure for HistogramsFigure<'_> {
         let (lo, hi) = self.x_range;
         let bins = self.panels[0].fractions.len();
         let width = (hi - lo) / bins as f64;
-        let top = self.panels.iter().flat_map(|p| p.fractions.iter().copied()).fold(0.0f64, f64::max);
-        // The normal density as a fraction per bin, at its peak.
-        let peak = |p: &HistogramPanel| if p.sd > 0.0 { width / (p.sd * (std::f64::consts::TAU).sqrt()) } else { 0.0 };
-        let curves = self.panels.iter().map(peak).fold(0.0, f64::max);
-        let y = Axis::new(0.0, histogram_top(top, curves) * 1.1, 5);
         let x = Axis::new(lo, hi, 5);
-        for (panel, cell) in self.panels.iter().zip(cells.iter()) {
+        for ((panel, cell), top) in self.panels.iter().zip(cells.iter()).zip(histogram_tops(self.panels, width)) {
             let (head, body) = cell.split_vertically(26);
             head.draw(&Text::new(
                 format!("{} (n {})", panel.label, panel.n),
                 ((head.dim_in_pixel().0 / 2) as i32, 6),
                 text_style(LEGEND_SIZE, BLACK, HPos::Center, VPos::Top),
             ))?;
+            let y = Axis::new(0.0, top, 5);
+            let y_desc = if panel.degenerate { "fraction (own scale)" } else { "fraction" };
             let mut chart = build_chart(&body, &x, &y, X_AREA, y_label_area(&y))?;
-            draw_mesh(&mut chart, &x, &y, self.x_label, "fraction")?;
+            draw_mesh(&mut chart, &x, &y, self.x_label, y_desc)?;
             for (i, &f) in panel.fractions.iter().enumerate() {
                 if f <= 0.0 {
                     continue;
@@ -629,12 +659,12 @@ impl Figure for HistogramsFigure<'_> {
                     BOX_EDGE.stroke_width(1),
                 )))?;
             }
-            if panel.sd > 0.0 {
+            if normal_peak(panel, width) > 0.0 {
                 let curve: Vec<(f64, f64)> = (0..=200)
                     .map(|k| {
                         let v = lo + (hi - lo) * k as f64 / 200.0;
                         let z = (v - panel.mean) / panel.sd;
-                        (v, (peak(panel) * (-0.5 * z * z).exp()).min(y.hi))
+                        (v, (normal_peak(panel, width) * (-0.5 * z * z).exp()).min(y.hi))
                     })
                     .collect();
                 chart.draw_series(std::iter::once(PathElement::new(curve, colour(3).stroke_width(2))))?;
@@ -1566,7 +1596,7 @@ fn wrap(text: &str, room: i32, size: f64) -> Vec<String> {
 fn box_figure(
     path: &Path,
     title: &str,
-    y_label: &str,
+    (x_label, y_label): (&str, &str),
     boxes: &[BoxStats],
     points: &[Vec<f64>],
     bounds: Option<(f64, f64)>,
@@ -1590,11 +1620,12 @@ fn box_figure(
     if !any && !points.iter().flatten().any(|v| v.is_finite()) {
         return Err(empty(path, "no box has finite statistics"));
     }
-    render(path, &BoxFigure { title, y_label, boxes, points, bounds })
+    render(path, &BoxFigure { title, x_label, y_label, boxes, points, bounds })
 }
 
 struct BoxFigure<'a> {
     title: &'a str,
+    x_label: &'a str,
     y_label: &'a str,
     boxes: &'a [BoxStats],
     points: &'a [Vec<f64>],
@@ -1653,7 +1684,8 @@ impl Figure for BoxFigure<'_> {
             }
         }
         let common_row = if common_n.is_some() { names.size as u32 + 8 } else { 0 };
-        let x_area = names.height() + common_row;
+        let desc_row = if self.x_label.is_empty() { 0 } else { DESC_SIZE as u32 + 10 };
+        let x_area = names.height() + desc_row + common_row;
         let plot_h = (h - x_area - MARGIN.0 - MARGIN.2) as f64;
         let (y, final_area) = category_axes(lo, hi, plot_h, self.bounds);
         let y_area = final_area.max(y_area);
@@ -1698,9 +1730,14 @@ impl Figure for BoxFigure<'_> {
         draw_frame(root, &plot)?;
         let centres: Vec<i32> = (0..n).map(|i| chart.backend_coord(&(i as f64, y.lo)).0).collect();
         names.draw(root, &centres, plot.1.end)?;
+        let middle = (plot.0.start + plot.0.end) / 2;
+        if !self.x_label.is_empty() {
+            let style = text_style(DESC_SIZE, BLACK, HPos::Center, VPos::Top);
+            root.draw(&Text::new(self.x_label.to_string(), (middle, plot.1.end + names.height() as i32 - 4), style))?;
+        }
         if let Some(each) = common_n {
             let style = text_style(names.size, RGBColor(90, 90, 90), HPos::Center, VPos::Top);
-            let at = ((plot.0.start + plot.0.end) / 2, plot.1.end + names.height() as i32 - 4);
+            let at = (middle, plot.1.end + (names.height() + desc_row) as i32 - 4);
             root.draw(&Text::new(format!("n = {each} per box"), at, style))?;
         }
         Ok(())
@@ -2455,7 +2492,7 @@ mod tests {
                 ..boxes().swap_remove(i % 3)
             })
             .collect();
-        box_plot(&path, "Twelve", "fitness", &twelve, None).unwrap();
+        box_plot(&path, "Twelve", "condition", "fitness", &twelve, None).unwrap();
         assert_drawn(&path, (140 + BOX_SLOT * 12, HEIGHT), 0, 15_000);
         // Measured in the embedded font, which drawing has registered.
         let lines = wrap("environment=mixed-cylinders, controller=ann24", 92, 12.0);
@@ -2467,15 +2504,15 @@ mod tests {
     fn box_plots_draw_boxes_and_points() {
         let dir = Scratch::new();
         let path = dir.file("boxes.png");
-        box_plot(&path, "Final fitness", "fitness", &boxes(), None).unwrap();
+        box_plot(&path, "Final fitness", "", "fitness", &boxes(), None).unwrap();
         let plain = assert_drawn(&path, (WIDTH, HEIGHT), 0, 15_000);
         let points: Vec<Vec<f64>> =
             (0..3).map(|i| (0..20).map(|k| 0.55 + 0.15 * noise(k + 20 * i)).collect()).collect();
         let with = dir.file("points.png");
-        box_plot_with_points(&with, "Final fitness", "fitness", &boxes(), &points, None).unwrap();
+        box_plot_with_points(&with, "Final fitness", "", "fitness", &boxes(), &points, None).unwrap();
         let dotted = assert_drawn(&with, (WIDTH, HEIGHT), 0, 15_000);
         assert!(dotted.inked > plain.inked + 500, "dots should add ink: {} against {}", dotted.inked, plain.inked);
-        let error = box_plot_with_points(&with, "t", "y", &boxes(), &points[..2], None).unwrap_err();
+        let error = box_plot_with_points(&with, "t", "", "y", &boxes(), &points[..2], None).unwrap_err();
         assert!(matches!(error, PlotError::BadData { .. }), "{error}");
     }
 
@@ -2483,11 +2520,11 @@ mod tests {
     fn unordered_box_statistics_are_refused() {
         let mut b = boxes();
         b[1].q1 = 0.9;
-        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "y", &b, None).unwrap_err();
+        let error = box_plot(Path::new("/nonexistent/boxes.png"), "t", "", "y", &b, None).unwrap_err();
         assert!(error.to_string().contains("noise-resistant PSO"), "{error}");
         let nan: Vec<BoxStats> =
             vec![BoxStats { label: "x".into(), n: 0, min: f64::NAN, q1: 0.0, median: 0.0, q3: 0.0, max: 0.0 }];
-        let error = box_plot(Path::new("nan.png"), "t", "y", &nan, None).unwrap_err();
+        let error = box_plot(Path::new("nan.png"), "t", "", "y", &nan, None).unwrap_err();
         assert!(matches!(error, PlotError::Empty { .. }), "{error}");
     }
 
@@ -2698,19 +2735,45 @@ mod tests {
     }
 
     #[test]
+    fn a_degenerate_histogram_has_its_own_axis_and_leaves_the_others_theirs() {
+        let panel = |fractions: Vec<f64>, sd: f64, degenerate: bool| HistogramPanel {
+            label: String::new(),
+            fractions,
+            mean: 0.5,
+            sd,
+            n: 100,
+            degenerate,
+        };
+        // Four robots' deterministic values, three of them in one bin.
+        let spikes = panel(vec![0.75, 0.25, 0.0, 0.0], 0.01, true);
+        let spread = panel(vec![0.2, 0.4, 0.3, 0.1], 0.2, false);
+        let tops = histogram_tops(&[spikes, spread], 0.025);
+        assert!((tops[0] - 0.825).abs() < 1e-12, "{tops:?}");
+        assert!((tops[1] - 0.44).abs() < 1e-12, "{tops:?}");
+        // Without a degenerate panel the axis is shared.
+        let a = panel(vec![0.6, 0.4], 0.2, false);
+        let b = panel(vec![0.3, 0.7], 0.2, false);
+        let tops = histogram_tops(&[a, b], 0.025);
+        assert_eq!(tops[0], tops[1]);
+        assert!((tops[0] - 0.77).abs() < 1e-12, "{tops:?}");
+    }
+
+    #[test]
     fn histograms_draw_a_panel_per_sample_with_its_normal_curve() {
         let dir = Scratch::new();
         let panels: Vec<Histogram> = (0..4)
             .map(|p| Histogram {
                 label: format!("iteration {p}"),
                 values: (0..1000).map(|k| 0.3 + 0.1 * p as f64 + 0.2 * (noise(k + 7000 * p) - 0.5)).collect(),
+                // The last one on its own axis, without a curve.
+                degenerate: p == 3,
             })
             .collect();
         let path = dir.file("histograms.png");
         histograms(&path, "Distributions", "fitness", &panels, (0.0, 1.0), 40, 2).unwrap();
         // Two rows of two panels.
         assert_drawn(&path, (WIDTH, TITLE_BAND + 600), 0, 5_000);
-        let nothing = [Histogram { label: "none".into(), values: vec![f64::NAN] }];
+        let nothing = [Histogram { label: "none".into(), values: vec![f64::NAN], degenerate: false }];
         assert!(matches!(
             histograms(&dir.file("none.png"), "t", "x", &nothing, (0.0, 1.0), 10, 2),
             Err(PlotError::Empty { .. })
