@@ -17,6 +17,8 @@ studies=(
   "fig-5.3-small 2"
   "table-5.2-small 5"
   "fig-5.4-small 5"
+  "fig-5.6-np 100"
+  "fig-5.6-ni 100"
   "fig-5.10 20"
   "fig-6.4-small 5"
   "fig-7.10-small 10"
