@@ -230,6 +230,9 @@ impl RobotGrid {
     /// columns, outside the box).
     fn dense_ranges(&self, ix: i64, iy: i64) -> [[u32; 2]; 3] {
         let mut ranges = [[0; 2]; 3];
+        if self.nx == 0 || self.ny == 0 {
+            return ranges; // no robot: no box
+        }
         let (x0, y0) = self.origin;
         // The columns ix - 1..=ix + 1 within the box, as offsets.
         let (first, last) = ((ix - 1).max(x0) - x0, (ix + 1).min(x0 + self.nx as i64 - 1) - x0);
