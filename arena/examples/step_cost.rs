@@ -13,7 +13,10 @@
 //! robot-step: the cost of a step without the set-up. Otherwise it runs one
 //! WORKLOAD (`square-1m`: 4 robots in the empty 1 m arena; `cylinders`: 4
 //! robots among 15 cylinders in 2 x 2 m; `crowd`: 64 robots in the empty
-//! 6 x 6 m arena) for STEPS steps (100,000 by default) under MODEL
+//! 6 x 6 m arena; `pushers`: 4 robots among the 15 cylinders driving in
+//! wide circles whatever they sense, so that they push against walls and
+//! cylinders as learning controllers do early on, and the contact solver
+//! runs) for STEPS steps (100,000 by default) under MODEL
 //! (`torque-limited`, the default, `first-order` or `ideal`), re-placed
 //! every 1,000 steps, and prints a checksum of the poses.
 
@@ -22,9 +25,14 @@ use std::process::Command;
 use arena::{Environment, MotorConfig, MotorModel, World, WorldConfig};
 use protocol::WheelSpeeds;
 
-/// The workloads: name, arena preset, robots.
-const WORKLOADS: [(&str, &str, usize); 3] =
-    [("square-1m", "square-1m", 4), ("cylinders", "cylinders-2m:15", 4), ("crowd", "square:6", 64)];
+/// The workloads: name, arena preset, robots, whether the robots avoid
+/// what they sense (otherwise they drive in circles into it).
+const WORKLOADS: [(&str, &str, usize, bool); 4] = [
+    ("square-1m", "square-1m", 4, true),
+    ("cylinders", "cylinders-2m:15", 4, true),
+    ("crowd", "square:6", 64, true),
+    ("pushers", "cylinders-2m:15", 4, false),
+];
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -41,15 +49,16 @@ fn main() {
         "first-order" => MotorModel::FirstOrder,
         other => panic!("unknown motor model '{other}'"),
     };
-    let &(_, preset, robots) =
+    let &(_, preset, robots, avoid) =
         WORKLOADS.iter().find(|w| w.0 == name).unwrap_or_else(|| panic!("unknown workload '{name}'"));
-    let checksum = run(preset, robots, steps, model);
+    let checksum = run(preset, robots, steps, model, avoid);
     println!("{steps} steps of {robots} robots in {preset}, checksum {checksum:.6}");
 }
 
 /// Runs `steps` control steps of `robots` robots in `preset` under the
-/// avoider; returns the sum of robot 0's x over the steps.
-fn run(preset: &str, robots: usize, steps: u64, model: MotorModel) -> f64 {
+/// avoider (or, without `avoid`, driving in circles); returns the sum of
+/// robot 0's x over the steps.
+fn run(preset: &str, robots: usize, steps: u64, model: MotorModel, avoid: bool) -> f64 {
     let mut config = WorldConfig::new(Environment::preset(preset).expect("a preset arena"), robots);
     config.motors = MotorConfig { model, ..MotorConfig::default() };
     let mut world = World::new(config, 1).expect("a world");
@@ -63,7 +72,11 @@ fn run(preset: &str, robots: usize, steps: u64, model: MotorModel) -> f64 {
             let r = world.sense(i);
             let left = r.ir[1] + r.ir[2] + r.ir[3];
             let right = r.ir[4] + r.ir[5] + r.ir[6];
-            *c = WheelSpeeds::new(1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right);
+            *c = if avoid {
+                WheelSpeeds::new(1.0 - 1.2 * right + 0.2 * left, 1.0 - 1.2 * left + 0.2 * right)
+            } else {
+                WheelSpeeds::new(1.0, 0.8)
+            };
         }
         world.step(&commands);
         checksum += world.truth().robots[0].pose.x;
@@ -75,7 +88,7 @@ fn run(preset: &str, robots: usize, steps: u64, model: MotorModel) -> f64 {
 /// per robot-step.
 fn callgrind(me: &str, steps: u64) {
     println!("{:<10} {:>6} {:>16}", "workload", "robots", "instr/robot-step");
-    for (name, _, robots) in WORKLOADS {
+    for (name, _, robots, _) in WORKLOADS {
         let total = |n: u64| -> u64 {
             let out = std::env::temp_dir().join(format!("step_cost.{}.{name}.{n}.callgrind", std::process::id()));
             let status = Command::new("valgrind")
