@@ -84,16 +84,8 @@ fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> Str
     {
         parts.push(v.clone());
     }
-    let values_of = |k: &str| -> Vec<String> {
-        let mut seen: Vec<String> = Vec::new();
-        for t in among.iter().filter_map(|c| c.point.iter().find(|(f, _)| f == k)).map(|(_, v)| value_text(v)) {
-            if !seen.contains(&t) {
-                seen.push(t);
-            }
-        }
-        seen
-    };
-    let varying: Vec<&(String, toml::Value)> = c.point.iter().filter(|(k, _)| values_of(k).len() > 1).collect();
+    let varying: Vec<&(String, toml::Value)> =
+        c.point.iter().filter(|(k, _)| distinct_values(among, k).len() > 1).collect();
     for (k, v) in &varying {
         let value = match v {
             toml::Value::Float(f) => format!("{f}"),
@@ -102,7 +94,7 @@ fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> Str
         // The one thing that varies is named by its value alone, less what
         // all its values share ("cylinders-2m:0" .. ":15" are "0" .. "15").
         if terse && varying.len() == 1 {
-            let texts: Vec<String> = values_of(k);
+            let texts = distinct_values(among, k);
             let common = common_part(&texts);
             let rest = value.strip_prefix(common).filter(|r| !r.is_empty()).unwrap_or(&value);
             parts.push(rest.to_string());
@@ -111,6 +103,18 @@ fn label(study: &Study, cell: usize, terse: bool, among: &[&super::Cell]) -> Str
         }
     }
     if parts.is_empty() { c.variant.clone().unwrap_or_else(|| study.spec.name.clone()) } else { parts.join(", ") }
+}
+
+/// The texts of grid field `field`'s values among `among`'s cells, each
+/// once, in the cells' order.
+fn distinct_values(among: &[&super::Cell], field: &str) -> Vec<String> {
+    let mut seen: Vec<String> = Vec::new();
+    for t in among.iter().filter_map(|c| c.point.iter().find(|(f, _)| f == field)).map(|(_, v)| value_text(v)) {
+        if !seen.contains(&t) {
+            seen.push(t);
+        }
+    }
+    seen
 }
 
 /// What every text of `texts` starts with, cut after a separator (so that
@@ -136,17 +140,8 @@ fn category_axis(among: &[&super::Cell]) -> String {
     if variants.len() > 1 {
         return String::new();
     }
-    let texts_of = |k: &str| -> Vec<String> {
-        let mut seen: Vec<String> = Vec::new();
-        for t in among.iter().filter_map(|c| c.point.iter().find(|(f, _)| f == k)).map(|(_, v)| value_text(v)) {
-            if !seen.contains(&t) {
-                seen.push(t);
-            }
-        }
-        seen
-    };
     let varying: Vec<(&String, Vec<String>)> =
-        first.point.iter().map(|(k, _)| (k, texts_of(k))).filter(|(_, texts)| texts.len() > 1).collect();
+        first.point.iter().map(|(k, _)| (k, distinct_values(among, k))).filter(|(_, texts)| texts.len() > 1).collect();
     match varying.as_slice() {
         [(k, texts)] => match common_part(texts) {
             "" => axis_label(k),
